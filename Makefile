@@ -1,0 +1,33 @@
+# Everything a fresh machine needs: `make demo` runs the reference mission, `make test` the tests.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo sim test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test,report]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/ringfence sim configs/paper.toml --summary-json runs/demo/summary.json --metrics runs/demo/metrics.csv
+
+sim: $(STAMP)
+	$(BIN)/ringfence sim configs/paper.toml --summary-json runs/sim/summary.json --metrics runs/sim/metrics.csv
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_dimt.py
+	$(BIN)/python bench/bench_planner.py
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

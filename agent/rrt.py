@@ -1,0 +1,286 @@
+"""The modified DIMT-RRT (Algorithm 1 of the paper, after Kunz & Stilman's DIMT-RRT).
+
+Line by line, :meth:`DimtRRT.grow` runs::
+
+    1–3   if new x_init: V ← {x_init}, E ← ∅                       (reset)
+    4     sample x_rand from Q_free (rejection) or x_f with probability goal_bias
+    5     x_nearest ← argmin_v DIMT(v, x_rand)                      (one vectorized sync_time)
+    6–19  repeat: x_new, a_params ← sat(x_nearest, x_rand, X, U, Δt)
+              break if x_new is in inevitable collision (the edge, or the maximum-braking
+                    continuation of x_new, hits an obstacle / leaves the bounds)
+              t_goal ← DIMT(x_new, x_f); break if t_goal + cost(x_new) >= cost(τ)   (prune)
+              V ← V ∪ {x_new}, E ← E ∪ {a_params}
+              return τ* if x_new reached x_f
+              break if x_new reached x_rand; x_nearest ← x_new
+
+``sat`` follows the time-optimal, time-synchronized DIMT trajectory from ``x_nearest`` toward
+``x_rand`` for ``Δt`` (or to ``x_rand`` if it is closer): a few constant-acceleration pieces
+that respect ``|q̇| <= v_max`` and ``|q̈| <= a_max``. ``cost(x)`` is the time from ``x_init``.
+States are ``x = (q, q̇)``; the goal is ``x_f = (q_f, 0)``.
+
+The tree is anytime and resumable: every :meth:`grow` call continues it with an iteration
+budget (deterministic for a seed) or a wall-clock deadline, and the bound ``cost(τ)`` tightens
+with every solution found, so later solutions only improve.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from agent import dimt
+from world.collision import CollisionChecker
+from world.trajectory import Plan, braking_states
+
+CHUNK = 8  # nodes checked per vectorized collision call while extending
+POOL = 256  # configurations drawn per vectorized rejection-sampling batch
+
+
+@dataclass(frozen=True)
+class RRTSettings:
+    step: float  # Δt of sat (s)
+    goal_bias: float = 0.05
+    max_nodes: int = 20000
+    goal_tolerance: float = 1e-6
+    velocity_scale: float = 1.0  # sampled q̇ uniform in ±velocity_scale·v_max
+    local_bias: float = 0.0  # probability of sampling near a random tree node instead
+    local_steps: float = 3.0  # spread of those samples, in Δt of motion at v_max
+
+
+@dataclass
+class RRTStats:
+    iterations: int = 0
+    extensions: int = 0
+    blocked: int = 0
+    pruned: int = 0
+    solutions: int = 0
+    resets: int = 0
+
+
+class DimtRRT:
+    """One robot's DIMT-RRT tree for the shared shape-planning problem."""
+
+    def __init__(self, checker: CollisionChecker, v_max, a_max, goal_q, settings: RRTSettings,
+                 seed: int = 0) -> None:
+        self.checker = checker
+        self.v_max = np.asarray(v_max, float)
+        self.a_max = np.asarray(a_max, float)
+        self.goal_q = np.asarray(goal_q, float)
+        self.goal_v = np.zeros_like(self.goal_q)
+        self.settings = settings
+        self.rng = np.random.default_rng(seed)
+        self.stats = RRTStats()
+        n, cap = len(self.goal_q), settings.max_nodes
+        self._q = np.zeros((cap, n))
+        self._v = np.zeros((cap, n))
+        self._cost = np.zeros(cap)
+        self._parent = np.full(cap, -1, dtype=np.int64)
+        self._edges: list[Plan | None] = []
+        self.size = 0
+        self.root_t = 0.0
+        self.best: Plan | None = None  # best τ* found from the current root
+        self._pool: list[np.ndarray] = []
+
+    # ---------- lines 1–3 ----------
+    def reset(self, t_root: float, q_root, v_root) -> bool:
+        """Re-root the tree at ``x_init = (q_root, v_root)`` at time ``t_root`` if it changed."""
+        q_root = np.asarray(q_root, float)
+        v_root = np.asarray(v_root, float)
+        if (self.size > 0 and t_root == self.root_t and np.array_equal(q_root, self._q[0])
+                and np.array_equal(v_root, self._v[0])):
+            return False
+        self.root_t = float(t_root)
+        self._q[0], self._v[0], self._cost[0], self._parent[0] = q_root, v_root, 0.0, -1
+        self._edges = [None]
+        self.size = 1
+        self.best = None
+        self.stats.resets += 1
+        return True
+
+    def set_checker(self, checker: CollisionChecker) -> None:
+        """New obstacle knowledge: the old tree may cross them, so it is dropped (re-rooted)."""
+        self.checker = checker
+        self._pool = []
+        if self.size:
+            q, v, t = self._q[0].copy(), self._v[0].copy(), self.root_t
+            self.size = 0
+            self.reset(t, q, v)
+
+    # ---------- line 4 ----------
+    def sample(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``x_rand``: the goal with probability goal_bias, else a free configuration."""
+        if self.rng.random() < self.settings.goal_bias:
+            return self.goal_q, self.goal_v, True
+        if self.rng.random() < self.settings.local_bias and self.size > 1:
+            # a configuration a few Δt of motion away from a random tree node
+            k = int(self.rng.integers(self.size))
+            spread = self.settings.local_steps * self.settings.step * self.v_max
+            q = np.clip(self._q[k] + self.rng.normal(0.0, 1.0, len(spread)) * spread,
+                        self.checker.q_min, self.checker.q_max)
+        else:
+            if not self._pool:
+                self._refill()
+            q = self._pool.pop()
+        v = self.rng.uniform(-self.v_max, self.v_max) * self.settings.velocity_scale
+        return q, v, False
+
+    def _refill(self) -> None:
+        """Rejection-sample a batch of free configurations with one vectorized check."""
+        lo, hi = self.checker.q_min, self.checker.q_max
+        qs = self.rng.uniform(lo, hi, size=(POOL, len(lo)))
+        free = qs[~self.checker.collides(qs)]
+        if len(free) == 0:  # nearly no free space: fall back to raw samples
+            free = qs
+        self._pool = list(free[::-1])
+
+    # ---------- line 7: sat ----------
+    def steer(self, t0: float, q0: np.ndarray, v0: np.ndarray, q1: np.ndarray,
+              v1: np.ndarray) -> Plan:
+        """The DIMT trajectory from ``(q0, v0)`` at ``t0`` to ``(q1, v1)``.
+
+        ``sat`` of Algorithm 1 is its first Δt; repeating ``sat`` from each ``x_new`` follows
+        consecutive Δt windows of it, which is how the extension loop uses it (in chunks).
+        """
+        durations, acc = dimt.profile(q0, v0, q1, v1, self.v_max, self.a_max)
+        return Plan.from_controls(t0, q0, v0, durations, acc)
+
+    def _first_blocked(self, path: Plan, t_nodes: np.ndarray, q_nodes: np.ndarray,
+                       v_nodes: np.ndarray) -> int:
+        """Line 8 for a chunk of nodes: index of the first node whose edge sweep or whose
+        maximum-braking continuation collides (``len(t_nodes)`` if none)."""
+        ch = self.checker
+        t_lo = t_nodes[0] - self.settings.step
+        times = ch.sweep_times(path.window(max(t_lo, path.t0), t_nodes[-1]))
+        hits = ch.collides(path.state(times)[0])
+        first = len(t_nodes)
+        if np.any(hits):
+            t_hit = times[int(np.argmax(hits))]
+            first = int(np.searchsorted(t_nodes, t_hit, side="left"))
+        if first == 0:
+            return 0
+        qn, vn = q_nodes[:first], v_nodes[:first]
+        stop = float(np.max(np.abs(vn) / self.a_max))
+        if stop > 0:
+            dt = float(np.min(ch.sweep_step(np.abs(vn))))
+            s = np.linspace(0.0, stop, max(2, int(np.ceil(stop / dt)) + 1))
+            qb = braking_states(qn, vn, self.a_max, s)
+            bad = np.any(ch.collides(qb), axis=1)
+            if np.any(bad):
+                first = int(np.argmax(bad))
+        return first
+
+    # ---------- the loop ----------
+    def grow(self, iterations: int | None = None, *, bound: float = math.inf,
+             deadline: float | None = None) -> Plan | None:
+        """Run Algorithm 1 for ``iterations`` samples (or until ``deadline``, ``time.monotonic``).
+
+        ``bound`` is ``cost(τ)`` of the committed plan measured from the root. Returns the best
+        new ``τ*`` found in this call (starting at the root, ending at rest at ``q_f``), or None.
+        """
+        if self.size == 0:
+            raise RuntimeError("reset() the tree at x_init before growing it")
+        found: Plan | None = None
+        i = 0
+        while (iterations is None or i < iterations) and (
+            deadline is None or time.monotonic() < deadline
+        ):
+            i += 1
+            if self.size >= self.settings.max_nodes:
+                break
+            plan = self._iterate(bound)
+            if plan is not None:
+                found = plan
+        return found
+
+    def _bound(self, bound: float) -> float:
+        return min(bound, self.best.duration) if self.best is not None else bound
+
+    def _iterate(self, bound: float) -> Plan | None:
+        self.stats.iterations += 1
+        q_rand, v_rand, is_goal = self.sample()
+        n = self.size
+        times = dimt.sync_time(self._q[:n], self._v[:n], q_rand, v_rand, self.v_max, self.a_max)
+        near = int(np.argmin(times))
+        t_near = self.root_t + self._cost[near]
+        path = self.steer(t_near, self._q[near], self._v[near], q_rand, v_rand)
+        if path.duration <= 0:
+            return None
+        step = self.settings.step
+        k_all = max(1, int(np.ceil(path.duration / step - 1e-9)))
+        t_all = np.minimum(t_near + step * np.arange(1, k_all + 1), path.tf)
+        limit = self._bound(bound)
+        for c in range(0, k_all, CHUNK):
+            t_nodes = t_all[c:c + CHUNK]
+            q_nodes, v_nodes, _ = path.state(t_nodes)
+            if t_nodes[-1] >= path.tf:  # land exactly on x_rand
+                q_nodes[-1], v_nodes[-1] = q_rand, v_rand
+            self.stats.extensions += len(t_nodes)
+            ok = self._first_blocked(path, t_nodes, q_nodes, v_nodes)
+            if ok < len(t_nodes):
+                self.stats.blocked += 1
+            t_goal = dimt.sync_time(q_nodes[:ok], v_nodes[:ok], self.goal_q, self.goal_v,
+                                    self.v_max, self.a_max)
+            cost = t_nodes[:ok] - self.root_t
+            over = t_goal + cost >= limit  # line 11: cannot improve cost(τ)
+            if np.any(over):
+                ok = int(np.argmax(over))
+                self.stats.pruned += 1
+            t_prev = t_nodes[0] - step if c == 0 else t_all[c - 1]
+            t_prev = max(t_prev, t_near)
+            for k in range(ok):
+                near = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
+                                 path.window(t_prev, t_nodes[k]))
+                t_prev = t_nodes[k]
+                if near < 0:
+                    return None
+                if self._at_goal(q_nodes[k], v_nodes[k]):
+                    return self._solution(near)
+            if ok < len(t_nodes):
+                return None
+        return None
+
+    def _at_goal(self, q: np.ndarray, v: np.ndarray) -> bool:
+        tol = self.settings.goal_tolerance
+        return bool(np.all(np.abs(q - self.goal_q) <= tol) and np.all(np.abs(v) <= tol))
+
+    def _add(self, parent: int, q, v, cost: float, edge: Plan) -> int:
+        k = self.size
+        if k >= self.settings.max_nodes:
+            return -1
+        self._q[k], self._v[k], self._cost[k], self._parent[k] = q, v, cost, parent
+        self._edges.append(edge)
+        self.size += 1
+        return k
+
+    def _solution(self, node: int) -> Plan:
+        chain = []
+        while node > 0:
+            chain.append(node)
+            node = int(self._parent[node])
+        chain.reverse()
+        edges = [self._edges[k] for k in chain]
+        durations = np.concatenate([np.diff(e.t) for e in edges])
+        acc = np.concatenate([e.a for e in edges])
+        plan = Plan.from_controls(self.root_t, self._q[0], self._v[0], durations, acc)
+        self.best = plan
+        self.stats.solutions += 1
+        return plan
+
+    # ---------- export ----------
+    def segments(self, dims: tuple[int, int] | None = None) -> np.ndarray:
+        """Tree edges as straight segments parent → child in the (x, y) plane.
+
+        Shape ``(size − 1, 2, 2)``.
+        """
+        n = self.size
+        if n <= 1:
+            return np.zeros((0, 2, 2))
+        if dims is None:
+            nc = self.checker.shape.n_c
+            dims = (nc, nc + 1)
+        child = self._q[1:n][:, list(dims)]
+        parent = self._q[self._parent[1:n]][:, list(dims)]
+        return np.stack([parent, child], 1)

@@ -1,0 +1,193 @@
+"""Unit tests of agent.ring: neighbour walks and relay de-duplication (pure, no Zenoh)."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from agent.ring import RelayDeduper, check_roster, neighbours, next_alive, walk
+
+ROSTER = [0, 1, 2, 3, 4]
+
+
+# ------------------------------------------------------------------------------------ walk
+
+
+def test_walk_both_directions_visits_everyone_once_nearest_first() -> None:
+    assert list(walk(ROSTER, 2, +1)) == [3, 4, 0, 1]
+    assert list(walk(ROSTER, 2, -1)) == [1, 0, 4, 3]
+    assert list(walk([7], 7, +1)) == []
+
+
+def test_walk_follows_roster_order_not_id_order() -> None:
+    roster = [10, 3, 7, 1]
+    assert list(walk(roster, 3, +1)) == [7, 1, 10]
+    assert list(walk(roster, 3, -1)) == [10, 1, 7]
+
+
+@pytest.mark.parametrize(
+    ("roster", "me"), [([0, 1, 1], 0), ([0, 1, 2], 5)], ids=["duplicate", "not-in-roster"]
+)
+def test_bad_roster_is_rejected(roster: list[int], me: int) -> None:
+    with pytest.raises(ValueError):
+        check_roster(roster, me)
+    with pytest.raises(ValueError):
+        neighbours(roster, me, set(roster))
+
+
+def test_walk_rejects_bad_direction() -> None:
+    with pytest.raises(ValueError):
+        list(walk(ROSTER, 0, 2))
+
+
+# ------------------------------------------------------------------------------- neighbours
+
+
+def test_all_alive_gives_roster_neighbours_with_wrap() -> None:
+    alive = set(ROSTER)
+    assert neighbours(ROSTER, 0, alive) == (4, 1)
+    assert neighbours(ROSTER, 2, alive) == (1, 3)
+    assert neighbours(ROSTER, 4, alive) == (3, 0)
+
+
+def test_dead_robots_are_skipped_on_both_sides() -> None:
+    alive = {0, 3, 4}  # 1 and 2 dead (adjacent)
+    assert neighbours(ROSTER, 0, alive) == (4, 3)
+    assert neighbours(ROSTER, 3, alive) == (0, 4)
+    assert neighbours(ROSTER, 4, alive) == (3, 0)
+
+
+def test_both_sides_of_a_gap_point_at_each_other() -> None:
+    for dead in ROSTER:
+        alive = set(ROSTER) - {dead}
+        for me in alive:
+            prev, nxt = neighbours(ROSTER, me, alive)
+            assert neighbours(ROSTER, nxt, alive)[0] == me
+            assert neighbours(ROSTER, prev, alive)[1] == me
+
+
+def test_me_counts_as_alive_even_if_not_in_alive_set() -> None:
+    assert neighbours(ROSTER, 2, {1, 3}) == (1, 3)
+
+
+def test_two_survivors_prev_equals_next() -> None:
+    assert neighbours(ROSTER, 1, {1, 3}) == (3, 3)
+    assert neighbours(ROSTER, 3, {1, 3}) == (1, 1)
+    assert neighbours([5, 9], 5, {5, 9}) == (9, 9)
+
+
+def test_one_survivor_has_no_neighbours() -> None:
+    assert neighbours(ROSTER, 2, {2}) == (None, None)
+    assert neighbours(ROSTER, 2, set()) == (None, None)
+    assert neighbours([7], 7, {7}) == (None, None)
+
+
+def test_predicate_is_lazy_and_nearest_first() -> None:
+    asked: list[int] = []
+
+    def alive(rid: int) -> bool:
+        asked.append(rid)
+        return rid in {4, 1}
+
+    assert next_alive(ROSTER, 2, +1, alive) == 4
+    assert asked == [3, 4]
+    asked.clear()
+    assert neighbours(ROSTER, 2, alive) == (1, 4)
+    assert asked == [3, 4, 1]  # the prev side stops at the first alive robot
+
+
+def test_random_alive_sets_are_consistent_rings() -> None:
+    rng = random.Random(1)
+    for _ in range(300):
+        n = rng.randint(1, 9)
+        roster = rng.sample(range(50), n)
+        alive = {r for r in roster if rng.random() < 0.6}
+        for me in alive:
+            prev, nxt = neighbours(roster, me, alive)
+            if len(alive) == 1:
+                assert (prev, nxt) == (None, None)
+                continue
+            assert prev in alive and nxt in alive and me not in (prev, nxt)
+            if len(alive) == 2:
+                assert prev == nxt
+            # Following "next" visits every alive robot exactly once, in roster order.
+            order, cur = [me], nxt
+            while cur != me:
+                order.append(cur)
+                cur = neighbours(roster, cur, alive)[1]
+            assert sorted(order) == sorted(alive)
+            k = roster.index(me)
+            assert order == [r for r in roster[k:] + roster[:k] if r in alive]
+
+
+# ---------------------------------------------------------------------------------- deduper
+
+
+def test_dedup_in_order() -> None:
+    d = RelayDeduper(window=8)
+    assert [d.accept("a", s) for s in range(5)] == [True] * 5
+    assert [d.accept("a", s) for s in range(5)] == [False] * 5
+    assert d.tracked("a") == 0 and d.floor("a") == 5  # contiguous seqs fold into the floor
+
+
+def test_dedup_origins_are_independent() -> None:
+    d = RelayDeduper()
+    assert d.accept(1, 0) and d.accept(2, 0) and d.accept((1, "inc-b"), 0)
+    assert not d.accept(1, 0) and not d.accept((1, "inc-b"), 0)
+    assert len(d) == 3
+
+
+def test_dedup_out_of_order_within_window() -> None:
+    d = RelayDeduper(window=8)
+    assert d.accept("a", 3)
+    assert d.accept("a", 1)
+    assert not d.accept("a", 3)
+    assert d.seen("a", 1) and not d.seen("a", 0) and not d.seen("a", 2)
+    assert d.accept("a", 0) and d.accept("a", 2)
+    assert d.floor("a") == 4 and d.tracked("a") == 0
+
+
+def test_dedup_too_old_counts_as_seen() -> None:
+    d = RelayDeduper(window=4)
+    assert d.accept("a", 100)
+    assert d.floor("a") == 97
+    assert not d.accept("a", 96)  # more than window behind the newest: stale, dropped
+    assert d.accept("a", 97) and d.accept("a", 99)
+    assert not d.accept("a", 99)
+
+
+def test_dedup_memory_is_bounded() -> None:
+    d = RelayDeduper(window=16, max_origins=4)
+    rng = random.Random(2)
+    for _ in range(5000):
+        origin = rng.randrange(6)
+        d.accept(origin, rng.randrange(10_000))
+        assert len(d) <= 4
+        assert all(d.tracked(o) < 16 for o in range(6))
+
+
+def test_dedup_forgets_least_recent_origin() -> None:
+    d = RelayDeduper(max_origins=2)
+    d.accept("a", 0)
+    d.accept("b", 0)
+    d.accept("a", 1)  # a is now the most recent
+    d.accept("c", 0)  # evicts b
+    assert d.seen("a", 0) and d.seen("c", 0) and not d.seen("b", 0)
+
+
+def test_dedup_exactly_once_under_shuffled_duplicates() -> None:
+    d = RelayDeduper(window=64)
+    rng = random.Random(3)
+    stream = [(o, s) for o in range(3) for s in range(200)] * 3
+    # Keep disorder local (within the window): shuffle blocks of 20.
+    stream.sort(key=lambda p: (p[1] // 20, rng.random()))
+    delivered = [p for p in stream if d.accept(*p)]
+    assert sorted(delivered) == sorted(set(stream))
+
+
+def test_dedup_rejects_negative_seq_and_bad_params() -> None:
+    with pytest.raises(ValueError):
+        RelayDeduper().accept("a", -1)
+    with pytest.raises(ValueError):
+        RelayDeduper(window=0)

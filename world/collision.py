@@ -1,0 +1,230 @@
+"""Collision of the inflated shape with obstacles and world bounds; clearance; sweeps along τ.
+
+Inflation by the safety margin ``m``:
+
+* ellipses (``ellipse``, ``ellipse_fixed_area``): the inflated region is the ellipse with
+  semi-axes ``(a + m, b + m)``. It contains every point within ``m`` of the ellipse (the offset
+  curve lies inside it; tested), so the check is conservative, and it is *exact* for that
+  region: the affine map ``x ↦ diag(1/(a+m), 1/(b+m)) R(θ)ᵀ (x − C)`` sends it to the unit disc,
+  where a polygon edge collides iff its distance to the origin is ``< 1``; a circle obstacle
+  collides iff the exact point–ellipse distance of its centre is ``< r``.
+* star shapes: ``K`` boundary samples; the shape collides iff a sample lies within
+  ``m + h/2`` of an obstacle (``h`` the largest gap between consecutive samples) or an obstacle
+  vertex lies inside the shape. This never misses a point within ``m``; it over-inflates by at
+  most ``h/2`` (the stated tolerance, reported by :meth:`CollisionChecker.star_tolerance`).
+
+The configuration bounds ``[q_min, q_max]`` are part of the free space. ``clearance`` is the
+signed distance from the (un-inflated) shape to the nearest obstacle or world wall (negative
+means overlap), from ``k`` boundary samples (error below the sample gap ``h/2``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from world.geometry import (
+    Obstacle,
+    point_ellipse_distance,
+    point_segment_distance,
+    points_in_polygons,
+)
+from world.shapes import Ellipse, Shape
+from world.trajectory import Plan
+
+STAR_SAMPLES = 256
+CLEARANCE_SAMPLES = 2048
+
+
+class CollisionChecker:
+    """Checks configurations ``q (..., n)`` of one shape against a set of obstacles."""
+
+    def __init__(self, shape: Shape, obstacles: Sequence[Obstacle], bounds, margin: float,
+                 q_min, q_max) -> None:
+        self.shape = shape
+        self.obstacles = tuple(obstacles)
+        self.bounds = np.asarray(bounds, float)
+        self.margin = float(margin)
+        self.q_min = np.asarray(q_min, float)
+        self.q_max = np.asarray(q_max, float)
+        polys = [o for o in self.obstacles if o.kind == "polygon"]
+        circles = [o for o in self.obstacles if o.kind == "circle"]
+        self._edges = (np.concatenate([o.edges() for o in polys]) if polys
+                       else np.zeros((0, 2, 2)))
+        self._owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
+                       if polys else np.zeros(0, np.int64))
+        self._n_polys = len(polys)
+        self._vertices = (np.concatenate([o.vertices for o in polys]) if polys
+                          else np.zeros((0, 2)))
+        self._circles = (np.array([[*o.center, o.radius] for o in circles]) if circles
+                         else np.zeros((0, 3)))
+        qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
+        self.rho_max, self.dg_max = shape.radius_bounds(qc_lo, qc_hi)
+        # Only polygons wide enough to hold the smallest inscribed disc of the shape can contain
+        # it whole; the others are caught by their edges alone.
+        rho_min = shape.radius_lower_bound(qc_lo, qc_hi)
+        big = [i for i, o in enumerate(polys)
+               if np.min(np.ptp(o.vertices, axis=0)) >= 2 * rho_min]
+        self._big = np.isin(self._owner, big)
+        self._big_ids = np.searchsorted(np.asarray(big), self._owner[self._big]) if big else None
+        self._n_big = len(big)
+
+    def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionChecker:
+        return CollisionChecker(self.shape, obstacles, self.bounds, self.margin, self.q_min,
+                                self.q_max)
+
+    # ---------- point-wise predicates ----------
+    def in_bounds(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, float)
+        ok = np.all((q >= self.q_min) & (q <= self.q_max), axis=-1)
+        return ok & self.shape.valid_qc(q[..., : self.shape.n_c])
+
+    def collides(self, q: np.ndarray) -> np.ndarray:
+        """True where the inflated shape at ``q`` hits an obstacle, a wall, or leaves the bounds."""
+        q = np.atleast_1d(np.asarray(q, float))
+        ok = self.in_bounds(q)
+        hit = np.zeros(q.shape[:-1], bool)
+        if np.any(ok):
+            qs = q[ok]
+            if isinstance(self.shape, Ellipse):
+                hit[ok] = self._ellipse_hits(qs)
+            else:
+                hit[ok] = self._star_hits(qs)
+        return hit | ~ok
+
+    def _ellipse_hits(self, q: np.ndarray) -> np.ndarray:
+        qc, c, th = self.shape.split(q)
+        a, b = self.shape.axes(qc)
+        ai, bi = a + self.margin, b + self.margin
+        ct, st = np.cos(th), np.sin(th)
+        # world walls: half extents of the rotated inflated ellipse
+        hx = np.hypot(ai * ct, bi * st)
+        hy = np.hypot(ai * st, bi * ct)
+        xmin, ymin, xmax, ymax = self.bounds
+        hit = ((c[:, 0] - hx < xmin) | (c[:, 0] + hx > xmax) | (c[:, 1] - hy < ymin)
+               | (c[:, 1] + hy > ymax))
+
+        def unit(p: np.ndarray) -> np.ndarray:
+            d = p - c[:, None, :]
+            x = (ct[:, None] * d[..., 0] + st[:, None] * d[..., 1]) / ai[:, None]
+            y = (-st[:, None] * d[..., 0] + ct[:, None] * d[..., 1]) / bi[:, None]
+            return np.stack([x, y], -1)
+
+        if len(self._edges):
+            p0 = unit(self._edges[None, :, 0])
+            p1 = unit(self._edges[None, :, 1])
+            dist = point_segment_distance(np.zeros(2), p0, p1)
+            hit |= np.any(dist < 1.0, axis=-1)
+            if self._n_big:  # the whole shape inside a (big) polygon
+                hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
+                                                 self._n_big), -1)
+        if len(self._circles):
+            d = self._circles[None, :, :2] - c[:, None, :]
+            bx = ct[:, None] * d[..., 0] + st[:, None] * d[..., 1]
+            by = -st[:, None] * d[..., 0] + ct[:, None] * d[..., 1]
+            r = self._circles[None, :, 2]
+            # E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r) and contains E': only centres
+            # between the two need the exact point–ellipse distance.
+            far = (bx / (ai[:, None] + r)) ** 2 + (by / (bi[:, None] + r)) ** 2 > 1.0
+            near = (bx / ai[:, None]) ** 2 + (by / bi[:, None]) ** 2 <= 1.0
+            hit |= np.any(near, -1)
+            amb = ~far & ~near
+            if np.any(amb):
+                aa = np.broadcast_to(ai[:, None], amb.shape)[amb]
+                bb = np.broadcast_to(bi[:, None], amb.shape)[amb]
+                d = point_ellipse_distance(np.stack([bx[amb], by[amb]], -1), aa, bb)
+                close = np.zeros(amb.shape, bool)
+                close[amb] = d < np.broadcast_to(r, amb.shape)[amb]
+                hit |= np.any(close, -1)
+        return hit
+
+    def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
+        """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
+        pts = self.shape.boundary(q, k)
+        gaps = np.linalg.norm(np.diff(pts, axis=-2, append=pts[..., :1, :]), axis=-1)
+        return 0.5 * gaps.max(-1)
+
+    def _star_hits(self, q: np.ndarray) -> np.ndarray:
+        pts = self.shape.boundary(q, STAR_SAMPLES)  # (Q, K, 2)
+        tol = self.margin + self.star_tolerance(q)
+        dist = self._distance_to_obstacles(pts).min(-1)
+        hit = dist < tol
+        if len(self._vertices):
+            hit |= np.any(self.shape.contains(self._vertices[None], q[:, None, :]), axis=-1)
+        xmin, ymin, xmax, ymax = self.bounds
+        wall = np.minimum.reduce([pts[..., 0] - xmin, xmax - pts[..., 0], pts[..., 1] - ymin,
+                                  ymax - pts[..., 1]]).min(-1)
+        return hit | (wall < tol)
+
+    def _distance_to_obstacles(self, pts: np.ndarray) -> np.ndarray:
+        """Signed distance of points ``(..., 2)`` to every obstacle, ``(..., n_obstacles)``."""
+        if not self.obstacles:
+            return np.full(pts.shape[:-1] + (1,), np.inf)
+        return np.stack([o.distance(pts) for o in self.obstacles], -1)
+
+    # ---------- clearance (referee) ----------
+    def clearance(self, q: np.ndarray, k: int = CLEARANCE_SAMPLES,
+                  obstacles: Sequence[Obstacle] | None = None) -> float:
+        """Signed distance from the shape at ``q`` to the nearest obstacle or wall.
+
+        Negative means overlap.
+        """
+        obstacles = self.obstacles if obstacles is None else tuple(obstacles)
+        q = np.asarray(q, float)
+        pts = self.shape.boundary(q, k)
+        xmin, ymin, xmax, ymax = self.bounds
+        best = float(np.min([pts[:, 0] - xmin, xmax - pts[:, 0], pts[:, 1] - ymin,
+                             ymax - pts[:, 1]]))
+        for o in obstacles:
+            d = float(o.distance(pts).min())
+            probe = o.vertices if o.kind == "polygon" else o.center[None]
+            rho, phi = self.shape.to_body(probe, q)
+            depth = rho - self.shape.g(phi, q[: self.shape.n_c])
+            if o.kind == "circle":
+                depth = depth - o.radius
+            if np.any(depth < 0):
+                d = min(d, float(depth.min()))
+            best = min(best, d)
+        return best
+
+    # ---------- sweeps along τ ----------
+    def sweep_step(self, vel_bound: np.ndarray) -> np.ndarray:
+        """Time resolution for a sweep: ``δt = m / v_pt``.
+
+        ``v_pt = |Ċ| + |θ̇| ρ_max + Σ_j |q̇_Cj| max|∂g/∂q_Cj|`` bounds the speed of every point of
+        the region. Checking the inflated shape every ``δt`` keeps the true shape at least
+        ``m/2`` from every obstacle in between, so nothing thinner than that can tunnel through.
+        """
+        v = np.asarray(vel_bound, float)
+        nc = self.shape.n_c
+        v_pt = (np.hypot(v[..., nc], v[..., nc + 1]) + np.abs(v[..., nc + 2]) * self.rho_max
+                + np.sum(np.abs(v[..., :nc]) * self.dg_max, -1))
+        return self.margin / np.maximum(v_pt, 1e-9)
+
+    def sweep_times(self, plan: Plan, t_from: float | None = None) -> np.ndarray:
+        """Check times along ``plan``: every breakpoint, at most ``δt`` apart on each segment."""
+        step = self.sweep_step(plan.segment_velocity_bounds())
+        t0 = plan.t0 if t_from is None else max(plan.t0, t_from)
+        starts = np.maximum(plan.t[:-1], t0)
+        ends = plan.t[1:]
+        live = ends > starts
+        if not np.any(live):
+            return np.array([min(max(t0, plan.t0), plan.tf)])
+        starts, ends, step = starts[live], ends[live], step[live]
+        counts = np.maximum(1, np.ceil((ends - starts) / step).astype(int))
+        idx = np.repeat(np.arange(len(starts)), counts)
+        offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        times = starts[idx] + (ends[idx] - starts[idx]) * offs / counts[idx]
+        return np.concatenate([times, [ends[-1]]])
+
+    def first_collision(self, plan: Plan, t_from: float | None = None) -> float | None:
+        """Earliest check time at which the inflated shape along ``plan`` collides, or None."""
+        times = self.sweep_times(plan, t_from)
+        hit = self.collides(plan.state(times)[0])
+        if not np.any(hit):
+            return None
+        return float(times[int(np.argmax(hit))])
+
+    def plan_free(self, plan: Plan, t_from: float | None = None) -> bool:
+        return self.first_collision(plan, t_from) is None

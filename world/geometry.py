@@ -1,0 +1,156 @@
+"""Planar primitives: obstacles, segment distances, point-in-polygon, point-to-ellipse distance.
+
+All functions are vectorized numpy and pure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle: a simple polygon (``vertices (k, 2)``) or a circle (centre, radius).
+
+    ``known`` says whether the team knows it from the start; unknown ones are learnt by sensing.
+    """
+
+    id: int
+    kind: str  # "polygon" | "circle"
+    vertices: np.ndarray | None = None
+    center: np.ndarray | None = None
+    radius: float = 0.0
+    known: bool = True
+
+    def edges(self) -> np.ndarray:
+        """Polygon edges as ``(k, 2, 2)``; empty for circles."""
+        if self.kind != "polygon":
+            return np.zeros((0, 2, 2))
+        v = self.vertices
+        return np.stack([v, np.roll(v, -1, axis=0)], 1)
+
+    def distance(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance from points ``p (..., 2)`` to the obstacle (negative inside)."""
+        p = np.asarray(p, float)
+        if self.kind == "circle":
+            return np.linalg.norm(p - self.center, axis=-1) - self.radius
+        e = self.edges()
+        d = point_segment_distance(p[..., None, :], e[:, 0], e[:, 1]).min(-1)
+        inside = points_in_polygon(p, self.vertices)
+        return np.where(inside, -d, d)
+
+    def to_wire(self) -> dict:
+        if self.kind == "circle":
+            return {"id": self.id, "circle": [*map(float, self.center), float(self.radius)]}
+        return {"id": self.id, "polygon": self.vertices.tolist()}
+
+
+def polygon(id: int, vertices, known: bool = True) -> Obstacle:
+    return Obstacle(id=id, kind="polygon", vertices=np.asarray(vertices, float), known=known)
+
+
+def circle(id: int, x: float, y: float, r: float, known: bool = True) -> Obstacle:
+    return Obstacle(id=id, kind="circle", center=np.array([x, y], float), radius=float(r),
+                    known=known)
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to segments ``[a, b]`` (all broadcast, last axis 2)."""
+    ab = b - a
+    den = np.sum(ab * ab, -1)
+    t = np.sum((p - a) * ab, -1) / np.where(den > 0, den, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return np.linalg.norm(p - closest, axis=-1)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def segments_intersect(a0, a1, b0, b1) -> np.ndarray:
+    """True where segment ``[a0, a1]`` properly or improperly crosses ``[b0, b1]`` (broadcast)."""
+    da, db = a1 - a0, b1 - b0
+    d1 = _cross(db, a0 - b0)
+    d2 = _cross(db, a1 - b0)
+    d3 = _cross(da, b0 - a0)
+    d4 = _cross(da, b1 - a0)
+    return (d1 * d2 <= 0) & (d3 * d4 <= 0) & ~((d1 == 0) & (d2 == 0) & (d3 == 0) & (d4 == 0))
+
+
+def points_in_polygons(p: np.ndarray, edges: np.ndarray, owner: np.ndarray,
+                       count: int) -> np.ndarray:
+    """Even-odd test of points ``p (..., 2)`` against many polygons at once.
+
+    ``edges (E, 2, 2)`` are all polygons' edges, ``owner (E,)`` the polygon of each edge.
+    Returns ``(..., count)`` booleans.
+    """
+    p = np.asarray(p, float)
+    v0, v1 = edges[:, 0], edges[:, 1]
+    px, py = p[..., None, 0], p[..., None, 1]
+    cond = (v0[:, 1] > py) != (v1[:, 1] > py)
+    dy = v1[:, 1] - v0[:, 1]
+    xint = v0[:, 0] + (py - v0[:, 1]) * (v1[:, 0] - v0[:, 0]) / np.where(dy != 0, dy, 1.0)
+    cross = (cond & (px < xint)).astype(np.float64)
+    onehot = (owner[:, None] == np.arange(count)[None, :]).astype(np.float64)
+    return (np.rint(cross @ onehot).astype(np.int64) % 2) == 1
+
+
+def points_in_polygon(p: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Even-odd crossing test of points ``p (..., 2)`` against one simple polygon."""
+    p = np.asarray(p, float)
+    v0 = vertices
+    v1 = np.roll(vertices, -1, axis=0)
+    px, py = p[..., None, 0], p[..., None, 1]
+    cond = (v0[:, 1] > py) != (v1[:, 1] > py)
+    dy = v1[:, 1] - v0[:, 1]
+    xint = v0[:, 0] + (py - v0[:, 1]) * (v1[:, 0] - v0[:, 0]) / np.where(dy != 0, dy, 1.0)
+    return (np.count_nonzero(cond & (px < xint), axis=-1) % 2) == 1
+
+
+def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed distance from body-frame points ``p (..., 2)`` to the ellipse with semi-axes ``a, b``.
+
+    The closest boundary point is ``(a²x/(t+a²), b²y/(t+b²))`` where ``t`` solves
+    ``f(t) = (a x/(t+a²))² + (b y/(t+b²))² − 1 = 0`` (Eberly). ``f`` is convex and decreasing
+    on ``t > −min(a, b)²``: outside points start at ``t = 0`` (``f > 0``), where Newton's method
+    converges monotonically; inside points are bisected on ``(−min(a, b)², 0]``. Negative inside.
+    Exact outside; inside, the depth is exact off the axes and an upper bound (by the horizontal
+    or vertical distance to the boundary) on them.
+    """
+    p = np.abs(np.asarray(p, float))
+    x, y = p[..., 0], p[..., 1]
+    a = np.broadcast_to(np.asarray(a, float), x.shape)
+    b = np.broadcast_to(np.asarray(b, float), x.shape)
+    ax2, by2, a2, b2 = (a * x) ** 2, (b * y) ** 2, a * a, b * b
+    inside = (x / a) ** 2 + (y / b) ** 2 <= 1.0
+    t = np.zeros_like(x)
+    for _ in range(40):  # Newton, outside points (monotone from the left)
+        ua, ub = t + a2, t + b2
+        f = ax2 / ua**2 + by2 / ub**2 - 1.0
+        fp = -2.0 * (ax2 / ua**3 + by2 / ub**3)
+        step = np.where(inside, 0.0, f / np.where(fp < 0, fp, -1.0))
+        t = t - step
+        if np.all(np.abs(step) <= 1e-14 * (1.0 + np.abs(t))):
+            break
+    if np.any(inside):
+        emin2 = np.minimum(a2, b2)
+        lo, hi = -emin2 * (1 - 1e-15), np.zeros_like(x)
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            pos = ax2 / (mid + a2) ** 2 + by2 / (mid + b2) ** 2 - 1.0 > 0
+            lo, hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
+        t = np.where(inside, 0.5 * (lo + hi), t)
+    cx = a2 * x / (t + a2)
+    cy = b2 * y / (t + b2)
+    d = np.hypot(x - cx, y - cy)
+    # Inside points on an axis make the bracket degenerate (the foot point is then invalid);
+    # the horizontal and vertical distances to the boundary are upper bounds of the depth.
+    on_curve = np.abs((cx / a) ** 2 + (cy / b) ** 2 - 1.0) < 1e-9
+    d = np.where(inside & ~on_curve, np.inf, d)
+    dx = a * np.sqrt(np.clip(1.0 - (y / b) ** 2, 0.0, None)) - x
+    dy = b * np.sqrt(np.clip(1.0 - (x / a) ** 2, 0.0, None)) - y
+    d_in = np.minimum(d, np.minimum(dx, dy))
+    return np.where(inside, -d_in, d)

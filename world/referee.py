@@ -1,0 +1,56 @@
+"""Ground truth: the referee measures what really happened (true positions, true obstacles).
+
+Per tick it computes, for the live robots in ring order, the errors of Eq. 11 from true
+positions and the true shape ``τ(t)``, and the clearance of the true shape to every true
+obstacle and wall (negative = collision). It accumulates the summary the CLI writes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from world.collision import CollisionChecker
+from world.perimeter import phi_error, radius_errors
+from world.shapes import Shape
+
+
+@dataclass
+class TickMeasure:
+    t: float
+    robots: list[int]
+    e_rho: np.ndarray
+    e_drho: np.ndarray
+    e_phi: np.ndarray
+    clearance: float
+
+
+@dataclass
+class Referee:
+    shape: Shape
+    truth: CollisionChecker  # every obstacle, known or not
+    min_clearance: float = np.inf
+    collision_ticks: int = 0
+    collisions: int = 0  # separate episodes of negative clearance
+    _in_collision: bool = False
+    last: TickMeasure | None = None
+    events: list[dict] = field(default_factory=list)
+
+    def measure(self, t: float, q: np.ndarray, p_true: np.ndarray, ring: list[int]) -> TickMeasure:
+        """``p_true (N_all, 2)`` indexed by robot id; ``ring`` = live ids in ring order."""
+        clearance = self.truth.clearance(q)
+        self.min_clearance = min(self.min_clearance, clearance)
+        if clearance < 0:
+            self.collision_ticks += 1
+            if not self._in_collision:
+                self.collisions += 1
+                self.events.append({"t": t, "kind": "collision", "clearance": clearance})
+        self._in_collision = clearance < 0
+        idx = np.asarray(ring, int)
+        rho, phi = self.shape.to_body(p_true[idx], q)
+        rho_star = self.shape.g(phi, q[: self.shape.n_c])
+        e_rho, e_drho = radius_errors(rho, rho_star)
+        e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1))
+        self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance)
+        return self.last
