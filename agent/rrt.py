@@ -45,9 +45,7 @@ class RRTSettings:
     goal_bias: float = 0.05
     max_nodes: int = 20000
     goal_tolerance: float = 1e-6
-    velocity_scale: float = 1.0  # sampled q̇ uniform in ±velocity_scale·v_max
-    local_bias: float = 0.0  # probability of sampling near a random tree node instead
-    local_steps: float = 3.0  # spread of those samples, in Δt of motion at v_max
+    velocity_scale: float = 0.25  # sampled q̇ uniform in ±velocity_scale·v_max
 
 
 @dataclass
@@ -114,16 +112,9 @@ class DimtRRT:
         """``x_rand``: the goal with probability goal_bias, else a free configuration."""
         if self.rng.random() < self.settings.goal_bias:
             return self.goal_q, self.goal_v, True
-        if self.rng.random() < self.settings.local_bias and self.size > 1:
-            # a configuration a few Δt of motion away from a random tree node
-            k = int(self.rng.integers(self.size))
-            spread = self.settings.local_steps * self.settings.step * self.v_max
-            q = np.clip(self._q[k] + self.rng.normal(0.0, 1.0, len(spread)) * spread,
-                        self.checker.q_min, self.checker.q_max)
-        else:
-            if not self._pool:
-                self._refill()
-            q = self._pool.pop()
+        if not self._pool:
+            self._refill()
+        q = self._pool.pop()
         v = self.rng.uniform(-self.v_max, self.v_max) * self.settings.velocity_scale
         return q, v, False
 
@@ -212,8 +203,9 @@ class DimtRRT:
         k_all = max(1, int(np.ceil(path.duration / step - 1e-9)))
         t_all = np.minimum(t_near + step * np.arange(1, k_all + 1), path.tf)
         limit = self._bound(bound)
-        for c in range(0, k_all, CHUNK):
-            t_nodes = t_all[c:c + CHUNK]
+        c, chunk = 0, 2  # most extensions are blocked early: check 2 nodes, then 4, then 8
+        while c < k_all:
+            t_nodes = t_all[c:c + chunk]
             q_nodes, v_nodes, _ = path.state(t_nodes)
             if t_nodes[-1] >= path.tf:  # land exactly on x_rand
                 q_nodes[-1], v_nodes[-1] = q_rand, v_rand
@@ -240,6 +232,8 @@ class DimtRRT:
                     return self._solution(near)
             if ok < len(t_nodes):
                 return None
+            c += len(t_nodes)
+            chunk = min(2 * chunk, CHUNK)
         return None
 
     def _at_goal(self, q: np.ndarray, v: np.ndarray) -> bool:

@@ -104,40 +104,46 @@ class CollisionChecker:
         xmin, ymin, xmax, ymax = self.bounds
         hit = ((c[:, 0] - hx < xmin) | (c[:, 0] + hx > xmax) | (c[:, 1] - hy < ymin)
                | (c[:, 1] + hy > ymax))
-
-        def unit(p: np.ndarray) -> np.ndarray:
-            d = p - c[:, None, :]
-            x = (ct[:, None] * d[..., 0] + st[:, None] * d[..., 1]) / ai[:, None]
-            y = (-st[:, None] * d[..., 0] + ct[:, None] * d[..., 1]) / bi[:, None]
-            return np.stack([x, y], -1)
-
+        reach = np.maximum(ai, bi)
         if len(self._edges):
-            p0 = unit(self._edges[None, :, 0])
-            p1 = unit(self._edges[None, :, 1])
-            dist = point_segment_distance(np.zeros(2), p0, p1)
-            hit |= np.any(dist < 1.0, axis=-1)
+            # broad phase: (configuration, edge) pairs whose bounding discs overlap
+            gap = point_segment_distance(c[:, None, :], self._edges[None, :, 0],
+                                         self._edges[None, :, 1])
+            qi, ei = np.nonzero(gap < reach[:, None])
+            if len(qi):
+                p0 = self._to_unit(self._edges[ei, 0], c[qi], ct[qi], st[qi], ai[qi], bi[qi])
+                p1 = self._to_unit(self._edges[ei, 1], c[qi], ct[qi], st[qi], ai[qi], bi[qi])
+                touch = point_segment_distance(np.zeros(2), p0, p1) < 1.0
+                hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
                 hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
                                                  self._n_big), -1)
         if len(self._circles):
             d = self._circles[None, :, :2] - c[:, None, :]
-            bx = ct[:, None] * d[..., 0] + st[:, None] * d[..., 1]
-            by = -st[:, None] * d[..., 0] + ct[:, None] * d[..., 1]
             r = self._circles[None, :, 2]
-            # E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r) and contains E': only centres
-            # between the two need the exact point–ellipse distance.
-            far = (bx / (ai[:, None] + r)) ** 2 + (by / (bi[:, None] + r)) ** 2 > 1.0
-            near = (bx / ai[:, None]) ** 2 + (by / bi[:, None]) ** 2 <= 1.0
-            hit |= np.any(near, -1)
-            amb = ~far & ~near
-            if np.any(amb):
-                aa = np.broadcast_to(ai[:, None], amb.shape)[amb]
-                bb = np.broadcast_to(bi[:, None], amb.shape)[amb]
-                d = point_ellipse_distance(np.stack([bx[amb], by[amb]], -1), aa, bb)
-                close = np.zeros(amb.shape, bool)
-                close[amb] = d < np.broadcast_to(r, amb.shape)[amb]
-                hit |= np.any(close, -1)
+            qi, ki = np.nonzero(np.hypot(d[..., 0], d[..., 1]) < reach[:, None] + r)
+            if len(qi):
+                dd, rr, aa, bb = d[qi, ki], r[0, ki], ai[qi], bi[qi]
+                bx = ct[qi] * dd[:, 0] + st[qi] * dd[:, 1]
+                by = -st[qi] * dd[:, 0] + ct[qi] * dd[:, 1]
+                # E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r) and contains E': only
+                # centres between the two need the exact point–ellipse distance.
+                far = (bx / (aa + rr)) ** 2 + (by / (bb + rr)) ** 2 > 1.0
+                touch = (bx / aa) ** 2 + (by / bb) ** 2 <= 1.0
+                amb = ~far & ~touch
+                if np.any(amb):
+                    dist = point_ellipse_distance(np.stack([bx[amb], by[amb]], -1), aa[amb],
+                                                  bb[amb])
+                    touch[amb] = dist < rr[amb]
+                hit |= np.bincount(qi[touch], minlength=len(q)) > 0
         return hit
+
+    @staticmethod
+    def _to_unit(p, c, ct, st, ai, bi) -> np.ndarray:
+        """The affine map ``diag(1/a', 1/b') R(θ)ᵀ (p − C)`` onto the unit-disc frame."""
+        d = p - c
+        return np.stack([(ct * d[:, 0] + st * d[:, 1]) / ai,
+                         (-st * d[:, 0] + ct * d[:, 1]) / bi], -1)
 
     def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
         """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
@@ -149,7 +155,7 @@ class CollisionChecker:
         pts = self.shape.boundary(q, STAR_SAMPLES)  # (Q, K, 2)
         tol = self.margin + self.star_tolerance(q)
         dist = self._distance_to_obstacles(pts).min(-1)
-        hit = dist < tol
+        hit = np.any(dist < tol[:, None], axis=-1)
         if len(self._vertices):
             hit |= np.any(self.shape.contains(self._vertices[None], q[:, None, :]), axis=-1)
         xmin, ymin, xmax, ymax = self.bounds

@@ -1,0 +1,622 @@
+"""Tests of world.collision and world.geometry against dense brute force.
+
+Brute force here means: sample the region densely, evaluate ``Obstacle.distance`` (signed,
+1-Lipschitz) at the samples, and only draw conclusions that the sample spacing makes certain;
+configurations within that spacing of tangency are counted as ambiguous and skipped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from world.collision import CLEARANCE_SAMPLES, STAR_SAMPLES, CollisionChecker
+from world.geometry import (
+    Obstacle,
+    circle,
+    point_ellipse_distance,
+    point_segment_distance,
+    points_in_polygon,
+    points_in_polygons,
+    polygon,
+    segments_intersect,
+)
+from world.shapes import TWO_PI, Ellipse, EllipseFixedArea, FourierStar
+from world.trajectory import Plan
+
+MARGIN = 1.0
+FAR = (-1e4, -1e4, 1e4, 1e4)  # world bounds that never matter
+AREA = math.pi * 14.0**2
+ELLIPSE = Ellipse()
+FIXED = EllipseFixedArea(area_value=AREA)
+STAR = FourierStar(coeffs=(10.0, 1.0, -0.5, 0.8, 0.3, 0.0, 0.4), vary=(0, 1, 4))
+
+E_QMIN = np.array([1.0, 1.0, -500.0, -500.0, -10.0])
+E_QMAX = np.array([15.0, 15.0, 500.0, 500.0, 10.0])
+F_QMIN = np.array([7.0, -500.0, -500.0, -10.0])
+F_QMAX = np.array([28.0, 500.0, 500.0, 10.0])
+S_QMIN = np.array([8.0, -1.5, -1.5, -500.0, -500.0, -10.0])
+S_QMAX = np.array([12.0, 1.5, 1.5, 500.0, 500.0, 10.0])
+
+
+def settings_(n: int):
+    return settings(derandomize=True, deadline=None, max_examples=n)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def random_obstacle(rng: np.random.Generator, i: int, centre) -> Obstacle:
+    """A circle, a star-shaped (possibly concave) polygon, or a thin rotated wall."""
+    cx, cy = centre
+    kind = rng.integers(3)
+    if kind == 0:
+        return circle(i, cx, cy, rng.uniform(0.3, 10.0))
+    if kind == 1:
+        k = int(rng.integers(3, 9))
+        # angular gaps stay below π, so the polygon is simple
+        ang = np.sort(TWO_PI * (np.arange(k) + rng.uniform(0, 0.45, k)) / k)
+        r = rng.uniform(0.5, 10.0, k)
+        return polygon(i, np.c_[cx + r * np.cos(ang), cy + r * np.sin(ang)])
+    length, width, th = rng.uniform(4, 30), rng.uniform(0.1, 0.9), rng.uniform(0, math.pi)
+    u, n = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+    c = np.array([cx, cy])
+    pts = [c + sx * length / 2 * u + sy * width / 2 * n for sx, sy in
+           ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    return polygon(i, pts)
+
+
+def probe_points(o: Obstacle) -> np.ndarray:
+    return o.vertices if o.kind == "polygon" else o.center[None]
+
+
+def obstacle_radius(o: Obstacle) -> tuple[np.ndarray, float]:
+    """A bounding disc of the obstacle."""
+    if o.kind == "circle":
+        return o.center, o.radius
+    c = o.vertices.mean(0)
+    return c, float(np.max(np.linalg.norm(o.vertices - c, axis=1)))
+
+
+def ellipse_samples(A: float, B: float, c, th: float, n_bnd: int = 6000):
+    """World-frame samples of the ellipse region (A, B): boundary and a polar interior grid."""
+    t = np.linspace(0.0, TWO_PI, n_bnd, endpoint=False)
+    r = np.linspace(0.0, 1.0, 25)[1:-1, None]
+    ti = np.linspace(0.0, TWO_PI, 180, endpoint=False)[None]
+    body = np.concatenate([np.c_[A * np.cos(t), B * np.sin(t)],
+                           np.c_[(A * r * np.cos(ti)).ravel(), (B * r * np.sin(ti)).ravel()],
+                           [[0.0, 0.0]]])
+    ct, st_ = math.cos(th), math.sin(th)
+    world = np.c_[ct * body[:, 0] - st_ * body[:, 1], st_ * body[:, 0] + ct * body[:, 1]] + c
+    spacing = max(A, B) * TWO_PI / n_bnd  # an upper bound of the boundary sample gap
+    return world, n_bnd, spacing
+
+
+def in_ellipse(p: np.ndarray, A: float, B: float, c, th: float) -> np.ndarray:
+    d = p - c
+    bx = math.cos(th) * d[:, 0] + math.sin(th) * d[:, 1]
+    by = -math.sin(th) * d[:, 0] + math.cos(th) * d[:, 1]
+    return (bx / A) ** 2 + (by / B) ** 2 <= 1.0
+
+
+def brute_ellipse(A, B, c, th, obstacles, bounds) -> bool | None:
+    """Does the closed ellipse region (A, B) at (c, th) overlap an obstacle or leave the world?
+
+    True/False when certain from the samples, None when within a sample gap of tangency.
+    """
+    pts, n_bnd, spacing = ellipse_samples(A, B, c, th)
+    eps = 2.0 * spacing
+    certain_free = True
+    xmin, ymin, xmax, ymax = bounds
+    bnd = pts[:n_bnd]
+    wall = np.min([bnd[:, 0] - xmin, xmax - bnd[:, 0], bnd[:, 1] - ymin, ymax - bnd[:, 1]])
+    if wall < 0:
+        return True
+    certain_free &= bool(wall > eps)
+    for o in obstacles:
+        oc, orad = obstacle_radius(o)
+        if np.linalg.norm(oc - c) > max(A, B) + orad + 1.0:
+            continue  # bounding discs apart: certainly free
+        if np.any(in_ellipse(probe_points(o), A, B, c, th)):
+            return True
+        d = float(np.min(o.distance(pts)))
+        if d < 0:
+            return True
+        # no sample inside: free for certain only if the boundary is clear by a sample gap
+        certain_free &= d > eps
+    return False if certain_free else None
+
+
+def configs_near(rng, obstacles, count, shape_q):
+    """Configurations whose centres are scattered around the obstacles."""
+    out = []
+    for _ in range(count):
+        o = obstacles[int(rng.integers(len(obstacles)))]
+        oc, orad = obstacle_radius(o)
+        ang = rng.uniform(0, TWO_PI)
+        dist = rng.uniform(0.0, orad + 25.0)
+        out.append(shape_q(rng, oc + dist * np.array([math.cos(ang), math.sin(ang)])))
+    return np.array(out)
+
+
+def ellipse_q(rng, c):
+    return [rng.uniform(1.0, 15.0), rng.uniform(1.0, 15.0), *c, rng.uniform(-math.pi, math.pi)]
+
+
+def fixed_q(rng, c):
+    return [rng.uniform(7.0, 28.0), *c, rng.uniform(-math.pi, math.pi)]
+
+
+def star_q(rng, c):
+    return [rng.uniform(8.0, 12.0), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), *c,
+            rng.uniform(-math.pi, math.pi)]
+
+
+# ------------------------------------------------------------- ellipses vs brute force
+
+
+@settings_(14)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
+def test_ellipse_collides_matches_brute_force_on_inflated_ellipse(seed: int, kind: str) -> None:
+    rng = np.random.default_rng(seed)
+    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
+                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2))
+                 for i in range(int(rng.integers(1, 5)))]
+    checker = CollisionChecker(shape, obstacles, FAR, MARGIN, qmin, qmax)
+    qs = configs_near(rng, obstacles, 30, make_q)
+    got = checker.collides(qs)
+    assert got.shape == (30,)
+    counts = {True: 0, False: 0, None: 0}
+    for q, hit in zip(qs, got, strict=True):
+        a, b = shape.axes(q[: shape.n_c])
+        want = brute_ellipse(float(a) + MARGIN, float(b) + MARGIN, q[-3:-1], q[-1], obstacles,
+                             FAR)
+        counts[want] += 1
+        if want is not None:
+            assert bool(hit) == want, (q.tolist(), [o.to_wire() for o in obstacles])
+    assert counts[None] <= 3, counts  # near-tangency is rare
+    # single-configuration calls give the same answers as the batch
+    for q, hit in zip(qs[:3], got[:3], strict=True):
+        assert bool(checker.collides(q)) == bool(hit)
+
+
+def test_ellipse_brute_force_agreement_covers_both_outcomes() -> None:
+    """The random search above sees plenty of hits and misses (not a vacuous comparison)."""
+    rng = np.random.default_rng(12345)
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(4)]
+    checker = CollisionChecker(ELLIPSE, obstacles, FAR, MARGIN, E_QMIN, E_QMAX)
+    qs = configs_near(rng, obstacles, 120, ellipse_q)
+    got = checker.collides(qs)
+    want = [brute_ellipse(q[0] + MARGIN, q[1] + MARGIN, q[2:4], q[4], obstacles, FAR)
+            for q in qs]
+    known = np.array([w is not None for w in want])
+    assert known.sum() >= 115
+    assert np.array_equal(got[known], np.array([bool(w) for w in want])[known])
+    assert 20 <= int(got.sum()) <= 100
+
+
+@settings_(40)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
+def test_ellipse_world_walls_match_brute_force(seed: int, kind: str) -> None:
+    rng = np.random.default_rng(seed)
+    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
+                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    bounds = (0.0, 0.0, 100.0, 60.0)
+    checker = CollisionChecker(shape, [], bounds, MARGIN, qmin, qmax)
+    qs = np.array([make_q(rng, rng.uniform([-5, -5], [105, 65])) for _ in range(10)])
+    got = checker.collides(qs)
+    for q, hit in zip(qs, got, strict=True):
+        a, b = shape.axes(q[: shape.n_c])
+        want = brute_ellipse(float(a) + MARGIN, float(b) + MARGIN, q[-3:-1], q[-1], [], bounds)
+        if want is not None:
+            assert bool(hit) == want, q.tolist()
+
+
+def test_ellipse_containment_cases() -> None:
+    q = np.array([6.0, 3.0, 50.0, 50.0, 0.4])
+    small_square = polygon(0, [[49, 49], [51, 49], [51, 51], [49, 51]])
+    room = polygon(1, [[0, 0], [100, 0], [100, 100], [0, 100]])  # the shape sits inside it
+    tiny_circle = circle(2, 50.5, 49.5, 0.2)
+    big_circle = circle(3, 50.0, 50.0, 30.0)
+    for obs in (small_square, room, tiny_circle, big_circle):
+        ch = CollisionChecker(ELLIPSE, [obs], FAR, MARGIN, E_QMIN, E_QMAX)
+        assert bool(ch.collides(q)), obs.kind
+    ch = CollisionChecker(ELLIPSE, [], FAR, MARGIN, E_QMIN, E_QMAX)
+    assert not bool(ch.collides(q))
+
+
+def test_ellipse_exactness_at_the_inflated_boundary() -> None:
+    """The test is exact for the (a+m, b+m) ellipse: a circle just inside/outside it."""
+    a, b, th = 8.0, 3.0, 0.7
+    q = np.array([a, b, 10.0, 20.0, th])
+    u = np.array([math.cos(th), math.sin(th)])
+    v = np.array([-math.sin(th), math.cos(th)])
+    for axis, semi in ((u, a + MARGIN), (v, b + MARGIN)):
+        r = 0.5
+        for gap, want in ((1e-6, False), (-1e-6, True)):
+            c = q[2:4] + (semi + r + gap) * axis
+            ch = CollisionChecker(ELLIPSE, [circle(0, *c, r)], FAR, MARGIN, E_QMIN, E_QMAX)
+            assert bool(ch.collides(q)) == want, (axis, gap)
+        # a segment tangent to the inflated ellipse at its vertex, nudged in/out
+        for gap, want in ((1e-6, False), (-1e-6, True)):
+            p0 = q[2:4] + (semi + gap) * axis
+            w = np.array([-axis[1], axis[0]])
+            poly = polygon(0, [p0 - 5 * w, p0 + 5 * w, p0 + 5 * w + 3 * axis,
+                               p0 - 5 * w + 3 * axis])
+            ch = CollisionChecker(ELLIPSE, [poly], FAR, MARGIN, E_QMIN, E_QMAX)
+            assert bool(ch.collides(q)) == want, (axis, gap)
+
+
+def test_out_of_configuration_bounds_or_invalid_shape_collides() -> None:
+    ch = CollisionChecker(ELLIPSE, [], FAR, MARGIN, E_QMIN, E_QMAX)
+    qs = np.array([[5.0, 5.0, 0.0, 0.0, 0.0],     # free
+                   [16.0, 5.0, 0.0, 0.0, 0.0],    # a > q_max
+                   [5.0, 5.0, 0.0, 0.0, 11.0],    # θ > q_max
+                   [5.0, 5.0, -501.0, 0.0, 0.0]])  # x < q_min
+    np.testing.assert_array_equal(ch.collides(qs), [False, True, True, True])
+    lo = E_QMIN.copy()
+    lo[:2] = -1.0
+    ch = CollisionChecker(ELLIPSE, [], FAR, MARGIN, lo, E_QMAX)
+    assert bool(ch.collides(np.array([-0.5, 5.0, 0.0, 0.0, 0.0])))  # a < 0 is no ellipse
+
+
+# ------------------------------------------------- conservativeness of the (a+m, b+m) ellipse
+
+
+def offset_excess(a: float, b: float, m: float) -> float:
+    """max over the offset curve at distance m of (x/(a+m))² + (y/(b+m))² (<= 1 if contained)."""
+    t = np.linspace(0.0, TWO_PI, 20001)
+    x, y = a * np.cos(t), b * np.sin(t)
+    nx, ny = b * np.cos(t), a * np.sin(t)  # outward normal
+    nn = np.hypot(nx, ny)
+    ox, oy = x + m * nx / nn, y + m * ny / nn
+    return float(np.max((ox / (a + m)) ** 2 + (oy / (b + m)) ** 2))
+
+
+def test_offset_curve_of_a_circle_is_the_inflated_circle() -> None:
+    assert offset_excess(5.0, 5.0, 1.0) == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG (world/collision.py, README 'Safety margin'): the (a+m, b+m) ellipse does not contain "
+    "the offset curve at distance m unless a == b; its support function is "
+    "sqrt((a+m)²u_x²+(b+m)²u_y²) <= h_E(u) + m. For a=28, b=7, m=1 (the paper's thinnest "
+    "ellipse) an offset point lies 0.33 m outside it, so obstacles ~0.7 m from the shape pass."))
+@settings_(40)
+@given(st.floats(1.0, 30.0), st.floats(1.0, 30.0), st.floats(0.1, 3.0))
+def test_offset_curve_lies_inside_inflated_ellipse(a: float, b: float, m: float) -> None:
+    assert offset_excess(a, b, m) <= 1.0 + 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: consequence of the non-conservative inflation: an obstacle 0.8 m from the ellipse "
+    "(inside the 1 m margin) is not reported by collides()."))
+def test_obstacle_within_margin_of_thin_ellipse_is_reported() -> None:
+    a, b = 28.0, 7.0
+    q = np.array([a, 100.0, 100.0, 0.0])
+    # the outward normal at the boundary point of parameter t = 45°
+    t = math.radians(45.0)
+    p = np.array([a * math.cos(t), b * math.sin(t)])
+    n = np.array([b * math.cos(t), a * math.sin(t)])
+    n /= np.linalg.norm(n)
+    centre = q[1:3] + p + (0.8 + 0.05) * n  # a 5 cm disc 0.8 m from the ellipse
+    assert point_ellipse_distance(centre - q[1:3], a, b) == pytest.approx(0.85, rel=1e-9)
+    ch = CollisionChecker(FIXED, [circle(0, *centre, 0.05)], FAR, MARGIN, F_QMIN, F_QMAX)
+    assert bool(ch.collides(q))
+
+
+# ------------------------------------------------------------------- star shapes
+
+
+def star_brute(q, o: Obstacle, n_bnd: int = 8192):
+    """(distance from the true star shape to o by dense boundary samples, sample spacing,
+    whether a probe point of o (vertex or centre) lies inside the shape)."""
+    pts = STAR.boundary(q, n_bnd)
+    gaps = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
+    d = float(np.min(o.distance(pts)))
+    inside = bool(np.any(STAR.contains(probe_points(o), q)))
+    return d, float(gaps.max()), inside
+
+
+@settings_(12)
+@given(st.integers(0, 2**32 - 1))
+def test_star_never_false_negative_and_bounded_over_inflation(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    obstacles = [random_obstacle(rng, 0, rng.uniform(0, 60, 2))]
+    checker = CollisionChecker(STAR, obstacles, FAR, MARGIN, S_QMIN, S_QMAX)
+    qs = configs_near(rng, obstacles, 30, star_q)
+    got = checker.collides(qs)
+    tol = checker.star_tolerance(qs)
+    assert tol.shape == (30,)
+    o = obstacles[0]
+    for q, hit, h2 in zip(qs, got, tol, strict=True):
+        d, spacing, probe_inside = star_brute(q, o)
+        if o.kind == "circle" and probe_inside and d >= MARGIN:
+            continue  # a circle wholly inside the shape: known bug, see the xfail test below
+        if probe_inside or d < MARGIN - 1e-9:
+            assert hit, ("false negative", q.tolist(), o.to_wire(), d)
+        elif d > MARGIN + h2 + spacing:
+            assert not hit, ("over-inflated beyond h/2", q.tolist(), o.to_wire(), d, h2)
+
+
+def test_star_tolerance_is_half_the_largest_sample_gap() -> None:
+    ch = CollisionChecker(STAR, [], FAR, MARGIN, S_QMIN, S_QMAX)
+    q = np.array([10.0, 1.0, -1.0, 3.0, 4.0, 0.3])
+    pts = STAR.boundary(q, STAR_SAMPLES)
+    gaps = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    assert float(ch.star_tolerance(q)) == pytest.approx(0.5 * gaps.max(), rel=1e-12)
+    # a circle of radius 10 sampled 256 times: h = 2·10·sin(π/256)
+    ch = CollisionChecker(FourierStar(coeffs=(10.0,), vary=(0,)), [], FAR, MARGIN,
+                          [5.0, -9, -9, -9], [15.0, 9, 9, 9])
+    assert float(ch.star_tolerance(np.array([10.0, 0, 0, 0]))) == pytest.approx(
+        10.0 * math.sin(math.pi / STAR_SAMPLES), rel=1e-9)
+
+
+def test_star_containment_and_walls() -> None:
+    q = np.array([10.0, 0.5, 0.0, 50.0, 50.0, 0.2])
+    room = polygon(0, [[0, 0], [100, 0], [100, 100], [0, 100]])  # the star sits inside it
+    square = polygon(1, [[49, 49], [51, 49], [51, 51], [49, 51]])  # inside the star
+    for obs in (room, square):
+        ch = CollisionChecker(STAR, [obs], FAR, MARGIN, S_QMIN, S_QMAX)
+        assert bool(ch.collides(q))
+    assert not bool(CollisionChecker(STAR, [], FAR, MARGIN, S_QMIN, S_QMAX).collides(q))
+    bounds = (0.0, 0.0, 100.0, 100.0)
+    ch = CollisionChecker(STAR, [], bounds, MARGIN, S_QMIN, S_QMAX)
+    qs = np.array([q, [*q[:3], 5.0, 50.0, 0.2], [*q[:3], 50.0, 95.0, 0.2]])
+    np.testing.assert_array_equal(ch.collides(qs), [False, True, True])
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG (world/collision.py, CollisionChecker._star_hits): only polygon vertices are tested "
+    "for lying inside a star shape; a circle obstacle wholly inside it (farther than m + h/2 "
+    "from every boundary sample) is missed. Fix: also test the circle centres with contains()."))
+def test_star_with_a_circle_wholly_inside_collides() -> None:
+    q = np.array([10.0, 0.5, 0.0, 50.0, 50.0, 0.2])
+    ch = CollisionChecker(STAR, [circle(0, 50.0, 50.0, 1.0)], FAR, MARGIN, S_QMIN, S_QMAX)
+    assert bool(ch.collides(q))
+
+
+# ------------------------------------------------------------ point–ellipse distance
+
+
+def brute_point_ellipse(p: np.ndarray, a: float, b: float) -> float:
+    """Unsigned distance from p to the ellipse curve: a dense pass, then a refined one."""
+    t = np.linspace(0.0, TWO_PI, 20000, endpoint=False)
+    d = np.hypot(a * np.cos(t) - p[0], b * np.sin(t) - p[1])
+    t0 = t[int(np.argmin(d))]
+    t = np.linspace(t0 - 2e-3 * math.pi, t0 + 2e-3 * math.pi, 20001)
+    return float(np.min(np.hypot(a * np.cos(t) - p[0], b * np.sin(t) - p[1])))
+
+
+@settings_(150)
+@given(st.floats(0.2, 30.0), st.floats(0.2, 30.0), st.floats(0.0, TWO_PI),
+       st.floats(1.0001, 4.0))
+def test_point_ellipse_distance_exact_outside(a: float, b: float, ang: float,
+                                              s: float) -> None:
+    p = np.array([s * a * math.cos(ang), s * b * math.sin(ang)])
+    d = float(point_ellipse_distance(p, a, b))
+    want = brute_point_ellipse(p, a, b)
+    assert d > 0
+    assert d == pytest.approx(want, rel=1e-8, abs=1e-9)
+
+
+@settings_(100)
+@given(st.floats(0.5, 30.0), st.floats(0.5, 30.0), st.floats(0.01, 1.55),
+       st.floats(0.02, 0.98), st.integers(0, 3))
+def test_point_ellipse_distance_inside_off_axis(a: float, b: float, ang: float, s: float,
+                                                quadrant: int) -> None:
+    ang = ang + quadrant * math.pi / 2
+    p = np.array([s * a * math.cos(ang), s * b * math.sin(ang)])
+    d = float(point_ellipse_distance(p, a, b))
+    want = brute_point_ellipse(p, a, b)
+    assert d < 0
+    assert -d == pytest.approx(want, rel=1e-6, abs=1e-8)
+
+
+def test_point_ellipse_distance_on_axes_and_vectorized() -> None:
+    a, b = 5.0, 2.0
+    # on the axes inside the depth is an upper bound (horizontal/vertical distance)
+    for p in ([0.0, 0.0], [3.0, 0.0], [4.9, 0.0], [0.0, 1.0], [0.0, 1.9]):
+        d = -float(point_ellipse_distance(np.array(p), a, b))
+        true = brute_point_ellipse(np.array(p), a, b)
+        assert true - 1e-9 <= d <= min(a - abs(p[0]) if p[1] == 0 else np.inf,
+                                        b - abs(p[1]) if p[0] == 0 else np.inf) + 1e-12
+    # on the curve: zero; outside on the axes: exact
+    assert abs(float(point_ellipse_distance(np.array([5.0, 0.0]), a, b))) < 1e-12
+    assert float(point_ellipse_distance(np.array([7.0, 0.0]), a, b)) == pytest.approx(2.0)
+    assert float(point_ellipse_distance(np.array([0.0, -3.0]), a, b)) == pytest.approx(1.0)
+    # vectorized over points and axes
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-10, 10, (4, 6, 2))
+    aa, bb = rng.uniform(1, 8, (4, 6)), rng.uniform(1, 8, (4, 6))
+    got = point_ellipse_distance(pts, aa, bb)
+    assert got.shape == (4, 6)
+    for i in range(4):
+        for j in range(6):
+            assert got[i, j] == pytest.approx(
+                float(point_ellipse_distance(pts[i, j], aa[i, j], bb[i, j])), rel=1e-12)
+
+
+# ----------------------------------------------------------------- planar primitives
+
+
+def test_obstacle_signed_distance_and_polygon_tests() -> None:
+    sq = polygon(0, [[0, 0], [4, 0], [4, 4], [0, 4]])
+    p = np.array([[2.0, 2.0], [5.0, 2.0], [5.0, 5.0], [1.0, 2.0]])
+    np.testing.assert_allclose(sq.distance(p), [-2.0, 1.0, math.sqrt(2), -1.0])
+    c = circle(1, 0.0, 0.0, 2.0)
+    np.testing.assert_allclose(c.distance(np.array([[0.0, 0.0], [3.0, 4.0]])), [-2.0, 3.0])
+    np.testing.assert_array_equal(points_in_polygon(p, sq.vertices), [True, False, False, True])
+    # concave (L-shaped) polygon: the notch is outside
+    ell = polygon(2, [[0, 0], [4, 0], [4, 1], [1, 1], [1, 4], [0, 4]])
+    np.testing.assert_array_equal(points_in_polygon(np.array([[0.5, 3.0], [3.0, 3.0]]),
+                                                    ell.vertices), [True, False])
+    edges = np.concatenate([sq.edges(), ell.edges()])
+    owner = np.r_[np.zeros(4, int), np.ones(6, int)]
+    got = points_in_polygons(np.array([[0.5, 3.0], [3.0, 3.0], [9.0, 9.0]]), edges, owner, 2)
+    np.testing.assert_array_equal(got, [[True, True], [True, False], [False, False]])
+    assert float(point_segment_distance(np.array([0.0, 1.0]), np.array([-1.0, 0.0]),
+                                        np.array([1.0, 0.0]))) == pytest.approx(1.0)
+    assert float(point_segment_distance(np.array([3.0, 0.0]), np.array([-1.0, 0.0]),
+                                        np.array([1.0, 0.0]))) == pytest.approx(2.0)
+    z = np.zeros(2)
+    assert segments_intersect(z, np.array([2.0, 2.0]), np.array([0.0, 2.0]), np.array([2.0, 0]))
+    assert not segments_intersect(z, np.array([1.0, 0.0]), np.array([0.0, 1.0]),
+                                  np.array([1.0, 1.0]))
+
+
+# ----------------------------------------------------------------------- clearance
+
+
+@settings_(25)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "star"]))
+def test_clearance_matches_brute_force_within_sample_gap(seed: int, kind: str) -> None:
+    rng = np.random.default_rng(seed)
+    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
+                                 else (STAR, S_QMIN, S_QMAX, star_q))
+    bounds = (-20.0, -20.0, 100.0, 100.0)
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(3)]
+    checker = CollisionChecker(shape, obstacles, bounds, MARGIN, qmin, qmax)
+    for q in configs_near(rng, obstacles, 6, make_q):
+        got = checker.clearance(q)
+        coarse = shape.boundary(q, CLEARANCE_SAMPLES)
+        h = float(np.max(np.linalg.norm(np.roll(coarse, -1, 0) - coarse, axis=1)))
+        dense = shape.boundary(q, 1 << 16)
+        fine = float(np.max(np.linalg.norm(np.roll(dense, -1, 0) - dense, axis=1)))
+        walls = np.min([dense[:, 0] - bounds[0], bounds[2] - dense[:, 0],
+                        dense[:, 1] - bounds[1], bounds[3] - dense[:, 1]])
+        dists = [float(np.min(o.distance(dense))) for o in obstacles]
+        probe_in = any(np.any(shape.contains(probe_points(o), q)) for o in obstacles)
+        want = min(walls, *dists)
+        if not probe_in and want > fine:  # clearly no overlap: the sampled distance
+            assert want - fine / 2 - 1e-9 <= got <= want + h / 2 + 1e-9, (q.tolist(), got, want)
+        elif probe_in or want < -h:  # clearly overlapping
+            assert got < 0, (q.tolist(), got, want)
+
+
+def test_clearance_simple_values() -> None:
+    bounds = (0.0, 0.0, 100.0, 100.0)
+    ch = CollisionChecker(ELLIPSE, [circle(0, 70.0, 50.0, 5.0)], bounds, MARGIN, E_QMIN,
+                          E_QMAX)
+    # circle of radius 10 at (50, 50): 5 to the disc, 40 to the walls
+    assert ch.clearance(np.array([10.0, 10.0, 50.0, 50.0, 0.0])) == pytest.approx(5.0, abs=1e-6)
+    assert ch.clearance(np.array([10.0, 10.0, 50.0, 50.0, 0.0]), obstacles=[]) == \
+        pytest.approx(40.0, abs=1e-6)
+    # overlapping: negative
+    assert ch.clearance(np.array([10.0, 10.0, 60.0, 50.0, 0.0])) < 0
+
+
+# ---------------------------------------------------------------------------- sweeps
+
+
+def thin_wall_world(shape, qmin, qmax):
+    wall = polygon(0, [[100.0, 20.0], [100.4, 20.0], [100.4, 180.0], [100.0, 180.0]])
+    assert 0.4 < MARGIN
+    return CollisionChecker(shape, [wall], (0.0, 0.0, 200.0, 200.0), MARGIN, qmin, qmax)
+
+
+@pytest.mark.parametrize("kind", ["fixed", "star"])
+@pytest.mark.parametrize("speed", [20.0, 150.0, 2000.0])
+def test_fast_sweep_across_thin_wall_is_caught(kind: str, speed: float) -> None:
+    if kind == "fixed":
+        shape, qmin, qmax = FIXED, F_QMIN, F_QMAX
+        q0, q1 = np.array([14.0, 50.0, 100.0, 0.0]), np.array([14.0, 150.0, 100.0, 0.0])
+    else:
+        shape, qmin, qmax = STAR, S_QMIN, S_QMAX
+        q0 = np.array([10.0, 0.0, 0.0, 50.0, 100.0, 0.0])
+        q1 = np.array([10.0, 0.0, 0.0, 150.0, 100.0, 0.0])
+    checker = thin_wall_world(shape, qmin, qmax)
+    v = (q1 - q0) * speed / 100.0
+    plan = Plan.from_controls(0.0, q0, v, [100.0 / speed], np.zeros((1, len(q0))))
+    np.testing.assert_allclose(plan.end_state()[0], q1, atol=1e-9)
+    # the start and end configurations (the only breakpoints) are free
+    assert not np.any(checker.collides(np.stack([q0, q1])))
+    t_hit = checker.first_collision(plan)
+    assert t_hit is not None
+    assert not checker.plan_free(plan)
+    # it is a check time where the inflated shape collides, and the true shape has not yet
+    # reached the wall (its right-most point is at x0 + r(t))
+    assert bool(checker.collides(plan.state(t_hit)[0]))
+    reach = float(np.max(shape.boundary(q0, 4096)[:, 0])) - q0[-3]
+    t_touch = (100.0 - reach - q0[-3]) / v[-3]
+    assert t_hit <= t_touch + 1e-9
+    # and every earlier check time is free
+    times = checker.sweep_times(plan)
+    early = times[times < t_hit]
+    assert not np.any(checker.collides(plan.state(early)[0]))
+    # checking only after the wall is passed finds nothing
+    t_past = (100.4 + reach + MARGIN + 0.01 - q0[-3]) / v[-3]
+    assert checker.first_collision(plan, t_from=t_past) is None
+
+
+def random_plan(rng, q0, n_seg: int, v_scale, a_scale) -> Plan:
+    d = rng.uniform(0.05, 2.0, n_seg)
+    acc = rng.uniform(-1, 1, (n_seg, len(q0))) * a_scale
+    v0 = rng.uniform(-1, 1, len(q0)) * v_scale
+    return Plan.from_controls(rng.uniform(-5, 5), q0, v0, d, acc)
+
+
+@settings_(40)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["fixed", "star"]),
+       st.one_of(st.none(), st.floats(-1.0, 1.0)))
+def test_sweep_times_spacing_and_breakpoints(seed: int, kind: str, t_frac) -> None:
+    rng = np.random.default_rng(seed)
+    if kind == "fixed":
+        shape, qmin, qmax, q0 = FIXED, F_QMIN, F_QMAX, np.array([14.0, 50.0, 50.0, 0.0])
+        vs, acs = np.array([1.0, 5.0, 5.0, 0.2]), np.array([0.5, 2.0, 2.0, 0.1])
+    else:
+        shape, qmin, qmax = STAR, S_QMIN, S_QMAX
+        q0 = np.array([10.0, 0.0, 0.0, 50.0, 50.0, 0.0])
+        vs, acs = np.array([0.5, 0.3, 0.3, 5.0, 5.0, 0.2]), np.array([0.2, 0.1, 0.1, 2, 2, 0.1])
+    checker = CollisionChecker(shape, [], FAR, MARGIN, qmin, qmax)
+    plan = random_plan(rng, q0, int(rng.integers(1, 8)), vs, acs)
+    t_from = None if t_frac is None else plan.t0 + t_frac * 1.2 * plan.duration
+    times = checker.sweep_times(plan, t_from)
+    steps = checker.sweep_step(plan.segment_velocity_bounds())
+    assert steps.shape == (plan.m,)
+    start = plan.t0 if t_from is None else min(max(plan.t0, t_from), plan.tf)
+    assert times[0] == pytest.approx(start)
+    assert times[-1] == plan.tf
+    assert np.all(np.diff(times) > 0)
+    # every breakpoint after the start is a check time
+    for tb in plan.t[plan.t > start]:
+        assert np.min(np.abs(times - tb)) < 1e-9
+    # consecutive check times inside a segment are at most δt apart
+    seg = np.clip(np.searchsorted(plan.t, times[:-1], side="right") - 1, 0, plan.m - 1)
+    assert np.all(np.diff(times) <= steps[seg] * (1 + 1e-12) + 1e-12)
+
+
+@settings_(30)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["fixed", "star"]))
+def test_sweep_step_bounds_how_far_any_point_of_the_region_moves(seed: int, kind: str) -> None:
+    """Between two checks ``δt`` apart no point (r, φ) of the region moves more than m."""
+    rng = np.random.default_rng(seed)
+    if kind == "fixed":
+        shape, qmin, qmax = FIXED, F_QMIN, F_QMAX
+        q0, vs = np.array([14.0, 0.0, 0.0, 0.0]), np.array([1.5, 3.0, 3.0, 0.15])
+    else:
+        shape, qmin, qmax = STAR, S_QMIN, S_QMAX
+        q0, vs = np.array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.array([0.4, 0.3, 0.3, 3, 3, 0.15])
+    checker = CollisionChecker(shape, [], FAR, MARGIN, qmin, qmax)
+    plan = Plan.from_controls(0.0, q0, rng.uniform(-1, 1, len(q0)) * vs, [2.0],
+                              np.zeros((1, len(q0))))
+    q_lo, q_hi = plan.position_range()
+    assert np.all(q_lo[: shape.n_c] >= qmin[: shape.n_c])
+    assert np.all(q_hi[: shape.n_c] <= qmax[: shape.n_c])
+    dt = float(checker.sweep_step(plan.segment_velocity_bounds())[0])
+    t = np.linspace(0.0, 2.0 - dt, 40)
+    qa, qb = plan.state(t)[0], plan.state(t + dt)[0]
+    r = np.linspace(0.0, 1.0, 5)[:, None]
+    phi = np.linspace(0.0, TWO_PI, 181)
+    pa = qa[:, None, None, -3:-1] + r[None, ..., None] * (shape.boundary(qa, phi=phi)
+                                                         - qa[:, None, -3:-1])[:, None]
+    pb = qb[:, None, None, -3:-1] + r[None, ..., None] * (shape.boundary(qb, phi=phi)
+                                                         - qb[:, None, -3:-1])[:, None]
+    moved = np.linalg.norm(pb - pa, axis=-1).max()
+    assert moved <= MARGIN * (1 + 1e-9)
+    assert moved >= 0.3 * MARGIN  # the bound is not absurdly loose
