@@ -40,11 +40,12 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: Tie tolerance.  With same-sign velocities ``Tmin`` is discontinuous at the tie
-#: ``d = (v0+v1)|v1−v0|/(2a)``: just on one side it is the single ramp, just on the other
-#: the upper end of the infeasible interval.  There, ``|d − (v0+v1)|v1−v0|/(2a)|`` up to
+#: ``d = (v0+v1)|v1−v0|/(2a)``: just on one side (``σ = sign v``) it tends to the single
+#: ramp, just on the other (``σ = −sign v``) it is at least the upper end of the infeasible
+#: interval.  On that far side, ``|d − (v0+v1)|v1−v0|/(2a)|`` up to
 #: ``TIE_RTOL·(|d| + |ramp distance|) + ε(|p0| + |p1|)`` (rounding of the inputs) counts as
-#: the tie, so a rounded tie never jumps to the far branch.  Elsewhere ``Tmin`` is
-#: continuous and no snapping is done.
+#: the tie, so a rounded tie never jumps to the far branch.  Everywhere else ``Tmin`` is
+#: continuous and computed exactly, without snapping.
 TIE_RTOL = 1e-13
 _EPS = float(np.finfo(np.float64).eps)
 #: Pieces shorter than this (seconds) are merged away in :func:`profile`.
@@ -93,10 +94,12 @@ def _kernel(
     tol *= TIE_RTOL
     tol += (np.abs(p0) + np.abs(p1)) * _EPS
     same = v0 * v1 > 0.0
+    sigma = np.copysign(1.0, extra)
+    # snap only on the far (discontinuous) side; the near side is continuous down to the tie
     tie = np.abs(extra) <= tol
     tie &= same
+    tie &= sigma * v0 < 0.0
     tie |= extra == 0.0
-    sigma = np.copysign(1.0, extra)
     sq = v0 * v0
     sq += v1 * v1
     sq *= 0.5  # (v0² + v1²)/2

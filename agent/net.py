@@ -39,10 +39,10 @@ from typing import Any
 
 import zenoh
 
-from agent import wire
 from agent.ring import RelayDeduper, check_roster, neighbours, walk
-from agent.wire import DropCounter, DropReason, Message, WireError
+from world import wire
 from world.keys import RunKeys
+from world.wire import DropCounter, DropReason, Message, WireError
 
 RELAY_KIND = "relay"
 STATE_KIND = "state"

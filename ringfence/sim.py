@@ -11,75 +11,31 @@ Scripted failures drop a robot; its neighbours become neighbours.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent import dimt
-from agent.controller import Gains, control
-from agent.rrt import DimtRRT, RRTSettings
+from agent.controller import control
+from agent.planning import (
+    first_plan,
+    gains_of,
+    lower_bound,
+    rrt_settings,
+    start_round,
+    take_improvement,
+)
+from agent.rrt import DimtRRT
 from world.collision import CollisionChecker
 from world.config import Scenario
+from world.mission import at_goal, initial_positions
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.referee import Referee
 from world.trajectory import Plan
 
-
-def initial_positions(scen: Scenario, rng: np.random.Generator) -> np.ndarray:
-    """Robots start inside the start shape at random angles, listed in counter-clockwise order.
-
-    Their ids are assigned in angular order, so the ring ``0 → 1 → … → N−1 → 0`` follows the
-    boundary; radii are 50–100% of ``ρ*`` so they must still converge to it.
-    """
-    sh, q = scen.shape.shape, scen.shape.start
-    n = scen.team.robots
-    phi = np.sort(rng.uniform(0.0, 2 * math.pi, n))
-    rho = sh.g(phi, q[: sh.n_c]) * rng.uniform(0.5, 1.0, n)
-    _, c, th = sh.split(q)
-    pts = np.stack([rho * np.cos(phi + th), rho * np.sin(phi + th)], -1) + c
-    return pts
-
-
-def gains_of(scen: Scenario) -> Gains:
-    t = scen.team
-    return Gains(omega=t.omega, k_rho=t.k_rho, k_phi=t.k_phi, v_max=t.v_max)
-
-
-def rrt_settings(scen: Scenario) -> RRTSettings:
-    p = scen.planner
-    return RRTSettings(step=p.step, goal_bias=p.goal_bias, max_nodes=p.max_nodes,
-                       goal_tolerance=scen.shape.goal_tolerance)
-
-
-def lower_bound(scen: Scenario) -> float:
-    """Obstacle-free DIMT time from start to goal (rest to rest)."""
-    sc = scen.shape
-    z = np.zeros_like(sc.start)
-    return float(dimt.sync_time(sc.start, z, sc.goal, z, sc.v_max, sc.a_max))
-
-
-def first_plan(planner: DimtRRT, scen: Scenario, start_t: float = 0.0,
-               progress: Callable[[int], None] | None = None) -> tuple[Plan | None, int, float]:
-    """Grow from the start until a first solution or ``first_plan_budget`` iterations.
-
-    Returns ``(plan, iterations, wall seconds)``.
-    """
-    sc = scen.shape
-    planner.reset(start_t, sc.start, np.zeros_like(sc.start))
-    budget = scen.planner.first_plan_budget
-    t0 = time.perf_counter()
-    done = 0
-    plan = None
-    while plan is None and done < budget:
-        k = min(100, budget - done)
-        plan = planner.grow(k)
-        done += k
-        if progress:
-            progress(done)
-    return plan, planner.stats.iterations, time.perf_counter() - t0
+__all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
+           "lower_bound", "rrt_settings"]
 
 
 @dataclass
@@ -116,7 +72,7 @@ class Simulation:
         self.rows: list[tuple] = []
         self.record = record
         self.faults = sorted(scen.faults, key=lambda f: f.at)
-        self.pending: tuple[float, float, np.ndarray, np.ndarray] | None = None
+        self.pending: float | None = None  # t_root of the round being grown
         self.next_round = 0.0
         self.first_plan_wall = math.nan
         self.first_plan_iterations = 0
@@ -139,23 +95,20 @@ class Simulation:
         """Algorithm 2 for a team of one: root at τ.next_node(t + round), commit at t + round."""
         cfg = self.scen.planner
         if self.pending is not None:
-            t_root, cost_before, _, _ = self.pending
+            t_root = self.pending
             self.pending = None
-            best = self.planner.best
-            if best is not None and best.t0 == t_root and best.tf < self.plan.tf - 1e-9:
+            new = take_improvement(self.planner, self.plan, t_root)
+            if new is not None:
                 old = self.plan.tf
-                self.plan = self.plan.spliced(t_root, best)
+                self.plan = new
                 self.improvements += 1
                 self.events.append({"t": self.t, "kind": "plan_committed", "author": "sim",
                                     "cost": self.plan.tf, "improvement": old - self.plan.tf})
-        if self.t + cfg.round >= self.plan.tf:
+        t_root = start_round(self.planner, self.plan, self.t, cfg.round)
+        if t_root is None:
             return
-        t_root, q_root, v_root = self.plan.next_node(self.t + cfg.round)
-        if t_root >= self.plan.tf:
-            return
-        self.planner.reset(t_root, q_root, v_root)
         self.planner.grow(cfg.iterations_per_round, bound=self.plan.tf - t_root)
-        self.pending = (t_root, self.plan.tf, q_root, v_root)
+        self.pending = t_root
 
     # ---------- one tick ----------
     def step(self) -> None:
@@ -184,10 +137,7 @@ class Simulation:
         self.t = round(self.t + dt, 9)
 
     def at_goal(self) -> bool:
-        sc = self.scen.shape
-        q, _, _ = self.plan.state(np.array(self.t))
-        return self.t >= self.plan.tf and bool(
-            np.all(np.abs(q - sc.goal) <= sc.goal_tolerance * (1 + np.abs(sc.goal))))
+        return at_goal(self.plan, self.t, self.scen.shape)
 
     def run(self, progress: Callable[[float, Simulation], None] | None = None,
             settle: float = 0.0) -> dict:

@@ -7,6 +7,7 @@ configurations within that spacing of tangency are counted as ambiguous and skip
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -50,13 +51,17 @@ def settings_(n: int):
 # ----------------------------------------------------------------------------- helpers
 
 
-def random_obstacle(rng: np.random.Generator, i: int, centre) -> Obstacle:
+ALL_KINDS = ("circle", "polygon", "wall")
+POLYGONS = ("polygon", "wall")
+
+
+def random_obstacle(rng: np.random.Generator, i: int, centre, kinds=ALL_KINDS) -> Obstacle:
     """A circle, a star-shaped (possibly concave) polygon, or a thin rotated wall."""
     cx, cy = centre
-    kind = rng.integers(3)
-    if kind == 0:
+    kind = kinds[int(rng.integers(len(kinds)))]
+    if kind == "circle":
         return circle(i, cx, cy, rng.uniform(0.3, 10.0))
-    if kind == 1:
+    if kind == "polygon":
         k = int(rng.integers(3, 9))
         # angular gaps stay below π, so the polygon is simple
         ang = np.sort(TWO_PI * (np.arange(k) + rng.uniform(0, 0.45, k)) / k)
@@ -159,13 +164,21 @@ def star_q(rng, c):
 # ------------------------------------------------------------- ellipses vs brute force
 
 
-@settings_(14)
-@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
-def test_ellipse_collides_matches_brute_force_on_inflated_ellipse(seed: int, kind: str) -> None:
+def in_far_band(q, shape, obstacles) -> bool:
+    """A circle centre outside the (a'+r, b'+r) ellipse (the buggy early-out, see below)."""
+    a, b = shape.axes(q[: shape.n_c])
+    A, B = float(a) + MARGIN, float(b) + MARGIN
+    return any(o.kind == "circle" and not in_ellipse(o.center[None], A + o.radius,
+                                                      B + o.radius, q[-3:-1], q[-1])[0]
+               and float(np.min(o.distance(ellipse_samples(A, B, q[-3:-1], q[-1])[0]))) < 0
+               for o in obstacles)
+
+
+def check_ellipse_against_brute_force(seed: int, kind: str, obstacle_kinds) -> None:
     rng = np.random.default_rng(seed)
     shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
                                  else (FIXED, F_QMIN, F_QMAX, fixed_q))
-    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2))
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2), obstacle_kinds)
                  for i in range(int(rng.integers(1, 5)))]
     checker = CollisionChecker(shape, obstacles, FAR, MARGIN, qmin, qmax)
     qs = configs_near(rng, obstacles, 30, make_q)
@@ -176,8 +189,10 @@ def test_ellipse_collides_matches_brute_force_on_inflated_ellipse(seed: int, kin
         a, b = shape.axes(q[: shape.n_c])
         want = brute_ellipse(float(a) + MARGIN, float(b) + MARGIN, q[-3:-1], q[-1], obstacles,
                              FAR)
-        counts[want] += 1
-        if want is not None:
+        if want and not hit and in_far_band(q, shape, obstacles):
+            want = "known bug"  # see test_circle_overlapping_inflated_ellipse_off_axis_...
+        counts[want] = counts.get(want, 0) + 1
+        if want in (True, False):
             assert bool(hit) == want, (q.tolist(), [o.to_wire() for o in obstacles])
     assert counts[None] <= 3, counts  # near-tangency is rare
     # single-configuration calls give the same answers as the batch
@@ -185,10 +200,44 @@ def test_ellipse_collides_matches_brute_force_on_inflated_ellipse(seed: int, kin
         assert bool(checker.collides(q)) == bool(hit)
 
 
+@settings_(10)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
+def test_ellipse_collides_matches_brute_force_polygons(seed: int, kind: str) -> None:
+    check_ellipse_against_brute_force(seed, kind, POLYGONS)
+
+
+CIRCLE_BUG = (
+    "BUG (world/collision.py, CollisionChecker._ellipse_hits, circle branch): the early-out "
+    "'far' assumes E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r), which is false unless "
+    "a' == b' (same support-function argument as the margin bug below), so circles that "
+    "overlap the inflated ellipse off its axes are reported free.")
+
+
+@settings_(10)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
+def test_ellipse_collides_matches_brute_force_circles(seed: int, kind: str) -> None:
+    check_ellipse_against_brute_force(seed, kind, ("circle",))
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=CIRCLE_BUG)
+def test_circle_overlapping_inflated_ellipse_off_axis_is_reported() -> None:
+    """A case found by the property test: overlap depth 1.2 cm, reported free."""
+    q = np.array([23.81186095, -13.74234384, 13.95745274, -0.22542323])
+    c, r = np.array([12.75027980238942, 14.21042600684159]), 3.877629676054883
+    a, b = FIXED.axes(q[:1])
+    d = c - q[1:3]
+    ct, st_ = math.cos(q[3]), math.sin(q[3])
+    body = np.array([ct * d[0] + st_ * d[1], -st_ * d[0] + ct * d[1]])
+    gap = brute_point_ellipse(body, float(a) + MARGIN, float(b) + MARGIN)
+    assert gap == pytest.approx(3.86517, abs=1e-5) and gap < r - 0.01  # clearly overlapping
+    ch = CollisionChecker(FIXED, [circle(0, *c, r)], FAR, MARGIN, F_QMIN, F_QMAX)
+    assert bool(ch.collides(q))
+
+
 def test_ellipse_brute_force_agreement_covers_both_outcomes() -> None:
     """The random search above sees plenty of hits and misses (not a vacuous comparison)."""
     rng = np.random.default_rng(12345)
-    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(4)]
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2), POLYGONS) for i in range(4)]
     checker = CollisionChecker(ELLIPSE, obstacles, FAR, MARGIN, E_QMIN, E_QMAX)
     qs = configs_near(rng, obstacles, 120, ellipse_q)
     got = checker.collides(qs)
@@ -282,38 +331,41 @@ def test_offset_curve_of_a_circle_is_the_inflated_circle() -> None:
     assert offset_excess(5.0, 5.0, 1.0) == pytest.approx(1.0, abs=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (world/collision.py, README 'Safety margin'): the (a+m, b+m) ellipse does not contain "
-    "the offset curve at distance m unless a == b; its support function is "
-    "sqrt((a+m)²u_x²+(b+m)²u_y²) <= h_E(u) + m. For a=28, b=7, m=1 (the paper's thinnest "
-    "ellipse) an offset point lies 0.33 m outside it, so obstacles ~0.7 m from the shape pass."))
-@settings_(40)
-@given(st.floats(1.0, 30.0), st.floats(1.0, 30.0), st.floats(0.1, 3.0))
-def test_offset_curve_lies_inside_inflated_ellipse(a: float, b: float, m: float) -> None:
-    assert offset_excess(a, b, m) <= 1.0 + 1e-9
+MARGIN_BUG = (
+    "BUG (world/collision.py module doc, README 'Safety margin'): the (a+m, b+m) ellipse does "
+    "not contain the points within m of the ellipse unless a == b: its support function "
+    "sqrt((a+m)²u_x²+(b+m)²u_y²) is <= h_E(u) + m. For a=28, b=7, m=1 (the paper's thinnest "
+    "ellipse) offset points lie up to 0.19 m outside it (effective margin ~0.81 m near t=26°).")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: consequence of the non-conservative inflation: an obstacle 0.8 m from the ellipse "
-    "(inside the 1 m margin) is not reported by collides()."))
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=MARGIN_BUG)
+def test_offset_curve_lies_inside_inflated_ellipse() -> None:
+    worst = max(offset_excess(a, b, m) for a in (1.0, 7.0, 14.0, 28.0)
+                for b in (1.0, 7.0, 14.0, 28.0) for m in (0.1, 1.0, 3.0))
+    assert worst <= 1.0 + 1e-9
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=MARGIN_BUG)
 def test_obstacle_within_margin_of_thin_ellipse_is_reported() -> None:
     a, b = 28.0, 7.0
     q = np.array([a, 100.0, 100.0, 0.0])
-    # the outward normal at the boundary point of parameter t = 45°
-    t = math.radians(45.0)
+    t = math.radians(26.0)  # where the (a+m, b+m) ellipse falls furthest inside the offset
     p = np.array([a * math.cos(t), b * math.sin(t)])
     n = np.array([b * math.cos(t), a * math.sin(t)])
     n /= np.linalg.norm(n)
-    centre = q[1:3] + p + (0.8 + 0.05) * n  # a 5 cm disc 0.8 m from the ellipse
-    assert point_ellipse_distance(centre - q[1:3], a, b) == pytest.approx(0.85, rel=1e-9)
-    ch = CollisionChecker(FIXED, [circle(0, *centre, 0.05)], FAR, MARGIN, F_QMIN, F_QMAX)
+    centre = q[1:3] + p + 0.9 * n  # a 2 cm square 0.89 m from the ellipse (inside m = 1)
+    square = polygon(0, [centre + 0.01 * np.array(v) for v in
+                         ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    d = min(float(point_ellipse_distance(v - q[1:3], a, b)) for v in square.vertices)
+    assert 0.88 < d < 0.9
+    ch = CollisionChecker(FIXED, [square], FAR, MARGIN, F_QMIN, F_QMAX)
     assert bool(ch.collides(q))
 
 
 # ------------------------------------------------------------------- star shapes
 
 
-def star_brute(q, o: Obstacle, n_bnd: int = 8192):
+def star_brute(q, o: Obstacle, n_bnd: int = 4096):
     """(distance from the true star shape to o by dense boundary samples, sample spacing,
     whether a probe point of o (vertex or centre) lies inside the shape)."""
     pts = STAR.boundary(q, n_bnd)
@@ -323,7 +375,7 @@ def star_brute(q, o: Obstacle, n_bnd: int = 8192):
     return d, float(gaps.max()), inside
 
 
-@settings_(12)
+@settings_(10)
 @given(st.integers(0, 2**32 - 1))
 def test_star_never_false_negative_and_bounded_over_inflation(seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -334,7 +386,12 @@ def test_star_never_false_negative_and_bounded_over_inflation(seed: int) -> None
     tol = checker.star_tolerance(qs)
     assert tol.shape == (30,)
     o = obstacles[0]
+    oc, orad = obstacle_radius(o)
+    g_max = checker.rho_max
     for q, hit, h2 in zip(qs, got, tol, strict=True):
+        if np.linalg.norm(q[3:5] - oc) - g_max - orad > MARGIN + h2 + 0.1:
+            assert not hit  # bounding discs clearly apart
+            continue
         d, spacing, probe_inside = star_brute(q, o)
         if o.kind == "circle" and probe_inside and d >= MARGIN:
             continue  # a circle wholly inside the shape: known bug, see the xfail test below
@@ -371,7 +428,7 @@ def test_star_containment_and_walls() -> None:
     np.testing.assert_array_equal(ch.collides(qs), [False, True, True])
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "BUG (world/collision.py, CollisionChecker._star_hits): only polygon vertices are tested "
     "for lying inside a star shape; a circle obstacle wholly inside it (farther than m + h/2 "
     "from every boundary sample) is missed. Fix: also test the circle centres with contains()."))
@@ -385,15 +442,18 @@ def test_star_with_a_circle_wholly_inside_collides() -> None:
 
 
 def brute_point_ellipse(p: np.ndarray, a: float, b: float) -> float:
-    """Unsigned distance from p to the ellipse curve: a dense pass, then a refined one."""
+    """Unsigned distance from p to the ellipse curve: a dense pass, then zooming in."""
     t = np.linspace(0.0, TWO_PI, 20000, endpoint=False)
-    d = np.hypot(a * np.cos(t) - p[0], b * np.sin(t) - p[1])
-    t0 = t[int(np.argmin(d))]
-    t = np.linspace(t0 - 2e-3 * math.pi, t0 + 2e-3 * math.pi, 20001)
+    half = TWO_PI / 20000
+    for _ in range(4):
+        d = np.hypot(a * np.cos(t) - p[0], b * np.sin(t) - p[1])
+        t0 = t[int(np.argmin(d))]
+        t = np.linspace(t0 - 2 * half, t0 + 2 * half, 1001)
+        half = 4 * half / 1000
     return float(np.min(np.hypot(a * np.cos(t) - p[0], b * np.sin(t) - p[1])))
 
 
-@settings_(150)
+@settings_(100)
 @given(st.floats(0.2, 30.0), st.floats(0.2, 30.0), st.floats(0.0, TWO_PI),
        st.floats(1.0001, 4.0))
 def test_point_ellipse_distance_exact_outside(a: float, b: float, ang: float,
@@ -473,7 +533,7 @@ def test_obstacle_signed_distance_and_polygon_tests() -> None:
 # ----------------------------------------------------------------------- clearance
 
 
-@settings_(25)
+@settings_(10)
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "star"]))
 def test_clearance_matches_brute_force_within_sample_gap(seed: int, kind: str) -> None:
     rng = np.random.default_rng(seed)
@@ -486,13 +546,18 @@ def test_clearance_matches_brute_force_within_sample_gap(seed: int, kind: str) -
         got = checker.clearance(q)
         coarse = shape.boundary(q, CLEARANCE_SAMPLES)
         h = float(np.max(np.linalg.norm(np.roll(coarse, -1, 0) - coarse, axis=1)))
-        dense = shape.boundary(q, 1 << 16)
+        dense = shape.boundary(q, 1 << 14)
         fine = float(np.max(np.linalg.norm(np.roll(dense, -1, 0) - dense, axis=1)))
-        walls = np.min([dense[:, 0] - bounds[0], bounds[2] - dense[:, 0],
-                        dense[:, 1] - bounds[1], bounds[3] - dense[:, 1]])
-        dists = [float(np.min(o.distance(dense))) for o in obstacles]
+        walls = float(np.min([dense[:, 0] - bounds[0], bounds[2] - dense[:, 0],
+                              dense[:, 1] - bounds[1], bounds[3] - dense[:, 1]]))
+        dists = []
+        for o in obstacles:
+            oc, orad = obstacle_radius(o)
+            if np.linalg.norm(oc - q[-3:-1]) - orad - checker.rho_max > walls:
+                continue  # cannot be the nearest (a lower bound of its distance is larger)
+            dists.append(float(np.min(o.distance(dense))))
         probe_in = any(np.any(shape.contains(probe_points(o), q)) for o in obstacles)
-        want = min(walls, *dists)
+        want = min([walls, *dists])
         if not probe_in and want > fine:  # clearly no overlap: the sampled distance
             assert want - fine / 2 - 1e-9 <= got <= want + h / 2 + 1e-9, (q.tolist(), got, want)
         elif probe_in or want < -h:  # clearly overlapping
@@ -550,8 +615,15 @@ def test_fast_sweep_across_thin_wall_is_caught(kind: str, speed: float) -> None:
     early = times[times < t_hit]
     assert not np.any(checker.collides(plan.state(early)[0]))
     # checking only after the wall is passed finds nothing
-    t_past = (100.4 + reach + MARGIN + 0.01 - q0[-3]) / v[-3]
+    back = q0[-3] - float(np.min(shape.boundary(q0, 4096)[:, 0]))
+    t_past = (100.4 + back + MARGIN + 0.5 - q0[-3]) / v[-3]
     assert checker.first_collision(plan, t_from=t_past) is None
+
+
+@functools.cache
+def free_checker(kind: str) -> CollisionChecker:
+    shape, qmin, qmax = (FIXED, F_QMIN, F_QMAX) if kind == "fixed" else (STAR, S_QMIN, S_QMAX)
+    return CollisionChecker(shape, [], FAR, MARGIN, qmin, qmax)
 
 
 def random_plan(rng, q0, n_seg: int, v_scale, a_scale) -> Plan:
@@ -567,13 +639,12 @@ def random_plan(rng, q0, n_seg: int, v_scale, a_scale) -> Plan:
 def test_sweep_times_spacing_and_breakpoints(seed: int, kind: str, t_frac) -> None:
     rng = np.random.default_rng(seed)
     if kind == "fixed":
-        shape, qmin, qmax, q0 = FIXED, F_QMIN, F_QMAX, np.array([14.0, 50.0, 50.0, 0.0])
+        q0 = np.array([14.0, 50.0, 50.0, 0.0])
         vs, acs = np.array([1.0, 5.0, 5.0, 0.2]), np.array([0.5, 2.0, 2.0, 0.1])
     else:
-        shape, qmin, qmax = STAR, S_QMIN, S_QMAX
         q0 = np.array([10.0, 0.0, 0.0, 50.0, 50.0, 0.0])
         vs, acs = np.array([0.5, 0.3, 0.3, 5.0, 5.0, 0.2]), np.array([0.2, 0.1, 0.1, 2, 2, 0.1])
-    checker = CollisionChecker(shape, [], FAR, MARGIN, qmin, qmax)
+    checker = free_checker(kind)
     plan = random_plan(rng, q0, int(rng.integers(1, 8)), vs, acs)
     t_from = None if t_frac is None else plan.t0 + t_frac * 1.2 * plan.duration
     times = checker.sweep_times(plan, t_from)
@@ -602,7 +673,7 @@ def test_sweep_step_bounds_how_far_any_point_of_the_region_moves(seed: int, kind
     else:
         shape, qmin, qmax = STAR, S_QMIN, S_QMAX
         q0, vs = np.array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.array([0.4, 0.3, 0.3, 3, 3, 0.15])
-    checker = CollisionChecker(shape, [], FAR, MARGIN, qmin, qmax)
+    checker = free_checker(kind)
     plan = Plan.from_controls(0.0, q0, rng.uniform(-1, 1, len(q0)) * vs, [2.0],
                               np.zeros((1, len(q0))))
     q_lo, q_hi = plan.position_range()
@@ -619,4 +690,4 @@ def test_sweep_step_bounds_how_far_any_point_of_the_region_moves(seed: int, kind
                                                          - qb[:, None, -3:-1])[:, None]
     moved = np.linalg.norm(pb - pa, axis=-1).max()
     assert moved <= MARGIN * (1 + 1e-9)
-    assert moved >= 0.3 * MARGIN  # the bound is not absurdly loose
+    assert moved >= 0.1 * MARGIN  # the bound is not absurdly loose

@@ -163,7 +163,15 @@ def dyadic_tie_problem(draw, n=None):
 
 def assert_matches_ruckig(problem) -> None:
     p0, v0, p1, v1, vmax, amax = problem
-    t_rk, ti_rk = ruckig_solve(*problem)
+    try:
+        t_rk, ti_rk = ruckig_solve(*problem)
+    except RuckigError:
+        # Ruckig rejects a few exact edge inputs (e.g. v0 = v1 = -3, d = -1.75, a = 4,
+        # V = 4, whose bang-bang peak is exactly -V); dimt must still produce a profile.
+        t = float(sync_time(*problem))
+        if t > 0.0:
+            check_profile(*problem, *profile(*problem), t)
+        return
     ti = min_time(*problem)
     t = float(sync_time(*problem))
     # Dimensions already at their goal take exactly 0; ruckig sometimes reports ~1e-9 there
@@ -242,10 +250,18 @@ def test_float_near_ties(problem, data):
     ramp = np.abs(v1 - v0) / amax
     lo, hi = infeasible_interval(*prob)
     for i in range(n):
+        if ti_rk is not None and close(ti[i], ti_rk[i]):
+            continue
         if v0[i] * v1[i] > 0.0:
-            assert math.isclose(ti[i], ramp[i], rel_tol=1e-12, abs_tol=1e-15)
-            if ti_rk is not None and not close(ti[i], ti_rk[i]):
-                assert close(hi[i], ti_rk[i])  # ruckig took the far branch
+            # dimt: the ramp (exact tie or snapped far side) or the near-side branch;
+            # ruckig: the near branch (~ramp) or the far one (>= the interval's upper end).
+            assert ti[i] >= ramp[i] * (1.0 - 1e-12)
+            assert ti[i] <= ramp[i] * (1.0 + 1e-6) + 1e-7
+            if ti_rk is not None:
+                assert ti_rk[i] >= ramp[i] * (1.0 - 1e-9)
+                near = ti_rk[i] <= ramp[i] * (1.0 + 1e-6) + 1e-7
+                far = abs(ti_rk[i] - hi[i]) <= 1e-6 * (1.0 + hi[i])
+                assert near or far, (ti[i], ti_rk[i], ramp[i], hi[i])
         elif ti_rk is not None:
             assert math.isclose(ti[i], ti_rk[i], rel_tol=1e-6, abs_tol=1e-7)
     t = float(sync_time(*prob))

@@ -32,10 +32,10 @@ import psutil
 import pytest
 import zenoh
 
-from agent import wire
 from agent.net import zenoh_config
-from agent.wire import DropCounter, DropReason, WireError
+from world import wire
 from world.keys import RunKeys
+from world.wire import DropCounter, DropReason, WireError
 
 PEER = Path(__file__).with_name("ring_peer.py")
 LEASE_MS = 1000

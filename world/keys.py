@@ -10,6 +10,9 @@ Layout (``<p>`` = ``ringfence/<run_id>``):
   on its own key only, and its neighbours subscribe.
 - ``<p>/alive/<id>/<incarnation>``: the liveliness token of one incarnation of robot ``id``.
 - ``<p>/world/to/<id>`` and ``<p>/world/from/<id>``: world -> robot and robot -> world.
+
+Only the world (the simulator and referee, not a robot) declares wildcards over robots:
+``<p>/world/from/*`` and the liveliness subscriber ``<p>/alive/*/*``.
 """
 
 from __future__ import annotations
@@ -66,6 +69,10 @@ class RunKeys:
     def alive_any(self, robot_id: int) -> str:
         """``<p>/alive/<id>/*``: every incarnation of ONE robot (never all robots)."""
         return f"{self.prefix}/alive/{_check_id(robot_id)}/*"
+
+    def alive_all(self) -> str:
+        """``<p>/alive/*/*``: every robot's tokens, for the world's own view (robots never)."""
+        return f"{self.prefix}/alive/*/*"
 
     def world_to(self, robot_id: int) -> str:
         """``<p>/world/to/<id>``: world -> robot."""

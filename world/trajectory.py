@@ -300,7 +300,7 @@ def validate(plan: Plan, *, n: int, v_max, a_max, q_min=None, q_max=None,
         if not np.all(np.isfinite(arr)):
             raise PlanError(f"plan field {name!r} holds NaN or inf")
     dt = np.diff(plan.t)
-    if plan.m > 1 or plan.duration > 0:
+    if plan.m > 1 or plan.duration != 0:
         if np.any(dt <= 0):
             i = int(np.argmax(dt <= 0))
             raise PlanError(f"plan times are not strictly increasing at segment {i}")

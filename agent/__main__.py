@@ -1,0 +1,7 @@
+"""``python -m agent``: one robot process (see :mod:`agent.cli`)."""
+
+import sys
+
+from agent.cli import main
+
+sys.exit(main())

@@ -1,0 +1,97 @@
+"""``python -m agent`` (also ``ringfence agent``): run one robot as its own OS process.
+
+    python -m agent --config C --id I --run-id R --connect tcp/127.0.0.1:P [--robots N]
+                    [--seed S] [--clock lockstep|realtime] [--out DIR] [--zenoh-config F]
+
+Opens one Zenoh peer session in this process (multicast scouting off unless ``--multicast``;
+listens on ``tcp/127.0.0.1:0`` by default and connects to ``--connect``), runs the robot until
+the world says stop, then writes ``DIR/agent-<id>.json`` (drops, declared keys, rewires,
+stats). Exit code 0 after a normal stop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+import zenoh
+
+from agent.net import RingNode, zenoh_config
+from agent.robot import Robot, RobotConfig, write_json
+from world.config import ConfigError, load
+from world.messages import PLAN_MAX_BYTES
+from world.mission import mission_draws, team_view, with_robots
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agent", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", required=True)
+    p.add_argument("--id", type=int, required=True, dest="me")
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--robots", type=int, default=None, help="team size (overrides the config)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--out", default=".", help="directory for agent-<id>.json")
+    p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint (repeat)")
+    p.add_argument("--listen", action="append", default=None,
+                   help="Zenoh endpoint to listen on (default tcp/127.0.0.1:0)")
+    p.add_argument("--zenoh-config", default=None, help="JSON5 Zenoh config file")
+    p.add_argument("--multicast", action="store_true", help="multicast scouting on")
+    p.add_argument("--lease-ms", type=int, default=1000,
+                   help="Zenoh lease: a frozen robot is detected after about this long")
+    p.add_argument("--nb-wait", type=float, default=0.5,
+                   help="lockstep: longest wait for a neighbour's state of the tick (s)")
+    p.add_argument("--switch-lead", type=float, default=None,
+                   help="time (s) between a round's end and the splice of τ* "
+                        "(default 0 in lockstep, 0.5 in realtime)")
+    p.add_argument("--missing-grace", type=float, default=10.0,
+                   help="drop a neighbour whose token never appeared after this long (s)")
+    p.add_argument("--parent-pid", type=int, default=None, help="exit when it is gone")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        full = with_robots(load(args.config), args.robots)
+    except ConfigError as e:
+        print(f"agent: bad scenario: {e}", file=sys.stderr)
+        return 2
+    scen = team_view(full)
+    roster = list(range(scen.team.robots))
+    if args.me not in roster:
+        print(f"agent: --id {args.me} is not in a team of {len(roster)}", file=sys.stderr)
+        return 2
+    seed = scen.seed if args.seed is None else args.seed
+    planner_seed = mission_draws(scen, seed).planner_seed
+    lead = args.switch_lead if args.switch_lead is not None else (
+        0.0 if args.clock == "lockstep" else 0.5)
+    cfg = RobotConfig(clock=args.clock, nb_wait=args.nb_wait, switch_lead=lead,
+                      parent_pid=args.parent_pid)
+    conf = zenoh_config(listen=args.listen or ["tcp/127.0.0.1:0"], connect=args.connect,
+                        multicast=args.multicast, lease_ms=args.lease_ms,
+                        config_file=args.zenoh_config)
+    out = Path(args.out)
+    with zenoh.open(conf) as session:
+        node = RingNode(session, run_id=args.run_id, roster=roster, me=args.me,
+                        max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace)
+        robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg)
+
+        def on_term(*_: object) -> None:
+            robot.terminate = True
+
+        signal.signal(signal.SIGTERM, on_term)
+        signal.signal(signal.SIGINT, on_term)
+        with node:
+            reason = robot.run()
+            report = robot.report()
+        report["declared_keys"] = [[d.t, d.op, d.role, d.key] for d in node.declared_keys]
+        write_json(out / f"agent-{args.me}.json", report)
+    return 0 if reason not in ("orphaned", "world_silent") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
