@@ -46,6 +46,8 @@ class RRTSettings:
     max_nodes: int = 20000
     goal_tolerance: float = 1e-6
     velocity_scale: float = 0.25  # sampled q̇ uniform in ±velocity_scale·v_max
+    bridge_bias: float = 0.5  # fraction of Q_free samples drawn by the bridge test
+    bridge_spread: float = 0.05  # bridge length (std per dimension) / configuration range
 
 
 @dataclass
@@ -119,12 +121,29 @@ class DimtRRT:
         return q, v, False
 
     def _refill(self) -> None:
-        """Rejection-sample a batch of free configurations with one vectorized check."""
-        lo, hi = self.checker.q_min, self.checker.q_max
+        """Rejection-sample a batch of free configurations with one vectorized check.
+
+        A fraction ``bridge_bias`` of the batch comes from the bridge test (Hsu et al. 2003):
+        free midpoints of two colliding configurations a short distance apart. They are still
+        samples of ``Q_free``, concentrated in its narrow passages (a fence exit, say), where
+        uniform samples almost never land.
+        """
+        ch = self.checker
+        lo, hi = ch.q_min, ch.q_max
         qs = self.rng.uniform(lo, hi, size=(POOL, len(lo)))
-        free = qs[~self.checker.collides(qs)]
+        free = qs[~ch.collides(qs)]
         if len(free) == 0:  # nearly no free space: fall back to raw samples
             free = qs
+        want = int(round(self.settings.bridge_bias * len(free)))
+        if want:
+            spread = self.settings.bridge_spread * (hi - lo)
+            q1 = self.rng.uniform(lo, hi, size=(4 * POOL, len(lo)))
+            q2 = q1 + self.rng.normal(0.0, 1.0, q1.shape) * spread
+            mid = 0.5 * (q1 + q2)
+            hit = ch.collides(np.concatenate([q1, q2, mid])).reshape(3, -1)
+            bridges = mid[hit[0] & hit[1] & ~hit[2]][:want]
+            order = self.rng.permutation(len(free) - len(bridges) + len(bridges))
+            free = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
         self._pool = list(free[::-1])
 
     # ---------- line 7: sat ----------

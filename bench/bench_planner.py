@@ -58,8 +58,8 @@ def main() -> None:
     print(f"first solution: solved {solved.mean() * 100:.0f}% within {args.cap:.0f} s, "
           f"{(t <= args.budget).mean() * 100:.0f}% within {args.budget:.1f} s")
     for q in (10, 50, 90, 95):
-        print(f"  p{q:<3d} {np.percentile(t, q):8.3f} s   "
-              f"({np.percentile(iters, q):7.0f} iterations)")
+        print(f"  p{q:<3d} {np.percentile(t, q, method="higher"):8.3f} s   "
+              f"({np.percentile(iters, q, method="higher"):7.0f} iterations)")
     if ratios:
         r = np.array(ratios)
         print(f"plan_cost / lower_bound: min {r.min():.2f}  median {np.median(r):.2f}  "
