@@ -47,7 +47,8 @@ def main() -> None:
         it_rate.append(p.stats.iterations / el)
         if plan is not None:
             ratios.append(plan.cost() / lb)
-        print(f"seed {seed:3d}: {'%.3f s' % el if plan else 'none':>9}  "
+        shown = f"{el:.3f} s" if plan else "none"
+        print(f"seed {seed:3d}: {shown:>9}  "
               f"{p.stats.iterations:6d} iterations  {p.size:6d} nodes", flush=True)
     t = np.array(times)
     solved = np.isfinite(t)
@@ -58,8 +59,9 @@ def main() -> None:
     print(f"first solution: solved {solved.mean() * 100:.0f}% within {args.cap:.0f} s, "
           f"{(t <= args.budget).mean() * 100:.0f}% within {args.budget:.1f} s")
     for q in (10, 50, 90, 95):
-        print(f"  p{q:<3d} {np.percentile(t, q, method="higher"):8.3f} s   "
-              f"({np.percentile(iters, q, method="higher"):7.0f} iterations)")
+        tq = np.percentile(t, q, method="higher")
+        iq = np.percentile(iters, q, method="higher")
+        print(f"  p{q:<3d} {tq:8.3f} s   ({iq:7.0f} iterations)")
     if ratios:
         r = np.array(ratios)
         print(f"plan_cost / lower_bound: min {r.min():.2f}  median {np.median(r):.2f}  "
