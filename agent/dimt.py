@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "evaluate_1d",
     "fixed_time_1d",
     "infeasible_interval",
     "integrate",
@@ -303,6 +304,26 @@ def fixed_time_1d(
     durations = np.where(zero, 0.0, durations)
     acc = np.where(zero, 0.0, acc)
     return durations, acc
+
+
+def evaluate_1d(
+    p0: ArrayLike, v0: ArrayLike, durations: ArrayLike, acc: ArrayLike, s: ArrayLike
+) -> FloatArray:
+    """Position at time ``s`` of per-dimension three-piece profiles (:func:`fixed_time_1d`).
+
+    ``durations, acc (..., 3)`` with ``p0, v0, s`` broadcasting against ``(...)``; after the
+    last piece the position continues at the final velocity. Vectorized over everything.
+    """
+    p0, v0, s = _f(p0), _f(v0), _f(s)
+    durations, acc = _f(durations), _f(acc)
+    u1, u2, u3 = durations[..., 0], durations[..., 1], durations[..., 2]
+    a1, a3 = acc[..., 0], acc[..., 2]
+    s1 = np.minimum(s, u1)
+    s2 = np.clip(s - u1, 0.0, u2)
+    s3 = np.maximum(s - u1 - u2, 0.0)
+    s3c = np.minimum(s3, u3)
+    vb = v0 + a1 * s1
+    return p0 + v0 * s1 + 0.5 * a1 * s1 * s1 + vb * (s2 + s3) + 0.5 * a3 * s3c * (2 * s3 - s3c)
 
 
 def profile(

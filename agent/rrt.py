@@ -37,6 +37,7 @@ from world.trajectory import Plan, braking_states
 
 CHUNK = 8  # nodes checked per vectorized collision call while extending
 POOL = 256  # configurations drawn per vectorized rejection-sampling batch
+BATCH = 16  # samples screened together (lines 5–8 vectorized over the batch)
 
 
 @dataclass(frozen=True)
@@ -193,24 +194,59 @@ class DimtRRT:
         if self.size == 0:
             raise RuntimeError("reset() the tree at x_init before growing it")
         found: Plan | None = None
-        i = 0
-        while (iterations is None or i < iterations) and (
+        done = 0
+        while (iterations is None or done < iterations) and (
             deadline is None or time.monotonic() < deadline
         ):
-            i += 1
             if self.size >= self.settings.max_nodes:
                 break
-            plan = self._iterate(bound)
-            if plan is not None:
-                found = plan
+            k = BATCH if iterations is None else min(BATCH, iterations - done)
+            done += k
+            samples = [self.sample() for _ in range(k)]
+            self.stats.iterations += k
+            for q_rand, v_rand, is_goal in self._screen(samples):
+                plan = self._extend(q_rand, v_rand, is_goal, bound)
+                if plan is not None:
+                    found = plan
         return found
+
+    def _screen(self, samples: list[tuple[np.ndarray, np.ndarray, bool]]):
+        """Drop the samples whose first Δt of extension from their nearest node collides.
+
+        Lines 5–8 for a batch of samples in a few vectorized calls (nearest by DIMT, the
+        per-dimension DIMT profiles, one sweep). Most samples of a cluttered map fail here;
+        the survivors run the full extension loop, which re-does these lines with the tree
+        as it is then (nodes added by earlier samples of the batch included).
+        """
+        if len(samples) <= 1:
+            return samples
+        qr = np.array([s[0] for s in samples])
+        vr = np.array([s[1] for s in samples])
+        n = self.size
+        times = dimt.sync_time(self._q[None, :n], self._v[None, :n], qr[:, None], vr[:, None],
+                               self.v_max, self.a_max)
+        near = np.argmin(times, axis=1)
+        t_near = times[np.arange(len(samples)), near]
+        q0, v0 = self._q[near], self._v[near]
+        dur3, acc3 = dimt.fixed_time_1d(q0, v0, qr, vr, self.v_max, self.a_max,
+                                        t_near[:, None])
+        horizon = np.minimum(t_near, self.settings.step)
+        dt = float(self.checker.sweep_step(self.v_max))
+        j = max(2, int(np.ceil(self.settings.step / dt)) + 1)
+        s = np.linspace(0.0, 1.0, j)[None, :] * horizon[:, None]  # (B, J)
+        qs = dimt.evaluate_1d(q0[:, None, :], v0[:, None, :], dur3[:, None], acc3[:, None],
+                              s[..., None])
+        hit = self.checker.collides(qs.reshape(-1, qs.shape[-1])).reshape(len(samples), j)
+        blocked = np.any(hit, axis=1) & (t_near > 0)
+        self.stats.blocked += int(blocked.sum())
+        return [smp for smp, b in zip(samples, blocked, strict=True) if not b]
 
     def _bound(self, bound: float) -> float:
         return min(bound, self.best.duration) if self.best is not None else bound
 
-    def _iterate(self, bound: float) -> Plan | None:
-        self.stats.iterations += 1
-        q_rand, v_rand, is_goal = self.sample()
+    def _extend(self, q_rand: np.ndarray, v_rand: np.ndarray, is_goal: bool,
+                bound: float) -> Plan | None:
+        """Lines 5–19 for one sample ``x_rand``."""
         n = self.size
         times = dimt.sync_time(self._q[:n], self._v[:n], q_rand, v_rand, self.v_max, self.a_max)
         near = int(np.argmin(times))

@@ -108,32 +108,29 @@ def in_ellipse(p: np.ndarray, A: float, B: float, c, th: float) -> np.ndarray:
     return (bx / A) ** 2 + (by / B) ** 2 <= 1.0
 
 
-def brute_ellipse(A, B, c, th, obstacles, bounds) -> bool | None:
-    """Does the closed ellipse region (A, B) at (c, th) overlap an obstacle or leave the world?
+def brute_minkowski(a, b, c, th, obstacles, bounds, m=MARGIN) -> bool | None:
+    """Is an obstacle or a world wall closer than ``m`` to the ellipse region (a, b)?
 
-    True/False when certain from the samples, None when within a sample gap of tangency.
+    The exact meaning of the safety margin (``E ⊕ disc(m)`` overlaps it). Decided from dense
+    samples of the ellipse; None when within two sample gaps of the threshold.
     """
-    pts, n_bnd, spacing = ellipse_samples(A, B, c, th)
+    pts, n_bnd, spacing = ellipse_samples(a, b, c, th)
     eps = 2.0 * spacing
-    certain_free = True
     xmin, ymin, xmax, ymax = bounds
     bnd = pts[:n_bnd]
-    wall = np.min([bnd[:, 0] - xmin, xmax - bnd[:, 0], bnd[:, 1] - ymin, ymax - bnd[:, 1]])
-    if wall < 0:
-        return True
-    certain_free &= bool(wall > eps)
+    wall = float(np.min([bnd[:, 0] - xmin, xmax - bnd[:, 0], bnd[:, 1] - ymin,
+                         ymax - bnd[:, 1]]))
+    dist = [wall]
     for o in obstacles:
-        oc, orad = obstacle_radius(o)
-        if np.linalg.norm(oc - c) > max(A, B) + orad + 1.0:
-            continue  # bounding discs apart: certainly free
-        if np.any(in_ellipse(probe_points(o), A, B, c, th)):
+        if np.any(in_ellipse(probe_points(o), a, b, c, th)):
             return True
-        d = float(np.min(o.distance(pts)))
-        if d < 0:
-            return True
-        # no sample inside: free for certain only if the boundary is clear by a sample gap
-        certain_free &= d > eps
-    return False if certain_free else None
+        dist.append(float(np.min(o.distance(pts))))
+    d = min(dist)
+    if d < m - eps:
+        return True
+    if d > m + eps:
+        return False
+    return None
 
 
 def configs_near(rng, obstacles, count, shape_q):
@@ -164,16 +161,6 @@ def star_q(rng, c):
 # ------------------------------------------------------------- ellipses vs brute force
 
 
-def in_far_band(q, shape, obstacles) -> bool:
-    """A circle centre outside the (a'+r, b'+r) ellipse (the buggy early-out, see below)."""
-    a, b = shape.axes(q[: shape.n_c])
-    A, B = float(a) + MARGIN, float(b) + MARGIN
-    return any(o.kind == "circle" and not in_ellipse(o.center[None], A + o.radius,
-                                                      B + o.radius, q[-3:-1], q[-1])[0]
-               and float(np.min(o.distance(ellipse_samples(A, B, q[-3:-1], q[-1])[0]))) < 0
-               for o in obstacles)
-
-
 def check_ellipse_against_brute_force(seed: int, kind: str, obstacle_kinds) -> None:
     rng = np.random.default_rng(seed)
     shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
@@ -187,10 +174,7 @@ def check_ellipse_against_brute_force(seed: int, kind: str, obstacle_kinds) -> N
     counts = {True: 0, False: 0, None: 0}
     for q, hit in zip(qs, got, strict=True):
         a, b = shape.axes(q[: shape.n_c])
-        want = brute_ellipse(float(a) + MARGIN, float(b) + MARGIN, q[-3:-1], q[-1], obstacles,
-                             FAR)
-        if want and not hit and in_far_band(q, shape, obstacles):
-            want = "known bug"  # see test_circle_overlapping_inflated_ellipse_off_axis_...
+        want = brute_minkowski(float(a), float(b), q[-3:-1], q[-1], obstacles, FAR)
         counts[want] = counts.get(want, 0) + 1
         if want in (True, False):
             assert bool(hit) == want, (q.tolist(), [o.to_wire() for o in obstacles])
@@ -206,20 +190,12 @@ def test_ellipse_collides_matches_brute_force_polygons(seed: int, kind: str) -> 
     check_ellipse_against_brute_force(seed, kind, POLYGONS)
 
 
-CIRCLE_BUG = (
-    "BUG (world/collision.py, CollisionChecker._ellipse_hits, circle branch): the early-out "
-    "'far' assumes E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r), which is false unless "
-    "a' == b' (same support-function argument as the margin bug below), so circles that "
-    "overlap the inflated ellipse off its axes are reported free.")
-
-
 @settings_(10)
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
 def test_ellipse_collides_matches_brute_force_circles(seed: int, kind: str) -> None:
     check_ellipse_against_brute_force(seed, kind, ("circle",))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=CIRCLE_BUG)
 def test_circle_overlapping_inflated_ellipse_off_axis_is_reported() -> None:
     """A case found by the property test: overlap depth 1.2 cm, reported free."""
     q = np.array([23.81186095, -13.74234384, 13.95745274, -0.22542323])
@@ -241,8 +217,7 @@ def test_ellipse_brute_force_agreement_covers_both_outcomes() -> None:
     checker = CollisionChecker(ELLIPSE, obstacles, FAR, MARGIN, E_QMIN, E_QMAX)
     qs = configs_near(rng, obstacles, 120, ellipse_q)
     got = checker.collides(qs)
-    want = [brute_ellipse(q[0] + MARGIN, q[1] + MARGIN, q[2:4], q[4], obstacles, FAR)
-            for q in qs]
+    want = [brute_minkowski(q[0], q[1], q[2:4], q[4], obstacles, FAR) for q in qs]
     known = np.array([w is not None for w in want])
     assert known.sum() >= 115
     assert np.array_equal(got[known], np.array([bool(w) for w in want])[known])
@@ -261,7 +236,7 @@ def test_ellipse_world_walls_match_brute_force(seed: int, kind: str) -> None:
     got = checker.collides(qs)
     for q, hit in zip(qs, got, strict=True):
         a, b = shape.axes(q[: shape.n_c])
-        want = brute_ellipse(float(a) + MARGIN, float(b) + MARGIN, q[-3:-1], q[-1], [], bounds)
+        want = brute_minkowski(float(a), float(b), q[-3:-1], q[-1], [], bounds)
         if want is not None:
             assert bool(hit) == want, q.tolist()
 
@@ -331,21 +306,27 @@ def test_offset_curve_of_a_circle_is_the_inflated_circle() -> None:
     assert offset_excess(5.0, 5.0, 1.0) == pytest.approx(1.0, abs=1e-12)
 
 
-MARGIN_BUG = (
-    "BUG (world/collision.py module doc, README 'Safety margin'): the (a+m, b+m) ellipse does "
-    "not contain the points within m of the ellipse unless a == b: its support function "
-    "sqrt((a+m)²u_x²+(b+m)²u_y²) is <= h_E(u) + m. For a=28, b=7, m=1 (the paper's thinnest "
-    "ellipse) offset points lie up to 0.19 m outside it (effective margin ~0.81 m near t=26°).")
+def test_offset_curve_lies_between_the_two_bounding_ellipses() -> None:
+    """E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(s·a, s·b), s = 1 + m/min(a, b) (what the exact test uses).
+
+    The first ellipse is not a superset (that was a bug): the offset curve pokes out of it.
+    """
+    for a in (1.0, 7.0, 14.0, 28.0):
+        for b in (1.0, 7.0, 14.0, 28.0):
+            for m in (0.1, 1.0, 3.0):
+                t = np.linspace(0.0, TWO_PI, 4001)
+                p = np.stack([a * np.cos(t), b * np.sin(t)], -1)
+                n = np.stack([b * np.cos(t), a * np.sin(t)], -1)
+                off = p + m * n / np.linalg.norm(n, axis=1, keepdims=True)
+                s = 1.0 + m / min(a, b)
+                assert np.all((off[:, 0] / (s * a)) ** 2 + (off[:, 1] / (s * b)) ** 2
+                              <= 1.0 + 1e-9)
+                # every point of E(a+m, b+m) is within m of E
+                inner = np.stack([(a + m) * np.cos(t), (b + m) * np.sin(t)], -1)
+                assert np.all(point_ellipse_distance(inner, a, b) <= m + 1e-9)
+    assert offset_excess(28.0, 7.0, 1.0) > 1.0  # (a+m, b+m) alone would not be conservative
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=MARGIN_BUG)
-def test_offset_curve_lies_inside_inflated_ellipse() -> None:
-    worst = max(offset_excess(a, b, m) for a in (1.0, 7.0, 14.0, 28.0)
-                for b in (1.0, 7.0, 14.0, 28.0) for m in (0.1, 1.0, 3.0))
-    assert worst <= 1.0 + 1e-9
-
-
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=MARGIN_BUG)
 def test_obstacle_within_margin_of_thin_ellipse_is_reported() -> None:
     a, b = 28.0, 7.0
     q = np.array([a, 100.0, 100.0, 0.0])
@@ -393,8 +374,6 @@ def test_star_never_false_negative_and_bounded_over_inflation(seed: int) -> None
             assert not hit  # bounding discs clearly apart
             continue
         d, spacing, probe_inside = star_brute(q, o)
-        if o.kind == "circle" and probe_inside and d >= MARGIN:
-            continue  # a circle wholly inside the shape: known bug, see the xfail test below
         if probe_inside or d < MARGIN - 1e-9:
             assert hit, ("false negative", q.tolist(), o.to_wire(), d)
         elif d > MARGIN + h2 + spacing:
@@ -428,10 +407,6 @@ def test_star_containment_and_walls() -> None:
     np.testing.assert_array_equal(ch.collides(qs), [False, True, True])
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (world/collision.py, CollisionChecker._star_hits): only polygon vertices are tested "
-    "for lying inside a star shape; a circle obstacle wholly inside it (farther than m + h/2 "
-    "from every boundary sample) is missed. Fix: also test the circle centres with contains()."))
 def test_star_with_a_circle_wholly_inside_collides() -> None:
     q = np.array([10.0, 0.5, 0.0, 50.0, 50.0, 0.2])
     ch = CollisionChecker(STAR, [circle(0, 50.0, 50.0, 1.0)], FAR, MARGIN, S_QMIN, S_QMAX)

@@ -285,12 +285,6 @@ def test_braking(args, t0: float) -> None:
     np.testing.assert_allclose(bs[0], b.state(t0 + s)[0], rtol=1e-10, atol=1e-10)
 
 
-@pytest.mark.xfail(strict=True, raises=PlanError, reason=(
-    "BUG (world/trajectory.py, braking): a dimension whose stop time |v|/a is below the "
-    "resolution of t0 (e.g. a rounding residue v = 1e-17 at t0 = 100) gives a breakpoint "
-    "t0 + stop == t0, i.e. a zero-length segment, which validate() then rejects; "
-    "emergency_stop() inherits it. from_controls keeps every duration > 0 even when "
-    "t0 + d == t0."))
 def test_braking_with_a_tiny_velocity_gives_a_valid_plan() -> None:
     b = braking(100.0, [0.0, 0.0], [1.0, 1e-17], [1.0, 1.0])
     validate(b, n=2, v_max=1.0, a_max=1.0)

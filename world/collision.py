@@ -2,12 +2,13 @@
 
 Inflation by the safety margin ``m``:
 
-* ellipses (``ellipse``, ``ellipse_fixed_area``): the inflated region is the ellipse with
-  semi-axes ``(a + m, b + m)``. It contains every point within ``m`` of the ellipse (the offset
-  curve lies inside it; tested), so the check is conservative, and it is *exact* for that
-  region: the affine map ``x ↦ diag(1/(a+m), 1/(b+m)) R(θ)ᵀ (x − C)`` sends it to the unit disc,
-  where a polygon edge collides iff its distance to the origin is ``< 1``; a circle obstacle
-  collides iff the exact point–ellipse distance of its centre is ``< r``.
+* ellipses (``ellipse``, ``ellipse_fixed_area``): *exact*. The inflated region is the
+  Minkowski sum ``E ⊕ disc(m)``, which lies between ``E(a+m, b+m)`` and ``E(s·a, s·b)`` with
+  ``s = 1 + m/min(a, b)``. The affine map ``x ↦ diag(1/a', 1/b') R(θ)ᵀ (x − C)`` sends each of
+  the two to the unit disc, where a polygon edge touches iff its distance to the origin is
+  ``< 1``; an edge between the two is decided by its exact distance to ``E`` (convex along the
+  edge, golden section). A circle obstacle collides iff the exact point–ellipse distance of its
+  centre is ``< m + r``.
 * star shapes: ``K`` boundary samples; the shape collides iff a sample lies within
   ``m + h/2`` of an obstacle (``h`` the largest gap between consecutive samples) or an obstacle
   vertex lies inside the shape. This never misses a point within ``m``; it over-inflates by at
@@ -29,6 +30,7 @@ from world.geometry import (
     point_ellipse_distance,
     point_segment_distance,
     points_in_polygons,
+    segment_ellipse_distance,
 )
 from world.shapes import Ellipse, Shape
 from world.trajectory import Plan
@@ -94,26 +96,48 @@ class CollisionChecker:
         return hit | ~ok
 
     def _ellipse_hits(self, q: np.ndarray) -> np.ndarray:
+        """Exact test of ``dist(E, obstacle) < m`` for the ellipse ``E`` of semi-axes (a, b).
+
+        ``E ⊕ disc(m)`` lies between two ellipses (support functions, Minkowski's
+        inequality): ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(s·a, s·b)`` with ``s = 1 + m/min(a, b)``.
+        The affine map onto the unit disc decides an edge against each of them exactly; only
+        edges between the two need the exact segment–ellipse distance (convex along the edge,
+        minimized by golden section). Circles compare the exact point–ellipse distance of
+        their centre with ``m + r``; walls use the exact support ``h_E + m``.
+        """
+        m = self.margin
         qc, c, th = self.shape.split(q)
         a, b = self.shape.axes(qc)
-        ai, bi = a + self.margin, b + self.margin
         ct, st = np.cos(th), np.sin(th)
-        # world walls: half extents of the rotated inflated ellipse
-        hx = np.hypot(ai * ct, bi * st)
-        hy = np.hypot(ai * st, bi * ct)
+        hx = np.hypot(a * ct, b * st) + m
+        hy = np.hypot(a * st, b * ct) + m
         xmin, ymin, xmax, ymax = self.bounds
         hit = ((c[:, 0] - hx < xmin) | (c[:, 0] + hx > xmax) | (c[:, 1] - hy < ymin)
                | (c[:, 1] + hy > ymax))
-        reach = np.maximum(ai, bi)
+        s_out = 1.0 + m / np.minimum(a, b)
+        reach = np.maximum(a, b) + m
         if len(self._edges):
-            # broad phase: (configuration, edge) pairs whose bounding discs overlap
+            # broad phase: (configuration, edge) pairs within reach of the centre
             gap = point_segment_distance(c[:, None, :], self._edges[None, :, 0],
                                          self._edges[None, :, 1])
             qi, ei = np.nonzero(gap < reach[:, None])
             if len(qi):
-                p0 = self._to_unit(self._edges[ei, 0], c[qi], ct[qi], st[qi], ai[qi], bi[qi])
-                p1 = self._to_unit(self._edges[ei, 1], c[qi], ct[qi], st[qi], ai[qi], bi[qi])
-                touch = point_segment_distance(np.zeros(2), p0, p1) < 1.0
+                e0, e1 = self._edges[ei, 0], self._edges[ei, 1]
+                cq, ctq, stq = c[qi], ct[qi], st[qi]
+                aq, bq = a[qi], b[qi]
+                inner = point_segment_distance(
+                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + m, bq + m),
+                    self._to_unit(e1, cq, ctq, stq, aq + m, bq + m)) < 1.0
+                so = s_out[qi]
+                outer = point_segment_distance(
+                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq * so, bq * so),
+                    self._to_unit(e1, cq, ctq, stq, aq * so, bq * so)) < 1.0
+                touch = inner.copy()
+                amb = outer & ~inner
+                if np.any(amb):
+                    p0 = self._to_body(e0[amb], cq[amb], ctq[amb], stq[amb])
+                    p1 = self._to_body(e1[amb], cq[amb], ctq[amb], stq[amb])
+                    touch[amb] = segment_ellipse_distance(p0, p1, aq[amb], bq[amb]) < m
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
                 hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
@@ -123,27 +147,22 @@ class CollisionChecker:
             r = self._circles[None, :, 2]
             qi, ki = np.nonzero(np.hypot(d[..., 0], d[..., 1]) < reach[:, None] + r)
             if len(qi):
-                dd, rr, aa, bb = d[qi, ki], r[0, ki], ai[qi], bi[qi]
-                bx = ct[qi] * dd[:, 0] + st[qi] * dd[:, 1]
-                by = -st[qi] * dd[:, 0] + ct[qi] * dd[:, 1]
-                # E' ⊕ disc(r) lies inside the ellipse (a'+r, b'+r) and contains E': only
-                # centres between the two need the exact point–ellipse distance.
-                far = (bx / (aa + rr)) ** 2 + (by / (bb + rr)) ** 2 > 1.0
-                touch = (bx / aa) ** 2 + (by / bb) ** 2 <= 1.0
-                amb = ~far & ~touch
-                if np.any(amb):
-                    dist = point_ellipse_distance(np.stack([bx[amb], by[amb]], -1), aa[amb],
-                                                  bb[amb])
-                    touch[amb] = dist < rr[amb]
+                body = self._to_body(self._circles[ki, :2], c[qi], ct[qi], st[qi])
+                dist = point_ellipse_distance(body, a[qi], b[qi])
+                touch = dist < m + r[0, ki]
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
         return hit
 
     @staticmethod
-    def _to_unit(p, c, ct, st, ai, bi) -> np.ndarray:
-        """The affine map ``diag(1/a', 1/b') R(θ)ᵀ (p − C)`` onto the unit-disc frame."""
+    def _to_body(p, c, ct, st) -> np.ndarray:
+        """World points into the body frame: ``R(θ)ᵀ (p − C)``."""
         d = p - c
-        return np.stack([(ct * d[:, 0] + st * d[:, 1]) / ai,
-                         (-st * d[:, 0] + ct * d[:, 1]) / bi], -1)
+        return np.stack([ct * d[:, 0] + st * d[:, 1], -st * d[:, 0] + ct * d[:, 1]], -1)
+
+    @classmethod
+    def _to_unit(cls, p, c, ct, st, ai, bi) -> np.ndarray:
+        """The affine map ``diag(1/a', 1/b') R(θ)ᵀ (p − C)`` onto the unit-disc frame."""
+        return cls._to_body(p, c, ct, st) / np.stack([ai, bi], -1)
 
     def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
         """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
@@ -156,8 +175,9 @@ class CollisionChecker:
         tol = self.margin + self.star_tolerance(q)
         dist = self._distance_to_obstacles(pts).min(-1)
         hit = np.any(dist < tol[:, None], axis=-1)
-        if len(self._vertices):
-            hit |= np.any(self.shape.contains(self._vertices[None], q[:, None, :]), axis=-1)
+        probes = np.concatenate([self._vertices, self._circles[:, :2]])
+        if len(probes):  # an obstacle wholly inside the shape
+            hit |= np.any(self.shape.contains(probes[None], q[:, None, :]), axis=-1)
         xmin, ymin, xmax, ymax = self.bounds
         wall = np.minimum.reduce([pts[..., 0] - xmin, xmax - pts[..., 0], pts[..., 1] - ymin,
                                   ymax - pts[..., 1]]).min(-1)

@@ -281,6 +281,8 @@ def parse(data: dict, path: str = "<memory>") -> Scenario:
             shape = make_shape(kind, coeffs=coeffs.tolist(), vary=vary)
         else:
             shape = make_shape(kind)
+    except ConfigError:
+        raise
     except ValueError as e:
         raise r.fail("shape.kind", str(e)) from None
     n = shape.n
@@ -314,9 +316,10 @@ def parse(data: dict, path: str = "<memory>") -> Scenario:
         k_rho=float(r.number(t, "team", "k_rho", positive=True)),
         k_phi=float(r.number(t, "team", "k_phi", positive=True)),
     )
-    if team.k_phi * dt > 1.0 or team.k_rho * dt > 1.0:
-        raise r.fail("team.k_phi", f"k·dt must be <= 1 for a stable discrete controller "
-                     f"(k_phi·dt={team.k_phi * dt:.3g}, k_rho·dt={team.k_rho * dt:.3g})")
+    for key, k in (("k_rho", team.k_rho), ("k_phi", team.k_phi)):
+        if k * dt > 1.0:
+            raise r.fail(f"team.{key}", f"{key}·world.dt = {k * dt:.3g} must be <= 1 for a "
+                         "stable discrete controller")
 
     p = r.table(data, "planner")
     planner = PlannerConfig(

@@ -154,3 +154,34 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     dy = b * np.sqrt(np.clip(1.0 - (x / a) ** 2, 0.0, None)) - y
     d_in = np.minimum(d, np.minimum(dx, dy))
     return np.where(inside, -d_in, d)
+
+
+def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
+                             iterations: int = 40) -> np.ndarray:
+    """Distance from body-frame segments ``[p0, p1] (k, 2)`` to ellipses ``(a, b) (k,)``.
+
+    The signed distance to a convex set is convex along the segment, so golden-section search
+    on ``t ∈ [0, 1]`` finds its minimum (negative when the segment enters the ellipse).
+    """
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+
+    def f(t: np.ndarray) -> np.ndarray:
+        return point_ellipse_distance(p0 + t[:, None] * d, a, b)
+
+    inv = (np.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = np.zeros(len(p0)), np.ones(len(p0))
+    x1, x2 = hi - inv * (hi - lo), lo + inv * (hi - lo)
+    f1, f2 = f(x1), f(x2)
+    best = np.minimum(np.minimum(f(lo), f(hi)), np.minimum(f1, f2))
+    for _ in range(iterations):
+        left = f1 < f2
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x2n = np.where(left, x1, lo + inv * (hi - lo))
+        x1n = np.where(left, hi - inv * (hi - lo), x2)
+        fn = f(np.where(left, x1n, x2n))
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+        x1, x2 = x1n, x2n
+        best = np.minimum(best, fn)
+    return best

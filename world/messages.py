@@ -9,8 +9,10 @@ the keys) because it must read it without importing robot code.
 World -> robot ``i`` (``world/to/<i>``, sender :data:`WORLD`):
 
 - ``start {"holder": int, "roster": [int]}``: every robot is wired; the holder plans ``τ``.
-- ``tick {"k": int, "t": float, "p": [x, y], "obs": [obstacle]}``: tick ``k`` at mission time
-  ``t``: the robot's own noisy position and the true obstacles within ``sensing_range``.
+- ``tick {"k": int, "t": float, "p": [x, y], "obs": [obstacle] | None}``: tick ``k`` at
+  mission time ``t``: the robot's own noisy position and the true obstacles within
+  ``sensing_range`` (None: the same as in the previous tick; the set is sent whenever it
+  changes and at least once a second).
 - ``stop {"reason": str}``: the mission is over; report and exit.
 
 Robot ``i`` -> world (``world/from/<i>``):
@@ -273,18 +275,20 @@ class Tick:
     k: int
     t: float
     p: np.ndarray  # (2,) noisy position
-    obs: tuple[Obstacle, ...]
+    obs: tuple[Obstacle, ...] | None  # None: unchanged
 
 
-def tick_body(k: int, t: float, p: np.ndarray, obs: Sequence[Obstacle]) -> dict[str, Any]:
-    return {"k": int(k), "t": float(t), "p": [float(p[0]), float(p[1])],
-            "obs": [o.to_wire() for o in obs]}
+def tick_body(k: int, t: float, p: np.ndarray,
+              obs: Sequence[Obstacle] | None) -> dict[str, Any]:
+    return {"k": int(k), "t": float(t), "p": np.asarray(p, float).reshape(2),
+            "obs": None if obs is None else [o.to_wire() for o in obs]}
 
 
 def parse_tick(body: Any) -> Tick:
     b = _body(body, {"k", "t", "p", "obs"})
+    obs = None if b["obs"] is None else obstacles_from_wire(b["obs"])
     return Tick(wire.int_field(b["k"], lo=0, name="k"), wire.finite_float(b["t"], name="t"),
-                wire.float_array(b["p"], (2,), name="p"), obstacles_from_wire(b["obs"]))
+                wire.float_array(b["p"], (2,), name="p"), obs)
 
 
 @dataclass(frozen=True)
@@ -342,7 +346,7 @@ class Cmd:
 
 
 def cmd_body(k: int, w: np.ndarray, pid: PlanId | None) -> dict[str, Any]:
-    return {"k": int(k), "w": [float(w[0]), float(w[1])], "plan": _wire_id(pid)}
+    return {"k": int(k), "w": np.asarray(w, float).reshape(2), "plan": _wire_id(pid)}
 
 
 def parse_cmd(body: Any, roster: Sequence[int]) -> Cmd:

@@ -256,7 +256,12 @@ def braking(t0: float, q0, v0, a_max) -> Plan:
     v0 = np.asarray(v0, float)
     a_max = np.broadcast_to(np.asarray(a_max, float), q0.shape)
     stop = np.abs(v0) / a_max
-    order = np.unique(stop[stop > 0])
+    # stop times that would not advance the clock at t0 (rounding) are merged into the next
+    resolution = 4 * np.spacing(max(abs(t0), 1.0))
+    order = np.unique(stop[stop > resolution])
+    if len(order):
+        order = order[np.concatenate([[True], np.diff(order) > resolution])]
+        stop = np.where(stop <= resolution, 0.0, stop)
     if len(order) == 0:
         return Plan.rest(t0, q0)
     starts = np.concatenate([[0.0], order[:-1]])

@@ -1,0 +1,118 @@
+"""The world's record of a distributed run: plans seen, their spread, failures and rewires.
+
+Kept apart from the Zenoh loop (:mod:`world.server`) so it is plain data and testable.
+Times named ``at``/``seen_at``/``done_at`` are the host's monotonic clock (one clock for every
+process on one machine); ``t`` is mission time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from world.messages import PlanId, PlanReport
+from world.trajectory import Plan
+
+
+@dataclass
+class PlanRecord:
+    """One committed plan and who adopted it when."""
+
+    id: PlanId
+    plan: Plan
+    t_switch: float
+    adopted: dict[int, tuple[float, int]] = field(default_factory=dict)  # robot -> (at, hops)
+    everywhere_at: float | None = None  # monotonic time the last live robot adopted it
+
+    @property
+    def committed_at(self) -> float | None:
+        """When the author adopted (committed) it."""
+        got = self.adopted.get(self.id.author)
+        return None if got is None else got[0]
+
+    def spread(self) -> float | None:
+        """Seconds from the commit until every live robot (then) held it."""
+        c = self.committed_at
+        return None if c is None or self.everywhere_at is None else self.everywhere_at - c
+
+
+@dataclass
+class FailureRecord:
+    """A robot that failed (signalled by the world, or whose token vanished)."""
+
+    robot: int
+    kind: str  # "kill" | "freeze" | "lost" | "missing"
+    t: float
+    at: float | None  # monotonic time of the signal (None if not signalled)
+    rewires: list[dict[str, Any]] = field(default_factory=list)  # neighbours' rewire events
+
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"robot": self.robot, "kind": self.kind, "t": self.t,
+                               "rewired_by": {}}
+        for ev in self.rewires:
+            item = {"cause": ev.get("cause"), "latency": ev.get("latency"),
+                    "new": ev.get("new")}
+            if self.at is not None:
+                item["detect"] = ev["seen_at"] - self.at
+                item["rewired"] = ev["done_at"] - self.at
+            out["rewired_by"][str(ev["robot_from"])] = item
+        return out
+
+
+class Ledger:
+    """Plans by id, failures by robot, and the events of the run in arrival order."""
+
+    def __init__(self) -> None:
+        self.plans: dict[PlanId, PlanRecord] = {}
+        self.newest: PlanId | None = None
+        self.failures: dict[int, FailureRecord] = {}
+        self.events: list[dict[str, Any]] = []
+        self.conflicts = 0
+
+    def plan_report(self, rid: int, rep: PlanReport) -> PlanRecord:
+        """Record that robot ``rid`` adopted ``rep.id``; returns the record."""
+        rec = self.plans.get(rep.id)
+        if rec is None:
+            rec = self.plans[rep.id] = PlanRecord(rep.id, rep.plan, rep.t_switch)
+        elif rec.plan.digest() != rep.plan.digest():
+            self.conflicts += 1  # two different plans under one id
+        rec.adopted.setdefault(rid, (rep.at, rep.hops))
+        if self.newest is None or rep.id > self.newest:
+            self.newest = rep.id
+        return rec
+
+    @property
+    def plan(self) -> Plan | None:
+        """The newest committed plan: the true shape τ(t) the referee evaluates."""
+        return None if self.newest is None else self.plans[self.newest].plan
+
+    def check_everywhere(self, rec: PlanRecord, live: list[int], now: float) -> bool:
+        """Mark ``rec`` as held by every live robot if so (first time only)."""
+        if rec.everywhere_at is None and all(r in rec.adopted for r in live):
+            rec.everywhere_at = max((rec.adopted[r][0] for r in live), default=now)
+            return True
+        return False
+
+    def failure(self, rid: int, kind: str, t: float, at: float | None) -> FailureRecord:
+        if rid not in self.failures:
+            self.failures[rid] = FailureRecord(rid, kind, t, at)
+        return self.failures[rid]
+
+    def rewire(self, rid: int, ev: dict[str, Any]) -> None:
+        """A robot's rewire event; filed under the robot it routed around."""
+        failed = ev.get("robot")
+        if ev.get("cause") in ("delete", "missing") and isinstance(failed, int):
+            rec = self.failures.get(failed)
+            if rec is None:  # the robots saw it before the world did
+                rec = self.failure(failed, "lost", float(ev.get("t", 0.0)), None)
+            rec.rewires.append({**ev, "robot_from": rid})
+
+    def plans_summary(self) -> list[dict[str, Any]]:
+        out = []
+        for pid in sorted(self.plans):
+            rec = self.plans[pid]
+            hops = [h for _, h in rec.adopted.values()]
+            out.append({"id": pid.to_wire(), "cost": rec.plan.cost(), "t_switch": rec.t_switch,
+                        "adopted_by": len(rec.adopted), "spread": rec.spread(),
+                        "max_hops": max(hops, default=0)})
+        return out
