@@ -3,7 +3,8 @@ on the paper scenario with every obstacle known, over many seeds.
 
     python bench/bench_planner.py [--seeds 40] [--budget 1.0] [--config configs/paper.toml]
 
-Prints the percentiles of the time to the first solution, the fraction of seeds solved within the
+Times are CPU seconds of this process (robust to a busy machine). Prints the percentiles of
+the time to the first solution, the fraction of seeds solved within the
 budget, and the distribution of plan_cost / lower_bound. One process, one core.
 """
 
@@ -36,11 +37,11 @@ def main() -> None:
     for seed in range(args.seeds):
         p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, rrt_settings(scen), seed=seed)
         p.reset(0.0, sc.start, np.zeros(sc.shape.n))
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         plan = None
-        while plan is None and time.perf_counter() - t0 < args.cap:
+        while plan is None and time.process_time() - t0 < args.cap:
             plan = p.grow(10)
-        el = time.perf_counter() - t0
+        el = time.process_time() - t0
         times.append(el if plan is not None else np.inf)
         iters.append(p.stats.iterations)
         nodes_rate.append(p.size / el)

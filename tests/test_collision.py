@@ -307,7 +307,7 @@ def test_offset_curve_of_a_circle_is_the_inflated_circle() -> None:
 
 
 def test_offset_curve_lies_between_the_two_bounding_ellipses() -> None:
-    """E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(s·a, s·b), s = 1 + m/min(a, b) (what the exact test uses).
+    """E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(a+λm, b+λm), λ = (a+b)/(2√(ab)) (the exact test's bracket).
 
     The first ellipse is not a superset (that was a bug): the offset curve pokes out of it.
     """
@@ -318,8 +318,8 @@ def test_offset_curve_lies_between_the_two_bounding_ellipses() -> None:
                 p = np.stack([a * np.cos(t), b * np.sin(t)], -1)
                 n = np.stack([b * np.cos(t), a * np.sin(t)], -1)
                 off = p + m * n / np.linalg.norm(n, axis=1, keepdims=True)
-                s = 1.0 + m / min(a, b)
-                assert np.all((off[:, 0] / (s * a)) ** 2 + (off[:, 1] / (s * b)) ** 2
+                lam = (a + b) / (2 * math.sqrt(a * b))
+                assert np.all((off[:, 0] / (a + lam * m)) ** 2 + (off[:, 1] / (b + lam * m)) ** 2
                               <= 1.0 + 1e-9)
                 # every point of E(a+m, b+m) is within m of E
                 inner = np.stack([(a + m) * np.cos(t), (b + m) * np.sin(t)], -1)

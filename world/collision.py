@@ -3,8 +3,8 @@
 Inflation by the safety margin ``m``:
 
 * ellipses (``ellipse``, ``ellipse_fixed_area``): *exact*. The inflated region is the
-  Minkowski sum ``E ⊕ disc(m)``, which lies between ``E(a+m, b+m)`` and ``E(s·a, s·b)`` with
-  ``s = 1 + m/min(a, b)``. The affine map ``x ↦ diag(1/a', 1/b') R(θ)ᵀ (x − C)`` sends each of
+  Minkowski sum ``E ⊕ disc(m)``, which lies between ``E(a+m, b+m)`` and ``E(a+λm, b+λm)``
+  with ``λ = (a+b)/(2√(ab))``. The affine map ``x ↦ diag(1/a', 1/b') R(θ)ᵀ (x − C)`` sends each of
   the two to the unit disc, where a polygon edge touches iff its distance to the origin is
   ``< 1``; an edge between the two is decided by its exact distance to ``E`` (convex along the
   edge, golden section). A circle obstacle collides iff the exact point–ellipse distance of its
@@ -98,8 +98,9 @@ class CollisionChecker:
     def _ellipse_hits(self, q: np.ndarray) -> np.ndarray:
         """Exact test of ``dist(E, obstacle) < m`` for the ellipse ``E`` of semi-axes (a, b).
 
-        ``E ⊕ disc(m)`` lies between two ellipses (support functions, Minkowski's
-        inequality): ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(s·a, s·b)`` with ``s = 1 + m/min(a, b)``.
+        ``E ⊕ disc(m)`` lies between two ellipses (compare support functions):
+        ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(a+λm, b+λm)`` with ``λ = (a+b)/(2√(ab)) >= 1`` (the
+        largest ratio of ``sqrt(a²w + b²(1−w))`` to ``a w + b(1−w)`` over ``w ∈ [0, 1]``).
         The affine map onto the unit disc decides an edge against each of them exactly; only
         edges between the two need the exact segment–ellipse distance (convex along the edge,
         minimized by golden section). Circles compare the exact point–ellipse distance of
@@ -114,7 +115,7 @@ class CollisionChecker:
         xmin, ymin, xmax, ymax = self.bounds
         hit = ((c[:, 0] - hx < xmin) | (c[:, 0] + hx > xmax) | (c[:, 1] - hy < ymin)
                | (c[:, 1] + hy > ymax))
-        s_out = 1.0 + m / np.minimum(a, b)
+        lam = (a + b) / (2.0 * np.sqrt(a * b))
         reach = np.maximum(a, b) + m
         if len(self._edges):
             # broad phase: (configuration, edge) pairs within reach of the centre
@@ -128,10 +129,10 @@ class CollisionChecker:
                 inner = point_segment_distance(
                     np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + m, bq + m),
                     self._to_unit(e1, cq, ctq, stq, aq + m, bq + m)) < 1.0
-                so = s_out[qi]
+                mo = m * lam[qi]
                 outer = point_segment_distance(
-                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq * so, bq * so),
-                    self._to_unit(e1, cq, ctq, stq, aq * so, bq * so)) < 1.0
+                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + mo, bq + mo),
+                    self._to_unit(e1, cq, ctq, stq, aq + mo, bq + mo)) < 1.0
                 touch = inner.copy()
                 amb = outer & ~inner
                 if np.any(amb):

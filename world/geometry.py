@@ -126,14 +126,16 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     b = np.broadcast_to(np.asarray(b, float), x.shape)
     ax2, by2, a2, b2 = (a * x) ** 2, (b * y) ** 2, a * a, b * b
     inside = (x / a) ** 2 + (y / b) ** 2 <= 1.0
-    t = np.zeros_like(x)
-    for _ in range(40):  # Newton, outside points (monotone from the left)
+    # start at the larger of 0 and the root of the dominant term (both left of the root)
+    t = np.maximum(0.0, np.maximum(np.sqrt(ax2) - a2, np.sqrt(by2) - b2))
+    t = np.where(inside, 0.0, t)
+    for _ in range(30):  # Newton, outside points (monotone from the left)
         ua, ub = t + a2, t + b2
         f = ax2 / ua**2 + by2 / ub**2 - 1.0
         fp = -2.0 * (ax2 / ua**3 + by2 / ub**3)
         step = np.where(inside, 0.0, f / np.where(fp < 0, fp, -1.0))
         t = t - step
-        if np.all(np.abs(step) <= 1e-14 * (1.0 + np.abs(t))):
+        if np.all(np.abs(step) <= 1e-12 * (1.0 + np.abs(t))):
             break
     if np.any(inside):
         emin2 = np.minimum(a2, b2)
@@ -157,11 +159,13 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
 
 
 def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
-                             iterations: int = 40) -> np.ndarray:
+                             iterations: int = 20) -> np.ndarray:
     """Distance from body-frame segments ``[p0, p1] (k, 2)`` to ellipses ``(a, b) (k,)``.
 
     The signed distance to a convex set is convex along the segment, so golden-section search
-    on ``t ∈ [0, 1]`` finds its minimum (negative when the segment enters the ellipse).
+    on ``t ∈ [0, 1]`` finds its minimum (negative when the segment enters the ellipse). After 20
+    steps the bracket is 7e-5 of the edge; the distance is then within ~1e-7 m of the minimum
+    (quadratic there), and never below it.
     """
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     d = p1 - p0
