@@ -23,6 +23,7 @@ from agent.robot import Robot, RobotConfig, write_json
 from world.config import ConfigError, load
 from world.messages import PLAN_MAX_BYTES
 from world.mission import mission_draws, team_view, with_robots
+from world.netconf import quiet_gc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                         multicast=args.multicast, lease_ms=args.lease_ms,
                         config_file=args.zenoh_config)
     out = Path(args.out)
+    quiet_gc()
     with zenoh.open(conf) as session:
         node = RingNode(session, run_id=args.run_id, roster=roster, me=args.me,
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace)
@@ -87,9 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, on_term)
         with node:
             reason = robot.run()
-            report = robot.report()
-        report["declared_keys"] = [[d.t, d.op, d.role, d.key] for d in node.declared_keys]
-        write_json(out / f"agent-{args.me}.json", report)
+        write_json(out / f"agent-{args.me}.json", robot.final_report or robot.report())
     return 0 if reason not in ("orphaned", "world_silent") else 1
 
 

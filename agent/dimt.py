@@ -19,10 +19,16 @@ the minimum-acceleration bang-bang profile of that duration, or, if its peak wou
 ``V``, the bang-coast-bang profile that coasts at ``±V`` with the acceleration magnitude
 chosen to meet ``T`` exactly.
 
-All functions are pure numpy and broadcast; nothing expensive is validated.
+Tie handling: where ``Tmin`` is discontinuous (same-sign velocities at the tie) a
+rounded tie counts as the tie (see :data:`TIE_RTOL`); everything else is computed exactly.
+
+All functions are pure numpy and broadcast; nothing expensive is validated (only
+:func:`profile` checks a caller-given ``T``, for a single state).
 """
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,9 +50,9 @@ FloatArray = NDArray[np.float64]
 #: ``d = (v0+v1)|v1−v0|/(2a)``: just on one side (``σ = sign v``) it tends to the single
 #: ramp, just on the other (``σ = −sign v``) it is at least the upper end of the infeasible
 #: interval.  On that far side, ``|d − (v0+v1)|v1−v0|/(2a)|`` up to
-#: ``TIE_RTOL·(|d| + |ramp distance|) + ε(|p0| + |p1|)`` (rounding of the inputs) counts as
-#: the tie, so a rounded tie never jumps to the far branch.  Everywhere else ``Tmin`` is
-#: continuous and computed exactly, without snapping.
+#: ``TIE_RTOL·(|d| + |ramp distance|) + ε(|p0| + |p1| + (v0² + v1²)/a)`` (rounding of the
+#: inputs, positions and velocities) counts as the tie, so a rounded tie never jumps to the
+#: far branch.  Everywhere else ``Tmin`` is continuous and computed exactly, no snapping.
 TIE_RTOL = 1e-13
 _EPS = float(np.finfo(np.float64).eps)
 #: Pieces shorter than this (seconds) are merged away in :func:`profile`.
@@ -60,9 +66,49 @@ def _f(x: ArrayLike) -> FloatArray:
 
 
 _TINY = 1e-300
-#: Elements (columns x dimensions) per block in :func:`sync_time`: keeps the temporaries
-#: cache-resident and their allocations cheap.
+#: Elements (columns x dimensions) per block in :func:`sync_time`: keeps the work buffers
+#: cache-resident.
 _BLOCK_ELEMS = 32768
+_N_FLOAT = 17
+_N_BOOL = 5
+
+
+class _Workspace:
+    """Preallocated float/bool buffers, so that the kernel allocates nothing per call.
+
+    Allocating and freeing a few dozen 100-kB temporaries per block makes numpy fault in
+    fresh pages again and again (malloc returns them to the OS); reusing buffers keeps
+    :func:`sync_time` fast and its timing steady.
+    """
+
+    __slots__ = ("f", "b", "shape")
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = shape
+        self.f = [np.empty(shape) for _ in range(_N_FLOAT)]
+        self.b = [np.empty(shape, dtype=bool) for _ in range(_N_BOOL)]
+
+    def view(self, k: int) -> _Workspace:
+        """The first ``k`` columns of a 2-D workspace (no copy)."""
+        if k == self.shape[1]:
+            return self
+        ws = _Workspace.__new__(_Workspace)
+        ws.shape = (self.shape[0], k)
+        ws.f = [x[:, :k] for x in self.f]
+        ws.b = [x[:, :k] for x in self.b]
+        return ws
+
+
+_LOCAL = threading.local()
+
+
+def _block_workspace(n: int, k: int) -> _Workspace:
+    """Thread-local cached workspace of at least ``(n, k)``, viewed as ``(n, k)``."""
+    ws = getattr(_LOCAL, "ws", None)
+    if ws is None or ws.shape[0] != n or ws.shape[1] < k:
+        ws = _Workspace((n, k))
+        _LOCAL.ws = ws
+    return ws.view(k)
 
 
 def _kernel(
@@ -72,69 +118,95 @@ def _kernel(
     v1: FloatArray,
     vmax: FloatArray,
     amax: FloatArray,
+    ws: _Workspace,
     interval: bool = True,
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
     """Elementwise ``Tmin`` and the infeasible interval ``(lo, hi)`` valid where ``has``.
 
-    Written for speed (few temporaries, no ``np.where``); all inputs broadcast.  The
-    bang-bang and bang-coast-bang times share one formula: with ``s = |vp|`` and
-    ``w = min(s, V)``, ``Tmin = (w + s²/w − σ(v0 + v1)) / a`` (``w = s`` gives
-    ``(2s − σ(v0 + v1))/a``; ``w = V`` gives the two ramps plus the coast).
+    Inputs broadcast to ``ws.shape``; every result lives in ``ws`` (valid until its next
+    use).  Written for speed: no allocation, no ``np.where``.  The bang-bang and
+    bang-coast-bang times share one formula: with ``s = |vp|`` and ``w = min(s, V)``,
+    ``Tmin = (w + s²/w − σ(v0 + v1)) / a`` (``w = s`` gives ``(2s − σ(v0 + v1))/a``;
+    ``w = V`` gives the two ramps plus the coast).
     """
-    inv_a = 1.0 / amax
-    # Broadcast views make every temporary below full-shape, so the in-place ops are safe.
-    p0, v0, p1, v1, vmax, amax, inv_a = np.broadcast_arrays(p0, v0, p1, v1, vmax, amax, inv_a)
-    d = p1 - p0
-    ramp = np.abs(v1 - v0)
+    f, b = ws.f, ws.b
+    tmp, btmp = f[0], b[0]
+    inv_a = np.divide(1.0, amax, out=f[1])
+    d = np.subtract(p1, p0, out=f[2])
+    ramp = np.subtract(v1, v0, out=f[3])
+    np.abs(ramp, out=ramp)
     ramp *= inv_a  # |v1 − v0| / a
-    vsum = v0 + v1
-    h = vsum * ramp
+    vsum = np.add(v0, v1, out=f[4])
+    h = np.multiply(vsum, ramp, out=f[5])
     h *= 0.5  # (v0 + v1)|v1 − v0| / (2a)
-    extra = d - h
-    tol = np.abs(d) + np.abs(h)
-    tol *= TIE_RTOL
-    tol += (np.abs(p0) + np.abs(p1)) * _EPS
-    same = v0 * v1 > 0.0
-    sigma = np.copysign(1.0, extra)
-    # snap only on the far (discontinuous) side; the near side is continuous down to the tie
-    tie = np.abs(extra) <= tol
-    tie &= same
-    tie &= sigma * v0 < 0.0
-    tie |= extra == 0.0
-    sq = v0 * v0
-    sq += v1 * v1
+    extra = np.subtract(d, h, out=f[6])
+    sq = np.multiply(v0, v0, out=f[7])
+    sq += np.multiply(v1, v1, out=tmp)
     sq *= 0.5  # (v0² + v1²)/2
-    r = sigma * d
+    tol = np.abs(d, out=f[8])
+    tol += np.abs(h, out=tmp)
+    tol *= TIE_RTOL
+    scale = np.multiply(sq, inv_a, out=f[9])
+    scale *= 2.0
+    scale += np.abs(p0, out=tmp)
+    scale += np.abs(p1, out=tmp)
+    scale *= _EPS
+    tol += scale  # rounding of the inputs: ε(|p0| + |p1| + (v0² + v1²)/a)
+    same = np.greater(np.multiply(v0, v1, out=tmp), 0.0, out=b[1])
+    sigma = np.copysign(1.0, extra, out=f[10])
+    # snap only on the far (discontinuous) side; the near side is continuous down to the tie
+    tie = np.less_equal(np.abs(extra, out=tmp), tol, out=b[2])
+    tie &= same
+    sv0 = np.multiply(sigma, v0, out=f[11])  # σ v0
+    tie &= np.less(sv0, 0.0, out=btmp)
+    tie |= np.equal(extra, 0.0, out=btmp)
+    r = np.multiply(sigma, d, out=f[12])
     r *= amax
     r += sq
-    np.maximum(r, 0.0, out=r)  # vp² = σ a d + (v0² + v1²)/2
-    s = np.sqrt(r)
-    w = np.minimum(s, vmax)
+    # vp² = σ a d + (v0² + v1²)/2.  |vp| >= σv0, σv1 holds exactly (both ramps take t >= 0);
+    # enforce it under rounding (r is left untouched, and exact, when it already holds).
+    floor = np.maximum(sv0, np.multiply(sigma, v1, out=tmp), out=f[13])
+    np.maximum(floor, 0.0, out=floor)
+    floor *= floor
+    np.maximum(r, floor, out=r)
+    s = np.sqrt(r, out=f[13])
+    w = np.minimum(s, vmax, out=f[14])
     np.maximum(w, _TINY, out=w)
-    t = r / w
+    t = np.divide(r, w, out=f[15])
     t += w
-    t -= sigma * vsum
+    t -= np.multiply(sigma, vsum, out=tmp)
     t *= inv_a
-    t -= tie * (t - ramp)  # the tie is a single ramp
+    np.maximum(t, ramp, out=t)  # |v1 − v0|/a is a lower bound (cancellation above)
+    np.copyto(t, ramp, where=tie)  # the tie is a single ramp
     if not interval:
         return t, t, t, tie
-    ad = np.abs(d)
+    ad = np.abs(d, out=f[5])
     ad *= amax
-    g = sq - ad  # vm² = (v0² + v1²)/2 − a|d|
-    has = tie | (sigma * v0 > 0.0)
+    g = np.subtract(sq, ad, out=f[6])  # vm² = (v0² + v1²)/2 − a|d|
+    has = np.greater(sv0, 0.0, out=b[3])
+    has |= tie
     has &= same
-    has &= g >= 0.0
+    has &= np.greater_equal(g, 0.0, out=btmp)
     np.maximum(g, 0.0, out=g)
-    vm2 = np.sqrt(g)
+    vm2 = np.sqrt(g, out=g)
     vm2 *= 2.0
-    speed = np.abs(v0) + np.abs(v1)
-    lo = speed - vm2
+    speed = np.abs(v0, out=f[7])
+    speed += np.abs(v1, out=tmp)
+    lo = np.subtract(speed, vm2, out=f[8])
     lo *= inv_a
     np.maximum(lo, t, out=lo)  # mathematically lo >= Tmin; keeps Tmin out of its own interval
-    hi = speed + vm2
+    hi = np.add(speed, vm2, out=f[9])
     hi *= inv_a
     np.maximum(hi, lo, out=hi)
     return t, lo, hi, has
+
+
+def _analyze(
+    args: list[FloatArray], interval: bool = True
+) -> tuple[tuple[int, ...], FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`_kernel` on arbitrary broadcasting inputs, with a one-off workspace."""
+    shape = np.broadcast_shapes(*(x.shape for x in args))
+    return (shape, *_kernel(*args, ws=_Workspace(shape), interval=interval))
 
 
 def min_time(
@@ -149,9 +221,8 @@ def min_time(
     All arguments broadcast (e.g. ``(..., n)`` states against ``(n,)`` limits); the result
     has the broadcast shape.  Requires ``|v0|, |v1| <= V`` and ``a > 0``.
     """
-    args = [_f(x) for x in (p0, v0, p1, v1, v_max, a_max)]
-    t = _kernel(*args, interval=False)[0]
-    return np.broadcast_to(t, np.broadcast_shapes(*(x.shape for x in args))).copy()
+    _, t, _, _, _ = _analyze([_f(x) for x in (p0, v0, p1, v1, v_max, a_max)], interval=False)
+    return t
 
 
 def infeasible_interval(
@@ -164,12 +235,8 @@ def infeasible_interval(
     ``((|v0| + |v1| − 2vm)/a, (|v0| + |v1| + 2vm)/a)``.  When ``vm = 0`` both ends coincide
     (an empty open interval).  Broadcasts like :func:`min_time`.
     """
-    args = [_f(x) for x in (p0, v0, p1, v1, v_max, a_max)]
-    shape = np.broadcast_shapes(*(x.shape for x in args))
-    _, lo, hi, has = _kernel(*args)
-    lo = np.broadcast_to(np.where(has, lo, np.nan), shape).copy()
-    hi = np.broadcast_to(np.where(has, hi, np.nan), shape).copy()
-    return lo, hi
+    _, _, lo, hi, has = _analyze([_f(x) for x in (p0, v0, p1, v1, v_max, a_max)])
+    return np.where(has, lo, np.nan), np.where(has, hi, np.nan)
 
 
 def _rows(x: FloatArray, shape: tuple[int, ...], m: int) -> FloatArray:
@@ -180,20 +247,23 @@ def _rows(x: FloatArray, shape: tuple[int, ...], m: int) -> FloatArray:
     return np.broadcast_to(x, shape).reshape(m, n)
 
 
-def _sync_block(args: list[FloatArray], n: int) -> FloatArray:
+def _sync_block(args: list[FloatArray], ws: _Workspace) -> FloatArray:
     """:func:`sync_time` on one block of ``(n, k)`` (or ``(n, 1)``) columns; returns ``(k,)``."""
-    t, lo, hi, has = _kernel(*args)
+    t, lo, hi, has = _kernel(*args, ws=ws)
+    n = ws.shape[0]
     tt = np.maximum.reduce(t, axis=0)
     if not has.any():
         return tt
+    inside = ws.b[4]
+    raised = ws.f[16]
     for _ in range(n):
-        inside = lo < tt
-        inside &= tt < hi
+        np.less(lo, tt, out=inside)
+        inside &= np.less(tt, hi, out=ws.b[0])
         inside &= has
         if not inside.any():
             break
-        raised = np.maximum.reduce(inside * hi, axis=0)
-        np.maximum(tt, raised, out=tt)
+        np.multiply(inside, hi, out=raised)
+        np.maximum(tt, np.maximum.reduce(raised, axis=0), out=tt)
     return tt
 
 
@@ -204,7 +274,7 @@ def sync_time(
 
     ``T = maxᵢ Tminᵢ``; while ``loᵢ < T < hiᵢ`` for some dimension, ``T ← hiᵢ`` (the largest
     such upper end; at most ``n`` rounds).  Fully vectorized over the leading axes; the work
-    is done on a transposed ``(n, m)`` layout in cache-sized blocks.
+    is done on a transposed ``(n, m)`` layout in cache-sized blocks with reused buffers.
     """
     args = [_f(x) for x in (q0, v0, q1, v1, v_max, a_max)]
     shape = np.broadcast_shapes(*(x.shape for x in args))
@@ -212,16 +282,17 @@ def sync_time(
     lead = shape[:-1]
     m = int(np.prod(lead)) if lead else 1
     rows = [_rows(x, shape, m) for x in args]
-    # Transposed (n, block) layout: long inner loops, cache-resident temporaries.
+    # Transposed (n, block) layout: long inner loops, cache-resident buffers.
     consts = [r.T if r.shape[0] == 1 else None for r in rows]
     out = np.empty(m)
     step = max(256, _BLOCK_ELEMS // max(n, 1))
     for j in range(0, m, step):
+        k = min(step, m - j)
         blk = [
-            c if c is not None else np.ascontiguousarray(r[j : j + step].T)
+            c if c is not None else np.ascontiguousarray(r[j : j + k].T)
             for c, r in zip(consts, rows, strict=True)
         ]
-        out[j : j + step] = _sync_block(blk, n)
+        out[j : j + k] = _sync_block(blk, _block_workspace(n, min(step, m)).view(k))
     return out.reshape(lead)
 
 
@@ -262,9 +333,9 @@ def fixed_time_1d(
     tt = np.where(pos, ta, 1.0)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         b = 2.0 * d - (v0a + v1a) * tt
-        disc = np.sqrt(b * b + (tt * dv) ** 2)
+        disc = np.hypot(b, tt * dv)  # √(b² + T²(v1 − v0)²) without under/overflow
         sgn = np.where(b > 0.0, 1.0, np.where(b < 0.0, -1.0, np.sign(dv)))
-        alpha = (b + sgn * disc) / (tt * tt)
+        alpha = (b + sgn * disc) / tt / tt  # (not / T²: no underflow for tiny T)
         if clip:
             alpha = np.clip(alpha, -am, am)
         nz = alpha != 0.0
@@ -354,7 +425,7 @@ def profile(
         raise ValueError(f"profile expects single (n,) states, got shape {q0a.shape}")
     n = q0a.shape[0]
     cols = [x.reshape(n, 1) for x in (q0a, v0a, q1a, v1a, vm, am)]
-    t_sync = float(_sync_block(cols, n)[0])
+    t_sync = float(_sync_block(cols, _Workspace((n, 1)))[0])
     if T is None:
         t_total = t_sync
     else:
@@ -362,7 +433,7 @@ def profile(
         slack = T_RTOL * max(t_total, t_sync, 1e-300)
         if t_total < t_sync - slack:
             raise ValueError(f"T = {t_total!r} is below the synchronized minimum {t_sync!r}")
-        _, lo, hi, has = _kernel(*cols)
+        _, _, lo, hi, has = _analyze(cols)
         bad = has & (lo + slack < t_total) & (t_total < hi - slack)
         if bad.any():
             i = int(np.flatnonzero(bad.ravel())[0])
@@ -396,8 +467,7 @@ def truncate(durations: ArrayLike, acc: ArrayLike, t: float) -> tuple[FloatArray
     """
     dur = _f(durations)
     acc_a = _f(acc)
-    ends = np.cumsum(dur)
-    starts = ends - dur
+    starts = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
     new = np.minimum(dur, t - starts)
     keep = new > 0.0
     return new[keep].copy(), acc_a[keep].copy()

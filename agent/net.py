@@ -29,7 +29,6 @@ hears me too.
 
 from __future__ import annotations
 
-import json
 import queue
 import time
 import uuid
@@ -42,6 +41,7 @@ import zenoh
 from agent.ring import RelayDeduper, check_roster, neighbours, walk
 from world import wire
 from world.keys import RunKeys
+from world.netconf import zenoh_config as zenoh_config  # re-exported
 from world.wire import DropCounter, DropReason, Message, WireError
 
 RELAY_KIND = "relay"
@@ -50,40 +50,12 @@ STATE_KIND = "state"
 # Relays are rare, must not be lost and are latency-critical: BLOCK instead of the default
 # DROP (Zenoh's tx queue holds only 2 batches per priority; DROP discards after waiting 1 ms),
 # and express (unbatched). States keep DROP: the newest one supersedes a lost one, and the
-# owner's loop never blocks on a slow neighbour.
+# owner's loop never blocks on a slow neighbour. Messages to the world (commands, plan
+# reports, events) must not be lost either: the lockstep world waits for them.
 _PUB_OPTIONS: dict[str, dict[str, Any]] = {
     "relay": {"congestion_control": zenoh.CongestionControl.BLOCK, "express": True},
+    "world": {"congestion_control": zenoh.CongestionControl.BLOCK, "express": True},
 }
-
-
-def zenoh_config(
-    *,
-    listen: Sequence[str],
-    connect: Sequence[str],
-    multicast: bool = False,
-    lease_ms: int = 1000,
-    keep_alive: int = 4,
-    gossip: bool = True,
-    config_file: str | None = None,
-) -> zenoh.Config:
-    """A peer-mode config. Explicit arguments override what ``config_file`` says.
-
-    ``lease_ms`` is the lease *this* process announces: a frozen process is noticed by the
-    others after its own lease, so 1000 ms gives a SIGSTOP detection within ~1 s.
-    ``keep_alive`` is the number of keep-alives sent per lease. With ``multicast=False``,
-    peers find each other through ``connect`` endpoints plus gossip (full mesh).
-    """
-    if lease_ms <= 0 or keep_alive <= 0:
-        raise ValueError("lease_ms and keep_alive must be positive")
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
-    conf.insert_json5("scouting/gossip/enabled", json.dumps(bool(gossip)))
-    conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
-    conf.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
-    return conf
 
 
 def new_incarnation() -> str:

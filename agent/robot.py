@@ -49,6 +49,7 @@ from world.perimeter import wrap_pos
 from world.trajectory import Plan
 from world.wire import DropReason, WireError
 
+EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
 HELLO_PERIOD = 0.2  # s, until the first tick
 HEARTBEAT_PERIOD = 0.1  # s, state published before the first tick (links get confirmed)
 RESEND_AFTER = 0.3  # s a neighbour must lag behind my plan before I relay it again
@@ -112,6 +113,8 @@ class Robot:
         self.winners: list[msg.Winner] = []
         self.stats = RobotStats()
         self.stop_reason: str | None = None
+        self.final_report: dict[str, Any] | None = None  # taken when the mission stops
+        self._exit = False
         self.terminate = False
         dt = scen.world.dt
         ticks_per_round = max(1, round(scen.planner.round / dt))
@@ -126,6 +129,8 @@ class Robot:
         self._tick_qd: np.ndarray | None = None
         self._phi = 0.0
         self._nb_deadline = 0.0
+        self._confirmed: set[int] = set()
+        self._state: dict[str, Any] | None = None  # my latest state body
         self._stale: dict[int, int | None] = {}  # neighbour -> state seq when it timed out
         self._last_states: dict[int, NeighbourState] = {}
         self._states: dict[int, tuple[int, str, msg.State | None]] = {}
@@ -156,35 +161,41 @@ class Robot:
                 break
             res = self.node.poll(self._poll_timeout())
             self._handle(res)
+            self._confirm_links()
             self._housekeeping()
             if self._tick is not None:
                 self._try_finish_tick()
             elif self._can_grow():
                 self._grow(1)
-        try:
-            self.node.send_world(msg.BYE, {})
-        except Exception:  # the session may be closing under us; the report matters more
-            pass
+        self.final_report = self.report()
+        if self.stop_reason in ("orphaned", "terminated", "world_silent"):
+            return self.stop_reason
+        self.node.send_world(msg.BYE, {})
+        deadline = time.monotonic() + EXIT_WAIT
+        while not self._exit and not self.terminate and time.monotonic() < deadline:
+            res = self.node.poll(0.05)
+            self._exit = any(m.kind == msg.EXIT and m.sender == msg.WORLD for m in res.world)
         return self.stop_reason
 
     def _poll_timeout(self) -> float:
-        if self._tick is not None:
-            return 0.001
+        """How long to wait for the next message: a message wakes the loop anyway."""
+        if self._tick is not None:  # waiting for neighbours' states, until the deadline
+            return min(0.05, max(0.0, self._nb_deadline - time.monotonic()))
         if self._can_grow():
             return 0.0
-        return 0.02
+        return 0.05
 
     def _handle(self, res: PollResult) -> None:
         while self._backlog:
             self._handle_one(self._backlog.pop(0))
-        self._handle_one(res)
         self._last_states = res.states
+        self._handle_one(res)
 
     def _handle_one(self, res: PollResult) -> None:
         for ev in res.rewires:
             self._on_rewire(ev)
         for r in res.relays:
-            self._guarded(self._on_relay, r, r.kind)
+            self._guarded(self._on_relay, r)
         ticks: list[msg.Tick] = []
         for m in res.world:
             if m.sender != msg.WORLD:
@@ -208,6 +219,24 @@ class Robot:
             self.node.drops.add("handler_error")
             traceback.print_exc(file=sys.stderr)
 
+    def _confirm_links(self) -> None:
+        """Publish my state again when a neighbour first shows it is wired to me.
+
+        Its state lists me only after it subscribed to my keys, so a state I publish from now
+        on reaches it; the one I published before (for this tick) may have been missed.
+        """
+        current = {r for r in self.node.neighbours if r is not None}
+        self._confirmed &= current
+        fresh = [r for r in current - self._confirmed if self.node.link_confirmed(r)]
+        if fresh:
+            self._confirmed.update(fresh)
+            if self._state is not None:
+                self.node.publish_state(self._state)
+
+    def _publish_state(self, k: int, phi: float | None) -> None:
+        self._state = msg.state_body(k, phi, self.plan_id)
+        self.node.publish_state(self._state)
+
     def _housekeeping(self) -> None:
         now = time.monotonic()
         if not self._ticking:
@@ -218,7 +247,8 @@ class Robot:
                     self.node.incarnation, os.getpid(), linked=linked, started=self._started))
             if now >= self._next_heartbeat:
                 self._next_heartbeat = now + HEARTBEAT_PERIOD
-                self.node.publish_state(msg.state_body(-1, None, self.plan_id))
+                self._publish_state(-1, None)
+                self._sync_neighbours(self._neighbour_states())
         if now >= self._next_watchdog:
             self._next_watchdog = now + 0.5
             if self.cfg.parent_pid is not None and os.getppid() != self.cfg.parent_pid:
@@ -241,6 +271,8 @@ class Robot:
                     self._first_plan()
         elif m.kind == msg.STOP:
             self.stop_reason = msg.parse_stop(m.body)
+        elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
+            self.stop_reason, self._exit = self.stop_reason or "exit", True
         else:
             raise WireError(DropReason.UNKNOWN_KIND, m.kind)
 
@@ -278,12 +310,14 @@ class Robot:
         q, qd, _ = self.plan.state(np.array(tick.t))
         _, phi = self.shape.to_body(tick.p, q)
         self._phi = float(phi)
-        self.node.publish_state(msg.state_body(tick.k, self._phi, self.plan_id))
+        self._publish_state(tick.k, self._phi)
         self._tick, self._tick_q, self._tick_qd = tick, q, qd
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
         self._try_finish_tick()
 
     def _sense(self, tick: msg.Tick) -> None:
+        if tick.obs is None:
+            return
         fresh = self.knowledge.learn(tick.obs)
         if not fresh:
             return
@@ -320,10 +354,19 @@ class Robot:
                       self.gains)
         self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
         self._tick = None
-        self._sync_neighbours({r: st[1] for r, st in latest.items() if st and st[1]})
+        self._sync_neighbours(self._neighbour_states())
         self._quota = self._quota_per_tick
         self._grow_deadline = (math.inf if self.lockstep else
                                time.monotonic() + self.cfg.grow_fraction * self.scen.world.dt)
+
+    def _neighbour_states(self) -> dict[int, msg.State]:
+        """The current neighbours' latest valid states."""
+        out = {}
+        for r in self.node.neighbours:
+            got = None if r is None else self._neighbour(r)
+            if got is not None and got[1] is not None:
+                out[r] = got[1]
+        return out
 
     def _neighbour(self, rid: int) -> tuple[int, msg.State | None] | None:
         """``(seq, parsed state or None if bad)`` of a neighbour's latest state, cached."""
@@ -438,6 +481,13 @@ class Robot:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
 
     def _on_rewire(self, ev: RewireEvent) -> None:
+        """A neighbour is gone (or back): report it, relay ``failure``, tell the new one.
+
+        The new neighbour may have missed my state of this tick; publishing it again here,
+        and once more when it shows it is wired to me (:meth:`_confirm_links`), gets it there.
+        """
+        if self._state is not None:
+            self.node.publish_state(self._state)
         self._event("rewire", robot=ev.robot, cause=ev.cause, old=list(ev.old),
                     new=list(ev.new), seen_at=ev.seen_at, done_at=ev.done_at,
                     latency=ev.latency)
@@ -460,6 +510,7 @@ class Robot:
         return {
             "robot": self.me, "incarnation": n.incarnation, "pid": os.getpid(),
             "holder": self.has_token, "stop_reason": self.stop_reason,
+            "cpu_s": time.process_time(),
             "plan": None if self.plan_id is None else self.plan_id.to_wire(),
             "plan_digest": None if self.plan is None else self.plan.digest(),
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),

@@ -1,4 +1,4 @@
-"""``ringfence`` command line: ``sim`` (in-process), and the distributed commands."""
+"""``ringfence`` command line: ``sim`` (in-process), ``run`` (distributed), ``agent``, ``world``."""
 
 from __future__ import annotations
 
@@ -71,10 +71,78 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=_sim)
+
+    r = sub.add_parser("run", help="the distributed system: a world process and one process "
+                       "per robot over Zenoh")
+    r.add_argument("config")
+    r.add_argument("--robots", type=int, default=None, help="team size (overrides the config)")
+    r.add_argument("--seed", type=int, default=None)
+    r.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: a tick when every robot answered (repeatable, fast); "
+                        "realtime: a tick every dt of wall time")
+    r.add_argument("--headless", action="store_true", help="no live view, plain log lines")
+    r.add_argument("--kill", action="append", default=[], metavar="ID@T",
+                   help="SIGKILL robot ID at mission time T (repeatable)")
+    r.add_argument("--freeze", action="append", default=[], metavar="ID@T",
+                   help="SIGSTOP robot ID at mission time T (detected by the Zenoh lease)")
+    r.add_argument("--summary-json")
+    r.add_argument("--metrics", help="per robot per tick CSV")
+    r.add_argument("--time-limit", type=float, default=None, help="mission time limit (s)")
+    r.add_argument("--wall-limit", type=float, default=None,
+                   help="wall-clock limit (s); default 120 + 3 x the mission time limit")
+    r.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
+    r.add_argument("--zenoh-config", default=None, help="JSON5 Zenoh config for every process")
+    r.add_argument("--connect", action="append", default=[], metavar="EP",
+                   help="extra Zenoh endpoint every process connects to (repeatable)")
+    r.add_argument("--listen", action="append", default=[], metavar="EP",
+                   help="endpoint the world listens on (default tcp/127.0.0.1:<free port>)")
+    r.add_argument("--multicast", action="store_true", help="multicast scouting on")
+    r.add_argument("--lease-ms", type=int, default=1000,
+                   help="Zenoh lease of every process: a frozen one is noticed after ~this")
+    r.add_argument("--tick-deadline", type=float, default=1.0,
+                   help="lockstep: longest wait for a tick's answers (wall s)")
+    r.add_argument("--nb-wait", type=float, default=0.5,
+                   help="lockstep: longest wait of a robot for its neighbours' state (wall s)")
+    r.add_argument("--run-dir", default=None, help="default runs/<run-id>")
+    r.add_argument("--run-id", default=None, help="default a fresh uuid")
+    r.set_defaults(func=_run)
+
+    sub.add_parser("agent", add_help=False, help="one robot process (python -m agent --help)")
+    sub.add_parser("world", add_help=False, help="the world process (python -m world --help)")
     return p
 
 
+def _run(args: argparse.Namespace) -> int:
+    from ringfence.launcher import Launcher, RunOptions
+    from world.faults import FaultSpec
+
+    try:
+        kills = [FaultSpec.parse(x, "kill") for x in args.kill]
+        freezes = [FaultSpec.parse(x, "freeze") for x in args.freeze]
+    except ValueError as e:
+        print(f"ringfence run: {e}", file=sys.stderr)
+        return 2
+    opts = RunOptions(
+        config=args.config, robots=args.robots, seed=args.seed, clock=args.clock,
+        headless=args.headless, kills=kills, freezes=freezes, summary_json=args.summary_json,
+        metrics=args.metrics, time_limit=args.time_limit, settle=args.settle,
+        zenoh_config=args.zenoh_config, connect=args.connect, listen=args.listen,
+        multicast=args.multicast, lease_ms=args.lease_ms, tick_deadline=args.tick_deadline,
+        nb_wait=args.nb_wait,
+        run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit)
+    return Launcher(opts).run()
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "agent":
+        from agent.cli import main as agent_main
+
+        return agent_main(argv[1:])
+    if argv and argv[0] == "world":
+        from world.cli import main as world_main
+
+        return world_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -1,51 +1,8 @@
-"""Run outputs shared by ``ringfence sim`` and ``ringfence run``: summary JSON and metrics CSV."""
+"""Run outputs shared by ``ringfence sim`` and ``ringfence run``: summary JSON and metrics CSV.
 
-from __future__ import annotations
+The writers live in :mod:`world.output` (the world process writes them too); re-exported here.
+"""
 
-import csv
-import json
-import math
-import os
-from collections.abc import Iterable
-from pathlib import Path
+from world.output import METRICS_HEADER, read_metrics, write_metrics, write_summary
 
-METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance")
-
-
-def _clean(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if hasattr(x, "item"):
-        return _clean(x.item())
-    return x
-
-
-def write_summary(path: str | os.PathLike, summary: dict) -> None:
-    """Write atomically (temp file + rename) so a reader never sees half a summary."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_clean(summary), indent=2, allow_nan=False))
-    tmp.replace(path)
-
-
-def write_metrics(path: str | os.PathLike, rows: Iterable[tuple]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(METRICS_HEADER)
-        for r in rows:
-            w.writerow([f"{r[0]:.3f}", r[1], *(f"{x:.6g}" for x in r[2:])])
-    tmp.replace(path)
-
-
-def read_metrics(path: str | os.PathLike) -> list[dict]:
-    with open(path, newline="") as f:
-        return [{k: (int(v) if k == "robot" else float(v)) for k, v in row.items()}
-                for row in csv.DictReader(f)]
+__all__ = ["METRICS_HEADER", "read_metrics", "write_metrics", "write_summary"]

@@ -1,13 +1,18 @@
 """Tests for ``agent.dimt`` (exact double-integrator minimum time) against ruckig.
 
 Ruckig 0.19 accepts ``max_jerk = inf`` (its second-order, acceleration-limited mode), so
-times are compared at 1e-9 relative.  Near-tie states built with floating point
-(``d ≈ (v0 + v1)|v1 − v0|/(2a)`` up to rounding, same-sign velocities) are a genuine
-discontinuity of the minimum time: ruckig then often returns the far branch (the upper
-end of the infeasible interval) or raises, while ``dimt`` snaps to the single ramp within
-``TIE_RTOL``.  Those cases are checked separately: either both agree, or ``dimt`` gives
-the ramp time (and its profile lands), ruckig the interval's upper end.  Exactly
-representable ties must agree.
+times are compared at 1e-9 relative (+1e-12 absolute), no loosening needed.  Known
+differences, each checked in its own way instead:
+
+* Near ties (``d`` within rounding of ``(v0 + v1)|v1 − v0|/(2a)``, not exactly on it):
+  with same-sign velocities ``Tmin`` jumps there from the ramp time to the interval's
+  upper end, and ruckig picks either branch (or raises); ``dimt`` snaps the far side to
+  the ramp.  With a velocity at rest the time is ``√(rounding)``-sensitive: ~1e-6 only.
+  Exactly representable ties must agree at 1e-9.
+* Dimensions already at their goal: ``dimt`` gives exactly 0; ruckig can give ~1e-9 (tiny
+  velocities) and, when every dimension is already at its (moving) goal, a positive
+  sync time instead of 0.
+* Ruckig raises on a few exact edge inputs; the profile is then checked on its own.
 """
 
 from __future__ import annotations
@@ -161,30 +166,78 @@ def dyadic_tie_problem(draw, n=None):
 # ------------------------------------------------------------------ against ruckig
 
 
-def assert_matches_ruckig(problem) -> None:
+def near_tie(problem, exact_zero: bool = True) -> np.ndarray:
+    """Dimensions within rounding of the tie d = (v0+v1)|v1−v0|/(2a).
+
+    A tie that is exact in floating point may still be off in real arithmetic (ruckig's
+    own rounding then shows through a ``√``), so it counts unless ``exact_zero=False``
+    (inputs known to be exact, e.g. dyadic).
+    """
     p0, v0, p1, v1, vmax, amax = problem
+    d = p1 - p0
+    h = 0.5 * (v0 + v1) * np.abs(v1 - v0) / amax
+    extra = np.abs(d - h)
+    thr = 1e-12 * (np.abs(d) + np.abs(h)) + 1e-15 * (
+        np.abs(p0) + np.abs(p1) + (v0**2 + v1**2) / amax
+    )
+    return (extra <= thr) & ((extra > 0.0) | exact_zero)
+
+
+def check_near_tie_dim(problem, i, ti, ti_rk) -> None:
+    """Near a tie ``Tmin`` is ill-conditioned; check what must hold whatever the rounding.
+
+    Same-sign velocities: ``Tmin`` jumps there from the ramp time to (at least) the
+    interval's upper end.  dimt gives the ramp (exact tie, snapped far side) or the near
+    branch; ruckig either branch.  Otherwise ``Tmin`` is continuous but, where the ramp
+    starts or ends at rest, behaves like ``√(rounding)``: agreement only to ~1e-6.
+    """
+    p0, v0, p1, v1, vmax, amax = problem
+    if ti_rk is not None and close(ti[i], ti_rk[i]):
+        return
+    ramp = abs(v1[i] - v0[i]) / amax[i]
+    if v0[i] * v1[i] > 0.0:
+        _, hi = infeasible_interval(*problem)
+        assert ti[i] >= ramp * (1.0 - 1e-12)
+        assert ti[i] <= ramp * (1.0 + 1e-6) + 1e-7
+        if ti_rk is not None:
+            assert ti_rk[i] >= ramp * (1.0 - 1e-9)
+            near = ti_rk[i] <= ramp * (1.0 + 1e-6) + 1e-7
+            far = abs(ti_rk[i] - hi[i]) <= 1e-6 * (1.0 + hi[i])
+            assert near or far, (ti[i], ti_rk[i], ramp, hi[i])
+    elif ti_rk is not None:
+        assert math.isclose(ti[i], ti_rk[i], rel_tol=1e-6, abs_tol=1e-7), (ti[i], ti_rk[i])
+
+
+def assert_matches_ruckig(problem, exact_inputs: bool = False) -> None:
+    """Per-dimension and synchronized times equal ruckig's (1e-9 relative)."""
+    p0, v0, p1, v1, vmax, amax = problem
+    ti = min_time(*problem)
+    t = float(sync_time(*problem))
+    if t > 0.0:
+        check_profile(*problem, *profile(*problem), t)
     try:
         t_rk, ti_rk = ruckig_solve(*problem)
     except RuckigError:
         # Ruckig rejects a few exact edge inputs (e.g. v0 = v1 = -3, d = -1.75, a = 4,
-        # V = 4, whose bang-bang peak is exactly -V); dimt must still produce a profile.
-        t = float(sync_time(*problem))
-        if t > 0.0:
-            check_profile(*problem, *profile(*problem), t)
-        return
-    ti = min_time(*problem)
-    t = float(sync_time(*problem))
+        # V = 4, whose bang-bang peak is exactly -V); the profile check above still holds.
+        t_rk, ti_rk = None, None
     # Dimensions already at their goal take exactly 0; ruckig sometimes reports ~1e-9 there
     # (small velocities), so they are checked exactly instead of against ruckig.
     same = (p0 == p1) & (v0 == v1)
     assert np.all(ti[same] == 0.0)
-    assert close(ti[~same], ti_rk[~same]), (ti, ti_rk)
+    fuzzy = near_tie(problem, exact_zero=not exact_inputs) & ~same
+    for i in np.flatnonzero(fuzzy):
+        check_near_tie_dim(problem, i, ti, ti_rk)
+    if ti_rk is None:
+        return
+    regular = ~same & ~fuzzy
+    assert close(ti[regular], ti_rk[regular]), (ti, ti_rk)
     if np.all(same):
         # Already at the goal: the empty trajectory (T = 0) is exact.  Ruckig, with two or
         # more moving dimensions, returns the largest interval end instead (artefact).
         assert t == 0.0
-        return
-    assert close(t, t_rk), (t, t_rk)
+    elif not fuzzy.any():  # (a near-tie dimension may legitimately move the sync time)
+        assert close(t, t_rk), (t, t_rk)
 
 
 @FAST
@@ -202,7 +255,7 @@ def test_infeasible_interval_cases_match_ruckig(problem):
 @FAST
 @given(dyadic_tie_problem())
 def test_exact_ties_match_ruckig(problem):
-    assert_matches_ruckig(problem)
+    assert_matches_ruckig(problem, exact_inputs=True)
 
 
 @FAST
@@ -229,15 +282,8 @@ def test_slack_dimension_is_pushed_past_interval(problem, where):
 @settings(derandomize=True, deadline=None, max_examples=300)
 @given(random_problem(), st.data())
 def test_float_near_ties(problem, data):
-    """Ties built in floating point.
-
-    Same-sign velocities: agree with ruckig, or be the (snapped) ramp time while ruckig
-    took the far branch (the interval's upper end).  Otherwise ``Tmin`` is continuous
-    but, where the ramp starts or ends at rest, behaves like ``√(rounding)``; both solvers
-    then agree only to ~1e-6.
-    """
+    """Ties built in floating point (see :func:`check_near_tie_dim`)."""
     p0, v0, p1, v1, vmax, amax = problem
-    n = p0.size
     if data.draw(st.booleans()):
         v1 = np.abs(v1) * np.sign(v0)
     p1 = p0 + (v0 + v1) * np.abs(v1 - v0) / (2.0 * amax)
@@ -247,27 +293,11 @@ def test_float_near_ties(problem, data):
     except RuckigError:
         ti_rk = None  # ruckig itself fails on some rounded ties
     ti = min_time(*prob)
-    ramp = np.abs(v1 - v0) / amax
-    lo, hi = infeasible_interval(*prob)
-    for i in range(n):
-        if ti_rk is not None and close(ti[i], ti_rk[i]):
-            continue
-        if v0[i] * v1[i] > 0.0:
-            # dimt: the ramp (exact tie or snapped far side) or the near-side branch;
-            # ruckig: the near branch (~ramp) or the far one (>= the interval's upper end).
-            assert ti[i] >= ramp[i] * (1.0 - 1e-12)
-            assert ti[i] <= ramp[i] * (1.0 + 1e-6) + 1e-7
-            if ti_rk is not None:
-                assert ti_rk[i] >= ramp[i] * (1.0 - 1e-9)
-                near = ti_rk[i] <= ramp[i] * (1.0 + 1e-6) + 1e-7
-                far = abs(ti_rk[i] - hi[i]) <= 1e-6 * (1.0 + hi[i])
-                assert near or far, (ti[i], ti_rk[i], ramp[i], hi[i])
-        elif ti_rk is not None:
-            assert math.isclose(ti[i], ti_rk[i], rel_tol=1e-6, abs_tol=1e-7)
+    for i in range(p0.size):
+        check_near_tie_dim(prob, i, ti, ti_rk)
     t = float(sync_time(*prob))
-    durations, acc = profile(*prob)
     if t > 0.0:
-        check_profile(*prob, durations, acc, t)
+        check_profile(*prob, *profile(*prob), t)
 
 
 # -------------------------------------------------------------------------- profiles
@@ -452,3 +482,35 @@ def test_profile_rejects_infeasible_durations():
         profile(*one, T=3.0)
     for t in (1.0, 5.0, 6.0):
         check_profile(*map(np.array, one), *profile(*one, T=t), t)
+
+
+@settings(derandomize=True, deadline=None, max_examples=300)
+@given(st.one_of(random_problem(), interval_problem()), st.data())
+def test_trivial_lower_bounds(problem, data):
+    """Tmin >= |v1 − v0|/a (velocity change) and >= |d|/V (distance), also at near ties."""
+    p0, v0, p1, v1, vmax, amax = problem
+    if data.draw(st.booleans()):
+        p1 = p0 + (v0 + v1) * np.abs(v1 - v0) / (2.0 * amax)
+    ti = min_time(p0, v0, p1, v1, vmax, amax)
+    assert np.all(ti >= np.abs(v1 - v0) / amax * (1.0 - 1e-15))
+    assert np.all(ti >= np.abs(p1 - p0) / vmax * (1.0 - 1e-12) - 1e-15)
+
+
+def test_regressions():
+    # rounded tie, v0 tiny and of the other sign: |vp| fell below σv0 by rounding
+    v0, v1, vmax, amax = 1.625e-09, -0.203125, 1.625, 3.18359375
+    p1 = (v0 + v1) * abs(v1 - v0) / (2.0 * amax)
+    args = ([0.0], [v0], [p1], [v1], [vmax], [amax])
+    t = float(sync_time(*args))
+    assert t >= abs(v1 - v0) / amax * (1.0 - 1e-15)
+    check_profile(*map(np.array, args), *profile(*args), t)
+    # bang-bang peak exactly at -V (ruckig raises here)
+    args = ([0.0], [-3.0], [-1.75], [-3.0], [4.0], [4.0])
+    assert min_time(*args)[0] == 0.5
+    check_profile(*map(np.array, args), *profile(*args), 0.5)
+    # every dimension already at its (moving) goal: nothing to do
+    args = ([0.0, 0.0], [-2.8, -1.0], [0.0, 0.0], [-2.8, -1.0], [2.8, 1.0], [0.75, 1.0])
+    assert float(sync_time(*args)) == 0.0
+    # one ulp short of a rest-to-motion tie: exact answer 1 + 2√(ulp/2)
+    t = min_time([0.0], [0.0], [-0.49999999999999994], [-1.0], [1.0], [1.0])[0]
+    assert math.isclose(t, 1.0 + 2.0 * math.sqrt(2.0**-54), rel_tol=1e-9)

@@ -24,7 +24,7 @@ import zenoh
 from world.config import ConfigError, load
 from world.faults import FaultSpec, scenario_faults
 from world.mission import with_robots
-from world.netconf import zenoh_config
+from world.netconf import quiet_gc, zenoh_config
 from world.server import ServerOptions, World
 
 
@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     conf = zenoh_config(listen=args.listen, connect=args.connect, multicast=args.multicast,
                         lease_ms=args.lease_ms, config_file=args.zenoh_config)
     out = Path(args.out)
+    quiet_gc()
     with zenoh.open(conf) as session:
         world = World(scen, session, run_id=args.run_id, seed=seed, faults=faults, opts=opts,
                       out=out, emit=_emit)

@@ -13,7 +13,9 @@ World -> robot ``i`` (``world/to/<i>``, sender :data:`WORLD`):
   mission time ``t``: the robot's own noisy position and the true obstacles within
   ``sensing_range`` (None: the same as in the previous tick; the set is sent whenever it
   changes and at least once a second).
-- ``stop {"reason": str}``: the mission is over; report and exit.
+- ``stop {"reason": str}``: the mission is over: a robot takes its final report (so it shows
+  the ring as the mission ended) and answers ``bye``.
+- ``exit {}``: every live robot said bye (or time is up): close and leave.
 
 Robot ``i`` -> world (``world/from/<i>``):
 
@@ -24,7 +26,7 @@ Robot ``i`` -> world (``world/from/<i>``):
   "hops": int}``: the robot adopted this ``τ`` (``at``: host monotonic clock, ``hops``: relay
   hops it took; ``t_switch``: from when it differs from the plan before).
 - ``event {"kind": str, "t": float, ...}``: rewire, obstacle sensed, no plan, ... (flat fields).
-- ``bye {}``: the robot is leaving after ``stop``.
+- ``bye {}``: the answer to ``stop``.
 
 Robot -> its two neighbours every tick (``RingNode.publish_state``):
 ``{"k": int, "phi": float | None, "plan": PlanId | None}`` (its own estimated angle φ_i).
@@ -71,7 +73,7 @@ PLAN_REASONS = ("first", "improve", "estop")
 FAILURE_CAUSES = ("delete", "missing")
 
 # kinds
-START, TICK, STOP = "start", "tick", "stop"
+START, TICK, STOP, EXIT = "start", "tick", "stop", "exit"
 HELLO, CMD, PLAN_REPORT, EVENT, BYE = "hello", "cmd", "plan", "event", "bye"
 PLAN, BID, WINNER, OBSTACLES, FAILURE = "plan", "bid", "winner", "obstacles", "failure"
 RELAY_KINDS = (PLAN, BID, WINNER, OBSTACLES, FAILURE)
@@ -280,7 +282,7 @@ class Tick:
 
 def tick_body(k: int, t: float, p: np.ndarray,
               obs: Sequence[Obstacle] | None) -> dict[str, Any]:
-    return {"k": int(k), "t": float(t), "p": np.asarray(p, float).reshape(2),
+    return {"k": int(k), "t": float(t), "p": [float(p[0]), float(p[1])],
             "obs": None if obs is None else [o.to_wire() for o in obs]}
 
 
@@ -346,7 +348,7 @@ class Cmd:
 
 
 def cmd_body(k: int, w: np.ndarray, pid: PlanId | None) -> dict[str, Any]:
-    return {"k": int(k), "w": np.asarray(w, float).reshape(2), "plan": _wire_id(pid)}
+    return {"k": int(k), "w": [float(w[0]), float(w[1])], "plan": _wire_id(pid)}
 
 
 def parse_cmd(body: Any, roster: Sequence[int]) -> Cmd:
@@ -380,6 +382,19 @@ def parse_event(body: Any) -> dict[str, Any]:
     wire.str_field(out.get("kind"), max_len=32, name="event kind")
     wire.finite_float(out.get("t"), name="event t")
     return out
+
+
+def check_rewire(ev: dict[str, Any], roster: Sequence[int]) -> dict[str, Any]:
+    """A ``rewire`` event (see :func:`parse_event`) with the fields the world's ledger reads."""
+    robot_id(ev.get("robot"), roster)
+    wire.str_field(ev.get("cause"), max_len=16, name="cause")
+    for key in ("seen_at", "done_at", "latency"):
+        wire.finite_float(ev.get(key), name=key)
+    new = ev.get("new")
+    if not isinstance(new, list) or len(new) != 2 or not all(
+            r is None or (wire.is_int(r) and r in roster) for r in new):
+        raise _bad("rewire: new is not [prev, next]")
+    return ev
 
 
 # ---------------------------------------------------------------------------------------------

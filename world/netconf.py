@@ -6,6 +6,7 @@ Peer mode; by default multicast scouting is off and peers find each other throug
 
 from __future__ import annotations
 
+import gc
 import json
 from collections.abc import Sequence
 
@@ -40,3 +41,12 @@ def zenoh_config(
     conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
     conf.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
     return conf
+
+
+def quiet_gc() -> None:
+    """Make Python's cyclic GC rare in a long-running process: the start-up objects are frozen
+    out of it and collections of the young generation happen 100x less often (a tick allocates
+    many short-lived, acyclic objects; measured ~3% of a robot's CPU went to the collector)."""
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(70_000, 20, 100)

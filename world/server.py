@@ -27,7 +27,9 @@ import json
 import math
 import os
 import queue
+import sys
 import time
+import traceback
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,6 +53,7 @@ from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.output import write_metrics, write_summary
 from world.referee import Referee
+from world.sensing import Sensor
 from world.wire import DropCounter, DropReason, WireError
 
 MAX_EVENTS_PER_ROBOT = 5000
@@ -94,37 +97,6 @@ class RobotView:
     bye: bool = False
     seen: tuple[int, ...] | None = None  # obstacle ids last sent
     seen_k: int = -(10**9)  # tick they were sent at
-
-
-class Sensor:
-    """Which true obstacles lie within ``sensing_range`` of each robot's true position."""
-
-    def __init__(self, obstacles: tuple[Obstacle, ...], sensing_range: float) -> None:
-        self.obstacles = obstacles
-        self.range = sensing_range
-        # bounding circles: a cheap test first, the exact distance only near the boundary
-        centres, radii = [], []
-        for o in obstacles:
-            c = o.center if o.kind == "circle" else o.vertices.mean(axis=0)
-            centres.append(c)
-            radii.append(o.radius if o.kind == "circle"
-                         else float(np.max(np.linalg.norm(o.vertices - c, axis=1))))
-        self._c = np.array(centres).reshape(-1, 2)
-        self._r = np.array(radii)
-
-    def in_range(self, p: np.ndarray) -> list[list[Obstacle]]:
-        """For robots at ``p (N, 2)``: the obstacles within range of each (exact distance)."""
-        out: list[list[Obstacle]] = [[] for _ in range(len(p))]
-        if not self.obstacles:
-            return out
-        near = np.linalg.norm(p[:, None, :] - self._c[None], axis=-1) - self._r <= self.range
-        for j in np.flatnonzero(near.any(axis=0)):
-            o = self.obstacles[j]
-            rows = np.flatnonzero(near[:, j])
-            d = o.distance(p[rows])
-            for i in rows[d <= self.range]:
-                out[i].append(o)
-        return out
 
 
 class World:
@@ -229,6 +201,8 @@ class World:
                 return "no_first_plan"
             if any(e["kind"] == "no_plan" for e in self.ledger.events):
                 return "no_plan"
+            if rec is None and not self.robots[self.holder].live:
+                return "holder_lost"  # (the next issue regenerates the token)
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
                 for r in live:
@@ -355,6 +329,8 @@ class World:
             if all(v.bye for v in self.robots.values() if v.live and v.inc):
                 break
             self._pump(0.05)
+        for r in self.roster:  # nobody leaves before everyone took its final report
+            self._send(r, msg.EXIT, {})
         summary = self.summary(reason)
         write_summary(self.out / "world-summary.json", summary)
         write_metrics(self.out / "metrics.csv", self.rows)
@@ -405,6 +381,10 @@ class World:
         except WireError as err:
             self.drops.add(err.reason)
             self.robot_drops[rid][err.reason.value] += 1
+        except Exception:  # a bug must not take the referee down: count it and say where
+            self.drops.add("handler_error")
+            self.robot_drops[rid]["handler_error"] += 1
+            traceback.print_exc(file=sys.stderr)
 
     def _dispatch(self, v: RobotView, m: wire.Message) -> None:
         if m.kind == msg.CMD:
@@ -430,8 +410,10 @@ class World:
             if ev["t"] < 0:
                 ev["t"] = self.t
             ev = {**ev, "robot_from": v.rid}
-            if ev["kind"] == "rewire":
-                self.ledger.rewire(v.rid, ev)
+            if self._ending:
+                ev["after_end"] = True  # e.g. rewires around robots that already left
+            if ev["kind"] == "rewire" and not self._ending:  # (not robots leaving at the end)
+                self.ledger.rewire(v.rid, msg.check_rewire(ev, self.roster))
             self._record(ev)
         elif m.kind == msg.HELLO:
             h = msg.parse_hello(m.body)

@@ -163,21 +163,28 @@ def _default(obj: Any) -> Any:
 # validation helpers
 
 
+# leaves that need no check (exact types: the fast path of the per-message walk)
+_PLAIN = frozenset({int, str, bytes, bool, type(None)})
+
+
 def _check_tree(obj: Any, depth: int = 0) -> None:
     """Raise WireError if ``obj`` holds a non-finite float, a non-str map key, or nests too deep."""
     if depth > MAX_DEPTH:
         raise WireError(DropReason.BAD_FIELD, "nesting too deep")
+    plain = _PLAIN if depth < MAX_DEPTH else frozenset()  # a leaf one level down is fine
     if isinstance(obj, float):
         if not math.isfinite(obj):
             raise WireError(DropReason.NONFINITE, "non-finite float")
     elif isinstance(obj, dict):
         for k, v in obj.items():
-            if not isinstance(k, str):
+            if type(k) is not str and not isinstance(k, str):
                 raise WireError(DropReason.BAD_FIELD, "map key is not a str")
-            _check_tree(v, depth + 1)
+            if type(v) not in plain:
+                _check_tree(v, depth + 1)
     elif isinstance(obj, list | tuple):
         for v in obj:
-            _check_tree(v, depth + 1)
+            if type(v) not in plain:
+                _check_tree(v, depth + 1)
     elif isinstance(obj, np.ndarray):
         if obj.dtype.kind == "f" and not np.isfinite(obj).all():
             raise WireError(DropReason.NONFINITE, "array holds non-finite values")

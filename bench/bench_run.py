@@ -1,0 +1,128 @@
+"""Figures of the distributed runtime (real processes, real Zenoh on loopback). By hand:
+
+    python bench/bench_run.py [--config configs/small.toml] [--only NAME ...]
+
+- ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
+  ticking part), and the CPU it took per tick (world, robots);
+- ``sigkill``: SIGKILL of a robot -> each neighbour rewired (from the signal), N = 8, 3 kills;
+- ``sigstop``: SIGSTOP -> each neighbour rewired (lease 1 s), N = 8, 3 freezes;
+- ``spread``: commit of a plan -> every robot holds it, N = 5 and N = 15 (lockstep);
+- ``realtime30``: N = 30 robots in realtime: late answers, world overruns.
+
+Each prints one line per figure; machine load matters (say what else ran).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from ringfence.launcher import Launcher, RunOptions
+from world.faults import FaultSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
+    d = tmp / uuid.uuid4().hex[:8]
+    opts = RunOptions(config=config, headless=True, quiet=True, run_dir=str(d),
+                      summary_json=str(d / "summary.json"), **kw)
+    t0 = time.perf_counter()
+    rc = Launcher(opts).run()
+    s = json.loads((d / "summary.json").read_text())
+    s["_rc"], s["_wall"] = rc, time.perf_counter() - t0
+    return s
+
+
+def stats(xs: list[float], unit: str = "ms", scale: float = 1e3) -> str:
+    if not xs:
+        return "no samples"
+    xs = sorted(x * scale for x in xs)
+    return (f"median {statistics.median(xs):.1f} {unit}, max {xs[-1]:.1f} {unit} "
+            f"(n={len(xs)})")
+
+
+def bench_lockstep(config: str, tmp: Path) -> None:
+    s = run(config, tmp, robots=5)
+    cpu_robots = [a["cpu_s"] for a in s["agents"].values() if a]
+    print(f"lockstep N=5: real-time factor {s['realtime_factor']:.1f}x "
+          f"({s['mission_time']:.1f} s of mission in {s['mission_wall']:.2f} s; "
+          f"{s['ticks']} ticks, {1e3 * s['mission_wall'] / s['ticks']:.2f} ms/tick); "
+          f"CPU per tick: world {1e3 * s['world_cpu_s'] / s['ticks']:.2f} ms, robots "
+          f"{1e3 * statistics.mean(cpu_robots) / s['ticks']:.2f} ms each (process totals, "
+          f"start-up included); goal {s['reached_goal']}")
+
+
+def _failure_figures(s: dict[str, Any]) -> tuple[list[float], list[float], list[float]]:
+    detect, rewired, latency = [], [], []
+    for f in s["failures"]:
+        for item in f["rewired_by"].values():
+            if "detect" in item:
+                detect.append(item["detect"])
+                rewired.append(item["rewired"])
+            latency.append(item["latency"])
+    return detect, rewired, latency
+
+
+def bench_faults(config: str, tmp: Path, kind: str) -> None:
+    faults = [FaultSpec(t, r, kind) for t, r in ((5.0, 1), (10.0, 4), (15.0, 6))]
+    kw = {"kills": faults} if kind == "kill" else {"freezes": faults}
+    s = run(config, tmp, robots=8, settle=5.0, **kw)
+    detect, rewired, latency = _failure_figures(s)
+    name = "SIGKILL" if kind == "kill" else "SIGSTOP"
+    print(f"{name} -> neighbour rewired (N=8, 3 faults): detection {stats(detect)}; "
+          f"rewired {stats(rewired)}; rewire itself {stats(latency)}; goal "
+          f"{s['reached_goal']}, collisions {s['collisions']}")
+
+
+def bench_spread(config: str, tmp: Path) -> None:
+    for n in (5, 15):
+        s = run(config, tmp, robots=n)
+        spread = [p["spread"] for p in s["plans"] if p["spread"] is not None]
+        hops = max(p["max_hops"] for p in s["plans"])
+        print(f"plan commit -> held by all N={n} (lockstep): {stats(spread)}; max hops {hops}"
+              f" (ceil(N/2) = {(n + 1) // 2}); goal {s['reached_goal']}")
+
+
+def bench_realtime30(config: str, tmp: Path) -> None:
+    s = run(config, tmp, robots=30, clock="realtime")
+    late = sum(s["late_ticks"].values())
+    total = s["ticks"] * 30
+    behind = sum(1 for e in s["events"] if e["kind"] == "robot_behind")
+    print(f"realtime N=30: {late} late answers of {total} ({100 * late / total:.2f}%), "
+          f"{behind} robot_behind events, world overran {s['world_overruns']} of "
+          f"{s['ticks']} ticks; real-time factor {s['realtime_factor']:.3f}; goal "
+          f"{s['reached_goal']}")
+
+
+BENCHES = {
+    "lockstep": bench_lockstep,
+    "sigkill": lambda c, t: bench_faults(c, t, "kill"),
+    "sigstop": lambda c, t: bench_faults(c, t, "freeze"),
+    "spread": bench_spread,
+    "realtime30": bench_realtime30,
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(ROOT / "configs" / "small.toml"))
+    ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
+    args = ap.parse_args()
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.only or list(BENCHES):
+            BENCHES[name](args.config, Path(tmp))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,295 @@
+"""``ringfence run``: the world and N robots as separate OS processes over Zenoh.
+
+The launcher picks a run id (a uuid) and a run directory, starts ``python -m world`` listening
+on ``tcp/127.0.0.1:<free port>`` (or ``--listen``), then one ``python -m agent`` per robot
+connecting to it (and listening on ``tcp/127.0.0.1:0``; gossip meshes them), writes their pids
+for the world (which applies the faults at exact mission times), shows the world's progress,
+and at the end merges the world's summary with the robots' reports. Whatever happens (goal,
+failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from queue import Empty, SimpleQueue
+from typing import Any
+
+from agent.planning import lower_bound
+from ringfence.procs import Child, ProcessGroup, free_port
+from ringfence.progress import RunView
+from world.config import load
+from world.faults import FaultSpec
+from world.mission import with_robots
+from world.output import write_summary
+
+
+class Interrupted(Exception):
+    """SIGINT / SIGTERM / SIGHUP reached the launcher."""
+
+
+@dataclass
+class RunOptions:
+    config: str
+    robots: int | None = None
+    seed: int | None = None
+    clock: str = "lockstep"
+    headless: bool = False
+    quiet: bool = False  # no live view and no final line (benchmarks)
+    kills: list[FaultSpec] = field(default_factory=list)
+    freezes: list[FaultSpec] = field(default_factory=list)
+    summary_json: str | None = None
+    metrics: str | None = None
+    time_limit: float | None = None
+    settle: float = 0.0
+    zenoh_config: str | None = None
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    multicast: bool = False
+    lease_ms: int = 1000
+    tick_deadline: float = 1.0
+    nb_wait: float = 0.5
+    run_dir: str | None = None
+    run_id: str | None = None
+    wall_limit: float | None = None
+
+
+def _reader(stream: Any, out: SimpleQueue[dict[str, Any] | None]) -> None:
+    """Parse the world's JSON lines into ``out``; None at the end."""
+    try:
+        for line in stream:
+            try:
+                item = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(item, dict):
+                out.put(item)
+    except (OSError, ValueError):
+        pass
+    out.put(None)
+
+
+def _connectable(ep: str) -> str:
+    """An endpoint the robots can connect to for one the world listens on."""
+    return ep.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+
+class Launcher:
+    """One ``ringfence run``."""
+
+    def __init__(self, opts: RunOptions) -> None:
+        self.opts = opts
+        self.scen = with_robots(load(opts.config), opts.robots)  # ConfigError early
+        self.seed = self.scen.seed if opts.seed is None else opts.seed
+        self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
+        self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
+        self.listen = opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        self.procs = ProcessGroup()
+        self.world: Child | None = None
+        self.agents: dict[int, Child] = {}
+        self.lines: SimpleQueue[dict[str, Any] | None] = SimpleQueue()
+        self.timed_out = False
+        self.error: str | None = None
+
+    # ------------------------------------------------------------------------------- main
+
+    def run(self) -> int:
+        """Play the mission; returns the exit code (0 = goal reached with zero collisions)."""
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+
+        def interrupted(*_: object) -> None:
+            raise Interrupted
+
+        for s in old:
+            signal.signal(s, interrupted)
+        interrupted_run = False
+        try:
+            self._start()
+            self._watch()
+        except Interrupted:
+            interrupted_run = True
+        except (RuntimeError, OSError) as err:  # could not start the processes
+            self.error = str(err)
+        finally:
+            try:
+                self._stop()
+            except Interrupted:
+                self.procs.kill_all()
+            for s, h in old.items():
+                signal.signal(s, h)
+        summary = self._summary()
+        if self.opts.summary_json:
+            write_summary(self.opts.summary_json, summary)
+        if self.opts.metrics and (self.run_dir / "metrics.csv").exists():
+            Path(self.opts.metrics).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(self.run_dir / "metrics.csv", self.opts.metrics)
+        if not self.opts.quiet:
+            self._print_result(summary)
+        if interrupted_run:
+            return 130
+        return 0 if summary["reached_goal"] and summary["collisions"] == 0 else 1
+
+    def _start(self) -> None:
+        o = self.opts
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        py = [sys.executable, "-m"]
+        common = ["--config", o.config, "--run-id", self.run_id, "--robots",
+                  str(self.scen.team.robots), "--seed", str(self.seed), "--clock", o.clock,
+                  "--out", str(self.run_dir), "--lease-ms", str(o.lease_ms),
+                  "--parent-pid", str(os.getpid())]
+        zen = (["--zenoh-config", o.zenoh_config] if o.zenoh_config else []) + (
+            ["--multicast"] if o.multicast else [])
+        cmd = py + ["world", *common, *zen, "--pids-file", str(self.run_dir / "pids.json"),
+                    "--settle", str(o.settle), "--tick-deadline", str(o.tick_deadline)]
+        cmd += [a for ep in self.listen for a in ("--listen", ep)]
+        cmd += [a for ep in o.connect for a in ("--connect", ep)]
+        cmd += [a for f in o.kills for a in ("--kill", f.arg())]
+        cmd += [a for f in o.freezes for a in ("--freeze", f.arg())]
+        if o.time_limit is not None:
+            cmd += ["--time-limit", str(o.time_limit)]
+        self.world = self.procs.start("world", cmd, self.run_dir / "world.log",
+                                      stdout=subprocess.PIPE)
+        threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
+                         daemon=True).start()
+        self._await_listening()
+        connect = [_connectable(ep) for ep in self.listen] + list(o.connect)
+        for rid in range(self.scen.team.robots):
+            acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait)]
+            acmd += [a for ep in connect for a in ("--connect", ep)]
+            self.agents[rid] = self.procs.start(f"robot{rid}", acmd,
+                                                self.run_dir / f"agent-{rid}.log")
+        pids = {"world": self.world.pid, "robots": {str(r): c.pid for r, c in self.agents.items()}}
+        tmp = self.run_dir / "pids.json.tmp"
+        tmp.write_text(json.dumps(pids))
+        tmp.replace(self.run_dir / "pids.json")
+
+    def _await_listening(self, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                item = self.lines.get(timeout=0.1)
+            except Empty:
+                continue
+            if item is None:
+                raise RuntimeError(f"the world exited at start; see {self.world_log}")
+            if "listening" in item:
+                return
+        raise RuntimeError(f"the world did not come up in {timeout:.0f} s; see {self.world_log}")
+
+    @property
+    def world_log(self) -> Path:
+        return self.run_dir / "world.log"
+
+    def _watch(self) -> None:
+        """Show progress until the world exits (or the wall-clock limit passes)."""
+        assert self.world is not None
+        o = self.opts
+        limit = o.time_limit or self.scen.time_limit
+        wall_limit = o.wall_limit or 120.0 + 3.0 * limit
+        deadline = time.monotonic() + wall_limit
+        title = f"ringfence run {self.scen.name} ({o.clock}, {self.scen.team.robots} robots)"
+        with RunView(title, headless=o.headless, quiet=o.quiet) as view:
+            while True:
+                try:
+                    item = self.lines.get(timeout=0.1)
+                except Empty:
+                    item = {}
+                if item is None:
+                    break
+                if item:
+                    view.update(item)
+                if time.monotonic() > deadline:
+                    self.timed_out = True
+                    break
+        if self.timed_out:
+            self.world.signal_group(signal.SIGTERM)  # it writes its summary, stops the robots
+            try:
+                self.world.proc.wait(timeout=10)
+            except Exception:
+                pass
+
+    def _stop(self) -> None:
+        """Let the processes finish on their own briefly, then end them all.
+
+        The world (if still running) is asked to stop: it writes its summary and tells the
+        robots to stop. A robot the world froze is resumed so it can take that stop too.
+        """
+        if self.world is not None and self.world.alive():
+            self.world.signal_group(signal.SIGTERM)
+            try:
+                self.world.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+        for c in self.agents.values():
+            if c.alive():
+                c.signal_group(signal.SIGCONT)
+        self.procs.wait_all(3.0)
+        self.procs.stop_all(grace=2.0)
+        self.procs.kill_all()
+
+    # ------------------------------------------------------------------------------- output
+
+    def _summary(self) -> dict[str, Any]:
+        """The world's summary + lower bound, robot reports, drops, processes."""
+        path = self.run_dir / "world-summary.json"
+        try:
+            summary: dict[str, Any] = json.loads(path.read_text())
+        except (OSError, ValueError):
+            summary = {"scenario": self.scen.name, "mode": "run", "clock": self.opts.clock,
+                       "run_id": self.run_id, "seed": self.seed, "reached_goal": False,
+                       "end_reason": "no_world_summary", "mission_time": None,
+                       "min_clearance": None, "collisions": 0, "collision_ticks": 0,
+                       "plan_cost": None, "robots": {}, "events": []}
+        summary["lower_bound"] = lower_bound(self.scen)
+        if self.timed_out:
+            summary["end_reason"] = "wall_limit"
+            summary["reached_goal"] = False
+        if self.error is not None:
+            summary["end_reason"] = "launch_failed"
+            summary["error"] = self.error
+            summary["reached_goal"] = False
+        reports: dict[str, Any] = {}
+        drops: dict[str, Any] = {}
+        for rid in self.agents:
+            try:
+                rep = json.loads((self.run_dir / f"agent-{rid}.json").read_text())
+            except (OSError, ValueError):
+                reports[str(rid)] = None
+                continue
+            drops[str(rid)] = rep.get("drops", {})
+            reports[str(rid)] = {k: v for k, v in rep.items()
+                                 if k not in ("declared_keys", "queried_keys")}
+        summary["drops"] = drops
+        summary["drops_total"] = sum(sum(d.values()) for d in drops.values())
+        summary["agents"] = reports
+        summary["processes"] = {
+            "world": None if self.world is None else self.world.pid,
+            "robots": {str(r): c.pid for r, c in self.agents.items()},
+            "exit_codes": self.procs.exit_codes(),
+        }
+        summary["run_dir"] = str(self.run_dir)
+        return summary
+
+    def _print_result(self, s: dict[str, Any]) -> None:
+        from rich.console import Console
+
+        status = "reached the goal" if s["reached_goal"] else "did NOT reach the goal"
+        mt = s.get("mission_time")
+        cost = s.get("plan_cost")
+        mc = s.get("min_clearance")
+        Console(stderr=True).print(
+            f"[bold]{s['scenario']}[/] ({s.get('clock')}, run {self.run_id}): {status}"
+            f" at t={mt if mt is None else round(mt, 2)} s ({s.get('end_reason')}), plan cost "
+            f"{cost if cost is None else round(cost, 2)} s, min clearance "
+            f"{mc if mc is None else round(mc, 2)} m, collisions {s['collisions']}, robots "
+            f"alive {s.get('robots_alive')}, dropped messages {s.get('drops_total', 0)}; "
+            f"run dir {self.run_dir}")

@@ -1,0 +1,464 @@
+"""The distributed runtime for real: ``ringfence run`` starts a world process and one process per
+robot, all on real Zenoh sessions over loopback; faults are real SIGKILL / SIGSTOP.
+
+The tests run ``configs/small.toml`` (about 33 s of mission time; one adds an unknown obstacle)
+in ``lockstep`` (one in ``realtime``) and check, after each run, that no process of it is left
+(psutil, by run id in the command line).
+
+Agreement with ``ringfence sim``: a lockstep run draws the same start positions and noise, its
+token holder grows the same first tree, robots read their neighbours' states of the same tick,
+and the world holds every tick at or after a new plan's switch time until every robot has it.
+So the outcome does not depend on machine load and equals the in-process simulation's: the test
+asserts the same mission time and plan cost (1e-9) and every metrics row equal, with and without
+SIGKILLs. (Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is
+reported by the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
+
+Spacing after failures: after ``--settle 10`` s past the goal, every survivor's mean ``|e_φ|``
+over the last 2 s is below 0.12 rad and its largest below 0.35 rad (the gap is 2π/(N−k), over
+1.5 rad); what remains is the localization noise (3 m mean on an 8 m radius).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import psutil
+import pytest
+import zenoh
+from test_net import BAD_PAYLOADS, check_keys, free_port
+
+from ringfence.output import read_metrics, write_metrics
+from ringfence.sim import Simulation
+from world import wire
+from world.config import Fault, load
+from world.keys import RunKeys
+from world.messages import PLAN_MAX_BYTES
+from world.mission import token_holder
+from world.netconf import zenoh_config
+from world.wire import DropReason
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "configs" / "small.toml"
+SCEN = load(CONFIG)
+N = SCEN.team.robots
+ROSTER = list(range(N))
+WAITS = ["--nb-wait", "2", "--tick-deadline", "5"]
+# an obstacle the team does not know, ~10 m off the route: sensed (20 m range), never hit
+UNKNOWN_OBSTACLE = "\n[[world.obstacles]]\ncircle = [40.0, 6.0, 3.0]\nknown = false\n"
+PHI_MEAN_BOUND = 0.12
+PHI_MAX_BOUND = 0.35
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
+
+
+# ======================================================================================
+# harness
+
+
+@dataclasses.dataclass
+class Run:
+    """One finished ``ringfence run``."""
+
+    rc: int
+    summary: dict[str, Any]
+    run_dir: Path
+    metrics: Path
+    stderr: str
+
+    def report(self, rid: int) -> dict[str, Any]:
+        return json.loads((self.run_dir / f"agent-{rid}.json").read_text())
+
+    def ok(self) -> None:
+        s = self.summary
+        assert self.rc == 0, self.stderr[-3000:]
+        assert s["reached_goal"] and s["collisions"] == 0 and s["min_clearance"] > 0
+        assert s["end_reason"] == "goal"
+
+    def no_timeouts(self) -> None:
+        kinds = {e["kind"] for e in self.summary["events"]}
+        assert not kinds & {"tick_deadline", "plan_barrier_timeout"}, kinds
+        assert all(a is None or a["stats"]["nb_timeouts"] == 0
+                   for a in self.summary["agents"].values())
+
+
+class Runner:
+    """Starts runs with fresh run ids; afterwards none of their processes may be alive."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.tmp = tmp
+        self.run_ids: list[str] = []
+
+    def new_id(self) -> str:
+        rid = "t" + uuid.uuid4().hex[:12]
+        self.run_ids.append(rid)
+        return rid
+
+    def command(self, run_id: str, *args: str, config: Path = CONFIG) -> tuple[list[str], Path]:
+        d = self.tmp / run_id
+        return [sys.executable, "-m", "ringfence.cli", "run", str(config), "--headless",
+                "--run-id", run_id, "--run-dir", str(d), "--summary-json",
+                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *WAITS, *args], d
+
+    def run(self, *args: str, config: Path = CONFIG, timeout: float = 100) -> Run:
+        run_id = self.new_id()
+        cmd, d = self.command(run_id, *args, config=config)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+        summary = json.loads((d / "summary.json").read_text())
+        return Run(proc.returncode, summary, d, d / "out.csv", proc.stderr)
+
+    def leftovers(self) -> list[psutil.Process]:
+        left = []
+        for p in psutil.process_iter(["cmdline"]):
+            cmd = " ".join(p.info["cmdline"] or [])
+            if any(r in cmd for r in self.run_ids) and p.pid != os.getpid():
+                left.append(p)
+        return left
+
+
+@pytest.fixture
+def runner(tmp_path: Path) -> Iterator[Runner]:
+    r = Runner(tmp_path)
+    try:
+        yield r
+    finally:
+        left = r.leftovers()
+        for p in left:  # do not leak them into other tests, but fail this one
+            try:
+                p.send_signal(signal.SIGCONT)
+                p.kill()
+            except psutil.Error:
+                pass
+        assert not left, f"processes of the run left behind: {left}"
+        assert not psutil.Process().children(recursive=True)
+
+
+def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0) -> tuple[dict, Path]:
+    """``ringfence sim`` of the small scenario (in-process), with these faults."""
+    sim = Simulation(dataclasses.replace(SCEN, faults=faults))
+    summary = sim.run(settle=settle)
+    path = tmp / f"sim-{uuid.uuid4().hex[:6]}.csv"
+    write_metrics(path, sim.rows)
+    return summary, path
+
+
+def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
+    s = run.summary
+    for key in ("reached_goal", "collisions", "improvements", "robots_alive"):
+        assert s[key] == sim[key], key
+    for key in ("mission_time", "plan_cost", "min_clearance"):
+        assert s[key] == pytest.approx(sim[key], abs=1e-9), key
+    assert s["robots"].keys() == sim["robots"].keys()
+    for rid, errs in sim["robots"].items():
+        for name, v in errs.items():
+            assert s["robots"][rid][name] == pytest.approx(v, abs=1e-9), (rid, name)
+    got, want = read_metrics(run.metrics), read_metrics(sim_metrics)
+    assert got == want  # every robot, every tick (the CSV keeps 6 significant digits)
+
+
+def assert_rewired(run: Run, failed: int, *, by: set[int], within: float,
+                   also: set[int] = frozenset()) -> dict[str, Any]:
+    """Robots ``by`` (and maybe ``also``) rewired around ``failed``, within ``within`` s."""
+    rec = next(f for f in run.summary["failures"] if f["robot"] == failed)
+    assert by <= set(map(int, rec["rewired_by"])) <= by | also, rec
+    for item in rec["rewired_by"].values():
+        assert item["cause"] == "delete"
+        assert 0 <= item["latency"] < 0.5
+        assert 0 < item["rewired"] < within, item
+    return rec
+
+
+def assert_uniform(run: Run, survivors: list[int]) -> None:
+    """Survivors spread evenly (see the module docstring for the bound)."""
+    rows = read_metrics(run.metrics)
+    t_end = max(r["t"] for r in rows)
+    last = [r for r in rows if r["t"] > t_end - 2.0]
+    assert {r["robot"] for r in last} == set(survivors)
+    for rid in survivors:
+        e = np.abs([r["e_phi"] for r in last if r["robot"] == rid])
+        assert e.mean() < PHI_MEAN_BOUND and e.max() < PHI_MAX_BOUND, (rid, e.mean(), e.max())
+
+
+def ring_neighbours(alive: list[int], rid: int) -> tuple[int, int]:
+    k = alive.index(rid)
+    return alive[k - 1], alive[(k + 1) % len(alive)]
+
+
+# ======================================================================================
+# tests
+
+
+def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None:
+    run = runner.run()
+    run.ok()
+    run.no_timeouts()
+    s = run.summary
+    sim, sim_metrics = sim_of(tmp_path)
+    assert_same_as_sim(run, sim, sim_metrics)
+    # outputs of a distributed run
+    assert set(s["processes"]["robots"]) == {str(r) for r in ROSTER}
+    pids = [s["processes"]["world"], *s["processes"]["robots"].values()]
+    assert len(set(pids)) == N + 1 and os.getpid() not in pids
+    assert s["drops_total"] == 0 and s["world_drops"] == {}
+    kinds = Counter(e["kind"] for e in s["events"])
+    assert kinds["plan_committed"] == 1 + s["improvements"]
+    assert kinds["plan_everywhere"] == kinds["plan_committed"]
+    assert kinds["goal_reached"] == 1
+    holder = token_holder(SCEN.seed, ROSTER)
+    assert s["token_holder"] == holder
+    assert all(p["id"][2] == holder for p in s["plans"])  # only the holder commits here
+    assert all(p["adopted_by"] == N and p["spread"] < 1.0 for p in s["plans"])
+    final = {tuple(run.report(r)["plan"]) for r in ROSTER}
+    assert final == {tuple(s["plans"][-1]["id"])}
+    assert run.metrics.read_text().splitlines()[0] == "t,robot,e_rho,e_drho,e_phi,clearance"
+
+
+def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
+                                                            tmp_path: Path) -> None:
+    rng = random.Random(20240611)
+    victim = rng.randrange(N)
+    t_kill = round(rng.uniform(4.0, 20.0), 2)
+    run = runner.run("--kill", f"{victim}@{t_kill}", "--settle", "10")
+    run.ok()
+    run.no_timeouts()
+    survivors = [r for r in ROSTER if r != victim]
+    prev, nxt = ring_neighbours(ROSTER, victim)
+    assert run.summary["robots_alive"] == N - 1
+    assert_uniform(run, survivors)
+    if victim != token_holder(SCEN.seed, ROSTER):  # (sim plans on, a dead holder does not)
+        sim, sim_metrics = sim_of(tmp_path, (Fault(t_kill, victim),), settle=10.0)
+        assert_same_as_sim(run, sim, sim_metrics)
+    keys = RunKeys(run.summary["run_id"])
+    for r in survivors:
+        rep = run.report(r)
+        check_keys(keys, r, {"inc": rep["incarnation"], "rewires": rep["rewires"],
+                             "declared": rep["declared_keys"],
+                             "nb": [r for r in rep["neighbours"] if r is not None],
+                             "queried": rep["queried_keys"]}, N)
+    rewired = assert_rewired(run, victim, by={prev, nxt}, within=0.5)["rewired_by"]
+    assert rewired[str(prev)]["new"][1] == nxt and rewired[str(nxt)]["new"][0] == prev
+
+
+def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:
+    """The holder dies; an unknown obstacle ~10 m off the route is sensed and relayed."""
+    config = tmp_path / "small_unknown.toml"
+    config.write_text(CONFIG.read_text() + UNKNOWN_OBSTACLE)
+    holder = token_holder(SCEN.seed, ROSTER)
+    run = runner.run("--kill", f"{holder}@7.5", "--settle", "10", config=config)
+    run.ok()
+    survivors = [r for r in ROSTER if r != holder]
+    assert_rewired(run, holder, by=set(ring_neighbours(ROSTER, holder)), within=0.5)
+    assert_uniform(run, survivors)
+    # no commits after its death (the token is regenerated in the next issue)
+    commits = [e for e in run.summary["events"] if e["kind"] == "plan_committed"]
+    assert all(e["t"] < 7.5 for e in commits)
+    sensed = [e for e in run.summary["events"] if e["kind"] == "obstacle_sensed"]
+    assert sensed and all(e["obstacle"] == 2 for e in sensed)
+    for r in survivors:  # sensed it, or got it relayed as O_new
+        st = run.summary["agents"][str(r)]["stats"]
+        assert st["obstacles_sensed"] + st["obstacles_learnt"] >= 1, (r, st)
+
+
+def test_sigkill_two_adjacent_robots(runner: Runner) -> None:
+    a, b = 1, 2
+    run = runner.run("--kill", f"{a}@12", "--kill", f"{b}@12", "--settle", "10")
+    run.ok()
+    survivors = [r for r in ROSTER if r not in (a, b)]
+    before, after = a - 1, b + 1
+    # The two signals are microseconds apart, but on a busy machine either side may first wire
+    # to the other failed robot (its token outlived the first by a few ms) and then move on;
+    # the failed robot itself may even rewire before it dies. What must hold: both sides of
+    # the gap rewired within 0.5 s of the kills and ended up as each other's neighbours.
+    recs = [f for f in run.summary["failures"] if f["robot"] in (a, b)]
+    assert len(recs) == 2
+    moves: dict[int, list[dict[str, Any]]] = {}
+    for rec in recs:
+        for who, item in rec["rewired_by"].items():
+            assert 0 <= item["latency"] < 0.5 and 0 < item["rewired"] < 0.5, item
+            moves.setdefault(int(who), []).append(item)
+    assert {before, after} <= set(moves) <= {before, after, a, b}
+    assert max(moves[before], key=lambda m: m["rewired"])["new"][1] == after
+    assert max(moves[after], key=lambda m: m["rewired"])["new"][0] == before
+    assert run.summary["robots_alive"] == 3
+    assert_uniform(run, survivors)
+
+
+def test_sigstop_detected_by_the_lease(runner: Runner) -> None:
+    victim = 3
+    run = runner.run("--freeze", f"{victim}@6", "--settle", "10")
+    run.ok()
+    rec = assert_rewired(run, victim, by=set(ring_neighbours(ROSTER, victim)), within=3.0)
+    assert rec["kind"] == "freeze"
+    for item in rec["rewired_by"].values():
+        assert 0.3 < item["detect"] < 3.0  # the 1 s lease, not a socket close
+    assert_uniform(run, [r for r in ROSTER if r != victim])
+    frozen = run.summary["agents"][str(victim)]  # resumed by the launcher at the end, only
+    assert frozen is None or (frozen["stop_reason"] == "terminated"
+                              and frozen["stats"]["ticks"] < run.summary["ticks"] / 2)
+
+
+def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
+    run_id = runner.new_id()
+    port = free_port()
+    cmd, d = runner.command(run_id, "--listen", f"tcp/127.0.0.1:{port}", "--settle", "6")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    keys = RunKeys(run_id)
+    try:
+        with zenoh.open(zenoh_config(listen=[], connect=[f"tcp/127.0.0.1:{port}"])) as z:
+            expect, expect_world = inject(z, keys)
+        _, err = proc.communicate(timeout=100)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    summary = json.loads((d / "summary.json").read_text())
+    assert proc.returncode == 0, err[-3000:]
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    for r in (0, 2):  # robot 1's neighbours heard everything on its keys
+        want = dict(expect)
+        if r == 0:
+            want["malformed"] += 1  # the garbage on world/to/0 as well
+        assert summary["drops"][str(r)] == want, r
+    assert summary["drops"]["1"] == {"bad_body": 1}  # the forged plan, relayed back to it
+    for r in (3, 4):
+        assert summary["drops"][str(r)] == {"bad_body": 1}
+    for r in ROSTER:  # the forged plan was relayed to everyone and adopted by no one
+        rep = summary["agents"][str(r)]
+        assert rep["stats"]["rejected"] == {"plan": 1}
+        assert rep["plan"] == summary["plans"][-1]["id"] and rep["plan"][2] == summary[
+            "token_holder"]
+    assert summary["world_drops_by_robot"] == {"1": expect_world}
+
+
+def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int]]:
+    """Once every robot is up, put bad messages on robot 1's keys, world/to/0, world/from/1."""
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        alive = {str(r.ok.key_expr).split("/")[3] for r in
+                 z.liveliness().get(f"{keys.prefix}/alive/*/*", timeout=1.0) if r.ok}
+        if alive >= {str(r) for r in ROSTER}:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("the robots did not come up")
+    block = zenoh.CongestionControl.BLOCK
+    pubs = {name: z.declare_publisher(key, congestion_control=block)
+            for name, key in (("state", keys.state(1)), ("relay", keys.relay(1)),
+                              ("to0", keys.world_to(0)), ("from1", keys.world_from(1)))}
+    deadline = time.monotonic() + 5
+    while not all(p.matching_status.matching for p in pubs.values()):
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    time.sleep(0.3)
+    expect: Counter[str] = Counter()
+    for _name, payload, _reason in BAD_PAYLOADS:
+        pubs["state"].put(payload)
+        pubs["relay"].put(payload)
+        try:  # robots accept plans, so their size bound is larger than the default
+            wire.decode(payload, max_bytes=PLAN_MAX_BYTES)
+            raise AssertionError("a bad payload decodes")
+        except wire.WireError as err:
+            expect[err.reason.value] += 2
+    # a well-formed relay carrying a plan that breaks the limits (and its digest)
+    plan_body = {"id": [99, 99, 1], "digest": "0" * 16, "base": None, "t_switch": 0.0,
+                 "cost": 1.0, "reason": "improve",
+                 "plan": {"v": 1, "n": 4, "m": 1, "t": np.array([0.0, 1.0]).tobytes(),
+                          "q": np.zeros(4).tobytes(), "vel": np.full(4, 50.0).tobytes(),
+                          "a": np.zeros(4).tobytes()}}
+    relay = {"o": 1, "i": "forged", "q": 0, "h": 0, "k": "plan", "b": plan_body}
+    pubs["relay"].put(wire.encode("relay", relay, sender=1, seq=10**6))
+    expect[DropReason.BAD_BODY.value] += 1
+    pubs["to0"].put(b"\xc1")
+    world_bad = [b"\xc1", wire.encode("cmd", {"k": 0, "w": [0.0, 0.0], "plan": None},
+                                      sender=3, seq=0),
+                 wire.encode("cmd", {"k": 0, "w": [1.0], "plan": None}, sender=1, seq=0),
+                 wire.encode("dance", {}, sender=1, seq=0),
+                 msgpack.packb({"v": 1, "k": "cmd", "s": 1, "n": 0, "b": {"w": math.inf}})]
+    for payload in world_bad:
+        pubs["from1"].put(payload)
+    expect_world = {"malformed": 1, "wrong_sender": 1, "bad_array": 1, "unknown_kind": 1,
+                    "nonfinite": 1}
+    time.sleep(0.5)
+    for p in pubs.values():
+        p.undeclare()
+    return expect, expect_world
+
+
+def test_world_does_not_import_robot_code() -> None:
+    code = ("import sys, world.cli, world.server, world.messages; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('agent', 'ringfence')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=30)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("how", ["sigint", "sigterm"])
+def test_interrupted_launcher_leaves_nothing(runner: Runner, how: str) -> None:
+    """Ctrl-C / SIGTERM mid-mission, with one robot frozen: exit 130, every child gone."""
+    run_id = runner.new_id()
+    cmd, d = runner.command(run_id, "--freeze", "2@1", "--settle", "30")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            ws = d / "world.log"
+            if (d / "pids.json").exists() and ws.exists() and _robot_frozen(run_id):
+                break
+            time.sleep(0.1)
+        else:
+            raise AssertionError("robot 2 never got frozen")
+        proc.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    summary = json.loads((d / "summary.json").read_text())
+    assert not summary["reached_goal"] and summary["end_reason"] == "terminated"
+
+
+def _robot_frozen(run_id: str) -> bool:
+    for p in psutil.process_iter(["cmdline", "status"]):
+        cmd = p.info["cmdline"] or []
+        if run_id in cmd and "agent" in cmd and p.info["status"] == psutil.STATUS_STOPPED:
+            return True
+    return False
+
+
+def test_mission_that_fails_exits_nonzero(runner: Runner) -> None:
+    run = runner.run("--time-limit", "5")
+    assert run.rc == 1
+    assert not run.summary["reached_goal"] and run.summary["end_reason"] == "time_limit"
+
+
+def test_wall_clock_limit_ends_everything(runner: Runner) -> None:
+    run = runner.run("--wall-limit", "2", "--settle", "1000")
+    assert run.rc == 1
+    assert run.summary["end_reason"] == "wall_limit" and not run.summary["reached_goal"]
+
+
+def test_realtime_clock_ticks_at_wall_speed(runner: Runner) -> None:
+    run = runner.run("--clock", "realtime", "--time-limit", "4")
+    s = run.summary
+    assert run.rc == 1 and s["end_reason"] == "time_limit" and s["clock"] == "realtime"
+    assert s["ticks"] == 80 and 0.5 < s["realtime_factor"] <= 1.05
+    assert set(s["late_ticks"]) == {str(r) for r in ROSTER}
+
