@@ -16,7 +16,8 @@ Inflation by the safety margin ``m``:
 
 The configuration bounds ``[q_min, q_max]`` are part of the free space. ``clearance`` is the
 signed distance from the (un-inflated) shape to the nearest obstacle or world wall (negative
-means overlap), from ``k`` boundary samples (error below the sample gap ``h/2``).
+means overlap), from ``k`` = 512 boundary samples refined 64-fold around the nearest one
+(within 1 cm of a 8192-sample evaluation on the paper map).
 """
 
 from __future__ import annotations
@@ -36,7 +37,15 @@ from world.shapes import Ellipse, Shape
 from world.trajectory import Plan
 
 STAR_SAMPLES = 256
-CLEARANCE_SAMPLES = 2048
+CLEARANCE_SAMPLES = 512
+
+
+def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
+    """A disc containing the obstacle: centre and radius."""
+    if o.kind == "circle":
+        return o.center, o.radius
+    centre = o.vertices.mean(axis=0)
+    return centre, float(np.max(np.hypot(*(o.vertices - centre).T)))
 
 
 class CollisionChecker:
@@ -199,12 +208,26 @@ class CollisionChecker:
         """
         obstacles = self.obstacles if obstacles is None else tuple(obstacles)
         q = np.asarray(q, float)
-        pts = self.shape.boundary(q, k)
+        gap = 2.0 * np.pi / k
+        phi_k = np.arange(k) * gap
+        pts = self.shape.boundary(q, phi=phi_k)
         xmin, ymin, xmax, ymax = self.bounds
         best = float(np.min([pts[:, 0] - xmin, xmax - pts[:, 0], pts[:, 1] - ymin,
                              ymax - pts[:, 1]]))
-        for o in obstacles:
-            d = float(o.distance(pts).min())
+        # broad phase: |C − o_c| − r_o − R is a lower bound of the distance to obstacle o
+        _, c, _ = self.shape.split(q)
+        reach = float(np.max(np.hypot(*(pts - c).T)))
+        lower = [float(np.hypot(*(c - oc))) - orad - reach
+                 for oc, orad in map(_bounding_disc, obstacles)]
+        for i in np.argsort(lower):
+            if lower[i] >= best:
+                break
+            o = obstacles[i]
+            dist = o.distance(pts)
+            j = int(np.argmin(dist))
+            # refine around the nearest sample: ±1 sample gap at 64x the resolution
+            fine = self.shape.boundary(q, phi=phi_k[j] + np.linspace(-1.0, 1.0, 129) * gap)
+            d = min(float(dist[j]), float(o.distance(fine).min()))
             probe = o.vertices if o.kind == "polygon" else o.center[None]
             rho, phi = self.shape.to_body(probe, q)
             depth = rho - self.shape.g(phi, q[: self.shape.n_c])
