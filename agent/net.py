@@ -58,6 +58,9 @@ _PUB_OPTIONS: dict[str, dict[str, Any]] = {
 }
 
 
+VERIFY_AFTER_S = (0.05, 0.2)  # re-probe new neighbours this long after a rewire
+
+
 def new_incarnation() -> str:
     """A fresh incarnation id (a restart under the same robot id gets a new one)."""
     return uuid.uuid4().hex[:12]
@@ -197,6 +200,7 @@ class RingNode:
         self._seq = 0
         self._relay_seq = 0
         self._next_maintenance = 0.0
+        self._verify: list[float] = []  # times to re-probe the neighbours after a rewire
         self._started = False
         self._closed = False
 
@@ -377,6 +381,9 @@ class RingNode:
         relays.sort(key=lambda x: x[0])
         for _, msg in relays:
             self._deliver_relay(msg)
+        if self._verify and self.clock() >= self._verify[0]:
+            self._verify.pop(0)
+            self._verify_links()
         if self.maintenance_s is not None and self.clock() >= self._next_maintenance:
             self._next_maintenance = self.clock() + self.maintenance_s
             self._maintain()
@@ -508,6 +515,9 @@ class RingNode:
             excluded.update(vanished)
         event = RewireEvent(cause, rid, old, (self.prev, self.next), seen_at, self.clock(),
                             tuple(dict.fromkeys(added)))
+        if added:  # a neighbour that died while I wired to it may leave no DELETE for me
+            now = self.clock()
+            self._verify = sorted(self._verify + [now + d for d in VERIFY_AFTER_S])
         self.rewires.append(event)
         self._pending.rewires.append(event)
         if self.on_new_neighbour is not None:
@@ -561,6 +571,13 @@ class RingNode:
             except zenoh.ZError:
                 pass
             self._record("undeclare", role, key)
+
+    def _verify_links(self) -> None:
+        """Re-probe the current neighbours; one whose token is gone is lost (cause 'vanished')."""
+        for rid in [r for r in dict.fromkeys((self.prev, self.next)) if r is not None]:
+            if rid in self._links and not self._probe(rid):
+                self._lost(rid, self.clock(), cause="vanished")
+                return
 
     def _maintain(self) -> None:
         """Periodic: drop never-seen neighbours, and wire in robots that appeared in my gaps."""

@@ -51,6 +51,7 @@ from world.wire import DropReason, WireError
 
 EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
 HELLO_PERIOD = 0.2  # s, until the first tick
+REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still waits for it
 HEARTBEAT_PERIOD = 0.1  # s, state published before the first tick (links get confirmed)
 RESEND_AFTER = 0.3  # s a neighbour must lag behind my plan before I relay it again
 RESEND_PERIOD = 1.0  # s between two such re-relays
@@ -128,6 +129,7 @@ class Robot:
         self._tick_q: np.ndarray | None = None
         self._tick_qd: np.ndarray | None = None
         self._phi = 0.0
+        self._republish_at = 0.0
         self._nb_deadline = 0.0
         self._confirmed: set[int] = set()
         self._state: dict[str, Any] | None = None  # my latest state body
@@ -313,6 +315,7 @@ class Robot:
         self._publish_state(tick.k, self._phi)
         self._tick, self._tick_q, self._tick_qd = tick, q, qd
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
+        self._republish_at = time.monotonic() + REPUBLISH_PERIOD
         self._try_finish_tick()
 
     def _sense(self, tick: msg.Tick) -> None:
@@ -340,7 +343,13 @@ class Robot:
                 self._stale.pop(r, None)  # fresh
             elif not (r in self._stale and self._stale[r] == (st[0] if st else None)):
                 waiting.append(r)  # (a neighbour that timed out and stayed silent is not)
-        if waiting and time.monotonic() < self._nb_deadline:
+        now = time.monotonic()
+        if waiting and now < self._nb_deadline:
+            if now >= self._republish_at:
+                # A neighbour wired in after this tick's state went out (a rewire races the
+                # declaration of its subscriber) would otherwise never get it: say it again.
+                self.node.publish_state(self._state)
+                self._republish_at = now + REPUBLISH_PERIOD
             return
         for r in waiting:
             st = latest[r]

@@ -130,9 +130,7 @@ class Simulation:
                       self.gains)
         m = self.referee.measure(self.t, q, self.p, ring)
         if self.record:
-            for k, r in enumerate(ring):
-                self.rows.append((round(self.t, 6), r, float(m.e_rho[k]), float(m.e_drho[k]),
-                                  float(m.e_phi[k]), m.clearance))
+            self.rows.extend(m.rows())
         self.p[idx] = step_robots(self.p[idx], cmd.w, dt, scen.team.v_max)
         self.t = round(self.t + dt, 9)
 
@@ -157,12 +155,7 @@ class Simulation:
         return self.summary(reached_at is not None, reached_at)
 
     def summary(self, reached: bool, reached_at: float | None = None) -> dict:
-        m = self.referee.last
-        robots = {}
-        if m is not None:
-            for k, r in enumerate(m.robots):
-                robots[str(r)] = {"e_rho": float(m.e_rho[k]), "e_drho": float(m.e_drho[k]),
-                                  "e_phi": float(m.e_phi[k])}
+        robots = self.referee.final_errors()
         plan_cost = self.plan.cost() if self.plan is not None else None
         return {
             "scenario": self.scen.name,

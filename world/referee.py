@@ -25,6 +25,12 @@ class TickMeasure:
     e_phi: np.ndarray
     clearance: float
 
+    def rows(self) -> list[tuple]:
+        """Metrics rows ``(t, robot, e_rho, e_drho, e_phi, clearance)``, one per robot."""
+        t = round(self.t, 6)
+        return [(t, r, float(self.e_rho[k]), float(self.e_drho[k]), float(self.e_phi[k]),
+                 self.clearance) for k, r in enumerate(self.robots)]
+
 
 @dataclass
 class Referee:
@@ -54,3 +60,11 @@ class Referee:
         e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1))
         self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance)
         return self.last
+
+    def final_errors(self) -> dict[str, dict[str, float]]:
+        """Per robot (id as a string) the last measured ``e_rho``, ``e_drho``, ``e_phi``."""
+        m = self.last
+        if m is None:
+            return {}
+        return {str(r): {"e_rho": float(m.e_rho[k]), "e_drho": float(m.e_drho[k]),
+                         "e_phi": float(m.e_phi[k])} for k, r in enumerate(m.robots)}

@@ -233,9 +233,7 @@ class World:
                 self._send(r, msg.TICK, msg.tick_body(self.k, self.t, est[i], obs))
             q, _, _ = plan.state(np.array(self.t))
             m = self.referee.measure(self.t, q, self.p, ring)
-            for j, r in enumerate(ring):
-                self.rows.append((round(self.t, 6), r, float(m.e_rho[j]), float(m.e_drho[j]),
-                                  float(m.e_phi[j]), m.clearance))
+            self.rows.extend(m.rows())
             self._collect(ring)
             if self._stopped():
                 return "terminated"
@@ -507,12 +505,7 @@ class World:
 
     def summary(self, reason: str) -> dict[str, Any]:
         """The summary of ``ringfence sim`` plus what only a distributed run has."""
-        m = self.referee.last
-        robots = {}
-        if m is not None:
-            for j, r in enumerate(m.robots):
-                robots[str(r)] = {"e_rho": float(m.e_rho[j]), "e_drho": float(m.e_drho[j]),
-                                  "e_phi": float(m.e_phi[j])}
+        robots = self.referee.final_errors()
         evs = self.ledger.events
         commits = [e for e in evs if e["kind"] == "plan_committed"]
         first = next((e for e in commits if e.get("reason") == "first"), {})
