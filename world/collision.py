@@ -113,7 +113,8 @@ class CollisionChecker:
         The affine map onto the unit disc decides an edge against each of them exactly; only
         edges between the two need the exact segment–ellipse distance (convex along the edge,
         minimized by golden section). Circles compare the exact point–ellipse distance of
-        their centre with ``m + r``; walls use the exact support ``h_E + m``.
+        their centre with ``m + r`` (bracketed the same way first); walls use the exact support
+        ``h_E + m``.
         """
         m = self.margin
         qc, c, th = self.shape.split(q)
@@ -147,7 +148,20 @@ class CollisionChecker:
                 if np.any(amb):
                     p0 = self._to_body(e0[amb], cq[amb], ctq[amb], stq[amb])
                     p1 = self._to_body(e1[amb], cq[amb], ctq[amb], stq[amb])
-                    touch[amb] = segment_ellipse_distance(p0, p1, aq[amb], bq[amb]) < m
+                    aa, bb = aq[amb], bq[amb]
+                    # cheap certain hits first: the edge point nearest the centre in the inner
+                    # ellipse's metric is usually within m already
+                    scale = np.stack([aa + m, bb + m], -1)
+                    u0, du = p0 / scale, (p1 - p0) / scale
+                    s_near = np.clip(-np.sum(u0 * du, -1) / np.maximum(np.sum(du * du, -1),
+                                                                         1e-300), 0.0, 1.0)
+                    probe = p0 + s_near[:, None] * (p1 - p0)
+                    near = point_ellipse_distance(probe, aa, bb) < m
+                    rest = ~near
+                    if np.any(rest):
+                        near[rest] = segment_ellipse_distance(p0[rest], p1[rest], aa[rest],
+                                                              bb[rest]) < m
+                    touch[amb] = near
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
                 hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
@@ -158,8 +172,16 @@ class CollisionChecker:
             qi, ki = np.nonzero(np.hypot(d[..., 0], d[..., 1]) < reach[:, None] + r)
             if len(qi):
                 body = self._to_body(self._circles[ki, :2], c[qi], ct[qi], st[qi])
-                dist = point_ellipse_distance(body, a[qi], b[qi])
-                touch = dist < m + r[0, ki]
+                aq, bq, mr = a[qi], b[qi], m + r[0, ki]
+                # the same bracket for E ⊕ disc(m + r): inside the inner ellipse is a hit,
+                # outside the outer one is free, only centres in between need the distance
+                inner = (body[:, 0] / (aq + mr)) ** 2 + (body[:, 1] / (bq + mr)) ** 2 < 1.0
+                lo = lam[qi] * mr
+                outer = (body[:, 0] / (aq + lo)) ** 2 + (body[:, 1] / (bq + lo)) ** 2 < 1.0
+                touch = inner.copy()
+                amb = outer & ~inner
+                if np.any(amb):
+                    touch[amb] = point_ellipse_distance(body[amb], aq[amb], bq[amb]) < mr[amb]
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
         return hit
 
