@@ -275,8 +275,7 @@ class DimtRRT:
             if np.any(over):
                 ok = int(np.argmax(over))
                 self.stats.pruned += 1
-            t_prev = t_nodes[0] - step if c == 0 else t_all[c - 1]
-            t_prev = max(t_prev, t_near)
+            t_prev = t_near if c == 0 else t_all[c - 1]
             for k in range(ok):
                 near = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
                                  path.window(t_prev, t_nodes[k]))

@@ -80,6 +80,16 @@ def segments_intersect(a0, a1, b0, b1) -> np.ndarray:
     return (d1 * d2 <= 0) & (d3 * d4 <= 0) & ~((d1 == 0) & (d2 == 0) & (d3 == 0) & (d4 == 0))
 
 
+def _crossings(p: np.ndarray, v0: np.ndarray, v1: np.ndarray) -> np.ndarray:
+    """Does the ray from ``p (..., 2)`` toward +x cross each edge ``[v0, v1]``? ``(..., E)``."""
+    p = np.asarray(p, float)
+    px, py = p[..., None, 0], p[..., None, 1]
+    cond = (v0[:, 1] > py) != (v1[:, 1] > py)
+    dy = v1[:, 1] - v0[:, 1]
+    xint = v0[:, 0] + (py - v0[:, 1]) * (v1[:, 0] - v0[:, 0]) / np.where(dy != 0, dy, 1.0)
+    return cond & (px < xint)
+
+
 def points_in_polygons(p: np.ndarray, edges: np.ndarray, owner: np.ndarray,
                        count: int) -> np.ndarray:
     """Even-odd test of points ``p (..., 2)`` against many polygons at once.
@@ -87,27 +97,15 @@ def points_in_polygons(p: np.ndarray, edges: np.ndarray, owner: np.ndarray,
     ``edges (E, 2, 2)`` are all polygons' edges, ``owner (E,)`` the polygon of each edge.
     Returns ``(..., count)`` booleans.
     """
-    p = np.asarray(p, float)
-    v0, v1 = edges[:, 0], edges[:, 1]
-    px, py = p[..., None, 0], p[..., None, 1]
-    cond = (v0[:, 1] > py) != (v1[:, 1] > py)
-    dy = v1[:, 1] - v0[:, 1]
-    xint = v0[:, 0] + (py - v0[:, 1]) * (v1[:, 0] - v0[:, 0]) / np.where(dy != 0, dy, 1.0)
-    cross = (cond & (px < xint)).astype(np.float64)
+    cross = _crossings(p, edges[:, 0], edges[:, 1]).astype(np.float64)
     onehot = (owner[:, None] == np.arange(count)[None, :]).astype(np.float64)
     return (np.rint(cross @ onehot).astype(np.int64) % 2) == 1
 
 
 def points_in_polygon(p: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """Even-odd crossing test of points ``p (..., 2)`` against one simple polygon."""
-    p = np.asarray(p, float)
-    v0 = vertices
-    v1 = np.roll(vertices, -1, axis=0)
-    px, py = p[..., None, 0], p[..., None, 1]
-    cond = (v0[:, 1] > py) != (v1[:, 1] > py)
-    dy = v1[:, 1] - v0[:, 1]
-    xint = v0[:, 0] + (py - v0[:, 1]) * (v1[:, 0] - v0[:, 0]) / np.where(dy != 0, dy, 1.0)
-    return (np.count_nonzero(cond & (px < xint), axis=-1) % 2) == 1
+    crossings = _crossings(p, vertices, np.roll(vertices, -1, axis=0))
+    return (np.count_nonzero(crossings, axis=-1) % 2) == 1
 
 
 def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
