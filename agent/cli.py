@@ -46,10 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nb-wait", type=float, default=0.5,
                    help="lockstep: longest wait for a neighbour's state of the tick (s)")
     p.add_argument("--switch-lead", type=float, default=None,
-                   help="time (s) between a round's end and the splice of τ* "
-                        "(default 0 in lockstep, 0.5 in realtime)")
+                   help="extra time (s) added to the measured lead of a plan switch")
     p.add_argument("--missing-grace", type=float, default=10.0,
                    help="drop a neighbour whose token never appeared after this long (s)")
+    p.add_argument("--drop-rate", type=float, default=0.0,
+                   help="drop this fraction of relay messages at the sender (loss injection)")
+    p.add_argument("--die-on-win", action="store_true",
+                   help="fault injection: SIGKILL myself when I am announced a round's winner")
     p.add_argument("--parent-pid", type=int, default=None, help="exit when it is gone")
     return p
 
@@ -68,10 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     seed = scen.seed if args.seed is None else args.seed
     planner_seed = mission_draws(scen, seed).planner_seed
-    lead = args.switch_lead if args.switch_lead is not None else (
-        0.0 if args.clock == "lockstep" else 0.5)
+    if not 0.0 <= args.drop_rate < 1.0:
+        print(f"agent: --drop-rate must be in [0, 1), got {args.drop_rate}", file=sys.stderr)
+        return 2
+    lead = args.switch_lead if args.switch_lead is not None else 0.0
     cfg = RobotConfig(clock=args.clock, nb_wait=args.nb_wait, switch_lead=lead,
-                      parent_pid=args.parent_pid)
+                      parent_pid=args.parent_pid, die_on_win=args.die_on_win)
     conf = zenoh_config(listen=args.listen or ["tcp/127.0.0.1:0"], connect=args.connect,
                         multicast=args.multicast, lease_ms=args.lease_ms,
                         config_file=args.zenoh_config)
@@ -79,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     quiet_gc()
     with zenoh.open(conf) as session:
         node = RingNode(session, run_id=args.run_id, roster=roster, me=args.me,
-                        max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace)
+                        max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace,
+                        drop_rate=args.drop_rate, drop_seed=seed * 1009 + args.me)
         robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg)
 
         def on_term(*_: object) -> None:

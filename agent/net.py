@@ -30,6 +30,7 @@ hears me too.
 from __future__ import annotations
 
 import queue
+import random
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -148,6 +149,8 @@ class RingNode:
     ``incarnation`` defaults to a fresh random id. ``max_bytes`` bounds an accepted payload,
     ``max_queue`` the samples waiting for :meth:`poll` (more are dropped as ``queue_full``),
     ``max_batch`` the samples handled per poll. ``probe_timeout_s`` bounds a liveliness get.
+``drop_rate`` drops that fraction of my relay publications (originated or forwarded) at the
+sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy path.
     ``on_new_neighbour(rid)`` is called (in the owner's thread) for every neighbour that
     becomes current after the start, and for a neighbour seen with a new incarnation: both may
     have missed relays.
@@ -169,6 +172,8 @@ class RingNode:
         missing_grace_s: float | None = None,
         on_new_neighbour: Callable[[int], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        drop_rate: float = 0.0,
+        drop_seed: int | None = None,
     ) -> None:
         check_roster(roster, me)
         self.session = session
@@ -184,6 +189,11 @@ class RingNode:
         self.missing_grace_s = missing_grace_s
         self.on_new_neighbour = on_new_neighbour
         self.clock = clock
+        if not 0.0 <= drop_rate < 1.0:
+            raise ValueError(f"drop_rate must be in [0, 1), got {drop_rate}")
+        self.drop_rate = drop_rate
+        self._drop_rng = random.Random(drop_seed)
+        self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
         self.drops = DropCounter()
         self.dedup = RelayDeduper()
         self.declared_keys: list[KeyDeclaration] = []
@@ -280,6 +290,9 @@ class RingNode:
     def _put(self, pub: str, kind: str, body: dict[str, Any]) -> None:
         payload = wire.encode(kind, body, sender=self.me, seq=self._seq)
         self._seq += 1
+        if pub == "relay" and self.drop_rate and self._drop_rng.random() < self.drop_rate:
+            self.injected_drops += 1  # message-loss injection: lost at the sender
+            return
         self._pubs[pub].put(payload)
 
     # ----------------------------------------------------------------------------- receiving
@@ -591,6 +604,10 @@ class RingNode:
             if self._probe(rid):
                 self._rewire(rid, now, "rejoin")
                 return
+
+    def gap(self) -> list[int]:
+        """Robots strictly between me and my current neighbours: the ring skips them."""
+        return self._gap()
 
     def _gap(self) -> list[int]:
         """Robots strictly between me and my current neighbours (all others if I am alone)."""

@@ -16,9 +16,16 @@ publish. Per tick ``k`` at mission time ``t``:
    round's ticks).
 
 Team-wide messages arrive by relay (Algorithm 3): ``τ_new`` is adopted when its id is newer;
-``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners are parsed
-and kept for the planning loop of the next issue. Every message is validated; a bad one is
-dropped and counted and never changes the plan.
+``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners drive the
+token (:class:`agent.protocol.TokenState`). The tree and its rounds are an
+:class:`agent.rounds.RoundPlanner`. A robot that senses an obstacle blocking ``τ`` commits the
+emergency stop (maximum braking from ``τ(t_s)``) itself. Every message is validated; a bad one
+is dropped and counted and never changes the plan.
+
+Switch times: a plan committed at mission time ``t`` takes effect at ``t_switch >= t + lead``.
+In ``lockstep`` the world does not tick past a new plan's ``t_switch`` until every live robot
+holds it, so ``lead = 2·dt``; in ``realtime`` ``lead`` is three times the longest of the last
+round trips measured (my bid sent -> the round's winner received), at least ``2·dt``.
 """
 
 from __future__ import annotations
@@ -26,10 +33,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import time
 import traceback
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,14 +47,15 @@ import numpy as np
 from agent.controller import control
 from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
-from agent.planning import first_plan, gains_of, rrt_settings, start_round, take_improvement
-from agent.rrt import DimtRRT
+from agent.planning import first_plan, gains_of
+from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from agent.rounds import Candidate, RoundPlanner, blocked, estop_switch
 from world import messages as msg
 from world.config import Scenario
 from world.messages import PlanId, PlanLimits
 from world.mission import robot_seed, token_holder
 from world.perimeter import wrap_pos
-from world.trajectory import Plan
+from world.trajectory import Plan, emergency_stop
 from world.wire import DropReason, WireError
 
 EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
@@ -63,10 +72,11 @@ class RobotConfig:
 
     clock: str = "lockstep"  # "lockstep" | "realtime"
     nb_wait: float = 0.5  # lockstep: longest wait (s) for a neighbour's state of this tick
-    switch_lead: float = 0.0  # extra time (s) between a round's end and the splice of τ*
+    switch_lead: float = 0.0  # extra time (s) added to the measured lead of a switch
     grow_fraction: float = 0.4  # realtime: share of a tick the tree may grow for
     idle_timeout: float = 60.0  # s without any tick once the mission runs: the world is gone
     parent_pid: int | None = None  # exit when this process is gone
+    die_on_win: bool = False  # fault injection: SIGKILL myself when announced a round's winner
 
 
 @dataclass
@@ -77,7 +87,9 @@ class RobotStats:
     plans_adopted: int = 0
     plans_late: int = 0
     commits: int = 0
-    would_bid: int = 0  # rounds that ended with an improvement of a non-holder
+    estops: int = 0
+    bids: int = 0  # rounds that ended with an improvement of mine
+    rounds: int = 0
     resends: int = 0
     obstacles_sensed: int = 0
     obstacles_learnt: int = 0
@@ -104,22 +116,21 @@ class Robot:
         self.gains = gains_of(scen)
         self.knowledge = Knowledge(scen)
         seed_tree = planner_seed if self.has_token else robot_seed(seed, self.me)
-        self.planner = DimtRRT(self.knowledge.checker, sc.v_max, sc.a_max, sc.goal,
-                               rrt_settings(scen), seed=seed_tree)
+        self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
+        self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
         self.plan: Plan | None = None
         self.plan_id: PlanId | None = None
-        self.epoch = 0
+        self.plan_reason: str | None = None
         self.failed: set[int] = set()
-        self.bids: list[msg.Bid] = []
-        self.winners: list[msg.Winner] = []
+        self._candidates: dict[int, Candidate] = {}
+        self._bid_wall: dict[int, float] = {}
+        self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
+        self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
         self.stats = RobotStats()
         self.stop_reason: str | None = None
         self.final_report: dict[str, Any] | None = None  # taken when the mission stops
         self._exit = False
         self.terminate = False
-        dt = scen.world.dt
-        ticks_per_round = max(1, round(scen.planner.round / dt))
-        self._quota_per_tick = math.ceil(scen.planner.iterations_per_round / ticks_per_round)
         self._plan_body: dict[str, Any] | None = None
         self._started = False
         self._ticking = False
@@ -139,10 +150,8 @@ class Robot:
         self._behind_since: dict[int, float] = {}
         self._last_resend = -math.inf
         self._next_round = 0.0
-        self._pending: float | None = None  # t_root of the round's tree
-        self._grow_left = 0
-        self._quota = 0
-        self._grow_deadline = math.inf
+        self._quota = 0  # lockstep: chunks to grow before the next tick
+        self._grow_deadline = -math.inf  # realtime: grow until then
         self._last_tick_wall = time.monotonic()
         self._next_hello = 0.0
         self._next_heartbeat = 0.0
@@ -165,10 +174,11 @@ class Robot:
             self._handle(res)
             self._confirm_links()
             self._housekeeping()
+            self._do(self.proto.expire(time.monotonic()))
             if self._tick is not None:
                 self._try_finish_tick()
             elif self._can_grow():
-                self._grow(1)
+                self._grow_step()
         self.final_report = self.report()
         if self.stop_reason in ("orphaned", "terminated", "world_silent"):
             return self.stop_reason
@@ -182,6 +192,8 @@ class Robot:
     def _poll_timeout(self) -> float:
         """How long to wait for the next message: a message wakes the loop anyway."""
         if self._tick is not None:  # waiting for neighbours' states, until the deadline
+            if self.lockstep and self._protocol_busy(time.monotonic()):
+                return 0.01
             return min(0.05, max(0.0, self._nb_deadline - time.monotonic()))
         if self._can_grow():
             return 0.0
@@ -207,7 +219,7 @@ class Robot:
         if ticks:
             newest = max(ticks, key=lambda tk: tk.k)
             self.stats.skipped_ticks += len(ticks) - 1
-            self._on_tick(newest)
+            self._guarded(self._on_tick, newest)
 
     def _guarded(self, fn: Any, *args: Any) -> None:
         """Run a message handler: a bad message is dropped and counted, never raised."""
@@ -269,14 +281,17 @@ class Robot:
                 raise WireError(DropReason.BAD_BODY, "start names another token holder")
             if not self._started:
                 self._started = True
-                if self.has_token and self.plan is None:
-                    self._first_plan()
+                self._maybe_first_plan()
         elif m.kind == msg.STOP:
             self.stop_reason = msg.parse_stop(m.body)
         elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
             self.stop_reason, self._exit = self.stop_reason or "exit", True
         else:
             raise WireError(DropReason.UNKNOWN_KIND, m.kind)
+
+    def _maybe_first_plan(self) -> None:
+        if self._started and self.proto.has_token and self.plan is None:
+            self._first_plan()
 
     def _first_plan(self) -> None:
         """The token holder plans τ from x_0 and relays it (motion starts once all hold it)."""
@@ -288,7 +303,7 @@ class Robot:
                 last[0] = time.monotonic()
                 self._event("planning", iterations=done)
 
-        plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
+        plan, iters, wall = first_plan(self.rounds.tree, self.scen, 0.0, progress)
         self.stats.iterations += iters
         if plan is None:
             self._event("no_plan", iterations=iters, wall=wall)
@@ -321,14 +336,15 @@ class Robot:
     def _sense(self, tick: msg.Tick) -> None:
         if tick.obs is None:
             return
-        fresh = self.knowledge.learn(tick.obs)
+        fresh = self.rounds.learn(tick.obs)
         if not fresh:
             return
-        self.planner.set_checker(self.knowledge.checker)
-        self.node.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
+        self._relay(msg.OBSTACLES, msg.obstacles_body(fresh))
         for o in fresh:
             self.stats.obstacles_sensed += 1
-            self._event("obstacle_sensed", obstacle=o.id)
+            self._event("obstacle_sensed", obstacle=o.id, relayed=True)
+        if self.plan is not None:
+            self._check_blocked("obstacle_sensed", obstacles=[o.id for o in fresh])
 
     def _try_finish_tick(self) -> None:
         """Answer the pending tick once both neighbours' states of it are in (or time is up)."""
@@ -351,6 +367,8 @@ class Robot:
                 self.node.publish_state(self._state)
                 self._republish_at = now + REPUBLISH_PERIOD
             return
+        if self.lockstep and self._protocol_busy(now):
+            return  # the holder decides the round (and sees τ_new out) within the tick
         for r in waiting:
             st = latest[r]
             self._stale[r] = st[0] if st else None
@@ -364,9 +382,10 @@ class Robot:
         self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
         self._tick = None
         self._sync_neighbours(self._neighbour_states())
-        self._quota = self._quota_per_tick
-        self._grow_deadline = (math.inf if self.lockstep else
-                               time.monotonic() + self.cfg.grow_fraction * self.scen.world.dt)
+        if self.lockstep:
+            self._quota = 1  # one chunk of the round's budget before the next tick
+        else:
+            self._grow_deadline = time.monotonic() + self.cfg.grow_fraction * self.scen.world.dt
 
     def _neighbour_states(self) -> dict[int, msg.State]:
         """The current neighbours' latest valid states."""
@@ -395,61 +414,153 @@ class Robot:
 
     # ------------------------------------------------------------------------------- planning
 
+    @property
+    def lead(self) -> float:
+        """Time (s) from a commit to its switch that lets every robot hold the plan first."""
+        dt = self.scen.world.dt
+        if self.lockstep:
+            measured = 2 * dt
+        elif self._latency:
+            measured = max(2 * dt, 3 * max(self._latency))
+        else:
+            measured = max(2 * dt, 0.5 * self.scen.planner.round)
+        return min(measured, self.scen.planner.round) + self.cfg.switch_lead
+
     def _round(self, t: float) -> None:
-        """Algorithm 2 at a round boundary: end the round, then re-root at τ.next_node()."""
-        cfg = self.scen.planner
+        """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""
+        round_s = self.scen.planner.round
         if t + 1e-9 < self._next_round:
             return
         assert self.plan is not None
-        if self._pending is not None:
-            if self.lockstep and self._grow_left > 0:
-                self._grow(self._grow_left)  # the round's budget is fixed: outcomes repeat
-            new = take_improvement(self.planner, self.plan, self._pending)
-            if new is not None and self.has_token:
-                self._commit(new, "improve", t_switch=self._pending)
-            elif new is not None:
-                self.stats.would_bid += 1  # the bid cost(τ) − cost(τ*) of the next issue
-        lead = self.cfg.switch_lead
-        self._pending = start_round(self.planner, self.plan, t, cfg.round, lead)
-        self._grow_left = cfg.iterations_per_round if self._pending is not None else 0
-        self._next_round += cfg.round
+        rnd = int(round(t / round_s))
+        self._next_round = (rnd + 1) * round_s
+        cand = None
+        if self.rounds.rnd >= 0:
+            if self.lockstep:
+                self.stats.iterations += self.rounds.grow_rest()
+            cand = self.rounds.finish(self.plan, t, self.lead)
+        self.stats.rounds += 1
+        if cand is not None:
+            self.stats.bids += 1
+            self._candidates[rnd] = cand
+        self._candidates = {r: c for r, c in self._candidates.items() if r >= rnd - 4}
+        self.rounds.start(self.plan, self.plan_id, t, rnd, self.lead)
+        now = time.monotonic()
+        wait = self.cfg.nb_wait if self.lockstep else 0.25 * round_s
+        alive = [r for r in self.roster if r not in self.failed]
+        acts = self.proto.end_round(rnd, self.plan_id, None if cand is None else cand.cost,
+                                    self.rounds.cost(self.plan), alive, t=t,
+                                    deadline=now + wait)
+        self._bid_wall[rnd] = now
+        self._bid_wall = {r: w for r, w in self._bid_wall.items() if r >= rnd - 4}
+        self._do(acts)
+
+    def _do(self, actions: list[Action]) -> None:
+        """Carry out what the token protocol asks."""
+        for a in actions:
+            if isinstance(a, SendBid):
+                self._relay(msg.BID, a.bid.to_body())
+            elif isinstance(a, SendWinner):
+                self._relay(msg.WINNER, a.winner.to_body())
+                if a.winner.winner != self.me:
+                    self.proto.arm_retry(self._t or 0.0)
+                    self._await = (a.winner.winner, self.plan_id,
+                                   time.monotonic() + self.cfg.nb_wait)
+            elif isinstance(a, Commit):
+                self._commit_candidate(a.round)
+                self._maybe_first_plan()  # a regenerated token before the first plan
+            elif isinstance(a, Event):
+                self._event(a.kind, **a.fields)
+
+    def _protocol_busy(self, now: float) -> bool:
+        """Lockstep: the holder is deciding a round, or waits for its winner's τ_new."""
+        if self.proto.collecting:
+            return True
+        if self._await is not None:
+            winner, base, deadline = self._await
+            if now < deadline and winner not in self.failed and self.plan_id == base:
+                return True
+            self._await = None
+        return False
+
+    def _commit_candidate(self, rnd: int) -> None:
+        """Commit my τ* of round ``rnd`` (I won it) if it still applies."""
+        cand = self._candidates.pop(rnd, None)
+        why = None
+        if cand is None:
+            why = "none"
+        elif cand.base != self.plan_id:
+            why = "plan changed"
+        elif self._t is not None and cand.t_switch < self._t + self.scen.world.dt:
+            why = "too late"
+        elif not self.knowledge.checker.plan_free(cand.plan, t_from=cand.t_switch):
+            why = "blocked"
+        if why is not None or cand is None or self.plan is None:
+            if why != "none":
+                self._event("candidate_dropped", round=rnd, why=why)
+            return
+        self._commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
 
     def _can_grow(self) -> bool:
-        return (self._pending is not None and self._grow_left > 0 and self._quota > 0
-                and time.monotonic() < self._grow_deadline)
+        if self.rounds.t_root is None or self.plan is None:
+            return False
+        if self.lockstep:
+            return self._quota > 0
+        return time.monotonic() < self._grow_deadline
 
-    def _grow(self, n: int) -> None:
-        assert self.plan is not None and self._pending is not None
-        self.planner.grow(n, bound=self.plan.tf - self._pending)
-        self._grow_left -= n
-        self._quota -= n
-        self.stats.iterations += n
+    def _grow_step(self) -> None:
+        if self.lockstep:
+            self.stats.iterations += self.rounds.grow_chunk()
+            self._quota = 0
+        else:
+            self.stats.iterations += self.rounds.grow(None, deadline=self._grow_deadline)
+
+    def _check_blocked(self, why: str, **info: Any) -> None:
+        """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""
+        assert self.plan is not None
+        t = self._t if self._t is not None else 0.0
+        t_hit = blocked(self.knowledge, self.plan, t)
+        if t_hit is None:
+            return
+        if self.plan_reason == "estop":  # already braking as hard as it can
+            self._event("estop_blocked", plan=self.plan_id.to_wire() if self.plan_id else None,
+                        collision_at=t_hit)
+            return
+        t_s = estop_switch(t, t_hit, self.lead, self.scen.world.dt)
+        stop = emergency_stop(self.plan, t_s, self.scen.shape.a_max)
+        self.stats.estops += 1
+        self._event("estop", why=why, collision_at=t_hit, t_switch=t_s, **info)
+        self._commit(stop, "estop", t_switch=t_s, why=why)
 
     def _commit(self, plan: Plan, reason: str, *, t_switch: float, **info: Any) -> None:
-        """Relay τ_new around the ring and follow it (the token holder's move)."""
-        seq = 0 if self.plan_id is None else self.plan_id.seq + 1
-        pid = PlanId(self.epoch, seq, self.me)
+        """Relay τ_new around the ring and follow it."""
+        epoch = max(self.proto.epoch, 0 if self.plan_id is None else self.plan_id.epoch)
+        same = self.plan_id is not None and self.plan_id.epoch == epoch
+        seq = self.plan_id.seq + 1 if same and self.plan_id is not None else 0
+        pid = PlanId(epoch, seq, self.me)
         body = msg.plan_body(pid, plan, base=self.plan_id, t_switch=t_switch, reason=reason)
-        improvement = None if self.plan is None else self.plan.cost() - plan.cost()
-        self.node.relay(msg.PLAN, body)
+        old = None if self.plan is None else self.rounds.cost(self.plan)
+        improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
+        self._relay(msg.PLAN, body)
         self.stats.commits += 1
-        self._event("plan_committed", plan=pid.to_wire(), cost=plan.cost(), reason=reason,
-                    improvement=improvement, t_switch=t_switch, **info)
-        self._adopt(pid, plan, body, hops=0, t_switch=t_switch)
+        self._event("plan_committed", plan=pid.to_wire(), author=self.me, cost=plan.cost(),
+                    reason=reason, improvement=improvement, t_switch=t_switch, **info)
+        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason)
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
-               t_switch: float) -> None:
-        author_is_me = pid.author == self.me
+               t_switch: float, reason: str) -> None:
         self.plan, self.plan_id, self._plan_body = plan, pid, body
+        self.plan_reason = reason
         self.stats.plans_adopted += 1
         self.node.send_world(msg.PLAN_REPORT, msg.plan_report_body(
             pid, plan, t_switch=t_switch, at=time.monotonic(), hops=hops))
         if self._t is not None and t_switch < self._t - 1e-9:
             self.stats.plans_late += 1
             self._event("plan_late", plan=pid.to_wire(), late=self._t - t_switch)
-        if not author_is_me:
-            self._pending = None  # my tree was rooted on the old τ: start afresh next round
-            self._grow_left = 0
+        if self.rounds.rnd >= 0:  # my tree was rooted on the old τ: restart the round on τ_new
+            self.rounds.start(plan, pid, self.rounds.t_round, self.rounds.rnd, self.lead)
+        if pid.author != self.me and self._t is not None:
+            self._check_blocked("plan_adopted", plan=pid.to_wire())
 
     def _sync_neighbours(self, states: dict[int, msg.State]) -> None:
         """Re-relay my τ when a neighbour lags behind it for a while (it missed a relay)."""
@@ -464,7 +575,10 @@ class Robot:
             if now - since > RESEND_AFTER and now - self._last_resend > RESEND_PERIOD:
                 self._last_resend = now
                 self.stats.resends += 1
-                self.node.relay(msg.PLAN, self._plan_body)
+                self._relay(msg.PLAN, self._plan_body)
+
+    def _relay(self, kind: str, body: dict[str, Any]) -> None:
+        self.node.relay(kind, body)
 
     # ------------------------------------------------------------------------------- relays
 
@@ -472,20 +586,27 @@ class Robot:
         if r.kind == msg.PLAN:
             pm = msg.parse_plan_msg(r.body, self.roster, self.limits)
             if self.plan_id is None or pm.id > self.plan_id:
-                self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch)
+                self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
+                            reason=pm.reason)
         elif r.kind == msg.OBSTACLES:
-            fresh = self.knowledge.learn(msg.parse_obstacles(r.body))
+            fresh = self.rounds.learn(msg.parse_obstacles(r.body))
             if fresh:
                 self.stats.obstacles_learnt += len(fresh)
-                self.planner.set_checker(self.knowledge.checker)
+                self._event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.parse_failure(r.body, self.roster).robot)
         elif r.kind == msg.BID:
-            self.bids.append(msg.parse_bid(r.body, self.roster))
-            del self.bids[:-64]
+            bid = msg.parse_bid(r.body, self.roster)
+            self._do(self.proto.on_bid(bid, r.origin))
         elif r.kind == msg.WINNER:
-            self.winners.append(msg.parse_winner(r.body, self.roster))
-            del self.winners[:-64]
+            w = msg.parse_winner(r.body, self.roster)
+            if self.cfg.die_on_win and w.winner == self.me and not self.proto.has_token:
+                os.kill(os.getpid(), signal.SIGKILL)  # before committing: the token dies with me
+            sent = self._bid_wall.pop(w.round, None)
+            if sent is not None and w.epoch == self.proto.epoch:
+                self._latency.append(time.monotonic() - sent)
+            self._do(self.proto.on_winner(w))
+            self._do(self.proto.check_ring(self.node.prev, rnd=max(0, self.rounds.rnd)))
         else:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
 
@@ -501,11 +622,15 @@ class Robot:
                     new=list(ev.new), seen_at=ev.seen_at, done_at=ev.done_at,
                     latency=ev.latency)
         if ev.cause in msg.FAILURE_CAUSES:
-            self.failed.add(ev.robot)
-            self.node.relay(msg.FAILURE, msg.failure_body(ev.robot, ev.cause))
+            # the robot that went, and any the walk skipped: the ring routes around them all
+            for rid in dict.fromkeys([ev.robot, *self.node.gap()]):
+                if rid not in self.failed:
+                    self.failed.add(rid)
+                    self._relay(msg.FAILURE, msg.failure_body(rid, ev.cause))
         else:
             self.failed.discard(ev.robot)
         self._stale.pop(ev.robot, None)
+        self._do(self.proto.check_ring(self.node.prev, rnd=max(0, self.rounds.rnd)))
 
     # ------------------------------------------------------------------------------- output
 
@@ -518,12 +643,15 @@ class Robot:
         n = self.node
         return {
             "robot": self.me, "incarnation": n.incarnation, "pid": os.getpid(),
-            "holder": self.has_token, "stop_reason": self.stop_reason,
+            "holder": self.has_token, "token": {"epoch": self.proto.epoch,
+                                                 "holder": self.proto.holder,
+                                                 "stale": self.proto.stale},
+            "stop_reason": self.stop_reason,
             "cpu_s": time.process_time(),
             "plan": None if self.plan_id is None else self.plan_id.to_wire(),
             "plan_digest": None if self.plan is None else self.plan.digest(),
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),
-            "drops": n.drops.as_dict(),
+            "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
             "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
                       "rejected": dict(self.stats.rejected)},
             "rewires": [{"cause": e.cause, "robot": e.robot, "old": list(e.old),

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,6 +101,16 @@ class DimtRRT:
         self.best = None
         self.stats.resets += 1
         return True
+
+    def clear(self) -> None:
+        """Drop the tree; the next :meth:`reset` roots a new one even at the same root."""
+        self.size = 0
+        self.best = None
+
+    def reseed(self, seed: int | Sequence[int]) -> None:
+        """A fresh random stream (a round's tree then depends only on its root and seed)."""
+        self.rng = np.random.default_rng(seed)
+        self._pool = []
 
     def set_checker(self, checker: CollisionChecker) -> None:
         """New obstacle knowledge: the old tree may cross them, so it is dropped (re-rooted)."""

@@ -18,7 +18,8 @@ def _sim(args: argparse.Namespace) -> int:
 
     console = Console(stderr=True)
     scen = load(args.config)
-    sim = Simulation(scen, seed=args.seed, noise=not args.no_noise)
+    sim = Simulation(scen, seed=args.seed, noise=not args.no_noise,
+                     team=args.planner == "team", iterations=args.iterations)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                   console=console, transient=False, disable=args.quiet) as prog:
@@ -70,6 +71,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-noise", action="store_true", help="perfect localization")
     s.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--planner", choices=("single", "team"), default="single",
+                   help="single: one tree plans for the team (fast); team: every robot grows "
+                        "its own tree and the token protocol picks the winner, as in run")
+    s.add_argument("--iterations", type=int, default=None,
+                   help="single: iterations per round (default planner.iterations_per_round)")
     s.set_defaults(func=_sim)
 
     r = sub.add_parser("run", help="the distributed system: a world process and one process "
@@ -82,9 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "realtime: a tick every dt of wall time")
     r.add_argument("--headless", action="store_true", help="no live view, plain log lines")
     r.add_argument("--kill", action="append", default=[], metavar="ID@T",
-                   help="SIGKILL robot ID at mission time T (repeatable)")
+                   help="SIGKILL robot ID at mission time T (repeatable); ID 'holder': the "
+                        "token holder at T")
     r.add_argument("--freeze", action="append", default=[], metavar="ID@T",
                    help="SIGSTOP robot ID at mission time T (detected by the Zenoh lease)")
+    r.add_argument("--kill-on-win", action="append", type=int, default=[], metavar="ID",
+                   help="robot ID SIGKILLs itself when it is first announced a round's winner, "
+                        "before it commits (repeatable)")
     r.add_argument("--summary-json")
     r.add_argument("--metrics", help="per robot per tick CSV")
     r.add_argument("--time-limit", type=float, default=None, help="mission time limit (s)")
@@ -103,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: longest wait for a tick's answers (wall s)")
     r.add_argument("--nb-wait", type=float, default=0.5,
                    help="lockstep: longest wait of a robot for its neighbours' state (wall s)")
+    r.add_argument("--drop-rate", type=float, default=0.0, metavar="P",
+                   help="drop a fraction P of relay messages at the sender (tests the "
+                        "anti-entropy path)")
     r.add_argument("--run-dir", default=None, help="default runs/<run-id>")
     r.add_argument("--run-id", default=None, help="default a fresh uuid")
     r.set_defaults(func=_run)
@@ -122,13 +135,17 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"ringfence run: {e}", file=sys.stderr)
         return 2
+    if not 0.0 <= args.drop_rate < 1.0:
+        print(f"ringfence run: --drop-rate must be in [0, 1), got {args.drop_rate}",
+              file=sys.stderr)
+        return 2
     opts = RunOptions(
         config=args.config, robots=args.robots, seed=args.seed, clock=args.clock,
         headless=args.headless, kills=kills, freezes=freezes, summary_json=args.summary_json,
         metrics=args.metrics, time_limit=args.time_limit, settle=args.settle,
         zenoh_config=args.zenoh_config, connect=args.connect, listen=args.listen,
         multicast=args.multicast, lease_ms=args.lease_ms, tick_deadline=args.tick_deadline,
-        nb_wait=args.nb_wait,
+        nb_wait=args.nb_wait, drop_rate=args.drop_rate, kill_on_win=args.kill_on_win,
         run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit)
     return Launcher(opts).run()
 

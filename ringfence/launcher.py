@@ -58,6 +58,8 @@ class RunOptions:
     lease_ms: int = 1000
     tick_deadline: float = 1.0
     nb_wait: float = 0.5
+    drop_rate: float = 0.0
+    kill_on_win: list[int] = field(default_factory=list)
     run_dir: str | None = None
     run_id: str | None = None
     wall_limit: float | None = None
@@ -163,7 +165,10 @@ class Launcher:
         self._await_listening()
         connect = [_connectable(ep) for ep in self.listen] + list(o.connect)
         for rid in range(self.scen.team.robots):
-            acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait)]
+            acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
+                         "--drop-rate", str(o.drop_rate)]
+            if rid in o.kill_on_win:
+                acmd.append("--die-on-win")
             acmd += [a for ep in connect for a in ("--connect", ep)]
             self.agents[rid] = self.procs.start(f"robot{rid}", acmd,
                                                 self.run_dir / f"agent-{rid}.log")

@@ -15,7 +15,8 @@ from rich.text import Text
 SHOWN = {"team_ready", "mission_started", "plan_committed", "plan_everywhere", "rewire",
          "robot_killed", "robot_frozen", "robot_lost", "robot_missing", "obstacle_sensed",
          "goal_reached", "collision", "robot_behind", "tick_deadline", "plan_barrier_timeout",
-         "no_plan", "time_limit", "mission_end", "fault_skipped"}
+         "no_plan", "time_limit", "mission_end", "fault_skipped", "estop", "estop_blocked",
+         "token_passed", "token_regenerated", "candidate_dropped", "plan_late"}
 
 
 def describe(ev: dict[str, Any]) -> str:
@@ -24,7 +25,7 @@ def describe(ev: dict[str, Any]) -> str:
     who = ev.get("robot_from", ev.get("robot"))
     extra = []
     for key in ("robot", "cost", "improvement", "latency", "reason", "new", "obstacle",
-                "robots", "plan", "clearance"):
+                "obstacles", "robots", "plan", "clearance", "why", "to", "epoch", "lost"):
         if key in ev and not (key == "robot" and ev.get("robot_from") is None):
             v = ev[key]
             extra.append(f"{key}={v:.3g}" if isinstance(v, float) else f"{key}={v}")

@@ -1,15 +1,24 @@
 """In-process simulation: the same core (planner, controller, world model, referee) in one loop.
 
 It is the fast path for tests and batch runs and the baseline the distributed system is compared
-to. One planner plays the whole team: it knows every obstacle from the start (known and unknown
-alike: there is no sensing or e-stop here; that is the distributed system's job). Robots run the
-controller at every tick on their own noisy position and their ring neighbours' angles (as those
-neighbours estimate them); the world integrates the held commands with RK4 at ``world.dt``.
-Scripted failures drop a robot; its neighbours become neighbours.
+to. It knows every obstacle from the start (known and unknown alike: there is no sensing or
+e-stop here; that is the distributed system's job). Planning, two ways:
+
+- ``team=True`` (default): every robot has its own :class:`~agent.rounds.RoundPlanner` (seeded
+  as the robot processes seed theirs) and :class:`~agent.protocol.TokenState`, and the rounds'
+  bids and winners are delivered at once: the distributed protocol with a perfect network. A
+  lockstep ``ringfence run`` of a scenario whose obstacles are all known gives the same plans.
+- ``team=False``: one planner plays the whole team with ``iterations`` per round (default
+  ``planner.iterations_per_round``; N times that is the same total compute as the team).
+
+Robots run the controller at every tick on their own noisy position and their ring neighbours'
+angles (as those neighbours estimate them); the world integrates the held commands with RK4 at
+``world.dt``. Scripted failures drop a robot; its neighbours become neighbours.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,18 +26,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.controller import control
-from agent.planning import (
-    first_plan,
-    gains_of,
-    lower_bound,
-    rrt_settings,
-    start_round,
-    take_improvement,
-)
-from agent.rrt import DimtRRT
+from agent.knowledge import Knowledge
+from agent.planning import first_plan, gains_of, lower_bound, rrt_settings
+from agent.protocol import Commit, Event, SendBid, SendWinner, TokenState
+from agent.ring import neighbours
+from agent.rounds import Candidate, RoundPlanner
 from world.collision import CollisionChecker
 from world.config import Scenario
-from world.mission import at_goal, initial_positions
+from world.mission import at_goal, initial_positions, robot_seed, token_holder
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.referee import Referee
@@ -48,7 +53,8 @@ class Simulation:
     """One mission, stepped tick by tick (``step()``) or run to the end (``run()``)."""
 
     def __init__(self, scen: Scenario, seed: int | None = None, *, noise: bool = True,
-                 record: bool = True, plan: Plan | None = None) -> None:
+                 record: bool = True, plan: Plan | None = None, team: bool = True,
+                 iterations: int | None = None) -> None:
         self.scen = scen
         self.seed = scen.seed if seed is None else seed
         rng = np.random.default_rng(self.seed)
@@ -58,8 +64,25 @@ class Simulation:
         self.checker = CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds,
                                         sc.margin, sc.q_min, sc.q_max)
         self.referee = Referee(sc.shape, self.checker)
-        self.planner = DimtRRT(self.checker, sc.v_max, sc.a_max, sc.goal, rrt_settings(scen),
-                               seed=int(rng.integers(2**31)))
+        planner_seed = int(rng.integers(2**31))
+        self.roster = list(range(scen.team.robots))
+        self.holder = token_holder(self.seed, self.roster)
+        self.team = team
+        if team:
+            seeds = {r: planner_seed if r == self.holder else robot_seed(self.seed, r)
+                     for r in self.roster}
+        else:
+            budget = iterations or scen.planner.iterations_per_round
+            scen = dataclasses.replace(scen, planner=dataclasses.replace(
+                scen.planner, iterations_per_round=budget))
+            seeds = {self.holder: planner_seed}
+        self.rounds = {r: RoundPlanner(scen, sd, Knowledge(scen))
+                       for r, sd in seeds.items()}
+        self.tokens = {r: TokenState(r, self.roster, self.holder, retry=2 * scen.planner.round)
+                       for r in seeds}
+        self.planner = self.rounds[self.holder].tree
+        self.plan_id = (0, 0, self.holder)
+        self.lead = 2 * scen.world.dt  # as a lockstep run
         self.gains = gains_of(scen)
         self.p = initial_positions(scen, rng)
         self.alive = list(range(scen.team.robots))
@@ -72,7 +95,6 @@ class Simulation:
         self.rows: list[tuple] = []
         self.record = record
         self.faults = sorted(scen.faults, key=lambda f: f.at)
-        self.pending: float | None = None  # t_root of the round being grown
         self.next_round = 0.0
         self.first_plan_wall = math.nan
         self.first_plan_iterations = 0
@@ -87,28 +109,80 @@ class Simulation:
             return False
         self.plan = plan
         self.events.append({"t": self.t, "kind": "plan_committed", "cost": plan.cost(),
-                            "author": "sim", "iterations": iters, "wall": wall})
+                            "author": self.holder, "reason": "first", "iterations": iters,
+                            "wall": wall})
         self.next_round = self.t
         return True
 
     def _planning_round(self) -> None:
-        """Algorithm 2 for a team of one: root at τ.next_node(t + round), commit at t + round."""
-        cfg = self.scen.planner
-        if self.pending is not None:
-            t_root = self.pending
-            self.pending = None
-            new = take_improvement(self.planner, self.plan, t_root)
-            if new is not None:
-                old = self.plan.tf
-                self.plan = new
-                self.improvements += 1
-                self.events.append({"t": self.t, "kind": "plan_committed", "author": "sim",
-                                    "cost": self.plan.tf, "improvement": old - self.plan.tf})
-        t_root = start_round(self.planner, self.plan, self.t, cfg.round)
-        if t_root is None:
-            return
-        self.planner.grow(cfg.iterations_per_round, bound=self.plan.tf - t_root)
-        self.pending = t_root
+        """Algorithm 2 for every robot at a round boundary, bids delivered at once.
+
+        Each live robot ends its round (an offer), the token protocol runs to quiescence over a
+        perfect network, the winner's τ* is committed, and every robot starts the next round
+        on the committed τ (a fresh tree rooted at ``τ.next_node(t + round + lead)``), growing
+        its full budget at once.
+        """
+        rnd = int(round(self.t / self.scen.planner.round))
+        live = [r for r in self.alive if r in self.rounds] if self.team else [self.holder]
+        cands: dict[int, Candidate] = {}
+        for r in live:
+            rp = self.rounds[r]
+            if rp.rnd >= 0:
+                rp.grow_rest()
+                c = rp.finish(self.plan, self.t, self.lead)
+                if c is not None:
+                    cands[r] = c
+        base_cost = self.rounds[live[0]].cost(self.plan)
+        queue = []
+        for r in live:
+            c = cands.get(r)
+            queue += [(r, a) for a in self.tokens[r].end_round(
+                rnd, self.plan_id, None if c is None else c.cost, base_cost, live, t=self.t,
+                deadline=math.inf)]
+        while queue:
+            r, a = queue.pop(0)
+            if isinstance(a, SendBid):
+                for o in live:
+                    if o != r:
+                        queue += [(o, x) for x in self.tokens[o].on_bid(a.bid, r)]
+            elif isinstance(a, SendWinner):
+                for o in live:
+                    if o != r:
+                        queue += [(o, x) for x in self.tokens[o].on_winner(a.winner)]
+            elif isinstance(a, Commit) and r in cands:
+                self._commit(r, cands[r], rnd)
+            elif isinstance(a, Event):
+                self.events.append({"t": self.t, "kind": a.kind, "robot_from": r, **a.fields})
+        for r in live:
+            self.rounds[r].start(self.plan, self.plan_id, self.t, rnd, self.lead)
+            self.rounds[r].grow_rest()
+
+    def _commit(self, author: int, cand: Candidate, rnd: int) -> None:
+        old = self.plan.tf
+        epoch = self.tokens[author].epoch
+        seq = self.plan_id[1] + 1 if self.plan_id[0] == epoch else 0
+        self.plan, self.plan_id = cand.plan, (epoch, seq, author)
+        self.improvements += 1
+        self.events.append({"t": self.t, "kind": "plan_committed", "author": author,
+                            "reason": "improve", "round": rnd, "cost": self.plan.tf,
+                            "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
+
+    def _failed(self, rid: int) -> None:
+        """Robot ``rid`` is gone: the ring closes, the token is regenerated if it held it."""
+        self.alive.remove(rid)
+        for r in self.alive:
+            if r not in self.tokens or not self.team:
+                continue
+            prev, _ = neighbours(self.roster, r, self.alive)
+            for a in self.tokens[r].check_ring(prev, rnd=max(0, int(round(
+                    self.t / self.scen.planner.round)))):
+                if isinstance(a, SendWinner):
+                    for o in self.alive:
+                        if o != r and o in self.tokens:
+                            self.tokens[o].on_winner(a.winner)
+                elif isinstance(a, Event):
+                    self.events.append({"t": self.t, "kind": a.kind, "robot_from": r,
+                                        **a.fields})
 
     # ---------- one tick ----------
     def step(self) -> None:
@@ -116,7 +190,7 @@ class Simulation:
         while self.faults and self.faults[0].at <= self.t + 1e-9:
             f = self.faults.pop(0)
             if f.kill in self.alive and len(self.alive) > 1:
-                self.alive.remove(f.kill)
+                self._failed(f.kill)
                 self.events.append({"t": self.t, "kind": "robot_failed", "robot": f.kill})
         if self.t + 1e-9 >= self.next_round:
             self._planning_round()

@@ -31,7 +31,6 @@ import sys
 import time
 import uuid
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +39,7 @@ import numpy as np
 import psutil
 import pytest
 import zenoh
+from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
 from ringfence.output import read_metrics, write_metrics
@@ -52,12 +52,9 @@ from world.mission import token_holder
 from world.netconf import zenoh_config
 from world.wire import DropReason
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "configs" / "small.toml"
 SCEN = load(CONFIG)
 N = SCEN.team.robots
 ROSTER = list(range(N))
-WAITS = ["--nb-wait", "2", "--tick-deadline", "5"]
 # an obstacle the team does not know, ~10 m off the route: sensed (20 m range), never hit
 UNKNOWN_OBSTACLE = "\n[[world.obstacles]]\ncircle = [40.0, 6.0, 3.0]\nknown = false\n"
 PHI_MEAN_BOUND = 0.12
@@ -68,83 +65,6 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
 # ======================================================================================
 # harness
-
-
-@dataclasses.dataclass
-class Run:
-    """One finished ``ringfence run``."""
-
-    rc: int
-    summary: dict[str, Any]
-    run_dir: Path
-    metrics: Path
-    stderr: str
-
-    def report(self, rid: int) -> dict[str, Any]:
-        return json.loads((self.run_dir / f"agent-{rid}.json").read_text())
-
-    def ok(self) -> None:
-        s = self.summary
-        assert self.rc == 0, self.stderr[-3000:]
-        assert s["reached_goal"] and s["collisions"] == 0 and s["min_clearance"] > 0
-        assert s["end_reason"] == "goal"
-
-    def no_timeouts(self) -> None:
-        kinds = {e["kind"] for e in self.summary["events"]}
-        assert not kinds & {"tick_deadline", "plan_barrier_timeout"}, kinds
-        assert all(a is None or a["stats"]["nb_timeouts"] == 0
-                   for a in self.summary["agents"].values())
-
-
-class Runner:
-    """Starts runs with fresh run ids; afterwards none of their processes may be alive."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.tmp = tmp
-        self.run_ids: list[str] = []
-
-    def new_id(self) -> str:
-        rid = "t" + uuid.uuid4().hex[:12]
-        self.run_ids.append(rid)
-        return rid
-
-    def command(self, run_id: str, *args: str, config: Path = CONFIG) -> tuple[list[str], Path]:
-        d = self.tmp / run_id
-        return [sys.executable, "-m", "ringfence.cli", "run", str(config), "--headless",
-                "--run-id", run_id, "--run-dir", str(d), "--summary-json",
-                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *WAITS, *args], d
-
-    def run(self, *args: str, config: Path = CONFIG, timeout: float = 100) -> Run:
-        run_id = self.new_id()
-        cmd, d = self.command(run_id, *args, config=config)
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-        summary = json.loads((d / "summary.json").read_text())
-        return Run(proc.returncode, summary, d, d / "out.csv", proc.stderr)
-
-    def leftovers(self) -> list[psutil.Process]:
-        left = []
-        for p in psutil.process_iter(["cmdline"]):
-            cmd = " ".join(p.info["cmdline"] or [])
-            if any(r in cmd for r in self.run_ids) and p.pid != os.getpid():
-                left.append(p)
-        return left
-
-
-@pytest.fixture
-def runner(tmp_path: Path) -> Iterator[Runner]:
-    r = Runner(tmp_path)
-    try:
-        yield r
-    finally:
-        left = r.leftovers()
-        for p in left:  # do not leak them into other tests, but fail this one
-            try:
-                p.send_signal(signal.SIGCONT)
-                p.kill()
-            except psutil.Error:
-                pass
-        assert not left, f"processes of the run left behind: {left}"
-        assert not psutil.Process().children(recursive=True)
 
 
 def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0) -> tuple[dict, Path]:
@@ -220,7 +140,14 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert kinds["goal_reached"] == 1
     holder = token_holder(SCEN.seed, ROSTER)
     assert s["token_holder"] == holder
-    assert all(p["id"][2] == holder for p in s["plans"])  # only the holder commits here
+    # anytime improvement by the team: the same commits, by the same robots, as the sim's
+    authors = [p["id"][2] for p in s["plans"]]
+    assert authors == [e["author"] for e in sim["events"] if e["kind"] == "plan_committed"]
+    assert authors[0] == holder and s["improvements"] >= 2 and len(set(authors[1:])) >= 2
+    costs = [p["cost"] for p in s["plans"]]
+    assert costs == sorted(costs, reverse=True)  # the committed cost only falls
+    assert s["token"]["conflicts"] == 0 and s["token"]["regenerations"] == 0
+    assert s["divergence"]["effective_s"] == 0.0
     assert all(p["adopted_by"] == N and p["spread"] < 1.0 for p in s["plans"])
     final = {tuple(run.report(r)["plan"]) for r in ROSTER}
     assert final == {tuple(s["plans"][-1]["id"])}
@@ -239,9 +166,8 @@ def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
     prev, nxt = ring_neighbours(ROSTER, victim)
     assert run.summary["robots_alive"] == N - 1
     assert_uniform(run, survivors)
-    if victim != token_holder(SCEN.seed, ROSTER):  # (sim plans on, a dead holder does not)
-        sim, sim_metrics = sim_of(tmp_path, (Fault(t_kill, victim),), settle=10.0)
-        assert_same_as_sim(run, sim, sim_metrics)
+    sim, sim_metrics = sim_of(tmp_path, (Fault(t_kill, victim),), settle=10.0)
+    assert_same_as_sim(run, sim, sim_metrics)
     keys = RunKeys(run.summary["run_id"])
     for r in survivors:
         rep = run.report(r)
@@ -257,15 +183,21 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     """The holder dies; an unknown obstacle ~10 m off the route is sensed and relayed."""
     config = tmp_path / "small_unknown.toml"
     config.write_text(CONFIG.read_text() + UNKNOWN_OBSTACLE)
-    holder = token_holder(SCEN.seed, ROSTER)
-    run = runner.run("--kill", f"{holder}@7.5", "--settle", "10", config=config)
+    run = runner.run("--kill", "holder@7.5", "--settle", "10", config=config)
     run.ok()
+    (killed,) = [f for f in run.summary["failures"] if f["kind"] == "kill"]
+    holder = killed["robot"]
+    passes = [e for e in run.summary["events"] if e["kind"] == "token_taken" and e["t"] < 7.5]
+    assert holder == (passes[-1]["robot_from"] if passes else token_holder(SCEN.seed, ROSTER))
     survivors = [r for r in ROSTER if r != holder]
     assert_rewired(run, holder, by=set(ring_neighbours(ROSTER, holder)), within=0.5)
     assert_uniform(run, survivors)
-    # no commits after its death (the token is regenerated in the next issue)
-    commits = [e for e in run.summary["events"] if e["kind"] == "plan_committed"]
-    assert all(e["t"] < 7.5 for e in commits)
+    # its successor on the ring regenerates the token, once, in epoch 1
+    regen = [e for e in run.summary["events"] if e["kind"] == "token_regenerated"]
+    successor = ring_neighbours(ROSTER, holder)[1]
+    assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [(successor, 1, holder)]
+    assert run.summary["token"]["conflicts"] == 0
+    assert all(run.report(r)["token"]["epoch"] == 1 for r in survivors)
     sensed = [e for e in run.summary["events"] if e["kind"] == "obstacle_sensed"]
     assert sensed and all(e["obstacle"] == 2 for e in sensed)
     for r in survivors:  # sensed it, or got it relayed as O_new
@@ -340,8 +272,7 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     for r in ROSTER:  # the forged plan was relayed to everyone and adopted by no one
         rep = summary["agents"][str(r)]
         assert rep["stats"]["rejected"] == {"plan": 1}
-        assert rep["plan"] == summary["plans"][-1]["id"] and rep["plan"][2] == summary[
-            "token_holder"]
+        assert rep["plan"] == summary["plans"][-1]["id"]
     assert summary["world_drops_by_robot"] == {"1": expect_world}
 
 

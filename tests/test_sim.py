@@ -47,7 +47,7 @@ def test_mission_with_a_robot_failure_still_reaches_goal(tmp_path):
     data["faults"] = [{"at": 20.0, "kill": 2}]
     data["noise"] = {"mean_error": 0.0, "max_error": 0.0}
     scen = parse(data, "fault")
-    sim = Simulation(scen, seed=3)
+    sim = Simulation(scen, seed=3, team=False)
     s = sim.run(settle=30.0)
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["robots_alive"] == 4 and "2" not in s["robots"]
@@ -71,8 +71,8 @@ def test_same_seed_same_outcome():
     # the open field (no start fence) keeps this quick
     data["world"]["obstacles"] = data["world"]["obstacles"][3:]
     scen = parse(data, "open")
-    a = Simulation(scen, seed=4).run()
-    b = Simulation(scen, seed=4).run()
+    a = Simulation(scen, seed=4, team=False).run()
+    b = Simulation(scen, seed=4, team=False).run()
     assert a["plan_cost"] == b["plan_cost"] and a["mission_time"] == b["mission_time"]
     np.testing.assert_allclose([r["e_phi"] for r in a["robots"].values()],
                                [r["e_phi"] for r in b["robots"].values()])

@@ -2,7 +2,8 @@
 
 ``ID@T`` on the command line (``--kill 2@12.5``, ``--freeze 1@8``) or ``[[faults]] at, kill``
 in the scenario. The world applies them at the first tick with ``t >= T`` (so they repeat in
-``lockstep``), to the pid the launcher started for that robot.
+``lockstep``), to the pid the launcher started for that robot. ``holder@T`` names whichever
+robot holds the token at ``T`` (as the robots' token events tell the world).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 from world.config import Scenario
 
 SIGNALS = {"kill": signal.SIGKILL, "freeze": signal.SIGSTOP}
+HOLDER = -1  # the robot id of "holder@T": the token holder at that time
 
 
 @dataclass(frozen=True, order=True)
@@ -32,16 +34,18 @@ class FaultSpec:
         if not sep:
             raise ValueError(f"{text!r}: expected ID@T, e.g. 2@12.5")
         try:
-            robot, at = int(rid), float(t)
+            robot, at = (HOLDER if rid == "holder" else int(rid)), float(t)
         except ValueError:
-            raise ValueError(f"{text!r}: expected ID@T with an integer id and a time") from None
-        if robot < 0 or not at >= 0 or at == float("inf"):
+            raise ValueError(f"{text!r}: expected ID@T (ID an integer or 'holder') and a "
+                             "time") from None
+        if (robot < 0 and robot != HOLDER) or not at >= 0 or at == float("inf"):
             raise ValueError(f"{text!r}: id must be >= 0 and time finite and >= 0")
         return FaultSpec(at, robot, kind)
 
     def arg(self) -> str:
         """The ``ID@T`` form."""
-        return f"{self.robot}@{self.t!r}"
+        who = "holder" if self.robot == HOLDER else str(self.robot)
+        return f"{who}@{self.t!r}"
 
 
 def scenario_faults(scen: Scenario) -> list[FaultSpec]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from world.messages import PlanId, PlanReport
+from world.messages import FAILURE_CAUSES, PlanId, PlanReport
 from world.trajectory import Plan
 
 
@@ -101,7 +101,7 @@ class Ledger:
     def rewire(self, rid: int, ev: dict[str, Any]) -> None:
         """A robot's rewire event; filed under the robot it routed around."""
         failed = ev.get("robot")
-        if ev.get("cause") in ("delete", "missing") and isinstance(failed, int):
+        if ev.get("cause") in FAILURE_CAUSES and isinstance(failed, int):
             rec = self.failures.get(failed)
             if rec is None:  # the robots saw it before the world did
                 rec = self.failure(failed, "lost", float(ev.get("t", 0.0)), None)

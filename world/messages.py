@@ -37,8 +37,11 @@ membership:
 - ``plan`` (τ_new) ``{"id", "digest", "base": PlanId | None, "t_switch": float, "cost": float,
   "reason": "first" | "improve" | "estop", "plan": PlanDict}``: ``τ`` equals ``base`` before
   ``t_switch``; a robot adopts it only if ``id`` is newer than its own.
-- ``bid {"epoch": int, "round": int, "base": PlanId, "bid": float | None}``:
-  ``cost(τ) − cost(τ*)``, None for "no bid" (Algorithm 2, lines 12 and 15).
+- ``bid {"epoch": int, "round": int, "base": PlanId, "bid": float | None, "cost": float |
+  None}``: ``bid = cost(τ) − cost(τ*)`` and ``cost = cost(τ*)``, both None for "no bid"
+  (Algorithm 2, lines 12 and 15); ``bid`` is None too when ``τ`` does not reach the goal (after
+  an e-stop ``cost(τ)`` is infinite): the holder ranks by ``cost``, which for bids grown on one
+  ``base`` is the same order.
 - ``winner {"epoch": int, "round": int, "winner": int}``: the token passes to ``winner``.
 - ``obstacles`` (O_new) ``{"obs": [obstacle]}``.
 - ``failure {"robot": int, "cause": "delete" | "missing"}``: a neighbour's token went away.
@@ -70,7 +73,7 @@ MAX_EVENT_FIELDS = 24
 # A plan of MAX_SEGMENTS segments in n = 4 dimensions is ~400 kB: allow it with headroom.
 PLAN_MAX_BYTES = 2 * 1024 * 1024
 PLAN_REASONS = ("first", "improve", "estop")
-FAILURE_CAUSES = ("delete", "missing")
+FAILURE_CAUSES = ("delete", "missing", "vanished")
 
 # kinds
 START, TICK, STOP, EXIT = "start", "tick", "stop", "exit"
@@ -431,21 +434,35 @@ class Bid:
     epoch: int
     round: int
     base: PlanId
-    bid: float | None
+    bid: float | None  # cost(τ) − cost(τ*)
+    cost: float | None = None  # cost(τ*)
+
+    def to_body(self) -> dict[str, Any]:
+        return bid_body(self.epoch, self.round, self.base, self.bid, self.cost)
 
 
-def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None) -> dict[str, Any]:
+def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None,
+             cost: float | None = None) -> dict[str, Any]:
+    if bid is not None and cost is None:
+        raise ValueError("a bid needs the cost of its plan")
     return {"epoch": int(epoch), "round": int(rnd), "base": base.to_wire(),
-            "bid": None if bid is None else float(bid)}
+            "bid": None if bid is None else float(bid),
+            "cost": None if cost is None else float(cost)}
 
 
 def parse_bid(body: Any, roster: Sequence[int]) -> Bid:
-    b = _body(body, {"epoch", "round", "base", "bid"})
+    b = _body(body, {"epoch", "round", "base", "bid", "cost"})
     bid = None if b["bid"] is None else wire.finite_float(b["bid"], name="bid")
+    cost = None if b["cost"] is None else wire.finite_float(b["cost"], name="cost")
     if bid is not None and bid <= 0:
         raise _bad("a bid is a positive improvement")
+    if cost is not None and cost <= 0:
+        raise _bad("a plan's cost is positive")
+    if bid is not None and cost is None:
+        raise _bad("a bid without the cost of its plan")
     return Bid(wire.int_field(b["epoch"], lo=0, name="epoch"),
-               wire.int_field(b["round"], lo=0, name="round"), plan_id(b["base"], roster), bid)
+               wire.int_field(b["round"], lo=0, name="round"), plan_id(b["base"], roster), bid,
+               cost)
 
 
 @dataclass(frozen=True)
@@ -453,6 +470,9 @@ class Winner:
     epoch: int
     round: int
     winner: int
+
+    def to_body(self) -> dict[str, Any]:
+        return winner_body(self.epoch, self.round, self.winner)
 
 
 def winner_body(epoch: int, rnd: int, winner: int) -> dict[str, Any]:

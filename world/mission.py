@@ -78,6 +78,19 @@ def at_goal(plan: Plan, t: float, shape: ShapeConfig) -> bool:
         np.all(np.abs(q - shape.goal) <= shape.goal_tolerance * (1 + np.abs(shape.goal))))
 
 
+def reaches_goal(plan: Plan, shape: ShapeConfig) -> bool:
+    """Whether τ ends at rest within the goal tolerance of ``q_f``."""
+    q, v = plan.end_state()
+    tol = shape.goal_tolerance * (1 + np.abs(shape.goal))
+    return bool(np.all(np.abs(q - shape.goal) <= tol) and np.all(np.abs(v) <= tol))
+
+
+def plan_cost(plan: Plan, shape: ShapeConfig) -> float:
+    """cost(τ): the arrival time ``t_f`` at the goal; infinite for a plan that stops short of it
+    (an e-stop), so that any plan reaching the goal improves on it."""
+    return plan.tf if reaches_goal(plan, shape) else math.inf
+
+
 def with_robots(scen: Scenario, robots: int | None) -> Scenario:
     """The scenario with ``team.robots`` overridden (None keeps it); faults must name robots."""
     if robots is None or robots == scen.team.robots:

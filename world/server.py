@@ -43,7 +43,7 @@ from world import messages as msg
 from world import wire
 from world.collision import CollisionChecker
 from world.config import Scenario
-from world.faults import SIGNALS, FaultSpec
+from world.faults import HOLDER, SIGNALS, FaultSpec
 from world.geometry import Obstacle
 from world.keys import RunKeys
 from world.ledger import Ledger
@@ -90,6 +90,7 @@ class RobotView:
     tokens: set[str] = field(default_factory=set)
     w: np.ndarray = field(default_factory=lambda: np.zeros(2))  # held command
     cmd_k: int = -1
+    cmd_plan: PlanId | None = None  # the plan it followed for tick cmd_k
     plan: PlanId | None = None
     late: int = 0
     streak: int = 0
@@ -115,7 +116,8 @@ class World:
         self.emit = emit
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(seed, self.roster)
-        self.faults = sorted(f for f in faults if f.robot in self.roster)
+        self.faults = sorted(f for f in faults if f.robot in self.roster or f.robot == HOLDER)
+        self.token = (0, self.holder)  # (epoch, robot) the robots' events say holds the token
         sc = scen.shape
         self.shape = sc.shape
         self.limits = PlanLimits.of(sc)
@@ -137,6 +139,7 @@ class World:
         self.k = 0
         self.terminate = False
         self.overruns = 0
+        self.divergence = {"ticks": 0, "effective_ticks": 0, "longest_ticks": 0, "run": 0}
         self.reached_at: float | None = None
         self._ending = False
         self._pids: dict[int, int] | None = None
@@ -201,8 +204,6 @@ class World:
                 return "no_first_plan"
             if any(e["kind"] == "no_plan" for e in self.ledger.events):
                 return "no_plan"
-            if rec is None and not self.robots[self.holder].live:
-                return "holder_lost"  # (the next issue regenerates the token)
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
                 for r in live:
@@ -235,6 +236,7 @@ class World:
             m = self.referee.measure(self.t, q, self.p, ring)
             self.rows.extend(m.rows())
             self._collect(ring)
+            self._divergence(ring)
             if self._stopped():
                 return "terminated"
             ring = self.ring()
@@ -299,11 +301,19 @@ class World:
                 v.streak = 0
 
     def _plan_barrier(self, deadline: float) -> None:
-        """Lockstep: no tick at or after τ_new's switch time until every live robot holds it."""
-        newest = self.ledger.newest
-        if newest is None:
+        """Lockstep: no tick at or after τ_new's switch time until every live robot holds it.
+
+        A plan a robot already follows (its command names it) but has not reported yet is
+        waited for too: its switch time is not known.
+        """
+        while True:
+            newest = self._newest_named()
+            rec = self.ledger.plans.get(newest) if newest is not None else None
+            if newest is None or rec is not None or time.monotonic() >= deadline:
+                break
+            self._pump(min(0.05, max(0.0, deadline - time.monotonic())))
+        if newest is None or rec is None:
             return
-        rec = self.ledger.plans[newest]
         if rec.t_switch > self.t + self.scen.world.dt + 1e-9:
             return
         while True:
@@ -315,6 +325,49 @@ class World:
                 self._event("plan_barrier_timeout", plan=newest.to_wire(), robots=behind)
                 return
             self._pump(min(0.05, max(0.0, deadline - time.monotonic())))
+
+    def _track_token(self, ev: dict[str, Any]) -> None:
+        """Follow the token through the robots' events (for ``--kill holder@T``)."""
+        epoch = ev.get("epoch")
+        if not isinstance(epoch, int):
+            return
+        if ev["kind"] in ("token_taken", "token_regenerated"):
+            who = ev["robot_from"]
+        elif ev["kind"] == "token_passed" and ev.get("to") in self.robots:
+            who = ev["to"]
+        else:
+            return
+        if epoch >= self.token[0]:
+            self.token = (epoch, who)
+
+    def _newest_named(self) -> PlanId | None:
+        """The newest plan id reported, or named in a live robot's command."""
+        ids = [v.cmd_plan for v in self.robots.values() if v.live and v.cmd_plan is not None]
+        if self.ledger.newest is not None:
+            ids.append(self.ledger.newest)
+        return max(ids, default=None)
+
+    def _divergence(self, ring: list[int]) -> None:
+        """Referee of plan agreement: ticks in which live robots followed different plans.
+
+        ``effective``: some robot still followed an older plan after the newest one's switch
+        time (the trajectories really differ then; before it they coincide).
+        """
+        ids = [self.robots[r].cmd_plan for r in ring if self.robots[r].cmd_k == self.k]
+        ids = [i for i in ids if i is not None]
+        d = self.divergence
+        if len(set(ids)) <= 1:
+            d["run"] = 0
+            return
+        d["ticks"] += 1
+        newest = max(ids)
+        rec = self.ledger.plans.get(newest)
+        if rec is not None and self.t >= rec.t_switch - 1e-9:
+            d["effective_ticks"] += 1
+            d["run"] += 1
+            d["longest_ticks"] = max(d["longest_ticks"], d["run"])
+        else:
+            d["run"] = 0
 
     def _finish(self, reason: str) -> dict[str, Any]:
         """Tell every robot to stop, wait briefly for their byes, write the outputs."""
@@ -388,7 +441,7 @@ class World:
         if m.kind == msg.CMD:
             cmd = msg.parse_cmd(m.body, self.roster)
             if v.live and self.k >= cmd.k >= v.cmd_k:
-                v.w, v.cmd_k = cmd.w, cmd.k
+                v.w, v.cmd_k, v.cmd_plan = cmd.w, cmd.k, cmd.plan
                 if cmd.plan is not None and (v.plan is None or cmd.plan > v.plan):
                     v.plan = cmd.plan
         elif m.kind == msg.PLAN_REPORT:
@@ -412,6 +465,7 @@ class World:
                 ev["after_end"] = True  # e.g. rewires around robots that already left
             if ev["kind"] == "rewire" and not self._ending:  # (not robots leaving at the end)
                 self.ledger.rewire(v.rid, msg.check_rewire(ev, self.roster))
+            self._track_token(ev)
             self._record(ev)
         elif m.kind == msg.HELLO:
             h = msg.parse_hello(m.body)
@@ -426,6 +480,8 @@ class World:
     def _apply_faults(self) -> None:
         while self.faults and self.faults[0].t <= self.t + 1e-9:
             f = self.faults.pop(0)
+            if f.robot == HOLDER:
+                f = FaultSpec(f.t, self.token[1], f.kind)
             v = self.robots[f.robot]
             if not v.live or len(self.ring()) <= 1:
                 self._event("fault_skipped", robot=f.robot, fault=f.kind, why="not live")
@@ -528,6 +584,14 @@ class World:
             "first_plan_wall": first.get("wall"),
             "first_plan_iterations": first.get("iterations"),
             "improvements": sum(1 for e in commits if e.get("reason") == "improve"),
+            "estops": sum(1 for e in commits if e.get("reason") == "estop"),
+            "plan_authors": sorted({e["robot_from"] for e in commits
+                                    if e.get("reason") == "improve" and "robot_from" in e}),
+            "rounds": sum(1 for e in evs if e["kind"] == "round"),
+            "token": token_summary(evs, self.holder),
+            "divergence": {"time_s": self.divergence["ticks"] * self.scen.world.dt,
+                           "effective_s": self.divergence["effective_ticks"] * self.scen.world.dt,
+                           "longest_s": self.divergence["longest_ticks"] * self.scen.world.dt},
             "robots_alive": len(self.ring()),
             "robots": robots,
             "token_holder": self.holder,
@@ -544,6 +608,40 @@ class World:
             "world_drops_by_robot": {str(r): dict(c) for r, c in self.robot_drops.items() if c},
             "events": evs + self.referee.events,
         }
+
+
+def token_summary(events: list[dict[str, Any]], holder0: int) -> dict[str, Any]:
+    """Who held the token in which epoch, from the robots' events.
+
+    Epoch 0 starts with ``holder0``; ``token_regenerated`` opens a higher epoch and
+    ``token_taken`` moves the token within one. ``conflicts`` counts the epochs that were
+    opened twice, or in which a robot took the token from someone who did not hold it: it must
+    be 0 (never more than one token per epoch).
+    """
+    epochs: dict[int, dict[str, Any]] = {0: {"by": holder0, "holders": [holder0]}}
+    conflicts = 0
+    passes: dict[tuple[int, int], int] = {}  # (epoch, round) -> to, as announced by a holder
+    for e in events:
+        kind, who = e.get("kind"), e.get("robot_from")
+        if kind == "token_regenerated":
+            ep = e.get("epoch")
+            if ep in epochs:
+                conflicts += 1
+            else:
+                epochs[ep] = {"by": who, "lost": e.get("lost"), "t": e.get("t"),
+                              "holders": [who]}
+        elif kind == "token_passed":
+            key = (e.get("epoch"), e.get("round"))
+            if key in passes and passes[key] != e.get("to"):
+                conflicts += 1
+            passes[key] = e.get("to")
+        elif kind == "token_taken":
+            ep = epochs.setdefault(e.get("epoch"), {"by": None, "holders": []})
+            if passes.get((e.get("epoch"), e.get("round")), who) != who:
+                conflicts += 1
+            ep["holders"].append(who)
+    return {"epochs": {str(k): v for k, v in sorted(epochs.items())},
+            "regenerations": len(epochs) - 1, "passes": len(passes), "conflicts": conflicts}
 
 
 def _finite(x: float) -> float | None:

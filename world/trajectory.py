@@ -177,6 +177,21 @@ class Plan:
         return Plan(t=t, q=np.vstack([self.q, other.q]), v=np.vstack([self.v, other.v]),
                     a=np.vstack([self.a, other.a]))
 
+    def shifted(self, dt: float) -> Plan:
+        """The same τ, ``dt`` seconds later (a plan that starts at rest can start any time)."""
+        return Plan(t=self.t + dt, q=self.q, v=self.v, a=self.a)
+
+    def held(self, t_until: float) -> Plan:
+        """τ, then at rest in its final state until ``t_until`` (τ must end at rest)."""
+        if t_until <= self.tf:
+            return self
+        qe, ve = self.end_state()
+        if np.any(np.abs(ve) > 1e-9):
+            raise PlanError("only a plan that ends at rest can be held")
+        rest = Plan(t=np.array([self.tf, t_until]), q=qe[None], v=np.zeros((1, self.n)),
+                    a=np.zeros((1, self.n)))
+        return self.then(rest)
+
     def spliced(self, t_switch: float, tail: Plan, tol: float = 1e-6) -> Plan:
         """Follow τ until ``t_switch``, then ``tail`` (which must start there in τ's state)."""
         return self.truncated(t_switch).then(tail, tol)

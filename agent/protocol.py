@@ -1,0 +1,270 @@
+"""The token protocol of the extended DMA-RRT (Algorithm 2, lines 9–20; Algorithm 3), pure.
+
+One :class:`TokenState` per robot. It holds what the robot believes of the token: the epoch,
+who holds it, and (when it holds it) the bids of the round being decided. It does no I/O: the
+robot feeds it what happened (a round ended, a bid or winner arrived, the ring changed) and
+executes the :class:`Action` values it returns (relay a bid or a winner, commit a plan).
+
+A round, at each boundary ``t_r`` (every ``planner.round`` s of mission time):
+
+1. every robot ends its round with an offer: ``cost(τ*)`` of its improvement, or None. It
+   relays ``bid(epoch, round, base, bid = cost(τ) − cost(τ*), cost = cost(τ*))``, where
+   ``base`` is the id of the committed plan ``τ`` its tree was grown on;
+2. the holder collects the bids of every robot it believes alive (or until a deadline), keeps
+   those grown on its own ``τ`` and picks the cheapest ``τ*`` (ties: the lower robot id); it
+   relays ``winner(epoch, round, w)`` every round, even when ``w`` is itself (the heartbeat of
+   the token) and commits its own ``τ*`` when it is the best;
+3. a winner ``w ≠ holder`` takes the token on ``winner`` and commits its ``τ*`` (the robot
+   checks that it is still valid). The old holder re-sends ``winner`` every ``retry`` s of
+   mission time until it sees that the token moved on (a later round's winner, or a higher
+   epoch), so one lost message does not lose the token.
+
+Regeneration: the token lives in one epoch at a time. When the robot that holds it (as I
+believe) lies in the gap between my ring predecessor and me, it is dead (the ring skipped it),
+and exactly one robot owns that gap: I regenerate the token with ``epoch + 1`` and announce it
+as ``winner(epoch + 1, round, me)``. Winners, bids and token claims of an older epoch are
+ignored from then on, so there is never more than one token per epoch, and a dead winner (one
+that was announced but never committed) is replaced the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from agent.ring import walk
+from world.messages import Bid, PlanId, Winner
+
+
+@dataclass(frozen=True)
+class SendBid:
+    """Relay my bid for ``round``."""
+
+    bid: Bid
+
+
+@dataclass(frozen=True)
+class SendWinner:
+    """Relay ``winner`` (a decision, a re-send, or a regenerated token)."""
+
+    winner: Winner
+
+
+@dataclass(frozen=True)
+class Commit:
+    """Commit my improvement τ* of ``round`` (as holder, or as the announced winner)."""
+
+    round: int
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something worth an event line."""
+
+    kind: str
+    fields: dict[str, Any]
+
+
+Action = SendBid | SendWinner | Commit | Event
+
+
+@dataclass
+class _Collection:
+    """The holder's view of the round being decided."""
+
+    epoch: int
+    round: int
+    base: PlanId | None
+    expected: set[int]
+    offers: dict[int, float | None] = field(default_factory=dict)
+    deadline: float = math.inf
+
+
+@dataclass
+class _Pass:
+    """A token I passed and have not yet seen taken."""
+
+    winner: Winner
+    next_retry: float
+
+
+class TokenState:
+    """What robot ``me`` believes of the token; see the module docstring.
+
+    ``holder`` is the robot holding the token at the start (drawn from the seed).
+    ``retry`` is the mission time between re-sends of an unacknowledged ``winner``.
+    """
+
+    def __init__(self, me: int, roster: Sequence[int], holder: int, *,
+                 retry: float = 2.0) -> None:
+        self.me = me
+        self.roster = tuple(roster)
+        self.epoch = 0
+        self.holder = holder
+        self.retry = retry
+        self.last = (0, -1)  # (epoch, round) of the newest winner seen
+        self.stale = 0  # messages of an older epoch (or round) ignored
+        self._collect: _Collection | None = None
+        self._early: dict[tuple[int, int], dict[int, Bid]] = {}
+        self._pass: _Pass | None = None
+        self._taken: set[tuple[int, int]] = set()  # (epoch, round) of tokens passed to me
+
+    @property
+    def has_token(self) -> bool:
+        return self.holder == self.me
+
+    @property
+    def collecting(self) -> bool:
+        """Whether I hold the token and still wait for bids of a round."""
+        return self._collect is not None
+
+    # ------------------------------------------------------------------ round end / bids
+
+    def end_round(self, rnd: int, base: PlanId | None, cost: float | None,
+                  base_cost: float, alive: Iterable[int], *, t: float,
+                  deadline: float) -> list[Action]:
+        """My round ``rnd`` ended with ``cost(τ*)`` (None: no improvement) on plan ``base``.
+
+        ``base_cost = cost(τ)`` (inf for a plan that does not reach the goal, after an
+        e-stop). ``alive``: the robots I believe alive; ``deadline``: until when (caller's
+        clock) the holder waits for their bids.
+        """
+        out: list[Action] = []
+        if self._pass is not None and t >= self._pass.next_retry:
+            self._pass.next_retry = t + self.retry
+            out.append(SendWinner(self._pass.winner))
+            out.append(Event("token_resent", {"winner": self._pass.winner.winner,
+                                              "epoch": self._pass.winner.epoch}))
+        if not self.has_token:
+            if base is not None:
+                bid = None if cost is None or not math.isfinite(base_cost) else base_cost - cost
+                out.append(SendBid(Bid(self.epoch, rnd, base, bid, cost)))
+            return out
+        if self._collect is not None:  # the previous round was never decided: decide it now
+            out += self.decide(force=True)
+        expected = set(alive) - {self.me}
+        col = _Collection(self.epoch, rnd, base, expected, {self.me: cost}, deadline)
+        for sender, b in self._early.pop((self.epoch, rnd), {}).items():
+            self._offer(col, b, sender)
+        self._early = {k: v for k, v in self._early.items() if k[1] > rnd}
+        self._collect = col
+        return out + self.decide()
+
+    def on_bid(self, bid: Bid, sender: int) -> list[Action]:
+        """A relayed bid of robot ``sender``."""
+        if bid.epoch < self.epoch:
+            self.stale += 1
+            return []
+        col = self._collect
+        if col is not None and bid.epoch == col.epoch and bid.round == col.round:
+            self._offer(col, bid, sender)
+            return self.decide()
+        if col is None or bid.round > col.round:  # before my own round end: keep it
+            self._early.setdefault((bid.epoch, bid.round), {})[sender] = bid
+            if len(self._early) > 8:
+                self._early.pop(min(self._early))
+        return []
+
+    @staticmethod
+    def _offer(col: _Collection, bid: Bid, sender: int) -> None:
+        """Record ``sender``'s answer; a bid grown on another plan than mine counts as none."""
+        ok = bid.cost is not None and bid.base == col.base
+        col.offers[sender] = bid.cost if ok else None
+
+    def expire(self, now: float) -> list[Action]:
+        """Decide the collected round if its deadline (caller's clock) has passed."""
+        col = self._collect
+        if col is not None and now >= col.deadline:
+            return self.decide(force=True)
+        return []
+
+    def decide(self, force: bool = False) -> list[Action]:
+        """Pick the round's winner once every expected bid is in (or ``force``)."""
+        col = self._collect
+        if col is None or not (force or col.expected <= col.offers.keys()):
+            return []
+        self._collect = None
+        bids = {r: c for r, c in col.offers.items() if c is not None}
+        winner = min(bids, key=lambda r: (bids[r], r)) if bids else self.me
+        w = Winner(col.epoch, col.round, winner)
+        self.last = max(self.last, (col.epoch, col.round))
+        out: list[Action] = [SendWinner(w), Event("round", {
+            "round": col.round, "epoch": col.epoch, "bids": len(bids),
+            "answers": len(col.offers) - 1, "expected": len(col.expected),
+            "winner": winner, "cost": bids.get(winner), "timed_out": force})]
+        if winner == self.me:
+            if bids:
+                out.append(Commit(col.round))
+            return out
+        self.holder = winner
+        self._pass = _Pass(w, -math.inf)
+        out.append(Event("token_passed", {"to": winner, "epoch": col.epoch,
+                                          "round": col.round}))
+        return out
+
+    def arm_retry(self, t: float) -> None:
+        """Start the re-send clock of a token just passed (mission time ``t``)."""
+        if self._pass is not None and self._pass.next_retry == -math.inf:
+            self._pass.next_retry = t + self.retry
+
+    # ------------------------------------------------------------------ winners
+
+    def on_winner(self, w: Winner) -> list[Action]:
+        """A relayed ``winner`` (a pass, a heartbeat, or a regenerated token)."""
+        key = (w.epoch, w.round)
+        if w.winner == self.me and key in self._taken:
+            return []  # a re-send of a token I already took
+        if w.epoch < self.epoch or key < self.last:
+            self.stale += 1
+            return []
+        out: list[Action] = []
+        if self._pass is not None and (
+                w.epoch > self._pass.winner.epoch or w.round > self._pass.winner.round):
+            self._pass = None  # the token moved on
+        if w.epoch > self.epoch:
+            self.epoch = w.epoch
+            self._collect = None
+            self._pass = None
+        self.last = max(self.last, (w.epoch, w.round))
+        was_mine = self.has_token
+        self.holder = w.winner
+        if w.winner == self.me and not was_mine:
+            self._taken.add(key)
+            out.append(Event("token_taken", {"epoch": w.epoch, "round": w.round}))
+            out.append(Commit(w.round))
+        elif was_mine and w.winner != self.me:
+            self._collect = None  # a newer epoch took the token from me
+            out.append(Event("token_yielded", {"to": w.winner, "epoch": w.epoch}))
+        return out
+
+    # ------------------------------------------------------------------ regeneration
+
+    def check_ring(self, prev: int | None, *, rnd: int) -> list[Action]:
+        """After a ring change: regenerate the token if its holder lies in my gap.
+
+        My gap is the robots strictly between ``prev`` and me, walking backwards: the ring
+        skipped them, so they are dead, and no other robot has them in its gap.
+        """
+        if self.has_token or self.holder not in gap(self.roster, self.me, prev):
+            return []
+        lost = self.holder
+        self.epoch += 1
+        self.holder = self.me
+        self._collect = None
+        self._pass = None
+        w = Winner(self.epoch, rnd, self.me)
+        self.last = max(self.last, (self.epoch, rnd))
+        return [SendWinner(w), Event("token_regenerated", {"epoch": self.epoch, "lost": lost,
+                                                           "round": rnd})]
+
+
+def gap(roster: Sequence[int], me: int, prev: int | None) -> list[int]:
+    """Robots strictly between ``prev`` and ``me`` walking backwards (all others if alone)."""
+    out = []
+    for rid in walk(roster, me, -1):
+        if rid == prev:
+            break
+        out.append(rid)
+    return out
