@@ -84,6 +84,7 @@ class DimtRRT:
         self.root_t = 0.0
         self.best: Plan | None = None  # best τ* found from the current root
         self._pool: list[np.ndarray] = []
+        self._last_edges = np.zeros((0, 2, 2))  # sample of the last tree that had edges
 
     # ---------- lines 1–3 ----------
     def reset(self, t_root: float, q_root, v_root) -> bool:
@@ -93,6 +94,8 @@ class DimtRRT:
         if (self.size > 0 and t_root == self.root_t and np.array_equal(q_root, self._q[0])
                 and np.array_equal(v_root, self._v[0])):
             return False
+        if self.size > 1:
+            self._last_edges = self.edge_sample()  # what edge_sample() shows if this stays bare
         self.root_t = float(t_root)
         self._q[0], self._v[0], self._cost[0], self._parent[0] = q_root, v_root, 0.0, -1
         self._edges = [None]
@@ -332,3 +335,17 @@ class DimtRRT:
         child = self._q[1:n][:, list(dims)]
         parent = self._q[self._parent[1:n]][:, list(dims)]
         return np.stack([parent, child], 1)
+
+    def edge_sample(self, limit: int = 1500) -> np.ndarray:
+        """At most ``limit`` edges (x, y) of the last tree that had any, for reports.
+
+        The current tree's :meth:`segments` (every k-th edge when more), or, when it is still
+        bare (just re-rooted, or every extension pruned), a sample of the previous tree that
+        had edges, kept at :meth:`reset`. Shape ``(k, 2, 2)``, ``k <= limit``.
+        """
+        seg = self.segments()
+        if len(seg) == 0:
+            seg = self._last_edges
+        if len(seg) <= limit:
+            return seg
+        return seg[np.linspace(0, len(seg) - 1, max(limit, 0)).astype(int)]

@@ -51,12 +51,29 @@ def _sim(args: argparse.Namespace) -> int:
         write_summary(args.summary_json, summary)
     if args.metrics:
         write_metrics(args.metrics, sim.rows)
+    if args.run_dir:
+        from ringfence.simdir import write_sim_dir
+
+        write_sim_dir(args.run_dir, sim, summary)
     status = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
     console.print(f"[bold]{scen.name}[/]: {status} at t={summary['mission_time']:.1f} s, "
                   f"plan cost {summary['plan_cost'] or float('nan'):.1f} s "
                   f"(lower bound {summary['lower_bound']:.1f} s), min clearance "
                   f"{summary['min_clearance']:.2f} m, collisions {summary['collisions']}")
     return 0 if summary["reached_goal"] and summary["collisions"] == 0 else 1
+
+
+def _report(args: argparse.Namespace) -> int:
+    from ringfence.report import ReportError, make_report
+
+    try:
+        files = make_report(args.run_dir, args.out)
+    except ReportError as e:
+        print(f"ringfence report: {e}", file=sys.stderr)
+        return 2
+    for f in files:
+        print(f)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -70,7 +87,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-noise", action="store_true", help="perfect localization")
     s.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--run-dir", default=None,
+                   help="also write summary.json, metrics.csv and plans.json here "
+                        "(for `ringfence report`)")
     s.set_defaults(func=_sim)
+
+    rp = sub.add_parser("report", help="figures (PNG) and a markdown table of a finished run")
+    rp.add_argument("run_dir", metavar="RUN_DIR", help="a `ringfence run` or `sim --run-dir` dir")
+    rp.add_argument("--out", default=None, help="output directory (default RUN_DIR)")
+    rp.set_defaults(func=_report)
 
     r = sub.add_parser("run", help="the distributed system: a world process and one process "
                        "per robot over Zenoh")

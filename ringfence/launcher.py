@@ -127,6 +127,7 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
         summary = self._summary()
+        write_summary(self.run_dir / "summary.json", summary)  # what `ringfence report` reads
         if self.opts.summary_json:
             write_summary(self.opts.summary_json, summary)
         if self.opts.metrics and (self.run_dir / "metrics.csv").exists():
@@ -267,7 +268,7 @@ class Launcher:
                 continue
             drops[str(rid)] = rep.get("drops", {})
             reports[str(rid)] = {k: v for k, v in rep.items()
-                                 if k not in ("declared_keys", "queried_keys")}
+                                 if k not in ("declared_keys", "queried_keys", "tree")}
         summary["drops"] = drops
         summary["drops_total"] = sum(sum(d.values()) for d in drops.values())
         summary["agents"] = reports

@@ -32,6 +32,7 @@ from world.mission import at_goal, initial_positions
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.referee import Referee
+from world.runfiles import PlanEntry
 from world.trajectory import Plan
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
@@ -69,6 +70,7 @@ class Simulation:
         self.t = 0.0
         self.plan = plan
         self.events: list[dict] = []
+        self.plans: list[PlanEntry] = []  # every committed plan, oldest first (plans.json)
         self.rows: list[tuple] = []
         self.record = record
         self.faults = sorted(scen.faults, key=lambda f: f.at)
@@ -86,8 +88,9 @@ class Simulation:
             self.events.append({"t": self.t, "kind": "no_plan", "iterations": iters})
             return False
         self.plan = plan
+        self.plans.append(PlanEntry([0, 0, "sim"], self.t, plan, "first"))
         self.events.append({"t": self.t, "kind": "plan_committed", "cost": plan.cost(),
-                            "author": "sim", "iterations": iters, "wall": wall})
+                            "reason": "first", "author": "sim", "iterations": iters, "wall": wall})
         self.next_round = self.t
         return True
 
@@ -102,8 +105,11 @@ class Simulation:
                 old = self.plan.tf
                 self.plan = new
                 self.improvements += 1
+                self.plans.append(PlanEntry([0, self.improvements, "sim"], t_root, new,
+                                            "improve"))
                 self.events.append({"t": self.t, "kind": "plan_committed", "author": "sim",
-                                    "cost": self.plan.tf, "improvement": old - self.plan.tf})
+                                    "reason": "improve", "cost": self.plan.tf,
+                                    "improvement": old - self.plan.tf})
         t_root = start_round(self.planner, self.plan, self.t, cfg.round)
         if t_root is None:
             return

@@ -13,7 +13,8 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance")
+# x, y: the robot's true position (the referee's truth, not the noisy estimate it was sent)
+METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
 
 
 def _clean(x):
@@ -50,6 +51,7 @@ def write_metrics(path: str | os.PathLike, rows: Iterable[tuple]) -> None:
 
 
 def read_metrics(path: str | os.PathLike) -> list[dict]:
+    """Rows as dicts keyed by the file's own header (``robot`` int, the rest float)."""
     with open(path, newline="") as f:
         return [{k: (int(v) if k == "robot" else float(v)) for k, v in row.items()}
                 for row in csv.DictReader(f)]

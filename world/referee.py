@@ -24,12 +24,15 @@ class TickMeasure:
     e_drho: np.ndarray
     e_phi: np.ndarray
     clearance: float
+    xy: np.ndarray | None = None  # (len(robots), 2) true positions, ring order
 
     def rows(self) -> list[tuple]:
-        """Metrics rows ``(t, robot, e_rho, e_drho, e_phi, clearance)``, one per robot."""
+        """Metrics rows ``(t, robot, e_rho, e_drho, e_phi, clearance, x, y)``, one per robot."""
         t = round(self.t, 6)
+        xy = np.full((len(self.robots), 2), np.nan) if self.xy is None else self.xy
         return [(t, r, float(self.e_rho[k]), float(self.e_drho[k]), float(self.e_phi[k]),
-                 self.clearance) for k, r in enumerate(self.robots)]
+                 self.clearance, float(xy[k, 0]), float(xy[k, 1]))
+                for k, r in enumerate(self.robots)]
 
 
 @dataclass
@@ -58,7 +61,8 @@ class Referee:
         rho_star = self.shape.g(phi, q[: self.shape.n_c])
         e_rho, e_drho = radius_errors(rho, rho_star)
         e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1))
-        self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance)
+        self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance,
+                                p_true[idx].copy())
         return self.last
 
     def final_errors(self) -> dict[str, dict[str, float]]:

@@ -53,6 +53,7 @@ from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.output import write_metrics, write_summary
 from world.referee import Referee
+from world.runfiles import plans_of, write_plans
 from world.sensing import Sensor
 from world.wire import DropCounter, DropReason, WireError
 
@@ -332,6 +333,7 @@ class World:
         summary = self.summary(reason)
         write_summary(self.out / "world-summary.json", summary)
         write_metrics(self.out / "metrics.csv", self.rows)
+        write_plans(self.out / "plans.json", self.scen, plans_of(self.ledger))
         return summary
 
     # ------------------------------------------------------------------------------- inputs

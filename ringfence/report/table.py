@@ -1,0 +1,86 @@
+"""``report.md``: the headline numbers of a run as a markdown table, and the figures.
+
+Numbers are printed with fixed formats (``fmt``) so tests and readers can find them: times and
+costs in s with 2 decimals, clearances in m with 2 decimals, latencies in ms with 1 decimal.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ringfence.report.data import RunData
+
+
+def fmt(x: Any, digits: int = 2, unit: str = "") -> str:
+    """A number with ``digits`` decimals (and a unit), ``—`` when absent or not finite."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "—"
+    return f"{x:.{digits}f}{' ' + unit if unit else ''}"
+
+
+def _ms(x: Any) -> str:
+    return fmt(x * 1e3, 1, "ms") if isinstance(x, (int, float)) else "—"
+
+
+def failure_lines(s: dict[str, Any]) -> list[str]:
+    """One line per failed robot: kind, time, and per rewiring neighbour its latencies."""
+    out = []
+    for f in s.get("failures") or []:
+        by = f.get("rewired_by") or {}
+        parts = [f"robot {nb}: detect {_ms(v.get('detect'))}, rewired {_ms(v.get('rewired'))}"
+                 f" (rewire itself {_ms(v.get('latency'))})" for nb, v in sorted(by.items())]
+        out.append(f"- robot {f.get('robot')} {f.get('kind')} at t = {fmt(f.get('t'))} s; "
+                   + ("; ".join(parts) if parts else "no neighbour rewired"))
+    if not out:  # the in-process simulation lists failures only as events
+        out = [f"- robot {e.get('robot')} failed at t = {fmt(e.get('t'))} s"
+               for e in s.get("events", []) if e.get("kind") == "robot_failed"]
+    return out
+
+
+def rows(run: RunData) -> list[tuple[str, str]]:
+    """``(quantity, value)`` rows of the table."""
+    s = run.summary
+    cost, lb = s.get("plan_cost"), s.get("lower_bound")
+    ratio = (f" (x{cost / lb:.3f})" if isinstance(cost, (int, float))
+             and isinstance(lb, (int, float)) and lb > 0 else "")
+    alive = s.get("robots_alive")
+    team = run.scen.team.robots
+    drops = s.get("drops_total")
+    world_drops = sum((s.get("world_drops") or {}).values())
+    end = f" ({s['end_reason']})" if s.get("end_reason") else ""
+    return [
+        ("scenario", f"{run.scen.name} ({s.get('mode', '?')}, seed {s.get('seed', '?')})"),
+        ("reached goal", ("yes" if s.get("reached_goal") else "no") + end),
+        ("mission time", fmt(s.get("mission_time"), unit="s")),
+        ("plan cost vs lower bound", f"{fmt(cost, unit='s')} vs {fmt(lb, unit='s')}{ratio}"),
+        ("min clearance", fmt(s.get("min_clearance"), unit="m")),
+        ("collisions", f"{s.get('collisions', 0)} ({s.get('collision_ticks', 0)} ticks)"),
+        ("robots alive", f"{alive if alive is not None else '—'} of {team}"),
+        ("improvements", str(s.get("improvements", "—"))),
+        ("committed plans", str(len(run.plans))),
+        ("failures", str(len(failure_lines(s)))),
+        ("dropped messages", "—" if drops is None and s.get("mode") == "sim"
+         else f"{drops or 0} by robots, {world_drops} by the world"),
+    ]
+
+
+def render(run: RunData, figures: list[str]) -> str:
+    """The whole ``report.md``."""
+    lines = [f"# Run report: {run.scen.name}", "",
+             f"Run directory `{run.run_dir}` (summary from `{run.summary_file}`).", "",
+             "| quantity | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in rows(run)]
+    fails = failure_lines(run.summary)
+    lines += ["", "## Failures and rewire latencies", ""]
+    lines += fails or ["none"]
+    plans = run.summary.get("plans") or []
+    if plans:
+        lines += ["", "## Committed plans", "", "| id | cost | switch at | spread to all |",
+                  "|---|---|---|---|"]
+        lines += [f"| {p.get('id')} | {fmt(p.get('cost'), unit='s')} | "
+                  f"{fmt(p.get('t_switch'), unit='s')} | {_ms(p.get('spread'))} |"
+                  for p in plans]
+    lines += ["", "## Figures", ""]
+    lines += [f"![{f.removesuffix('.png')}]({f})" for f in figures]
+    return "\n".join(lines) + "\n"
