@@ -75,10 +75,19 @@ def _robots(ax: Axes, run: RunData) -> None:
     sel = m["robot"] == traced
     ax.plot(m["x"][sel], m["y"][sel], color="0.45", lw=1.0, zorder=7,
             label=f"robot {traced}, true path")
+    t_end = float(m["t"].max())
     for k, r in enumerate(robots):
         s = np.flatnonzero(m["robot"] == r)
-        ax.plot(m["x"][s[-1]], m["y"][s[-1]], "o", ms=5, mec="k", mew=0.5, zorder=8,
-                color=robot_colour(f"robot {r}", k))
+        gone = m["t"][s[-1]] < t_end  # failed: its last measured position
+        ax.plot(m["x"][s[-1]], m["y"][s[-1]], "X" if gone else "o", ms=7 if gone else 5,
+                mec="k", mew=0.5, zorder=8, color=robot_colour(f"robot {r}", k))
+    ax.plot([], [], "o", color="0.6", mec="k", mew=0.5, label="robots at the end")
+    if any(m["t"][np.flatnonzero(m["robot"] == r)[-1]] < t_end for r in robots):
+        ax.plot([], [], "X", color="0.6", mec="k", mew=0.5, label="failed robot (last seen)")
+    plan = run.plans[-1].plan if run.plans else None
+    if plan is not None:
+        _outline(ax, run, plan.state(np.array(t_end))[0], color="darkred", lw=1.4, zorder=7,
+                 label=f"shape at t = {t_end:.1f} s")
 
 
 def draw_map(run: RunData) -> Figure:
