@@ -42,7 +42,7 @@ import pytest
 import zenoh
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
-from ringfence.output import read_metrics, write_metrics
+from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
 from world import wire
 from world.config import Fault, load
@@ -224,7 +224,7 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert all(p["adopted_by"] == N and p["spread"] < 1.0 for p in s["plans"])
     final = {tuple(run.report(r)["plan"]) for r in ROSTER}
     assert final == {tuple(s["plans"][-1]["id"])}
-    assert run.metrics.read_text().splitlines()[0] == "t,robot,e_rho,e_drho,e_phi,clearance"
+    assert run.metrics.read_text().splitlines()[0] == ",".join(METRICS_HEADER)
 
 
 def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
