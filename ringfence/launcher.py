@@ -10,6 +10,7 @@ failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it re
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -127,7 +128,8 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
         summary = self._summary()
-        write_summary(self.run_dir / "summary.json", summary)  # what `ringfence report` reads
+        with contextlib.suppress(OSError):  # what `ringfence report` reads
+            write_summary(self.run_dir / "summary.json", summary)
         if self.opts.summary_json:
             write_summary(self.opts.summary_json, summary)
         if self.opts.metrics and (self.run_dir / "metrics.csv").exists():

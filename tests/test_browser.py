@@ -66,7 +66,8 @@ def content(px: np.ndarray) -> tuple[int, float, int]:
     """Distinct colours, fraction of pixels off the dominant (background) colour, and the
     number of pixels close to the shape's red."""
     flat = px.reshape(-1, 3)
-    colours, counts = np.unique(flat, axis=0, return_counts=True)
+    packed = flat.astype(np.int64) @ np.array([1 << 16, 1 << 8, 1])
+    colours, counts = np.unique(packed, return_counts=True)
     off = 1.0 - counts.max() / len(flat)
     red = int(np.sum(np.all(np.abs(flat.astype(int) - SHAPE_RGB) <= 40, axis=1)))
     return len(colours), off, red

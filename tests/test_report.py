@@ -61,7 +61,8 @@ def _check_png(path: Path) -> None:
     img = mpimg.imread(io.BytesIO(raw), format="png")[..., :3]
     assert img.shape[0] > 400 and img.shape[1] > 600
     assert float(img.std()) > 0.03, f"{path.name} is (nearly) one colour"
-    colours = np.unique((img.reshape(-1, 3) * 255).astype(np.uint8), axis=0)
+    rgb = (img.reshape(-1, 3) * 255).round().astype(np.int64)
+    colours = np.unique(rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2])  # 1-D: fast
     assert len(colours) > 30, f"{path.name} has only {len(colours)} colours"
 
 
