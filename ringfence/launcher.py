@@ -10,6 +10,7 @@ failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it re
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -129,6 +130,8 @@ class Launcher:
             for s, h in old.items():
                 signal.signal(s, h)
         summary = self._summary()
+        with contextlib.suppress(OSError):  # what `ringfence report` reads
+            write_summary(self.run_dir / "summary.json", summary)
         if self.opts.summary_json:
             write_summary(self.opts.summary_json, summary)
         if self.opts.metrics and (self.run_dir / "metrics.csv").exists():
@@ -272,7 +275,7 @@ class Launcher:
                 continue
             drops[str(rid)] = rep.get("drops", {})
             reports[str(rid)] = {k: v for k, v in rep.items()
-                                 if k not in ("declared_keys", "queried_keys")}
+                                 if k not in ("declared_keys", "queried_keys", "tree")}
         summary["drops"] = drops
         summary["drops_total"] = sum(sum(d.values()) for d in drops.values())
         summary["agents"] = reports

@@ -37,6 +37,7 @@ from world.mission import at_goal, initial_positions, robot_seed, token_holder
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.referee import Referee
+from world.runfiles import PlanEntry
 from world.trajectory import Plan
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
@@ -92,6 +93,7 @@ class Simulation:
         self.t = 0.0
         self.plan = plan
         self.events: list[dict] = []
+        self.plans: list[PlanEntry] = []  # every committed plan, oldest first (plans.json)
         self.rows: list[tuple] = []
         self.record = record
         self.faults = sorted(scen.faults, key=lambda f: f.at)
@@ -108,6 +110,7 @@ class Simulation:
             self.events.append({"t": self.t, "kind": "no_plan", "iterations": iters})
             return False
         self.plan = plan
+        self.plans.append(PlanEntry([0, 0, self.holder], self.t, plan, "first"))
         self.events.append({"t": self.t, "kind": "plan_committed", "cost": plan.cost(),
                             "author": self.holder, "reason": "first", "iterations": iters,
                             "wall": wall})
@@ -162,6 +165,7 @@ class Simulation:
         epoch = self.tokens[author].epoch
         seq = self.plan_id[1] + 1 if self.plan_id[0] == epoch else 0
         self.plan, self.plan_id = cand.plan, (epoch, seq, author)
+        self.plans.append(PlanEntry(list(self.plan_id), cand.t_switch, cand.plan, "improve"))
         self.improvements += 1
         self.events.append({"t": self.t, "kind": "plan_committed", "author": author,
                             "reason": "improve", "round": rnd, "cost": self.plan.tf,
