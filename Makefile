@@ -13,7 +13,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ringfence sim configs/paper.toml --summary-json runs/demo/summary.json --metrics runs/demo/metrics.csv
+	$(BIN)/ringfence run configs/paper.toml --run-dir runs/demo --summary-json runs/demo/summary.json
+	$(BIN)/ringfence report runs/demo
 
 sim: $(STAMP)
 	$(BIN)/ringfence sim configs/paper.toml --summary-json runs/sim/summary.json --metrics runs/sim/metrics.csv

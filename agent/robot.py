@@ -658,7 +658,7 @@ class Robot:
                          "new": list(e.new), "latency": e.latency} for e in n.rewires],
             "declared_keys": [[d.t, d.op, d.role, d.key] for d in n.declared_keys],
             "queried_keys": [k for _, k in n.queried_keys],
-            "tree": self.planner.edge_sample().round(3).tolist(),  # (x, y) edges, for reports
+            "tree": self.rounds.tree.edge_sample().round(3).tolist(),  # (x, y) edges, for reports
         }
 
 

@@ -107,6 +107,8 @@ class DimtRRT:
 
     def clear(self) -> None:
         """Drop the tree; the next :meth:`reset` roots a new one even at the same root."""
+        if self.size > 1:
+            self._last_edges = self.edge_sample()
         self.size = 0
         self.best = None
 
