@@ -47,15 +47,20 @@ class Command:
     saturated: np.ndarray
 
 
-def control(shape: Shape, p, phi_prev, phi_next, q, qd, gains: Gains) -> Command:
-    """Velocity ``w_i`` of Eq. 8 for robots at ``p (..., 2)`` with neighbour angles given."""
+def control(shape: Shape, p, phi_prev, phi_next, q, qd, gains: Gains,
+            n: int | None = None) -> Command:
+    """Velocity ``w_i`` of Eq. 8 for robots at ``p (..., 2)`` with neighbour angles given.
+
+    ``n``: the number of robots on the ring (sets the gap slack of
+    :func:`world.perimeter.phi_error`); None for plain ``wrap₊``.
+    """
     p = np.asarray(p, float)
     q = np.asarray(q, float)
     qd = np.asarray(qd, float)
     qc, _, th = shape.split(q)
     qcd, cd, thd = shape.split(qd)
     rho, phi = shape.to_body(p, q)
-    e_phi = phi_error(np.asarray(phi_prev, float), phi, np.asarray(phi_next, float))
+    e_phi = phi_error(np.asarray(phi_prev, float), phi, np.asarray(phi_next, float), n)
     phid = gains.omega + gains.k_phi * e_phi  # Eq. 10
     rho_star = shape.g(phi, qc)
     rho_star_dot = shape.dg_dphi(phi, qc) * phid + np.sum(shape.dg_dqc(phi, qc) * qcd, -1)

@@ -17,14 +17,17 @@ A round, at each boundary ``t_r`` (every ``planner.round`` s of mission time):
 3. a winner ``w ≠ holder`` takes the token on ``winner`` and commits its ``τ*`` (the robot
    checks that it is still valid). The old holder re-sends ``winner`` every ``retry`` s of
    mission time until it sees that the token moved on (a later round's winner, or a higher
-   epoch), so one lost message does not lose the token.
+   epoch), and every bid carries the newest winner its sender saw, so a lost message (even one
+   whose sender then died) does not lose the token.
 
 Regeneration: the token lives in one epoch at a time. When the robot that holds it (as I
 believe) lies in the gap between my ring predecessor and me, it is dead (the ring skipped it),
-and exactly one robot owns that gap: I regenerate the token with ``epoch + 1`` and announce it
-as ``winner(epoch + 1, round, me)``. Winners, bids and token claims of an older epoch are
-ignored from then on, so there is never more than one token per epoch, and a dead winner (one
-that was announced but never committed) is replaced the same way.
+and exactly one robot owns that gap: I regenerate the token in a new epoch
+(:func:`next_epoch`: higher than any I saw, and one that only I can create, so two robots that
+each missed the other's regeneration still never share an epoch) and announce it as
+``winner(epoch', round, me)``. Winners, bids and token claims of an older epoch are ignored
+from then on, so there is never more than one token per epoch, and a dead winner (one that
+was announced but never committed) is replaced the same way.
 """
 
 from __future__ import annotations
@@ -110,6 +113,9 @@ class TokenState:
         self._early: dict[tuple[int, int], dict[int, Bid]] = {}
         self._pass: _Pass | None = None
         self._taken: set[tuple[int, int]] = set()  # (epoch, round) of tokens passed to me
+        self._prev: int | None = None  # my ring predecessor, as last told by check_ring
+        self._ring_known = False
+        self._rnd = 0  # the newest round I ended
 
     @property
     def has_token(self) -> bool:
@@ -132,6 +138,7 @@ class TokenState:
         clock) the holder waits for their bids.
         """
         out: list[Action] = []
+        self._rnd = max(self._rnd, rnd)
         if self._pass is not None and t >= self._pass.next_retry:
             self._pass.next_retry = t + self.retry
             out.append(SendWinner(self._pass.winner))
@@ -140,7 +147,8 @@ class TokenState:
         if not self.has_token:
             if base is not None:
                 bid = None if cost is None or not math.isfinite(base_cost) else base_cost - cost
-                out.append(SendBid(Bid(self.epoch, rnd, base, bid, cost)))
+                seen = Winner(self.last[0], self.last[1], self.holder)
+                out.append(SendBid(Bid(self.epoch, rnd, base, bid, cost, seen)))
             return out
         if self._collect is not None:  # the previous round was never decided: decide it now
             out += self.decide(force=True)
@@ -153,10 +161,17 @@ class TokenState:
         return out + self.decide()
 
     def on_bid(self, bid: Bid, sender: int) -> list[Action]:
-        """A relayed bid of robot ``sender``."""
+        """A relayed bid of robot ``sender`` (and the newest winner it saw, gossiped)."""
         if bid.epoch < self.epoch:
             self.stale += 1
             return []
+        out: list[Action] = []
+        h = bid.holder
+        if h is not None and (h.epoch, h.round) > self.last:
+            out += self.on_winner(h)  # a winner I missed (lost relay, or its sender died)
+        return out + self._collect_bid(bid, sender)
+
+    def _collect_bid(self, bid: Bid, sender: int) -> list[Action]:
         col = self._collect
         if col is not None and bid.epoch == col.epoch and bid.round == col.round:
             self._offer(col, bid, sender)
@@ -237,6 +252,8 @@ class TokenState:
         elif was_mine and w.winner != self.me:
             self._collect = None  # a newer epoch took the token from me
             out.append(Event("token_yielded", {"to": w.winner, "epoch": w.epoch}))
+        if self._ring_known and w.winner != self.me:  # passed to a robot the ring skipped?
+            out += self.check_ring(self._prev, rnd=max(self._rnd, w.round))
         return out
 
     # ------------------------------------------------------------------ regeneration
@@ -247,17 +264,27 @@ class TokenState:
         My gap is the robots strictly between ``prev`` and me, walking backwards: the ring
         skipped them, so they are dead, and no other robot has them in its gap.
         """
+        self._prev, self._ring_known = prev, True
+        self._rnd = max(self._rnd, rnd)
         if self.has_token or self.holder not in gap(self.roster, self.me, prev):
             return []
         lost = self.holder
-        self.epoch += 1
+        self.epoch = next_epoch(self.epoch, self.roster.index(self.me), len(self.roster))
         self.holder = self.me
         self._collect = None
         self._pass = None
-        w = Winner(self.epoch, rnd, self.me)
-        self.last = max(self.last, (self.epoch, rnd))
+        w = Winner(self.epoch, self._rnd, self.me)
+        self.last = max(self.last, (self.epoch, self._rnd))
         return [SendWinner(w), Event("token_regenerated", {"epoch": self.epoch, "lost": lost,
-                                                           "round": rnd})]
+                                                           "round": self._rnd})]
+
+
+def next_epoch(epoch: int, slot: int, n: int) -> int:
+    """The epoch a robot (``slot``: its index on a roster of ``n``) regenerates after ``epoch``.
+
+    ``(⌊epoch/n⌋ + 1)·n + slot``: larger than ``epoch`` and distinct for every robot.
+    """
+    return (epoch // n + 1) * n + slot
 
 
 def gap(roster: Sequence[int], me: int, prev: int | None) -> list[int]:

@@ -378,7 +378,7 @@ class Robot:
         prev, nxt = self.node.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
         cmd = control(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
-                      self.gains)
+                      self.gains, n=len(self.roster) - len(self.failed))
         self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
         self._tick = None
         self._sync_neighbours(self._neighbour_states())

@@ -205,7 +205,7 @@ class Simulation:
         est = self.p[idx] + self.noise.sample(len(idx))
         _, phi_est = self.shape.to_body(est, q)
         cmd = control(self.shape, est, np.roll(phi_est, 1), np.roll(phi_est, -1), q, qd,
-                      self.gains)
+                      self.gains, n=len(ring))
         m = self.referee.measure(self.t, q, self.p, ring)
         if self.record:
             self.rows.extend(m.rows())
@@ -244,6 +244,8 @@ class Simulation:
             "min_clearance": float(self.referee.min_clearance),
             "collisions": int(self.referee.collisions),
             "collision_ticks": int(self.referee.collision_ticks),
+            "winding": self.referee.last.winding if self.referee.last else None,
+            "winding_ticks": int(self.referee.winding_ticks),
             "plan_cost": plan_cost,
             "lower_bound": lower_bound(self.scen),
             "first_plan_wall": self.first_plan_wall,

@@ -109,9 +109,15 @@ def test_world_and_robot_messages_roundtrip() -> None:
 
 
 def test_issue4_relays_roundtrip() -> None:
-    bid = msg.parse_bid(through_wire("relay", msg.bid_body(1, 4, PlanId(1, 3, 0), 2.5)), ROSTER)
-    assert (bid.epoch, bid.round, bid.base, bid.bid) == (1, 4, PlanId(1, 3, 0), 2.5)
+    body = msg.bid_body(1, 4, PlanId(1, 3, 0), 2.5, 40.0)
+    bid = msg.parse_bid(through_wire("relay", body), ROSTER)
+    assert (bid.epoch, bid.round, bid.base, bid.bid, bid.cost) == (1, 4, PlanId(1, 3, 0), 2.5,
+                                                                   40.0)
     assert msg.parse_bid(msg.bid_body(1, 4, PlanId(1, 3, 0), None), ROSTER).bid is None
+    # after an e-stop cost(τ) is infinite: a plan to the goal is offered by its cost alone
+    assert msg.parse_bid(msg.bid_body(1, 4, PlanId(1, 3, 0), None, 60.0), ROSTER).cost == 60.0
+    with pytest.raises(ValueError):
+        msg.bid_body(1, 4, PlanId(1, 3, 0), 2.5)  # a bid needs its plan's cost
     win = msg.parse_winner(msg.winner_body(1, 4, 3), ROSTER)
     assert (win.epoch, win.round, win.winner) == (1, 4, 3)
     obs = msg.parse_obstacles(through_wire("relay", msg.obstacles_body(PAPER.world.obstacles)))
@@ -133,7 +139,11 @@ def test_issue4_relays_roundtrip() -> None:
     (lambda b: msg.parse_hello(b), {"inc": "a", "pid": 0, "linked": True, "started": True}),
     (lambda b: msg.parse_start(b, ROSTER), {"holder": 2, "roster": [0, 1, 2]}),
     (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
-                                          "bid": -1.0}),
+                                          "bid": -1.0, "cost": 3.0}),
+    (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
+                                          "bid": 1.0, "cost": None}),
+    (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
+                                          "bid": None, "cost": float("nan")}),
     (lambda b: msg.parse_winner(b, ROSTER), {"epoch": 0, "round": 0, "winner": 9}),
     (lambda b: msg.parse_failure(b, ROSTER), {"robot": 1, "cause": "boredom"}),
     (lambda b: msg.parse_event(b), {"kind": "x", "t": 0.0, "deep": [[1]]}),
@@ -176,6 +186,7 @@ def test_with_robots_and_faults() -> None:
         with_robots(SMALL, 2)
     assert FaultSpec.parse("2@12.5", "kill") == FaultSpec(12.5, 2, "kill")
     assert FaultSpec.parse("2@12.5", "freeze").arg() == "2@12.5"
+    assert FaultSpec.parse("holder@3", "kill").arg() == "holder@3.0"
     for bad in ("2", "x@1", "1@-1", "1@inf", "-1@2"):
         with pytest.raises(ValueError):
             FaultSpec.parse(bad, "kill")

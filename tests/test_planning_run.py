@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from runs import ROOT, Run, Runner
 
+from agent.protocol import next_epoch
 from ringfence.output import read_metrics
 from world.config import load
 
@@ -100,10 +101,11 @@ def test_kill_the_token_holder_mid_mission(runner: Runner) -> None:
     (killed,) = [f for f in run.summary["failures"] if f["kind"] == "kill"]
     regen = events(run, "token_regenerated")
     assert [e["lost"] for e in regen] == [killed["robot"]]
-    assert regen[0]["epoch"] == 1
-    # planning went on in epoch 1, and nothing of epoch 0 was committed after it
+    epoch = regen[0]["epoch"]
+    assert epoch == next_epoch(0, regen[0]["robot_from"], 5)
+    # planning went on in the new epoch, and nothing of epoch 0 was committed after it
     later = [e for e in events(run, "plan_committed") if e["t"] > regen[0]["t"]]
-    assert later and all(e["plan"][0] == 1 for e in later)
+    assert later and all(e["plan"][0] == epoch for e in later)
     assert_one_token_per_epoch(run)
 
 
@@ -119,7 +121,8 @@ def test_kill_the_winner_when_it_is_announced(runner: Runner) -> None:
     authors = {tuple(p["id"])[2] for p in run.summary["plans"]}
     assert victim not in authors  # it died before committing anything
     regen = events(run, "token_regenerated")
-    assert [e["lost"] for e in regen] == [victim] and regen[0]["epoch"] == 1
+    assert [e["lost"] for e in regen] == [victim]
+    assert regen[0]["epoch"] == next_epoch(0, regen[0]["robot_from"], 5)
     assert run.summary["robots_alive"] == 4
     assert_one_token_per_epoch(run)
 

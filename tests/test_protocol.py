@@ -14,7 +14,7 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap
+from agent.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap, next_epoch
 from agent.ring import neighbours
 from world.messages import Bid, PlanId, Winner
 
@@ -160,6 +160,13 @@ def test_a_lost_winner_is_resent_until_the_token_moves_on() -> None:
             if isinstance(a, SendWinner)] == []
 
 
+def test_regenerated_epochs_are_new_and_never_shared() -> None:
+    for e in range(40):  # from any epoch, five robots make five new, distinct epochs
+        new = [next_epoch(e, slot, 5) for slot in range(5)]
+        assert len(set(new)) == 5 and min(new) > e
+        assert all(x % 5 == slot for slot, x in enumerate(new))  # the creator is in the epoch
+
+
 def test_gap_is_what_the_ring_skipped() -> None:
     roster = [0, 1, 2, 3, 4]
     assert gap(roster, 3, 1) == [2]
@@ -173,10 +180,10 @@ def test_dead_holder_regenerated_once_by_its_successor() -> None:
     team.kill(2)
     assert team.holders() == [3]
     regen = team.kinds("token_regenerated")
-    assert [(r, f["epoch"], f["lost"]) for r, f in regen] == [(3, 1, 2)]
-    assert all(team.tok[r].epoch == 1 and team.tok[r].holder == 3 for r in team.alive)
+    assert [(r, f["epoch"], f["lost"]) for r, f in regen] == [(3, 8, 2)]  # (0 // 5 + 1)·5 + 3
+    assert all(team.tok[r].epoch == 8 and team.tok[r].holder == 3 for r in team.alive)
     team.round({0: 40.0})
-    assert team.commits == [(0, 1, 1)]
+    assert team.commits == [(0, 8, 1)]
 
 
 def test_two_adjacent_failures_with_the_holder() -> None:
@@ -192,7 +199,7 @@ def test_winner_dies_before_committing() -> None:
     assert team.holders() == [3]
     team.commits.clear()
     team.kill(3)
-    assert team.holders() == [4] and team.tok[4].epoch == 1
+    assert team.holders() == [4] and team.tok[4].epoch == 9
 
 
 def test_old_epoch_messages_are_ignored() -> None:
@@ -215,7 +222,7 @@ def test_a_newer_epoch_takes_the_token_from_a_stale_holder() -> None:
     assert any(isinstance(a, Event) and a.kind == "token_yielded" for a in acts)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(n=st.integers(3, 8), holder=st.integers(0, 7), seed=st.integers(0, 10_000),
        drop=st.sampled_from([0.0, 0.1, 0.3]),
        plan=st.lists(st.tuples(st.integers(0, 7), st.integers(0, 2)), max_size=6))

@@ -42,6 +42,7 @@ import zenoh
 from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
+from agent.protocol import next_epoch
 from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
 from world import wire
@@ -192,12 +193,14 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     survivors = [r for r in ROSTER if r != holder]
     assert_rewired(run, holder, by=set(ring_neighbours(ROSTER, holder)), within=0.5)
     assert_uniform(run, survivors)
-    # its successor on the ring regenerates the token, once, in epoch 1
+    # its successor on the ring regenerates the token, once, in a new epoch of its own
     regen = [e for e in run.summary["events"] if e["kind"] == "token_regenerated"]
     successor = ring_neighbours(ROSTER, holder)[1]
-    assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [(successor, 1, holder)]
+    epoch = next_epoch(0, successor, N)
+    assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [
+        (successor, epoch, holder)]
     assert run.summary["token"]["conflicts"] == 0
-    assert all(run.report(r)["token"]["epoch"] == 1 for r in survivors)
+    assert all(run.report(r)["token"]["epoch"] == epoch for r in survivors)
     sensed = [e for e in run.summary["events"] if e["kind"] == "obstacle_sensed"]
     assert sensed and all(e["obstacle"] == 2 for e in sensed)
     for r in survivors:  # sensed it, or got it relayed as O_new

@@ -38,7 +38,7 @@ class FaultSpec:
         except ValueError:
             raise ValueError(f"{text!r}: expected ID@T (ID an integer or 'holder') and a "
                              "time") from None
-        if (robot < 0 and robot != HOLDER) or not at >= 0 or at == float("inf"):
+        if (robot < 0 and rid != "holder") or not at >= 0 or at == float("inf"):
             raise ValueError(f"{text!r}: id must be >= 0 and time finite and >= 0")
         return FaultSpec(at, robot, kind)
 

@@ -38,10 +38,11 @@ membership:
   "reason": "first" | "improve" | "estop", "plan": PlanDict}``: ``τ`` equals ``base`` before
   ``t_switch``; a robot adopts it only if ``id`` is newer than its own.
 - ``bid {"epoch": int, "round": int, "base": PlanId, "bid": float | None, "cost": float |
-  None}``: ``bid = cost(τ) − cost(τ*)`` and ``cost = cost(τ*)``, both None for "no bid"
-  (Algorithm 2, lines 12 and 15); ``bid`` is None too when ``τ`` does not reach the goal (after
-  an e-stop ``cost(τ)`` is infinite): the holder ranks by ``cost``, which for bids grown on one
-  ``base`` is the same order.
+  None, "holder": [epoch, round, robot]}``: ``bid = cost(τ) − cost(τ*)`` and
+  ``cost = cost(τ*)``, both None for "no bid" (Algorithm 2, lines 12 and 15); ``bid`` is None
+  too when ``τ`` does not reach the goal (after an e-stop ``cost(τ)`` is infinite): the holder
+  ranks by ``cost``, which for bids grown on one ``base`` is the same order. ``holder`` is the
+  newest ``winner`` the bidder saw: a robot that missed it learns it from the others' bids.
 - ``winner {"epoch": int, "round": int, "winner": int}``: the token passes to ``winner``.
 - ``obstacles`` (O_new) ``{"obs": [obstacle]}``.
 - ``failure {"robot": int, "cause": "delete" | "missing"}``: a neighbour's token went away.
@@ -430,28 +431,40 @@ def parse_state(body: Any, roster: Sequence[int]) -> State:
 
 
 @dataclass(frozen=True)
+class Winner:
+    epoch: int
+    round: int
+    winner: int
+
+    def to_body(self) -> dict[str, Any]:
+        return winner_body(self.epoch, self.round, self.winner)
+
+
+@dataclass(frozen=True)
 class Bid:
     epoch: int
     round: int
     base: PlanId
     bid: float | None  # cost(τ) − cost(τ*)
     cost: float | None = None  # cost(τ*)
+    holder: Winner | None = None  # the newest winner the bidder saw
 
     def to_body(self) -> dict[str, Any]:
-        return bid_body(self.epoch, self.round, self.base, self.bid, self.cost)
+        return bid_body(self.epoch, self.round, self.base, self.bid, self.cost, self.holder)
 
 
 def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None,
-             cost: float | None = None) -> dict[str, Any]:
+             cost: float | None = None, holder: Winner | None = None) -> dict[str, Any]:
     if bid is not None and cost is None:
         raise ValueError("a bid needs the cost of its plan")
     return {"epoch": int(epoch), "round": int(rnd), "base": base.to_wire(),
             "bid": None if bid is None else float(bid),
-            "cost": None if cost is None else float(cost)}
+            "cost": None if cost is None else float(cost),
+            "holder": None if holder is None else [holder.epoch, holder.round, holder.winner]}
 
 
 def parse_bid(body: Any, roster: Sequence[int]) -> Bid:
-    b = _body(body, {"epoch", "round", "base", "bid", "cost"})
+    b = _body(body, {"epoch", "round", "base", "bid", "cost", "holder"})
     bid = None if b["bid"] is None else wire.finite_float(b["bid"], name="bid")
     cost = None if b["cost"] is None else wire.finite_float(b["cost"], name="cost")
     if bid is not None and bid <= 0:
@@ -460,19 +473,17 @@ def parse_bid(body: Any, roster: Sequence[int]) -> Bid:
         raise _bad("a plan's cost is positive")
     if bid is not None and cost is None:
         raise _bad("a bid without the cost of its plan")
+    holder = None
+    if b["holder"] is not None:
+        h = b["holder"]
+        if not isinstance(h, list) or len(h) != 3:
+            raise _bad("bid holder is not [epoch, round, robot]")
+        holder = Winner(wire.int_field(h[0], lo=0, name="holder epoch"),
+                        wire.int_field(h[1], lo=-1, name="holder round"),
+                        robot_id(h[2], roster, name="holder"))
     return Bid(wire.int_field(b["epoch"], lo=0, name="epoch"),
                wire.int_field(b["round"], lo=0, name="round"), plan_id(b["base"], roster), bid,
-               cost)
-
-
-@dataclass(frozen=True)
-class Winner:
-    epoch: int
-    round: int
-    winner: int
-
-    def to_body(self) -> dict[str, Any]:
-        return winner_body(self.epoch, self.round, self.winner)
+               cost, holder)
 
 
 def winner_body(epoch: int, rnd: int, winner: int) -> dict[str, Any]:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from world.collision import CollisionChecker
-from world.perimeter import phi_error, radius_errors
+from world.perimeter import phi_error, radius_errors, winding
 from world.shapes import Shape
 
 
@@ -24,6 +24,7 @@ class TickMeasure:
     e_drho: np.ndarray
     e_phi: np.ndarray
     clearance: float
+    winding: int = 1  # times the ring winds round the shape (1 when sound)
     xy: np.ndarray | None = None  # (len(robots), 2) true positions, ring order
 
     def rows(self) -> list[tuple]:
@@ -42,6 +43,7 @@ class Referee:
     min_clearance: float = np.inf
     collision_ticks: int = 0
     collisions: int = 0  # separate episodes of negative clearance
+    winding_ticks: int = 0  # ticks in which the ring did not wind exactly once
     _in_collision: bool = False
     last: TickMeasure | None = None
     events: list[dict] = field(default_factory=list)
@@ -60,8 +62,11 @@ class Referee:
         rho, phi = self.shape.to_body(p_true[idx], q)
         rho_star = self.shape.g(phi, q[: self.shape.n_c])
         e_rho, e_drho = radius_errors(rho, rho_star)
-        e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1))
-        self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance,
+        e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1), len(ring))
+        w = winding(phi)
+        if w != 1:
+            self.winding_ticks += 1
+        self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance, w,
                                 p_true[idx].copy())
         return self.last
 

@@ -582,6 +582,8 @@ class World:
             "min_clearance": _finite(self.referee.min_clearance),
             "collisions": int(self.referee.collisions),
             "collision_ticks": int(self.referee.collision_ticks),
+            "winding": self.referee.last.winding if self.referee.last else None,
+            "winding_ticks": int(self.referee.winding_ticks),
             "plan_cost": None if plan is None else plan.cost(),
             "first_plan_wall": first.get("wall"),
             "first_plan_iterations": first.get("iterations"),
