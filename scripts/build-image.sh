@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build the ringfence image on the local base image, offline, from a cached wheel dir.
 #
-#   scripts/build-image.sh
+#   scripts/build-image.sh [--iidfile PATH]
 #
 # 1. the base image (scripts/make-base-image.sh; cached) unless RINGFENCE_BASE_IMAGE names
 #    another one that exists;
@@ -11,10 +11,19 @@
 #    image then installs from the index over the host network) if the host's Python differs
 #    from the image's;
 # 3. `podman build --build-arg BASE=... -v WHEELS:/wheels:ro -t $RINGFENCE_IMAGE`
-#    (default localhost/ringfence:latest).
+#    (default localhost/ringfence:latest); --iidfile PATH also writes the image id to PATH
+#    (what the test runs, so that a concurrent build of the same tag cannot swap it).
 set -euo pipefail
 source "$(dirname "$0")/podman-env.sh"
 need podman
+
+iid=()
+case "${1:-}" in
+  "") ;;
+  --iidfile) [[ -n ${2:-} ]] || die "--iidfile needs a path"; iid=(--iidfile "$2") ;;
+  -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+  *) die "unknown argument '$1' (usage: $0 [--iidfile PATH])" ;;
+esac
 
 if ! podman image exists "$BASE_IMAGE"; then
   [[ $BASE_IMAGE == localhost/ringfence-base:* ]] || die "base image $BASE_IMAGE not found"
@@ -58,6 +67,6 @@ else
 fi
 
 t1=$SECONDS
-podman build -q --network=host "${mounts[@]}" --build-arg BASE="$BASE_IMAGE" \
+podman build -q --network=host "${mounts[@]}" "${iid[@]}" --build-arg BASE="$BASE_IMAGE" \
   -t "$IMAGE" -f "$ROOT/Dockerfile" "$ROOT" >/dev/null || die "podman build failed"
 echo "built $IMAGE in $((SECONDS - t1)) s"
