@@ -31,6 +31,5 @@ RUN pip install --no-cache-dir --no-deps --no-build-isolation . \
  && python3 -c "import agent, world, viz, ringfence, zenoh, numpy, scipy" \
  && rm -rf build *.egg-info && mkdir -p /out && chown ringfence /out
 USER ringfence
-VOLUME /out
 ENTRYPOINT ["python3", "-m"]
 CMD ["ringfence.cli", "--help"]

@@ -9,9 +9,9 @@ from ``scripts/containers.conf`` (``CONTAINERS_CONF``), the one place for them. 
 to the world by name (``tcp/world:7447``, a network alias) and listen on their container's
 address; gossip meshes them (multicast does not cross the bridge).
 
-Every container, the network and the image tag made here are removed afterwards, pass or fail;
-each container also runs under ``timeout`` so that even a test killed hard leaves nothing
-running for long. Skipped where podman is absent or unusable (not root, ``podman info`` fails)
+Every container and the network made here are removed afterwards, pass or fail (the image
+stays, tagged ``localhost/ringfence:test-cache``, as the build cache); each container also runs
+under ``timeout`` so that even a test killed hard leaves nothing running for long. Skipped where podman is absent or unusable (not root, ``podman info`` fails)
 or where there is no base image and no way to make one.
 """
 
@@ -41,6 +41,7 @@ ROSTER = list(range(ROBOTS))
 TIME_LIMIT = 60.0  # mission s (the mission takes ~33 s; lockstep runs at >= 10x real time)
 KILL_AFTER = 5.0  # mission s: the victim is killed at the first progress line at or after this
 CONTAINER_TIMEOUT = 300  # wall s: `timeout` inside every container, a backstop
+CACHE_TAG = "localhost/ringfence:test-cache"
 BASE_IMAGE = os.environ.get("RINGFENCE_BASE_IMAGE", "localhost/ringfence-base:bookworm")
 ENV = {**os.environ,
        "CONTAINERS_CONF": os.environ.get("CONTAINERS_CONF",
@@ -156,23 +157,24 @@ class Cluster:
 
 
 @pytest.fixture(scope="module")
-def image(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """The image built from this checkout (its id; the tag it got is removed at the end)."""
+def image(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """The id of the image built from this checkout.
+
+    It is tagged ``localhost/ringfence:test-cache`` (kept: it holds the dependency layer, so the
+    next run only rebuilds the source layer) and run by id, so a concurrent build of the same
+    tag from another checkout cannot swap it under the test.
+    """
     why = _unusable()
     if why:
         pytest.skip(why)
-    tag = f"localhost/ringfence-test:{uuid.uuid4().hex[:10]}"
     iidfile = tmp_path_factory.mktemp("image") / "iid"
     t0 = time.monotonic()
     res = subprocess.run([str(ROOT / "scripts" / "build-image.sh"), "--iidfile", str(iidfile)],
-                         env={**ENV, "RINGFENCE_IMAGE": tag}, text=True, capture_output=True,
-                         timeout=900)
-    try:
-        assert res.returncode == 0, f"build-image.sh failed:\n{res.stdout}\n{res.stderr}"
-        print(f"image built in {time.monotonic() - t0:.0f} s: {res.stdout.strip()}")
-        yield iidfile.read_text().strip()
-    finally:  # the layers stay as the build cache; only the tag goes
-        podman("rmi", "--ignore", tag, check=False)
+                         env={**ENV, "RINGFENCE_IMAGE": CACHE_TAG}, text=True,
+                         capture_output=True, timeout=900)
+    assert res.returncode == 0, f"build-image.sh failed:\n{res.stdout}\n{res.stderr}"
+    print(f"image built in {time.monotonic() - t0:.0f} s: {res.stdout.strip()}")
+    return iidfile.read_text().strip()
 
 
 def test_kill_robot_container_ring_rewires_and_mission_completes(image: str,
