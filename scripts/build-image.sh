@@ -14,6 +14,7 @@
 #    (default localhost/ringfence:latest); --iidfile PATH also writes the image id to PATH
 #    (what the test runs, so that a concurrent build of the same tag cannot swap it).
 set -euo pipefail
+# shellcheck source=scripts/podman-env.sh
 source "$(dirname "$0")/podman-env.sh"
 need podman
 
@@ -66,7 +67,12 @@ else
   echo "note: host Python $host_py != image Python $img_py: no wheel cache, pip uses the index" >&2
 fi
 
+old="$(podman image inspect --format '{{.Id}}' "$IMAGE" 2>/dev/null || true)"
 t1=$SECONDS
 podman build -q --network=host "${mounts[@]}" "${iid[@]}" --build-arg BASE="$BASE_IMAGE" \
   -t "$IMAGE" -f "$ROOT/Dockerfile" "$ROOT" >/dev/null || die "podman build failed"
+new="$(podman image inspect --format '{{.Id}}' "$IMAGE")"
+if [[ -n $old && $old != "$new" ]]; then  # the image it replaced (not its shared layers), if unused
+  podman rmi "$old" >/dev/null 2>&1 || true
+fi
 echo "built $IMAGE in $((SECONDS - t1)) s"

@@ -6,9 +6,10 @@
 #   scripts/make-base-image.sh [--force]
 #
 # Idempotent and cached: does nothing if the image already exists (--force rebuilds it).
-# Needs root, debootstrap and podman. The Debian mirror is taken from apt's sources
+# Needs root, debootstrap, chroot and podman. The Debian mirror is taken from apt's sources
 # (DEBIAN_MIRROR overrides it).
 set -euo pipefail
+# shellcheck source=scripts/podman-env.sh
 source "$(dirname "$0")/podman-env.sh"
 
 force=0
@@ -20,25 +21,30 @@ case "${1:-}" in
 esac
 
 need podman
-if [[ $force == 0 ]] && podman image exists "$BASE_IMAGE"; then
-  echo "base image $BASE_IMAGE exists (cached; --force to rebuild)"
-  exit 0
+old=""
+if podman image exists "$BASE_IMAGE"; then
+  if [[ $force == 0 ]]; then
+    echo "base image $BASE_IMAGE exists (cached; --force to rebuild)"
+    exit 0
+  fi
+  old="$(podman image inspect --format '{{.Id}}' "$BASE_IMAGE")"
 fi
 [[ $(id -u) == 0 ]] || die "must run as root (debootstrap and chroot need it)"
 need debootstrap chroot tar
 
 mirror_from_apt() {
   # the first Debian (not -security) mirror in apt's sources: deb822 "URIs:" or one-line "deb"
-  local f line
+  local f line uri
+  local -a uris
   for f in /etc/apt/sources.list.d/*.sources /etc/apt/sources.list /etc/apt/sources.list.d/*.list; do
     [[ -r $f ]] || continue
     while read -r line; do
       case "$line" in
-        URIs:*) set -- ${line#URIs:} ;;
-        deb\ *) set -- $(echo "$line" | sed -E 's/^deb +(\[[^]]*\] +)?//') ;;
+        URIs:*) read -ra uris <<<"${line#URIs:}" ;;
+        deb\ *) read -ra uris <<<"$(sed -E 's/^deb +(\[[^]]*\] +)?//' <<<"$line")" ;;
         *) continue ;;
       esac
-      for uri in "$@"; do
+      for uri in "${uris[@]}"; do
         case "$uri" in
           *debian-security*|*security.debian.org*) ;;
           http*://*/debian|http*://*/debian/) echo "${uri%/}"; return 0 ;;
@@ -55,38 +61,25 @@ echo "making $BASE_IMAGE from Debian bookworm ($mirror)"
 
 work="$(mktemp -d /var/tmp/ringfence-base.XXXXXX)"
 rootfs="$work/rootfs"
-cleanup() {
-  # a failed chroot step may leave these mounted
-  umount -l "$rootfs/proc" 2>/dev/null || true
-  umount -l "$rootfs/dev" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
+trap 'rm -rf "$work"' EXIT
 
+# one debootstrap run installs python3 too (--include resolves its dependencies, no
+# recommends), so no apt-get in a chroot, no second download of the package lists
 t0=$SECONDS
-debootstrap --variant=minbase bookworm "$rootfs" "$mirror" >"$work/debootstrap.log" 2>&1 || {
+debootstrap --variant=minbase --include=python3,python3-venv,python3-pip,ca-certificates \
+  bookworm "$rootfs" "$mirror" >"$work/debootstrap.log" 2>&1 || {
   tail -n 30 "$work/debootstrap.log" >&2
   die "debootstrap failed (mirror $mirror; set DEBIAN_MIRROR to another)"
 }
 echo "debootstrap: $((SECONDS - t0)) s"
-
-cp /etc/resolv.conf "$rootfs/etc/resolv.conf"
-mount -t proc proc "$rootfs/proc"
-mount --bind /dev "$rootfs/dev"
-chroot "$rootfs" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin DEBIAN_FRONTEND=noninteractive \
-  sh -euc '
-    apt-get update -q
-    apt-get install -y -q --no-install-recommends python3 python3-venv python3-pip ca-certificates
-    apt-get clean
-    rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /usr/share/doc/* /usr/share/man/* /usr/share/locale/*
-  ' >"$work/chroot.log" 2>&1 || {
-  tail -n 30 "$work/chroot.log" >&2
-  die "installing python3 in the chroot failed"
-}
-umount "$rootfs/proc"
-umount "$rootfs/dev"
+chroot "$rootfs" python3 -c "import ensurepip, venv" || die "python3 in the new rootfs does not work"
+rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/* \
+  "$rootfs"/usr/share/doc/* "$rootfs"/usr/share/man/* "$rootfs"/usr/share/locale/*
 : >"$rootfs/etc/resolv.conf"
 
 tar -C "$rootfs" -c . | podman import -q \
   --change 'CMD ["/bin/bash"]' --change 'ENV LANG=C.UTF-8' - "$BASE_IMAGE" >/dev/null
+if [[ -n $old ]]; then  # the image it replaced, unless images built on it still need it
+  podman rmi "$old" >/dev/null 2>&1 || true
+fi
 echo "made $BASE_IMAGE in $((SECONDS - t0)) s ($(podman image inspect --format '{{.Size}}' "$BASE_IMAGE") bytes)"

@@ -1,3 +1,4 @@
+# shellcheck shell=bash disable=SC2034  # (variables for the scripts that source this)
 # Sourced by ringfence's container scripts (bash): common settings and helpers.
 #   ROOT             the repository
 #   CONTAINERS_CONF  scripts/containers.conf unless already set (runtime and limits: one place)

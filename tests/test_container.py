@@ -11,8 +11,9 @@ address; gossip meshes them (multicast does not cross the bridge).
 
 Every container and the network made here are removed afterwards, pass or fail (the image
 stays, tagged ``localhost/ringfence:test-cache``, as the build cache); each container also runs
-under ``timeout`` so that even a test killed hard leaves nothing running for long. Skipped where podman is absent or unusable (not root, ``podman info`` fails)
-or where there is no base image and no way to make one.
+under ``timeout`` so that even a test killed hard leaves nothing running for long. Skipped
+where podman is absent or unusable (not root, ``podman info`` fails) or where there is no base
+image and no way to make one.
 """
 
 from __future__ import annotations
