@@ -8,19 +8,25 @@
 # If /wheels holds wheels (scripts/build-image.sh mounts a wheel dir built on the host with
 # `pip wheel`), pip installs from it offline; otherwise from the index (needs the network).
 ARG BASE=python:3.11-slim
+
+# the dependency list alone, so that the layer installing it is rebuilt only when it changes
+# (not on every edit of pyproject.toml)
+FROM ${BASE} AS requirements
+COPY pyproject.toml /tmp/
+RUN python3 -c "import tomllib; p = tomllib.load(open('/tmp/pyproject.toml', 'rb')); \
+print('\n'.join(p['build-system']['requires'] + ['wheel'] + p['project']['dependencies']))" \
+    > /tmp/requirements.txt
+
 FROM ${BASE}
 ENV VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python3 -m venv /opt/venv \
  && (id ringfence >/dev/null 2>&1 || useradd --create-home --uid 1000 ringfence)
 WORKDIR /opt/ringfence
-# dependencies first, in their own layer: it is rebuilt only when pyproject.toml changes
-COPY pyproject.toml ./
+COPY --from=requirements /tmp/requirements.txt /tmp/
 RUN if ls /wheels/*.whl >/dev/null 2>&1; then set -- --no-index --find-links /wheels; fi \
- && python3 -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); \
-print('\n'.join(p['build-system']['requires'] + ['wheel'] + p['project']['dependencies']))" \
-    > /tmp/requirements.txt \
- && pip install --no-cache-dir "$@" -r /tmp/requirements.txt && rm /tmp/requirements.txt
+ && pip install --no-cache-dir "$@" -r /tmp/requirements.txt
+COPY pyproject.toml ./
 COPY agent ./agent
 COPY world ./world
 COPY viz ./viz
