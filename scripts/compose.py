@@ -53,6 +53,8 @@ def compose(n: int, config: str, clock: str, rerun: bool) -> str:
         " edit that script, not this file.",
         "# A containerized ringfence run: Rerun web viewer, world, robots agent0..agent"
         f"{n - 1}. See README \"Containers\".",
+        "#   export CONTAINERS_CONF=$PWD/scripts/containers.conf   # runc + limits (these CI"
+        " machines)",
         "#   scripts/build-image.sh && podman-compose up -d",
         f"#   open http://localhost:{VIEWER_WEB}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A"
         f"{VIEWER_GRPC}%2Fproxy",
