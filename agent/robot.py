@@ -373,6 +373,8 @@ class Robot:
             st = latest[r]
             self._stale[r] = st[0] if st else None
             self.stats.nb_timeouts += 1
+        if waiting:
+            self._event("nb_timeout", robots=waiting, k=tick.k)
         angle = {r: st[1].phi for r, st in latest.items()
                  if st is not None and st[1] is not None and st[1].phi is not None}
         prev, nxt = self.node.neighbours

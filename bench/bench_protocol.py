@@ -1,6 +1,6 @@
 """The distributed team against the single-process planner, same scenario, same total compute.
 
-    python bench/bench_protocol.py [--config configs/small.toml] [--seeds 5]
+    python bench/bench_protocol.py [--config configs/small.toml] [--seeds 5] [--all-known]
 
 Per seed, side by side:
 
@@ -13,12 +13,15 @@ Per seed, side by side:
 Printed: final plan cost (s of mission), cost / obstacle-free lower bound, improvements
 committed (and by how many distinct robots), and the time to the first plan (CPU wall of the
 holder's first search; the first plan is one robot's search in both, so it is the same tree
-for a seed). Use a scenario whose obstacles are all known (the sim knows every obstacle).
+for a seed). The sim knows every obstacle: use a scenario whose obstacles are all known, or
+``--all-known`` (the config's unknown obstacles are made known to the team too).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import shutil
 import statistics
 import tempfile
 from pathlib import Path
@@ -26,7 +29,7 @@ from pathlib import Path
 from bench_run import run
 
 from ringfence.sim import Simulation
-from world.config import load
+from world.config import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,11 +38,28 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "configs" / "small.toml"))
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--all-known", action="store_true",
+                    help="the team knows every obstacle from the start, as the sim does")
     args = ap.parse_args()
     scen = load(args.config)
+    tmpdir = tempfile.mkdtemp(prefix="bench-protocol-")
+    try:
+        report(args, scen, tmpdir)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def report(args: argparse.Namespace, scen: Scenario, tmpdir: str) -> None:
+    if args.all_known:
+        text = re.sub(r"(?m)^known\s*=\s*false\s*$", "known = true",
+                      Path(args.config).read_text())
+        args.config = str(Path(tmpdir) / Path(args.config).name)
+        Path(args.config).write_text(text)
+        scen = load(args.config)
+        assert all(o.known for o in scen.world.obstacles)
     n, k = scen.team.robots, scen.planner.iterations_per_round
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(dir=tmpdir) as tmp:
         for seed in range(1, args.seeds + 1):
             r = run(args.config, Path(tmp), seed=seed)
             sims = {}
