@@ -20,6 +20,8 @@ import zenoh
 
 from agent.net import RingNode, zenoh_config
 from agent.robot import Robot, RobotConfig, write_json
+from viz.setup import add_arguments as add_viz_arguments
+from viz.setup import agent_viz
 from world.config import ConfigError, load
 from world.messages import PLAN_MAX_BYTES
 from world.mission import mission_draws, team_view, with_robots
@@ -51,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--missing-grace", type=float, default=10.0,
                    help="drop a neighbour whose token never appeared after this long (s)")
     p.add_argument("--parent-pid", type=int, default=None, help="exit when it is gone")
+    add_viz_arguments(p)
     return p
 
 
@@ -77,10 +80,11 @@ def main(argv: list[str] | None = None) -> int:
                         config_file=args.zenoh_config)
     out = Path(args.out)
     quiet_gc()
+    viz = agent_viz(scen, args.run_id, args.me, rrd=args.rrd, url=args.rerun_url)
     with zenoh.open(conf) as session:
         node = RingNode(session, run_id=args.run_id, roster=roster, me=args.me,
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace)
-        robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg)
+        robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg, viz=viz)
 
         def on_term(*_: object) -> None:
             robot.terminate = True
@@ -90,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         with node:
             reason = robot.run()
         write_json(out / f"agent-{args.me}.json", robot.final_report or robot.report())
+    viz.close()
     return 0 if reason not in ("orphaned", "world_silent") else 1
 
 

@@ -41,6 +41,7 @@ from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
 from agent.planning import first_plan, gains_of, rrt_settings, start_round, take_improvement
 from agent.rrt import DimtRRT
+from viz.hooks import AgentViz
 from world import messages as msg
 from world.config import Scenario
 from world.messages import PlanId, PlanLimits
@@ -89,7 +90,8 @@ class Robot:
     """The decision loop of robot ``node.me``; drive it with :meth:`run`."""
 
     def __init__(self, scen: Scenario, node: RingNode, *, seed: int, planner_seed: int,
-                 cfg: RobotConfig | None = None) -> None:
+                 cfg: RobotConfig | None = None, viz: AgentViz | None = None) -> None:
+        self.viz = viz or AgentViz()  # Rerun logging of my view (a no-op when off)
         self.scen = scen
         self.node = node
         self.me = node.me
@@ -362,6 +364,8 @@ class Robot:
         cmd = control(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
                       self.gains)
         self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
+        self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
+                      (a_prev, a_next), (prev, nxt), self.planner)
         self._tick = None
         self._sync_neighbours(self._neighbour_states())
         self._quota = self._quota_per_tick
@@ -512,6 +516,7 @@ class Robot:
     def _event(self, kind: str, **fields: Any) -> None:
         t = -1.0 if self._t is None else self._t
         self.node.send_world(msg.EVENT, msg.event_body(kind, t, **fields))
+        self.viz.event(kind, t, fields)
 
     def report(self) -> dict[str, Any]:
         """Everything worth keeping after the run (written to ``agent-<id>.json``)."""

@@ -105,6 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: longest wait of a robot for its neighbours' state (wall s)")
     r.add_argument("--run-dir", default=None, help="default runs/<run-id>")
     r.add_argument("--run-id", default=None, help="default a fresh uuid")
+    r.add_argument("--viewer", choices=("auto", "spawn", "connect", "web", "none"),
+                   default="auto",
+                   help="Rerun: auto = a native viewer if there is a display, else save the "
+                        "recording; spawn = native viewer; connect = stream to --viewer-url; "
+                        "web = serve the web viewer on 127.0.0.1; none = no Rerun (unless --rrd)")
+    r.add_argument("--viewer-url", default=None, metavar="URL",
+                   help="connect: the viewer's proxy (default rerun+http://127.0.0.1:9876/proxy)")
+    r.add_argument("--rrd", default=None, metavar="PATH",
+                   help="where to save the recording (default <run dir>/recording.rrd)")
     r.set_defaults(func=_run)
 
     sub.add_parser("agent", add_help=False, help="one robot process (python -m agent --help)")
@@ -129,7 +138,8 @@ def _run(args: argparse.Namespace) -> int:
         zenoh_config=args.zenoh_config, connect=args.connect, listen=args.listen,
         multicast=args.multicast, lease_ms=args.lease_ms, tick_deadline=args.tick_deadline,
         nb_wait=args.nb_wait,
-        run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit)
+        run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit,
+        viewer=args.viewer, viewer_url=args.viewer_url, rrd=args.rrd)
     return Launcher(opts).run()
 
 

@@ -27,6 +27,7 @@ from typing import Any
 from agent.planning import lower_bound
 from ringfence.procs import Child, ProcessGroup, free_port
 from ringfence.progress import RunView
+from viz import viewer
 from world.config import load
 from world.faults import FaultSpec
 from world.mission import with_robots
@@ -61,6 +62,9 @@ class RunOptions:
     run_dir: str | None = None
     run_id: str | None = None
     wall_limit: float | None = None
+    viewer: str = "none"  # the CLI's default is "auto" (see viz.viewer)
+    viewer_url: str | None = None
+    rrd: str | None = None  # the merged recording (default <run dir>/recording.rrd)
 
 
 def _reader(stream: Any, out: SimpleQueue[dict[str, Any] | None]) -> None:
@@ -94,11 +98,16 @@ class Launcher:
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
         self.listen = opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
         self.procs = ProcessGroup()
+        self.viewer_procs = ProcessGroup()  # a web viewer outlives the mission's processes
         self.world: Child | None = None
         self.agents: dict[int, Child] = {}
         self.lines: SimpleQueue[dict[str, Any] | None] = SimpleQueue()
         self.timed_out = False
         self.error: str | None = None
+        self.viewer = viewer.choose(opts.viewer, url=opts.viewer_url, rrd=opts.rrd)
+        self.rerun_url: str | None = None  # live sink of every process
+        self.web_url: str | None = None
+        self.recording: Path | None = None
 
     # ------------------------------------------------------------------------------- main
 
@@ -124,8 +133,11 @@ class Launcher:
                 self._stop()
             except Interrupted:
                 self.procs.kill_all()
+            if interrupted_run or self.error is not None:
+                self.viewer_procs.kill_all()
             for s, h in old.items():
                 signal.signal(s, h)
+        self._merge_recording()
         summary = self._summary()
         if self.opts.summary_json:
             write_summary(self.opts.summary_json, summary)
@@ -134,6 +146,8 @@ class Launcher:
             shutil.copyfile(self.run_dir / "metrics.csv", self.opts.metrics)
         if not self.opts.quiet:
             self._print_result(summary)
+        if not interrupted_run:
+            self._linger()
         if interrupted_run:
             return 130
         return 0 if summary["reached_goal"] and summary["collisions"] == 0 else 1
@@ -156,6 +170,8 @@ class Launcher:
         cmd += [a for f in o.freezes for a in ("--freeze", f.arg())]
         if o.time_limit is not None:
             cmd += ["--time-limit", str(o.time_limit)]
+        self._start_viewer()
+        cmd += self._viz_args("world")
         self.world = self.procs.start("world", cmd, self.run_dir / "world.log",
                                       stdout=subprocess.PIPE)
         threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
@@ -165,12 +181,107 @@ class Launcher:
         for rid in range(self.scen.team.robots):
             acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait)]
             acmd += [a for ep in connect for a in ("--connect", ep)]
+            acmd += self._viz_args(f"robot-{rid}")
             self.agents[rid] = self.procs.start(f"robot{rid}", acmd,
                                                 self.run_dir / f"agent-{rid}.log")
         pids = {"world": self.world.pid, "robots": {str(r): c.pid for r, c in self.agents.items()}}
         tmp = self.run_dir / "pids.json.tmp"
         tmp.write_text(json.dumps(pids))
         tmp.replace(self.run_dir / "pids.json")
+
+    # ------------------------------------------------------------------------------- rerun
+
+    def _note(self, text: str) -> None:
+        if not self.opts.quiet:
+            print(f"ringfence: {text}", file=sys.stderr, flush=True)
+
+    def _start_viewer(self) -> None:
+        """Start what ``--viewer`` asks for (a failure falls back to saving, with a note)."""
+        v = self.viewer
+        for note in v.notes:
+            self._note(note)
+        if not v.record:
+            return
+        exe = viewer.rerun_exe()
+        if exe is None:
+            self._note("the rerun CLI is not installed: no recording")
+            v.mode, v.record = "none", False
+            return
+        self.recording = Path(self.opts.rrd) if self.opts.rrd else self.run_dir / viewer.RECORDING
+        if v.mode == "connect":
+            assert v.url is not None
+            addr = viewer.url_address(v.url)
+            if addr is None or not viewer.wait_listening(addr[1], 2.0, host=addr[0]):
+                self._note(f"no Rerun viewer at {v.url}: saving the recording only")
+                v.mode = "save"
+            else:
+                self.rerun_url = v.url
+        elif v.mode in ("web", "spawn"):
+            port = free_port()
+            if v.mode == "web":
+                web_port = free_port()
+                child = self.viewer_procs.start("rerun-web",
+                                                viewer.web_command(exe, port, web_port),
+                                                self.run_dir / "rerun-web.log")
+                alive = child.alive
+            else:  # the user's window: detached, it outlives the run (like rr.spawn)
+                log = (self.run_dir / "rerun-viewer.log").open("ab")
+                proc = subprocess.Popen(viewer.spawn_command(exe, port), stdin=subprocess.DEVNULL,
+                                        stdout=log, stderr=log, start_new_session=True)
+                log.close()
+
+                def alive() -> bool:
+                    return proc.poll() is None
+            if viewer.wait_listening(port, 15.0, alive):
+                self.rerun_url = viewer.grpc_url(port)
+                if v.mode == "web":
+                    self.web_url = viewer.web_url(port, web_port)
+                    self._note(f"web viewer (loopback only): {self.web_url}")
+                else:
+                    self._note(f"Rerun viewer listening on {self.rerun_url}")
+            else:
+                self._note(f"the Rerun {v.mode} viewer did not come up: saving the recording only")
+                v.mode = "save"
+        if v.mode == "save":
+            self._note(f"recording to {self.recording}")
+
+    def _viz_args(self, name: str) -> list[str]:
+        """``--rrd <part>`` (+ ``--rerun-url``) of one process."""
+        if not self.viewer.record:
+            return []
+        args = ["--rrd", str(viewer.part_path(self.run_dir, name))]
+        return args + (["--rerun-url", self.rerun_url] if self.rerun_url else [])
+
+    def _merge_recording(self) -> None:
+        """Merge the processes' parts into the recording (every process has exited)."""
+        if self.recording is None:
+            return
+        exe = viewer.rerun_exe()
+        names = ["world", *(f"robot-{r}" for r in self.agents)]
+        parts = [viewer.part_path(self.run_dir, n) for n in names]
+        err = None if exe is None else viewer.merge(exe, parts, self.recording)
+        if err is not None:
+            self._note(f"recording not merged: {err}; parts in {self.run_dir / viewer.PARTS_DIR}")
+            self.recording = None
+        else:
+            self._note(f"recording saved; open it with: rerun {self.recording}")
+
+    def _linger(self) -> None:
+        """Web mode, interactive: keep serving the viewer after the mission, until Ctrl-C."""
+        web = next((c for c in self.viewer_procs.children if c.alive()), None)
+        if web is None or not sys.stdin.isatty() or self.opts.quiet:
+            self.viewer_procs.stop_all(grace=2.0)
+            return
+        self._note(f"web viewer still at {self.web_url}; Ctrl-C to stop it")
+        old = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            while web.alive():
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGINT, old)
+            self.viewer_procs.stop_all(grace=2.0)
 
     def _await_listening(self, timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout
@@ -277,6 +388,8 @@ class Launcher:
             "exit_codes": self.procs.exit_codes(),
         }
         summary["run_dir"] = str(self.run_dir)
+        summary["viewer"] = self.viewer.mode
+        summary["recording"] = None if self.recording is None else str(self.recording)
         return summary
 
     def _print_result(self, s: dict[str, Any]) -> None:

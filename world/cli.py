@@ -21,6 +21,8 @@ from typing import Any
 
 import zenoh
 
+from viz.setup import add_arguments as add_viz_arguments
+from viz.setup import world_viz
 from world.config import ConfigError, load
 from world.faults import FaultSpec, scenario_faults
 from world.mission import with_robots
@@ -53,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--startup-timeout", type=float, default=60.0)
     p.add_argument("--plan-timeout", type=float, default=600.0)
     p.add_argument("--parent-pid", type=int, default=None)
+    add_viz_arguments(p)
     return p
 
 
@@ -81,9 +84,10 @@ def main(argv: list[str] | None = None) -> int:
                         lease_ms=args.lease_ms, config_file=args.zenoh_config)
     out = Path(args.out)
     quiet_gc()
+    viz = world_viz(scen, args.run_id, rrd=args.rrd, url=args.rerun_url)
     with zenoh.open(conf) as session:
         world = World(scen, session, run_id=args.run_id, seed=seed, faults=faults, opts=opts,
-                      out=out, emit=_emit)
+                      out=out, emit=_emit, viz=viz)
 
         def on_term(*_: object) -> None:
             world.terminate = True
@@ -92,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, on_term)
         _emit({"listening": args.listen})
         summary = world.run()
+    viz.close()
     _emit({"summary": str(out / "world-summary.json")})
     return 0 if summary["reached_goal"] and summary["collisions"] == 0 else 1
 

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from viz.hooks import WorldViz
 from world import messages as msg
 from world import wire
 from world.collision import CollisionChecker
@@ -104,7 +105,9 @@ class World:
 
     def __init__(self, scen: Scenario, session: zenoh.Session, *, run_id: str, seed: int,
                  faults: list[FaultSpec], opts: ServerOptions, out: Path,
-                 emit: Callable[[dict[str, Any]], None] = lambda _m: None) -> None:
+                 emit: Callable[[dict[str, Any]], None] = lambda _m: None,
+                 viz: WorldViz | None = None) -> None:
+        self.viz = viz or WorldViz()  # Rerun logging of the truth (a no-op when off)
         self.scen = scen
         self.session = session
         self.keys = RunKeys(run_id)
@@ -234,6 +237,7 @@ class World:
             q, _, _ = plan.state(np.array(self.t))
             m = self.referee.measure(self.t, q, self.p, ring)
             self.rows.extend(m.rows())
+            self.viz.tick(self.t, q, self.p, ring, m, plan, seen)
             self._collect(ring)
             if self._stopped():
                 return "terminated"
@@ -469,7 +473,9 @@ class World:
         self._pubs[rid].put(wire.encode(kind, body, sender=msg.WORLD, seq=self.k))
 
     def _event(self, kind: str, **fields: Any) -> None:
-        self._record({"t": self.t, "kind": kind, **fields})
+        ev = {"t": self.t, "kind": kind, **fields}
+        self.viz.event(ev)
+        self._record(ev)
 
     def _record(self, ev: dict[str, Any]) -> None:
         self.ledger.events.append(ev)

@@ -1,0 +1,85 @@
+"""A robot's part of the recording: what robot ``i`` believes.
+
+Every tick (after its command is sent, so the answer to the world is not delayed): its noisy
+position ``p̂_i``, its ring links (segments from ``p̂_i`` to the points ``Φ(φ_{i∓1}, τ(t))`` of
+the boundary where its neighbours are, labelled with their ids) and its controller errors
+``e_ρ, e_δρ, e_φ`` (Eq. 11). At most every ``tree_period`` s of mission time: its DIMT-RRT tree
+as one batch of segments node → child in ``(x, y)``. Its events as ``TextLog``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from viz import style
+from viz.hooks import AgentViz, safe
+from viz.recording import TIMELINE, close_recording
+from viz.world_log import event_text
+from world.shapes import Shape
+
+TREE_PERIOD = 1.0  # s of mission time between two tree logs
+MAX_TREE_SEGMENTS = 20000
+
+
+class AgentLog(AgentViz):
+    """Logs robot ``rid``'s own view to ``rec``."""
+
+    def __init__(self, rec: rr.RecordingStream, rid: int, shape: Shape, robots: int, *,
+                 tree_period: float = TREE_PERIOD) -> None:
+        self.rec = rec
+        self.rid = rid
+        self.shape = shape
+        self.tree_period = tree_period
+        self._next_tree = -np.inf
+        self._tree_key: tuple[int, int] = (-1, -1)
+        colour = style.robot_colours(max(robots, rid + 1))[rid]
+        self._colour = colour
+        self._pose = style.agent_path(rid, "pose")
+        self._links = style.agent_path(rid, "links")
+        self._tree = style.agent_path(rid, "tree")
+        self._errors = [style.error_path(k, rid) for k in style.ERR_KINDS]
+        for path in self._errors:
+            rec.log(path, rr.SeriesLines(names=[f"robot {rid}"], colors=[colour]), static=True)
+
+    @safe
+    def tick(self, t: float, p_hat: np.ndarray, q: np.ndarray, e_rho: float, e_drho: float,
+             e_phi: float, phi_nb: tuple[float, float], neighbours: tuple[int | None, ...],
+             planner: Any) -> None:
+        rec = self.rec
+        rec.set_time(TIMELINE, duration=t)
+        p_hat = np.asarray(p_hat, float).reshape(2)
+        rec.log(self._pose, rr.Points2D([p_hat], colors=[self._colour], radii=0.5,
+                                        labels=[f"p̂{self.rid}"]))
+        ends = self.shape.boundary(np.asarray(q, float), phi=np.asarray(phi_nb, float))
+        labels = ["-" if r is None else str(r) for r in neighbours[:2]]
+        segs = np.stack([np.broadcast_to(p_hat, ends.shape), ends], 1)  # (2, 2, 2)
+        rec.log(self._links, rr.LineStrips2D(segs, colors=[(*self._colour, 160)], radii=0.08,
+                                             labels=labels))
+        for path, v in zip(self._errors, (e_rho, e_drho, e_phi), strict=True):
+            rec.log(path, rr.Scalars([float(v)]))
+        if t >= self._next_tree:
+            self._next_tree = t + self.tree_period
+            self.tree(planner)
+
+    def tree(self, planner: Any) -> None:
+        """The tree as segments ``(M, 2, 2)`` (skipped when it did not change)."""
+        stats = getattr(planner, "stats", None)
+        key = (int(getattr(planner, "size", -1)), int(getattr(stats, "resets", -1)))
+        if key == self._tree_key:
+            return
+        self._tree_key = key
+        segs = np.asarray(planner.segments(), float)[-MAX_TREE_SEGMENTS:]
+        self.rec.log(self._tree, rr.LineStrips2D(segs, colors=[style.TREE], radii=0.05))
+
+    @safe
+    def event(self, kind: str, t: float, fields: dict[str, Any]) -> None:
+        if t >= 0:
+            self.rec.set_time(TIMELINE, duration=t)
+        text, level = event_text({"kind": kind, **fields})
+        self.rec.log(f"{style.EVENTS}/robot_{self.rid}", rr.TextLog(text, level=level))
+
+    def close(self) -> None:
+        close_recording(self.rec)

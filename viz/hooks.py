@@ -1,0 +1,74 @@
+"""The logging points of the world and of a robot, as no-op base classes.
+
+:class:`world.server.World` and :class:`agent.robot.Robot` call these at clearly named points;
+with Rerun off they hold the no-op base, so the control loop pays one method call. The real
+loggers (:class:`viz.world_log.WorldLog`, :class:`viz.agent_log.AgentLog`) override them.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from world.geometry import Obstacle
+    from world.referee import TickMeasure
+    from world.trajectory import Plan
+
+
+class WorldViz:
+    """What the world process shows: the truth (no-op here)."""
+
+    def tick(self, t: float, q: np.ndarray, p: np.ndarray, ring: list[int],
+             measure: TickMeasure, plan: Plan, seen: list[list[Obstacle]]) -> None:
+        """One tick at mission time ``t``: true shape ``τ(t) = q``, true positions ``p (N, 2)``
+        (indexed by robot id), live ``ring``, the referee's errors, the committed plan ``τ``,
+        and the true obstacles each live robot senses (same order as ``ring``)."""
+
+    def event(self, ev: dict[str, Any]) -> None:
+        """An event of the run (the world's or a robot's, as the ledger records it)."""
+
+    def close(self) -> None:
+        """Flush and detach the recording."""
+
+
+class AgentViz:
+    """What one robot process shows: its own view (no-op here)."""
+
+    def tick(self, t: float, p_hat: np.ndarray, q: np.ndarray, e_rho: float, e_drho: float,
+             e_phi: float, phi_nb: tuple[float, float], neighbours: tuple[int | None, ...],
+             planner: Any) -> None:
+        """After answering tick ``t``: noisy position ``p̂_i``, ``τ(t) = q``, the controller's
+        errors ``e_ρ, e_δρ, e_φ`` (Eq. 11), the neighbours' angles ``φ_{i∓1}`` and ids, and
+        the robot's DIMT-RRT (anything with ``segments() -> (M, 2, 2)``)."""
+
+    def event(self, kind: str, t: float, fields: dict[str, Any]) -> None:
+        """One of the robot's events at mission time ``t`` (``t < 0``: before the mission)."""
+
+    def close(self) -> None:
+        """Flush and detach the recording."""
+
+
+def safe(fn: Any) -> Any:
+    """Decorate a logger method: an error turns that logger off (reported once), never raises.
+
+    A run must never fail for its visualization.
+    """
+    import functools
+    import sys
+    import traceback
+
+    @functools.wraps(fn)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> None:
+        if getattr(self, "_viz_off", False):
+            return
+        try:
+            fn(self, *args, **kwargs)
+        except Exception:
+            self._viz_off = True
+            print(f"viz: {type(self).__name__}.{fn.__name__} failed; logging off",
+                  file=sys.stderr)
+            traceback.print_exc(file=sys.stderr)
+
+    return wrapper
