@@ -386,6 +386,7 @@ class Launcher:
             "world": None if self.world is None else self.world.pid,
             "robots": {str(r): c.pid for r, c in self.agents.items()},
             "exit_codes": self.procs.exit_codes(),
+            "viewer": [c.pid for c in self.viewer_procs.children],
         }
         summary["run_dir"] = str(self.run_dir)
         summary["viewer"] = self.viewer.mode
