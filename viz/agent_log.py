@@ -4,7 +4,8 @@ Every tick (after its command is sent, so the answer to the world is not delayed
 position ``p̂_i``, its ring links (segments from ``p̂_i`` to the points ``Φ(φ_{i∓1}, τ(t))`` of
 the boundary where its neighbours are, labelled with their ids) and its controller errors
 ``e_ρ, e_δρ, e_φ`` (Eq. 11). At most every ``tree_period`` s of mission time: its DIMT-RRT tree
-as one batch of segments node → child in ``(x, y)``. Its events as ``TextLog``.
+as one batch of segments node → child in ``(x, y)``. Its events as ``TextLog``. Per-tick rows
+are buffered and sent as columns (:mod:`viz.columns`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import rerun as rr
 
 from viz import style
+from viz.columns import Batch
 from viz.hooks import AgentViz, safe
 from viz.recording import TIMELINE, close_recording
 from viz.world_log import event_text
@@ -43,25 +45,29 @@ class AgentLog(AgentViz):
         self._errors = [style.error_path(k, rid) for k in style.ERR_KINDS]
         for path in self._errors:
             rec.log(path, rr.SeriesLines(names=[f"robot {rid}"], colors=[colour]), static=True)
+        rec.log(self._pose, rr.Points2D.from_fields(colors=[colour], radii=0.5,
+                                                    labels=[f"p̂{rid}"]), static=True)
+        rec.log(self._links, rr.LineStrips2D.from_fields(colors=[(*colour, 160)], radii=0.08),
+                static=True)
+        self._batch = Batch(rec)
+        self._t = 0.0
 
     @safe
     def tick(self, t: float, p_hat: np.ndarray, q: np.ndarray, e_rho: float, e_drho: float,
              e_phi: float, phi_nb: tuple[float, float], neighbours: tuple[int | None, ...],
              planner: Any) -> None:
-        rec = self.rec
-        rec.set_time(TIMELINE, duration=t)
+        b = self._batch
         p_hat = np.asarray(p_hat, float).reshape(2)
-        rec.log(self._pose, rr.Points2D([p_hat], colors=[self._colour], radii=0.5,
-                                        labels=[f"p̂{self.rid}"]))
+        b(self._pose, rr.Points2D).add(t, 1, positions=[p_hat])
         ends = self.shape.boundary(np.asarray(q, float), phi=np.asarray(phi_nb, float))
-        labels = ["-" if r is None else str(r) for r in neighbours[:2]]
-        segs = np.stack([np.broadcast_to(p_hat, ends.shape), ends], 1)  # (2, 2, 2)
-        rec.log(self._links, rr.LineStrips2D(segs, colors=[(*self._colour, 160)], radii=0.08,
-                                             labels=labels))
+        b(self._links, rr.LineStrips2D).add(
+            t, 2, strips=[np.stack([p_hat, e]) for e in ends],
+            labels=["-" if r is None else str(r) for r in neighbours[:2]])
         for path, v in zip(self._errors, (e_rho, e_drho, e_phi), strict=True):
-            rec.log(path, rr.Scalars([float(v)]))
+            b(path, rr.Scalars).add(t, 1, scalars=[float(v)])
+        b.due(t)
         if t >= self._next_tree:
-            self._next_tree = t + self.tree_period
+            self._next_tree, self._t = t + self.tree_period, t
             self.tree(planner)
 
     def tree(self, planner: Any) -> None:
@@ -71,6 +77,7 @@ class AgentLog(AgentViz):
         if key == self._tree_key:
             return
         self._tree_key = key
+        self.rec.set_time(TIMELINE, duration=self._t)
         segs = np.asarray(planner.segments(), float)[-MAX_TREE_SEGMENTS:]
         self.rec.log(self._tree, rr.LineStrips2D(segs, colors=[style.TREE], radii=0.05))
 
@@ -82,4 +89,7 @@ class AgentLog(AgentViz):
         self.rec.log(f"{style.EVENTS}/robot_{self.rid}", rr.TextLog(text, level=level))
 
     def close(self) -> None:
-        close_recording(self.rec)
+        try:
+            self._batch.flush()
+        finally:
+            close_recording(self.rec)

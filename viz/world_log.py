@@ -5,7 +5,8 @@ obstacles not yet sensed and those sensed by some robot (distinct colours), the 
 ``τ`` (its centre's path and a few outlines of the shape along it). Every tick: the true
 boundary ``Φ(φ, τ(t))``, the true robot positions (one ``Points2D``), the referee's
 ``e_ρ, e_δρ, e_φ`` per robot id (NaN once it left the ring) and the clearance; trails every
-few ticks. Events as ``TextLog``. Every call is batched (a handful of ``log`` calls per tick).
+few ticks. Events as ``TextLog``. Per-tick rows are buffered and sent as columns
+(:mod:`viz.columns`): a few ``send_columns`` calls per half second of mission time.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 import rerun as rr
 
 from viz import style
+from viz.columns import Batch
 from viz.hooks import WorldViz, safe
 from viz.recording import TIMELINE, close_recording
 from world.config import Scenario
@@ -25,7 +27,7 @@ from world.referee import TickMeasure
 from world.trajectory import Plan
 
 BOUNDARY_SAMPLES = 96  # points of a shape outline
-TRAIL_EVERY = 5  # ticks between two trail updates
+TRAIL_EVERY = 10  # ticks between two trail updates
 TRAIL_SECONDS = 15.0  # length of a trail in mission time
 PLAN_OUTLINES = 6  # outlines of the shape drawn along a plan
 PLAN_SAMPLES = 200  # points of the centre's path
@@ -68,6 +70,7 @@ class WorldLog(WorldViz):
         self._ticks = 0
         maxlen = max(2, int(TRAIL_SECONDS / (scen.world.dt * TRAIL_EVERY)))
         self._trail: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._batch = Batch(rec)
         self._static()
 
     def _outline(self, q: np.ndarray) -> np.ndarray:
@@ -89,6 +92,9 @@ class WorldLog(WorldViz):
             rec.log(style.truth_path(kind), rr.SeriesLines(names=names,
                                                            colors=self._colours), static=True)
         rec.log(style.truth_path("clearance"), rr.SeriesLines(names=["clearance"]), static=True)
+        rec.log(style.SHAPE, rr.LineStrips2D.from_fields(colors=[style.BLUE], radii=0.25),
+                static=True)
+        rec.log(style.ROBOTS, rr.Points2D.from_fields(radii=0.8), static=True)
 
     def _obstacles(self, seen: list[list[Obstacle]]) -> None:
         """The unknown obstacles: not yet sensed vs sensed by some robot, logged on change."""
@@ -126,10 +132,17 @@ class WorldLog(WorldViz):
         self._obstacles(seen)
         if plan is not self._plan:
             self._plan_changed(plan)
-        rec.log(style.SHAPE, rr.LineStrips2D([self._outline(q)], colors=[style.BLUE],
-                                             radii=0.25))
-        rec.log(style.ROBOTS, rr.Points2D(p[ring], colors=self._colours[ring], radii=0.8,
-                                          labels=[str(r) for r in ring]))
+        b = self._batch
+        b(style.SHAPE, rr.LineStrips2D).add(t, 1, strips=[self._outline(q)])
+        b(style.ROBOTS, rr.Points2D).add(t, len(ring), positions=p[ring],
+                                          colors=self._colours[ring],
+                                          labels=[str(r) for r in ring])
+        for kind in style.ERR_KINDS:
+            full = np.full(self.n, np.nan)
+            full[measure.robots] = getattr(measure, kind)
+            b(style.truth_path(kind), rr.Scalars).add(t, self.n, scalars=full)
+        b(style.truth_path("clearance"), rr.Scalars).add(t, 1, scalars=[measure.clearance])
+        b.due(t)
         if self._ticks % TRAIL_EVERY == 0:
             self._trail.append(p.copy())
             if len(self._trail) > 1:
@@ -137,11 +150,6 @@ class WorldLog(WorldViz):
                 rec.log(style.TRAILS, rr.LineStrips2D(trail[ring], colors=self._colours[ring],
                                                       radii=0.1))
         self._ticks += 1
-        for kind in style.ERR_KINDS:
-            full = np.full(self.n, np.nan)
-            full[measure.robots] = getattr(measure, kind)
-            rec.log(style.truth_path(kind), rr.Scalars(full))
-        rec.log(style.truth_path("clearance"), rr.Scalars([measure.clearance]))
 
     @safe
     def event(self, ev: dict[str, Any]) -> None:
@@ -153,4 +161,7 @@ class WorldLog(WorldViz):
         self.rec.log(f"{style.EVENTS}/world", rr.TextLog(text, level=level))
 
     def close(self) -> None:
-        close_recording(self.rec)
+        try:
+            self._batch.flush()
+        finally:
+            close_recording(self.rec)
