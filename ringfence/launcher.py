@@ -232,7 +232,19 @@ class Launcher:
 
                 def alive() -> bool:
                     return proc.poll() is None
-            if viewer.wait_listening(port, 15.0, alive):
+            up = viewer.wait_listening(port, 15.0, alive)
+            if up and v.mode == "spawn":  # it listens before it opens its window (or fails to)
+                deadline = time.monotonic() + 2.0
+                while alive() and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                up = alive()
+            if not up and alive():  # a viewer that cannot open its window: do not leave it
+                if v.mode == "web":
+                    self.viewer_procs.kill_all()
+                else:
+                    proc.kill()
+                    proc.wait(timeout=5)
+            if up:
                 self.rerun_url = viewer.grpc_url(port)
                 if v.mode == "web":
                     self.web_url = viewer.web_url(port, web_port)
@@ -240,7 +252,9 @@ class Launcher:
                 else:
                     self._note(f"Rerun viewer listening on {self.rerun_url}")
             else:
-                self._note(f"the Rerun {v.mode} viewer did not come up: saving the recording only")
+                log_name = "rerun-web.log" if v.mode == "web" else "rerun-viewer.log"
+                self._note(f"the Rerun {v.mode} viewer did not come up (see "
+                           f"{self.run_dir / log_name}): saving the recording only")
                 v.mode = "save"
         if v.mode == "save":
             self._note(f"recording to {self.recording}")

@@ -20,13 +20,14 @@ from test_run import CONFIG, Runner, runner  # noqa: F401  (runner is a fixture)
 
 from ringfence.launcher import Launcher, RunOptions
 from viz import viewer
+from viz.agent_log import ROW_PERIOD
 from viz.recording import reachable
 from viz.style import ERR_KINDS
 from world.mission import token_holder
 
 ROBOTS = 3
 T_LIMIT = 8.0
-T_KILL = 4.0
+T_KILL = 5.0
 
 
 def no_display(mp: pytest.MonkeyPatch) -> None:
@@ -105,15 +106,16 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,  # noqa: F811
     for path in ("/map/goal", "/map/obstacles/known", "/map/bounds"):
         assert path in rows  # static
     assert len(rows["/events/world"]) >= 3
-    # every robot: its tree (at most every 1 s), its own errors, pose and links, until it died
-    # (a SIGKILLed process loses what it had not flushed: up to ~200 ms of wall time)
+    # every robot: its tree (at most every 1 s), its own errors, pose and links (10 Hz), until
+    # it died
+    # (a SIGKILLed process loses what it had not sent: up to 1 s of sim_time + 200 ms of wall)
     for r in range(ROBOTS):
-        last = 1.5 if r == victim else end
+        last = 2.0 if r == victim else end
         spans(f"/map/agents/{r}/tree", 0.0, min(last, 3.0), at_least=2)
         assert len(rows[f"/map/agents/{r}/tree"]) <= T_LIMIT + 1
         for path in (f"/map/agents/{r}/pose", f"/map/agents/{r}/links",
                      *(f"/errors/{k}/{r}" for k in ERR_KINDS)):
-            spans(path, 0.0, last, at_least=int(last / 0.05) - 5)
+            spans(path, 0.0, last, at_least=int(last / ROW_PERIOD) - 3)
     assert max(rows[f"/errors/e_rho/{victim}"]) <= T_KILL + 0.5  # it died there
     holder = token_holder(3, list(range(ROBOTS)))
     assert rows.get(f"/events/robot_{holder}"), "the holder's plan_committed event"

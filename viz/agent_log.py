@@ -1,6 +1,7 @@
 """A robot's part of the recording: what robot ``i`` believes.
 
-Every tick (after its command is sent, so the answer to the world is not delayed): its noisy
+Every ``ROW_PERIOD`` s of mission time (after its command is sent, so the answer to the world
+is not delayed; the world logs the truth every tick): its noisy
 position ``p̂_i``, its ring links (segments from ``p̂_i`` to the points ``Φ(φ_{i∓1}, τ(t))`` of
 the boundary where its neighbours are, labelled with their ids) and its controller errors
 ``e_ρ, e_δρ, e_φ`` (Eq. 11). At most every ``tree_period`` s of mission time: its DIMT-RRT tree
@@ -23,6 +24,7 @@ from viz.world_log import event_text
 from world.shapes import Shape
 
 TREE_PERIOD = 1.0  # s of mission time between two tree logs
+ROW_PERIOD = 0.1  # s of mission time between two rows of pose, links and errors (10 Hz)
 MAX_TREE_SEGMENTS = 20000
 
 
@@ -30,11 +32,13 @@ class AgentLog(AgentViz):
     """Logs robot ``rid``'s own view to ``rec``."""
 
     def __init__(self, rec: rr.RecordingStream, rid: int, shape: Shape, robots: int, *,
-                 tree_period: float = TREE_PERIOD) -> None:
+                 tree_period: float = TREE_PERIOD, row_period: float = ROW_PERIOD) -> None:
         self.rec = rec
         self.rid = rid
         self.shape = shape
         self.tree_period = tree_period
+        self.row_period = row_period
+        self._next_row = -np.inf
         self._next_tree = -np.inf
         self._tree_key: tuple[int, int] = (-1, -1)
         colour = style.robot_colours(max(robots, rid + 1))[rid]
@@ -56,6 +60,9 @@ class AgentLog(AgentViz):
     def tick(self, t: float, p_hat: np.ndarray, q: np.ndarray, e_rho: float, e_drho: float,
              e_phi: float, phi_nb: tuple[float, float], neighbours: tuple[int | None, ...],
              planner: Any) -> None:
+        if t + 1e-9 < self._next_row:
+            return
+        self._next_row = t + self.row_period
         b = self._batch
         p_hat = np.asarray(p_hat, float).reshape(2)
         b(self._pose, rr.Points2D).add(t, 1, positions=[p_hat])

@@ -15,7 +15,7 @@ import rerun as rr
 
 from viz.recording import TIMELINE
 
-FLUSH_PERIOD = 0.5  # s of mission time between two flushes (the live view's extra latency)
+FLUSH_PERIOD = 1.0  # s of mission time between two flushes (the live view's extra latency)
 _LISTS = {"strips", "labels"}  # fields passed on as lists (ragged or strings)
 
 

@@ -6,7 +6,7 @@ obstacles not yet sensed and those sensed by some robot (distinct colours), the 
 boundary ``Φ(φ, τ(t))``, the true robot positions (one ``Points2D``), the referee's
 ``e_ρ, e_δρ, e_φ`` per robot id (NaN once it left the ring) and the clearance; trails every
 few ticks. Events as ``TextLog``. Per-tick rows are buffered and sent as columns
-(:mod:`viz.columns`): a few ``send_columns`` calls per half second of mission time.
+(:mod:`viz.columns`): a few ``send_columns`` calls per second of mission time.
 """
 
 from __future__ import annotations
