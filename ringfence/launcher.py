@@ -287,15 +287,23 @@ class Launcher:
             self.viewer_procs.stop_all(grace=2.0)
             return
         self._note(f"web viewer still at {self.web_url}; Ctrl-C to stop it")
-        old = signal.signal(signal.SIGINT, signal.default_int_handler)
+        sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+        old = {s: signal.getsignal(s) for s in sigs}
+
+        def stop(*_: object) -> None:
+            raise Interrupted
+
+        for s in sigs:
+            signal.signal(s, stop)
         try:
             while web.alive():
                 time.sleep(0.5)
-        except KeyboardInterrupt:
+        except Interrupted:
             pass
         finally:
-            signal.signal(signal.SIGINT, old)
             self.viewer_procs.stop_all(grace=2.0)
+            for s, h in old.items():
+                signal.signal(s, h)
 
     def _await_listening(self, timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout

@@ -1,12 +1,12 @@
 """A robot's part of the recording: what robot ``i`` believes.
 
 Every ``ROW_PERIOD`` s of mission time (after its command is sent, so the answer to the world
-is not delayed; the world logs the truth every tick): its noisy
-position ``p̂_i``, its ring links (segments from ``p̂_i`` to the points ``Φ(φ_{i∓1}, τ(t))`` of
-the boundary where its neighbours are, labelled with their ids) and its controller errors
+is not delayed; the world logs the truth every tick): its noisy position ``p̂_i``, its ring
+links (segments from ``p̂_i`` to the points ``Φ(φ_{i∓1}, τ(t))`` of the boundary where its
+neighbours are; their ids under ``ring/<i>``, on change) and its controller errors
 ``e_ρ, e_δρ, e_φ`` (Eq. 11). At most every ``tree_period`` s of mission time: its DIMT-RRT tree
-as one batch of segments node → child in ``(x, y)``. Its events as ``TextLog``. Per-tick rows
-are buffered and sent as columns (:mod:`viz.columns`).
+as one batch of segments node → child in ``(x, y)``. Its events as ``TextLog``. Rows are
+buffered and sent as columns (:mod:`viz.columns`).
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ class AgentLog(AgentViz):
         self._pose = style.agent_path(rid, "pose")
         self._links = style.agent_path(rid, "links")
         self._tree = style.agent_path(rid, "tree")
+        self._ring = f"ring/{rid}"
+        self._neighbours: tuple[int | None, ...] = ()
         self._errors = [style.error_path(k, rid) for k in style.ERR_KINDS]
         for path in self._errors:
             rec.log(path, rr.SeriesLines(names=[f"robot {rid}"], colors=[colour]), static=True)
@@ -67,9 +69,12 @@ class AgentLog(AgentViz):
         p_hat = np.asarray(p_hat, float).reshape(2)
         b(self._pose, rr.Points2D).add(t, 1, positions=[p_hat])
         ends = self.shape.boundary(np.asarray(q, float), phi=np.asarray(phi_nb, float))
-        b(self._links, rr.LineStrips2D).add(
-            t, 2, strips=[np.stack([p_hat, e]) for e in ends],
-            labels=["-" if r is None else str(r) for r in neighbours[:2]])
+        b(self._links, rr.LineStrips2D).add(t, 2, strips=[np.stack([p_hat, e]) for e in ends])
+        if neighbours[:2] != self._neighbours:  # the ring links' ids, on change
+            self._neighbours = tuple(neighbours[:2])
+            self.rec.set_time(TIMELINE, duration=t)
+            self.rec.log(self._ring, rr.TextDocument(
+                f"robot {self.rid}: prev {neighbours[0]}, next {neighbours[1]}"))
         for path, v in zip(self._errors, (e_rho, e_drho, e_phi), strict=True):
             b(path, rr.Scalars).add(t, 1, scalars=[float(v)])
         b.due(t)
