@@ -242,7 +242,7 @@ class Launcher:
                 if v.mode == "web":
                     self.viewer_procs.kill_all()
                 else:
-                    proc.kill()
+                    os.killpg(proc.pid, signal.SIGKILL)  # its own session
                     proc.wait(timeout=5)
             if up:
                 self.rerun_url = viewer.grpc_url(port)

@@ -117,6 +117,7 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,  # noqa: F811
                      *(f"/errors/{k}/{r}" for k in ERR_KINDS)):
             spans(path, 0.0, last, at_least=int(last / ROW_PERIOD) - 3)
     assert max(rows[f"/errors/e_rho/{victim}"]) <= T_KILL + 0.5  # it died there
+    assert all(f"/ring/{r}" in rows for r in range(ROBOTS))
     holder = token_holder(3, list(range(ROBOTS)))
     assert rows.get(f"/events/robot_{holder}"), "the holder's plan_committed event"
 
@@ -176,6 +177,14 @@ def test_loopback_only_commands() -> None:
     assert spawn[spawn.index("--bind") + 1] == "127.0.0.1"
     assert viewer.web_url(5, 6) == ("http://127.0.0.1:6/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1"
                                     "%3A5%2Fproxy")
+
+
+def test_rerun_binary_not_its_wrapper() -> None:
+    """The launcher ends what it starts: the binary itself, not a wrapper that forks it."""
+    exe = viewer.rerun_exe()
+    assert exe is not None
+    with open(exe, "rb") as f:
+        assert f.read(2) != b"#!"
 
 
 def _closed() -> int:

@@ -21,6 +21,7 @@ Imports neither ``rerun`` (the CLI binary is used) nor ``agent`` / ``ringfence``
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import socket
@@ -77,7 +78,16 @@ def choose(mode: str, *, url: str | None = None, rrd: str | None = None,
 
 
 def rerun_exe() -> str | None:
-    """The ``rerun`` CLI of this environment (next to the interpreter), else on ``PATH``."""
+    """The ``rerun`` binary of this environment (``rerun_cli``'s, not its Python wrapper, which
+    runs it as a child: ending the wrapper would leave the binary), else on ``PATH``."""
+    override = os.environ.get("RERUN_CLI_PATH")
+    if override and Path(override).exists():
+        return override
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        binary = Path(spec.origin).parent / "rerun"
+        if binary.exists():
+            return str(binary)
     here = Path(sys.executable).parent / "rerun"
     if here.exists():
         return str(here)
