@@ -10,6 +10,7 @@ failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it re
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -59,6 +60,8 @@ class RunOptions:
     lease_ms: int = 1000
     tick_deadline: float = 1.0
     nb_wait: float = 0.5
+    drop_rate: float = 0.0
+    kill_on_win: list[int] = field(default_factory=list)
     run_dir: str | None = None
     run_id: str | None = None
     wall_limit: float | None = None
@@ -139,6 +142,8 @@ class Launcher:
                 signal.signal(s, h)
         self._merge_recording()
         summary = self._summary()
+        with contextlib.suppress(OSError):  # what `ringfence report` reads
+            write_summary(self.run_dir / "summary.json", summary)
         if self.opts.summary_json:
             write_summary(self.opts.summary_json, summary)
         if self.opts.metrics and (self.run_dir / "metrics.csv").exists():
@@ -179,7 +184,10 @@ class Launcher:
         self._await_listening()
         connect = [_connectable(ep) for ep in self.listen] + list(o.connect)
         for rid in range(self.scen.team.robots):
-            acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait)]
+            acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
+                         "--drop-rate", str(o.drop_rate)]
+            if rid in o.kill_on_win:
+                acmd.append("--die-on-win")
             acmd += [a for ep in connect for a in ("--connect", ep)]
             acmd += self._viz_args(f"robot-{rid}")
             self.agents[rid] = self.procs.start(f"robot{rid}", acmd,
@@ -400,7 +408,7 @@ class Launcher:
                 continue
             drops[str(rid)] = rep.get("drops", {})
             reports[str(rid)] = {k: v for k, v in rep.items()
-                                 if k not in ("declared_keys", "queried_keys")}
+                                 if k not in ("declared_keys", "queried_keys", "tree")}
         summary["drops"] = drops
         summary["drops_total"] = sum(sum(d.values()) for d in drops.values())
         summary["agents"] = reports

@@ -1,9 +1,9 @@
 """Rerun: one recording from every process of a real run, and the ``--viewer`` fallbacks.
 
-The real runs use the harness of ``tests/test_run.py`` (fresh run ids, isolated run dirs under
-``tmp_path``, no process left behind) on ``configs/small.toml`` with 3 robots in lockstep and
-a short mission time limit; one robot is SIGKILLed half-way, so its part of the recording has
-no footer, and the others' parts must be whole.
+The real runs use the harness of ``tests/runs.py`` and the ``runner`` fixture (fresh run ids,
+isolated run dirs under ``tmp_path``, no process left behind) on ``configs/small.toml`` with 3
+robots in lockstep and a short mission time limit; one robot is SIGKILLed half-way, so its part
+of the recording has no footer, and the others' parts must be whole.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import psutil
 import pytest
 from rerun.chunk import RrdReader
-from test_run import CONFIG, Runner, runner  # noqa: F401  (runner is a fixture)
+from runs import CONFIG, Runner
 
 from ringfence.launcher import Launcher, RunOptions
 from viz import viewer
@@ -68,7 +68,7 @@ def clean(tmp_path: Path) -> Iterator[None]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_run_records_every_process(runner: Runner, tmp_path: Path,  # noqa: F811
+def test_run_records_every_process(runner: Runner, tmp_path: Path,
                                    monkeypatch: pytest.MonkeyPatch, clean: None) -> None:
     no_display(monkeypatch)  # the default (auto) then saves <run dir>/recording.rrd
     victim = next(r for r in range(ROBOTS) if r != token_holder(3, list(range(ROBOTS))))
@@ -124,7 +124,7 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,  # noqa: F811
 
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_web_viewer_is_served_and_stopped(runner: Runner, clean: None) -> None:  # noqa: F811
+def test_web_viewer_is_served_and_stopped(runner: Runner, clean: None) -> None:
     run = runner.run("--robots", str(ROBOTS), "--time-limit", "3", "--viewer", "web")
     s = run.summary
     assert s["end_reason"] == "time_limit", run.stderr[-3000:]

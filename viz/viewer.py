@@ -31,7 +31,9 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from urllib.parse import quote, urlparse
+from urllib.parse import urlparse
+
+import viz.webserve
 
 MODES = ("auto", "spawn", "connect", "web", "none")
 DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -111,7 +113,7 @@ def grpc_url(port: int, host: str = "127.0.0.1") -> str:
 
 def web_url(grpc_port: int, web_port: int) -> str:
     """The page of the web viewer showing the proxy's stream."""
-    return f"http://127.0.0.1:{web_port}/?url={quote(grpc_url(grpc_port), safe='')}"
+    return viz.webserve.viewer_url(grpc_port, web_port)
 
 
 def spawn_command(exe: str, port: int) -> list[str]:
