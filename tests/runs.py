@@ -43,8 +43,9 @@ class Run:
     def no_timeouts(self) -> None:
         kinds = {e["kind"] for e in self.summary["events"]}
         assert not kinds & {"tick_deadline", "plan_barrier_timeout"}, kinds
+        slow = [e for e in self.summary["events"] if e["kind"] == "nb_timeout"]
         assert all(a is None or a["stats"]["nb_timeouts"] == 0
-                   for a in self.summary["agents"].values())
+                   for a in self.summary["agents"].values()), slow[:10]
 
 
 class Runner:
