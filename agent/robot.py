@@ -375,7 +375,7 @@ class Robot:
             st = latest[r]
             self._stale[r] = st[0] if st else None
             self.stats.nb_timeouts += 1
-        if waiting:
+        if waiting and self.lockstep:  # (in realtime nobody waits: not worth an event)
             self._event("nb_timeout", robots=waiting, k=tick.k)
         angle = {r: st[1].phi for r, st in latest.items()
                  if st is not None and st[1] is not None and st[1].phi is not None}
