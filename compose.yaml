@@ -5,16 +5,13 @@
 #   open http://localhost:9090/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A9876%2Fproxy
 #   podman kill ringfence_agent2       # a robot fails; its neighbours rewire
 #   podman-compose down -v
-# TODO(rerun): world/agent have no --rerun-url flag in this checkout yet, so they
-# do not stream to the viewer; RINGFENCE_RERUN_URL below is where they should. When
-# the flag exists, regenerate this file (the script then adds `--rerun-url URL`).
 name: ringfence
 
 x-ringfence: &ringfence
   image: "${RINGFENCE_IMAGE:-localhost/ringfence:latest}"
   networks: [fence]
   environment:
-    RINGFENCE_RERUN_URL: "rerun+http://viewer:9876/proxy"  # TODO(rerun)
+    RINGFENCE_RERUN_URL: "rerun+http://viewer:9876/proxy"
 
 services:
   viewer:
@@ -27,42 +24,42 @@ services:
   world:
     <<: *ringfence
     container_name: ringfence_world
-    command: ["world", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--listen", "tcp/0.0.0.0:7447", "--startup-timeout", "120"]
+    command: ["world", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--listen", "tcp/0.0.0.0:7447", "--startup-timeout", "120", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [viewer]
 
   agent0:
     <<: *ringfence
     container_name: ringfence_agent0
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "0", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "0", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [world]
 
   agent1:
     <<: *ringfence
     container_name: ringfence_agent1
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "1", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "1", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [world]
 
   agent2:
     <<: *ringfence
     container_name: ringfence_agent2
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "2", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "2", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [world]
 
   agent3:
     <<: *ringfence
     container_name: ringfence_agent3
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "3", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "3", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [world]
 
   agent4:
     <<: *ringfence
     container_name: ringfence_agent4
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "4", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "4", "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out"]
     depends_on: [world]
 
