@@ -139,3 +139,18 @@ def test_message_loss_converges_on_one_plan(runner: Runner) -> None:
     assert div["longest_s"] <= 1.0 and div["effective_s"] <= 3.0, div
     assert s["improvements"] >= 1
     assert_one_token_per_epoch(run)
+
+
+def test_frozen_holder_is_replaced_and_its_old_epoch_ignored(runner: Runner) -> None:
+    """SIGSTOP of the holder: noticed at the Zenoh lease (~1 s), the token is regenerated; when
+    the launcher resumes it at the end, whatever it says from its old epoch changes nothing."""
+    run = runner.run("--freeze", "holder@12", config=ESTOP, timeout=600)
+    run.ok()
+    (frozen,) = [f for f in run.summary["failures"] if f["kind"] == "freeze"]
+    regen = events(run, "token_regenerated")
+    assert [e["lost"] for e in regen] == [frozen["robot"]]
+    assert regen[0]["t"] >= 12.0
+    later = [e for e in events(run, "plan_committed") if e["t"] > regen[0]["t"]]
+    assert all(e["plan"][0] == regen[0]["epoch"] for e in later)
+    assert run.summary["robots_alive"] == 4
+    assert_one_token_per_epoch(run)
