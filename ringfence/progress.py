@@ -19,13 +19,21 @@ SHOWN = {"team_ready", "mission_started", "plan_committed", "plan_everywhere", "
          "token_passed", "token_regenerated", "candidate_dropped", "plan_late"}
 
 
+def shown(ev: dict[str, Any]) -> bool:
+    """Whether an event gets a terminal line: the kinds above, and rounds that had bids."""
+    if ev.get("after_end"):
+        return False
+    return ev.get("kind") in SHOWN or (ev.get("kind") == "round" and bool(ev.get("bids")))
+
+
 def describe(ev: dict[str, Any]) -> str:
     """One short line for an event."""
     kind = ev.get("kind", "?")
     who = ev.get("robot_from", ev.get("robot"))
     extra = []
     for key in ("robot", "cost", "improvement", "latency", "reason", "new", "obstacle",
-                "obstacles", "robots", "plan", "clearance", "why", "to", "epoch", "lost"):
+                "obstacles", "robots", "plan", "clearance", "why", "to", "epoch", "lost",
+                "round", "bids", "winner"):
         if key in ev and not (key == "robot" and ev.get("robot_from") is None):
             v = ev[key]
             extra.append(f"{key}={v:.3g}" if isinstance(v, float) else f"{key}={v}")
@@ -65,8 +73,7 @@ class RunView:
         """Take one line of the world's output."""
         if "progress" in item:
             self.progress = item["progress"]
-        elif ("event" in item and item["event"].get("kind") in SHOWN
-              and not item["event"].get("after_end")):
+        elif "event" in item and shown(item["event"]):
             line = describe(item["event"])
             self.events.append(line)
             if self.headless and not self.quiet:
