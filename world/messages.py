@@ -427,7 +427,7 @@ def parse_state(body: Any, roster: Sequence[int]) -> State:
 
 
 # ---------------------------------------------------------------------------------------------
-# relays for the planning loop (issue 4 fills in their use)
+# relays of the planning loop (agent.protocol)
 
 
 @dataclass(frozen=True)
