@@ -33,6 +33,7 @@ from agent.ring import neighbours
 from agent.rounds import Candidate, RoundPlanner
 from world.collision import CollisionChecker
 from world.config import Scenario
+from world.ledger import token_summary
 from world.mission import at_goal, initial_positions, robot_seed, token_holder
 from world.motion import step_robots
 from world.noise import LocalizationNoise
@@ -251,6 +252,11 @@ class Simulation:
             "first_plan_wall": self.first_plan_wall,
             "first_plan_iterations": self.first_plan_iterations,
             "improvements": self.improvements,
+            "estops": 0,
+            "plan_authors": sorted({e["author"] for e in self.events
+                                    if e["kind"] == "plan_committed"
+                                    and e.get("reason") == "improve"}),
+            "token": token_summary(self.events, self.holder),
             "robots_alive": len(self.alive),
             "robots": robots,
             "events": self.events + self.referee.events,

@@ -72,7 +72,11 @@ def _check_table(md: str, s: dict) -> None:
     assert f"| min clearance | {fmt(s['min_clearance'])} m |" in md
     assert f"| collisions | {s['collisions']} " in md
     assert f"| robots alive | {s['robots_alive']} of 5 |" in md
-    assert f"| improvements | {s['improvements']} |" in md
+    assert f"| improvements | {s['improvements']} (won by robots {s['plan_authors']}) |" in md
+    tok = s["token"]
+    assert (f"| token | {tok['passes']} passes, {tok['regenerations']} regenerations, "
+            f"{tok['conflicts']} epochs with two tokens |") in md
+    assert f"| emergency stops | {s['estops']} |" in md
     assert ("| reached goal | yes" if s["reached_goal"] else "| reached goal | no") in md
     for f in FIGURES:
         assert f"]({f})" in md

@@ -116,3 +116,37 @@ class Ledger:
                         "adopted_by": len(rec.adopted), "spread": rec.spread(),
                         "max_hops": max(hops, default=0)})
         return out
+
+
+def token_summary(events: list[dict[str, Any]], holder0: int) -> dict[str, Any]:
+    """Who held the token in which epoch, from the robots' events.
+
+    Epoch 0 starts with ``holder0``; ``token_regenerated`` opens a higher epoch and
+    ``token_taken`` moves the token within one. ``conflicts`` counts the epochs that were
+    opened twice, or in which a robot took the token from someone who did not hold it: it must
+    be 0 (never more than one token per epoch).
+    """
+    epochs: dict[int, dict[str, Any]] = {0: {"by": holder0, "holders": [holder0]}}
+    conflicts = 0
+    passes: dict[tuple[int, int], int] = {}  # (epoch, round) -> to, as announced by a holder
+    for e in events:
+        kind, who = e.get("kind"), e.get("robot_from")
+        if kind == "token_regenerated":
+            ep = e.get("epoch")
+            if ep in epochs:
+                conflicts += 1
+            else:
+                epochs[ep] = {"by": who, "lost": e.get("lost"), "t": e.get("t"),
+                              "holders": [who]}
+        elif kind == "token_passed":
+            key = (e.get("epoch"), e.get("round"))
+            if key in passes and passes[key] != e.get("to"):
+                conflicts += 1
+            passes[key] = e.get("to")
+        elif kind == "token_taken":
+            ep = epochs.setdefault(e.get("epoch"), {"by": None, "holders": []})
+            if passes.get((e.get("epoch"), e.get("round")), who) != who:
+                conflicts += 1
+            ep["holders"].append(who)
+    return {"epochs": {str(k): v for k, v in sorted(epochs.items())},
+            "regenerations": len(epochs) - 1, "passes": len(passes), "conflicts": conflicts}

@@ -38,6 +38,24 @@ def failure_lines(s: dict[str, Any]) -> list[str]:
     return out
 
 
+def token_line(s: dict) -> str:
+    """Regenerations and the one-token-per-epoch check of a distributed run."""
+    tok = s.get("token")
+    if not isinstance(tok, dict):
+        return "—"
+    return (f"{tok.get('passes', 0)} passes, {tok.get('regenerations', 0)} regenerations, "
+            f"{tok.get('conflicts', 0)} epochs with two tokens")
+
+
+def divergence_line(s: dict) -> str:
+    """How long live robots followed different plans (the referee's measure)."""
+    d = s.get("divergence")
+    if not isinstance(d, dict):
+        return "—"
+    return (f"{fmt(d.get('time_s'), unit='s')} in all, {fmt(d.get('effective_s'), unit='s')} "
+            f"after a switch (longest {fmt(d.get('longest_s'), unit='s')})")
+
+
 def rows(run: RunData) -> list[tuple[str, str]]:
     """``(quantity, value)`` rows of the table."""
     s = run.summary
@@ -57,8 +75,14 @@ def rows(run: RunData) -> list[tuple[str, str]]:
         ("min clearance", fmt(s.get("min_clearance"), unit="m")),
         ("collisions", f"{s.get('collisions', 0)} ({s.get('collision_ticks', 0)} ticks)"),
         ("robots alive", f"{alive if alive is not None else '—'} of {team}"),
-        ("improvements", str(s.get("improvements", "—"))),
+        ("improvements", str(s.get("improvements", "—"))
+         + (f" (won by robots {s['plan_authors']})" if s.get("plan_authors") else "")),
+        ("emergency stops", str(s.get("estops", "—"))),
         ("committed plans", str(len(run.plans))),
+        ("token", token_line(s)),
+        ("plan divergence", divergence_line(s)),
+        ("ring winding", f"{s.get('winding', '—')} at the end, "
+                         f"{s.get('winding_ticks', '—')} ticks not 1"),
         ("failures", str(len(failure_lines(s)))),
         ("dropped messages", "—" if drops is None and s.get("mode") == "sim"
          else f"{drops or 0} by robots, {world_drops} by the world"),

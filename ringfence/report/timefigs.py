@@ -19,7 +19,7 @@ from ringfence.report.data import RunData
 from ringfence.report.mapfig import robot_colour
 
 FAILURE_KINDS = ("robot_killed", "robot_frozen", "robot_lost", "robot_missing", "robot_failed")
-ESTOP_KINDS = ("estop", "emergency_stop")
+ESTOP_KINDS = ("emergency_stop",)  # (an "estop" event comes with its commit, drawn once)
 RASTER: tuple[tuple[str, str, str], ...] = (  # row label, marker, colour
     ("plan committed", "o", "tab:red"),
     ("e-stop", "X", "darkred"),
@@ -79,11 +79,16 @@ def draw_replanning(run: RunData) -> Figure:
     end = _end(run)
     cs = commits(run)
     if cs:
+        # after an e-stop τ stops short of the goal: cost(τ) is infinite, the line breaks
+        # there (the marker sits at the cost of the plan it stopped)
         ts = [c[0] for c in cs] + [end]
-        costs = [c[1] for c in cs] + [cs[-1][1]]
+        costs = [math.nan if r == "estop" else c for _, c, r in cs]
+        costs.append(costs[-1])
         ax_cost.step(ts, costs, where="post", color="tab:red", lw=1.5, label="cost(τ)")
+        shown = [(t, (cs[i - 1][1] if i and r == "estop" else c), r)
+                 for i, (t, c, r) in enumerate(cs)]
         for reason, marker in (("first", "o"), ("improve", "^"), ("estop", "X")):
-            pts = [(t, c) for t, c, r in cs if r == reason]
+            pts = [(t, c) for t, c, r in shown if r == reason]
             if pts:
                 ax_cost.plot(*zip(*pts, strict=True), marker, color="tab:red", ls="none",
                              label=f"commit: {reason}")
