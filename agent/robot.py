@@ -63,8 +63,11 @@ EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has s
 HELLO_PERIOD = 0.2  # s, until the first tick
 REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still waits for it
 HEARTBEAT_PERIOD = 0.1  # s, state published before the first tick (links get confirmed)
-RESEND_AFTER = 0.3  # s a neighbour must lag behind my plan before I relay it again
-RESEND_PERIOD = 1.0  # s between two such re-relays
+RESEND_AFTER = 0.3  # s a neighbour must lag behind my plan before I relay it again (no ticks)
+RESEND_PERIOD = 1.0  # s between two such re-relays (no ticks)
+RESEND_AFTER_TICKS = 3  # of the neighbour's ticks it must lag behind my plan ...
+RESEND_AFTER_MIN = 0.1  # ... and this many s (a plan takes ~30 ms to reach 5 robots)
+RESEND_EVERY_TICKS = 5  # of mine between two re-relays
 
 
 @dataclass
@@ -149,8 +152,9 @@ class Robot:
         self._stale: dict[int, int | None] = {}  # neighbour -> state seq when it timed out
         self._last_states: dict[int, NeighbourState] = {}
         self._states: dict[int, tuple[int, str, msg.State | None]] = {}
-        self._behind_since: dict[int, float] = {}
+        self._behind_since: dict[int, tuple[int, float]] = {}  # nb -> (its k, wall) lag began
         self._last_resend = -math.inf
+        self._last_resend_k = -(10**9)
         self._next_round = 0.0
         self._quota = 0  # lockstep: chunks to grow before the next tick
         self._grow_deadline = -math.inf  # realtime: grow until then
@@ -255,6 +259,13 @@ class Robot:
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
+        if (self._ticking and self._tick is None and self._state is not None
+                and now >= self._republish_at):
+            # States are sent with Zenoh's DROP policy (the newest supersedes a lost one); one
+            # lost in a burst of relays would leave a neighbour waiting for it until its
+            # --nb-wait: while the world waits for somebody, say it again.
+            self.node.publish_state(self._state)
+            self._republish_at = now + REPUBLISH_PERIOD
         if not self._ticking:
             if now >= self._next_hello:
                 self._next_hello = now + HELLO_PERIOD
@@ -569,7 +580,9 @@ class Robot:
             self._check_blocked("plan_adopted", plan=pid.to_wire())
 
     def _sync_neighbours(self, states: dict[int, msg.State]) -> None:
-        """Re-relay my τ when a neighbour lags behind it for a while (it missed a relay)."""
+        """Anti-entropy: re-relay my τ when a neighbour's states show an older plan for
+        ``RESEND_AFTER_TICKS`` of its ticks and ``RESEND_AFTER_MIN`` s (it missed a relay), at
+        most once every ``RESEND_EVERY_TICKS`` of mine; before the mission by wall time."""
         if self.plan_id is None or self._plan_body is None:
             return
         now = time.monotonic()
@@ -577,9 +590,14 @@ class Robot:
             if st.plan is not None and st.plan >= self.plan_id:
                 self._behind_since.pop(r, None)
                 continue
-            since = self._behind_since.setdefault(r, now)
-            if now - since > RESEND_AFTER and now - self._last_resend > RESEND_PERIOD:
-                self._last_resend = now
+            k0, t0 = self._behind_since.setdefault(r, (st.k, now))
+            lagging = (st.k - k0 >= RESEND_AFTER_TICKS and now - t0 > RESEND_AFTER_MIN
+                       if st.k >= 0 else now - t0 > RESEND_AFTER)
+            quiet = (self._last_k - self._last_resend_k >= RESEND_EVERY_TICKS
+                     if st.k >= 0 else now - self._last_resend > RESEND_PERIOD)
+            if lagging and quiet:
+                self._last_resend, self._last_resend_k = now, self._last_k
+                self._behind_since.pop(r, None)
                 self.stats.resends += 1
                 self._relay(msg.PLAN, self._plan_body)
 
