@@ -6,9 +6,9 @@ Inflation by the safety margin ``m``:
   Minkowski sum ``E ⊕ disc(m)``, which lies between ``E(a+m, b+m)`` and ``E(a+λm, b+λm)``
   with ``λ = (a+b)/(2√(ab))``. The affine map ``x ↦ diag(1/a', 1/b') R(θ)ᵀ (x − C)`` sends each of
   the two to the unit disc, where a polygon edge touches iff its distance to the origin is
-  ``< 1``; an edge between the two is decided by its exact distance to ``E`` (convex along the
-  edge, golden section). A circle obstacle collides iff the exact point–ellipse distance of its
-  centre is ``< m + r``.
+  ``< 1``; an edge between the two is decided by its exact distance to ``E`` (closed form:
+  least at an endpoint or at the foot of a tangent point parallel to the edge). A circle
+  obstacle collides iff the exact point–ellipse distance of its centre is ``< m + r``.
 * star shapes: ``K`` boundary samples; the shape collides iff a sample lies within
   ``m + h/2`` of an obstacle (``h`` the largest gap between consecutive samples) or an obstacle
   vertex lies inside the shape. This never misses a point within ``m``; it over-inflates by at
@@ -31,7 +31,7 @@ from world.geometry import (
     point_ellipse_distance,
     point_segment_distance,
     points_in_polygons,
-    segment_ellipse_distance,
+    tangent_candidate_distance,
 )
 from world.shapes import Ellipse, Shape
 from world.trajectory import Plan
@@ -111,10 +111,10 @@ class CollisionChecker:
         ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(a+λm, b+λm)`` with ``λ = (a+b)/(2√(ab)) >= 1`` (the
         largest ratio of ``sqrt(a²w + b²(1−w))`` to ``a w + b(1−w)`` over ``w ∈ [0, 1]``).
         The affine map onto the unit disc decides an edge against each of them exactly; only
-        edges between the two need the exact segment–ellipse distance (convex along the edge,
-        minimized by golden section). Circles compare the exact point–ellipse distance of
-        their centre with ``m + r`` (bracketed the same way first); walls use the exact support
-        ``h_E + m``.
+        edges between the two need the exact segment–ellipse distance (closed form: the
+        endpoints and the tangent points parallel to the edge, :meth:`_edges_within`). Circles
+        compare the exact point–ellipse distance of their centre with ``m + r`` (bracketed the
+        same way first); walls use the exact support ``h_E + m``.
         """
         m = self.margin
         qc, c, th = self.shape.split(q)
@@ -148,20 +148,7 @@ class CollisionChecker:
                 if np.any(amb):
                     p0 = self._to_body(e0[amb], cq[amb], ctq[amb], stq[amb])
                     p1 = self._to_body(e1[amb], cq[amb], ctq[amb], stq[amb])
-                    aa, bb = aq[amb], bq[amb]
-                    # cheap certain hits first: the edge point nearest the centre in the inner
-                    # ellipse's metric is usually within m already
-                    scale = np.stack([aa + m, bb + m], -1)
-                    u0, du = p0 / scale, (p1 - p0) / scale
-                    s_near = np.clip(-np.sum(u0 * du, -1) / np.maximum(np.sum(du * du, -1),
-                                                                         1e-300), 0.0, 1.0)
-                    probe = p0 + s_near[:, None] * (p1 - p0)
-                    near = point_ellipse_distance(probe, aa, bb) < m
-                    rest = ~near
-                    if np.any(rest):
-                        near[rest] = segment_ellipse_distance(p0[rest], p1[rest], aa[rest],
-                                                              bb[rest]) < m
-                    touch[amb] = near
+                    touch[amb] = self._edges_within(p0, p1, aq[amb], bq[amb], mo[amb])
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
                 hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
@@ -184,6 +171,30 @@ class CollisionChecker:
                     touch[amb] = point_ellipse_distance(body[amb], aq[amb], bq[amb]) < mr[amb]
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
         return hit
+
+    def _edges_within(self, p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
+                      mo: np.ndarray) -> np.ndarray:
+        """``dist([p0, p1], E(a, b)) < m`` for body-frame edges between the two bracketing
+        ellipses (they miss ``E(a+m, b+m)``, hence ``E``; ``mo = λm``).
+
+        A segment that misses ``E`` is nearest to it at an endpoint or at the foot of a tangent
+        point parallel to it (:func:`world.geometry.segment_ellipse_distance`): the tangent
+        candidates are closed-form; an endpoint is within ``m`` only inside the outer ellipse
+        ``E(a+λm, b+λm)``, and only those endpoints need the exact point–ellipse distance.
+        """
+        m = self.margin
+        near = tangent_candidate_distance(p0, p1, a, b) < m
+        rest = np.flatnonzero(~near)
+        if len(rest):
+            pts = np.concatenate([p0[rest], p1[rest]])
+            aa, bb = np.tile(a[rest], 2), np.tile(b[rest], 2)
+            mm = np.tile(mo[rest], 2)
+            maybe = (pts[:, 0] / (aa + mm)) ** 2 + (pts[:, 1] / (bb + mm)) ** 2 < 1.0
+            close = np.zeros(len(pts), bool)
+            if np.any(maybe):
+                close[maybe] = point_ellipse_distance(pts[maybe], aa[maybe], bb[maybe]) < m
+            near[rest] = close.reshape(2, -1).any(0)
+        return near
 
     @staticmethod
     def _to_body(p, c, ct, st) -> np.ndarray:

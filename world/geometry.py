@@ -156,34 +156,69 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.where(inside, -d_in, d)
 
 
-def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
-                             iterations: int = 20) -> np.ndarray:
-    """Distance from body-frame segments ``[p0, p1] (k, 2)`` to ellipses ``(a, b) (k,)``.
+def ellipse_tangent_points(d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The two points of the ellipse ``(a, b)`` whose tangent is parallel to ``d (k, 2)``.
 
-    The signed distance to a convex set is convex along the segment, so golden-section search
-    on ``t ∈ [0, 1]`` finds its minimum (negative when the segment enters the ellipse). After 20
-    steps the bracket is 7e-5 of the edge; the distance is then within ~1e-7 m of the minimum
-    (quadratic there), and never below it.
+    ``e± = ±(a² d_y, −b² d_x) / √(a² d_y² + b² d_x²)``: on the ellipse, with normal
+    ``(e_x/a², e_y/b²) ⊥ d``. Shape ``(2, k, 2)``; rows with ``d = 0`` are NaN.
+    """
+    d = np.asarray(d, float)
+    ex, ey = a * a * d[..., 1], -b * b * d[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = np.sqrt(a * a * d[..., 1] ** 2 + b * b * d[..., 0] ** 2)
+        e = np.stack([ex / norm, ey / norm], -1)
+    return np.stack([e, -e])
+
+
+def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
+                             b: np.ndarray) -> np.ndarray:
+    """Exact distance from body-frame segments ``[p0, p1] (k, 2)`` to ellipses ``(a, b) (k,)``.
+
+    Zero where the segment meets the (filled) ellipse: in the frame scaled by
+    ``diag(1/a, 1/b)`` the segment comes within 1 of the origin. Otherwise the distance, convex
+    along the segment, is least at an endpoint or at an interior point ``s*`` where it is
+    stationary; there the foot ``e*`` on the ellipse has its normal ``s* − e*`` perpendicular to
+    the segment, so ``e*`` is one of the two tangent points parallel to it
+    (:func:`ellipse_tangent_points`) and ``s*`` is its foot on the segment's line. Every
+    candidate is the distance of a point of the segment to a point of the ellipse (never below
+    the minimum), and the minimum is among them: the least candidate is exact.
     """
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    a, b = np.broadcast_to(a, p0.shape[:-1]), np.broadcast_to(b, p0.shape[:-1])
+    scale = np.stack([a, b], -1)
+    meet = point_segment_distance(np.zeros(2), p0 / scale, p1 / scale) <= 1.0
+    out = np.zeros(p0.shape[:-1])
+    far = ~meet
+    if np.any(far):
+        out[far] = _disjoint_segment_ellipse_distance(p0[far], p1[far], a[far], b[far])
+    return out
+
+
+def _disjoint_segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
+                                       b: np.ndarray) -> np.ndarray:
+    """:func:`segment_ellipse_distance` for segments known to miss the ellipse."""
+    best = np.minimum(point_ellipse_distance(p0, a, b), point_ellipse_distance(p1, a, b))
+    return np.minimum(best, tangent_candidate_distance(p0, p1, a, b))
+
+
+def tangent_candidate_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
+                               b: np.ndarray) -> np.ndarray:
+    """Least distance from a tangent point parallel to ``[p0, p1]`` to its foot on the segment.
+
+    ``inf`` where neither foot lies on the segment (or the segment is a point). Always the
+    distance between a point of the segment and a point of the ellipse, so never below
+    :func:`segment_ellipse_distance`; equal to it when the segment misses the ellipse and the
+    minimum is interior.
+    """
     d = p1 - p0
-
-    def f(t: np.ndarray) -> np.ndarray:
-        return point_ellipse_distance(p0 + t[:, None] * d, a, b)
-
-    inv = (np.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = np.zeros(len(p0)), np.ones(len(p0))
-    x1, x2 = hi - inv * (hi - lo), lo + inv * (hi - lo)
-    f1, f2 = f(x1), f(x2)
-    best = np.minimum(np.minimum(f(lo), f(hi)), np.minimum(f1, f2))
-    for _ in range(iterations):
-        left = f1 < f2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x2n = np.where(left, x1, lo + inv * (hi - lo))
-        x1n = np.where(left, hi - inv * (hi - lo), x2)
-        fn = f(np.where(left, x1n, x2n))
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = x1n, x2n
-        best = np.minimum(best, fn)
+    dd = np.sum(d * d, -1)
+    ok_d = dd > 0
+    inv = 1.0 / np.where(ok_d, dd, 1.0)
+    best = np.full(p0.shape[:-1], np.inf)
+    for e in ellipse_tangent_points(d, a, b):
+        s = np.sum((e - p0) * d, -1) * inv
+        on = ok_d & (s >= 0.0) & (s <= 1.0)
+        foot = p0 + np.clip(s, 0.0, 1.0)[..., None] * d
+        gap = np.hypot(foot[..., 0] - e[..., 0], foot[..., 1] - e[..., 1])
+        best = np.where(on, np.minimum(best, gap), best)
     return best
