@@ -4,7 +4,9 @@ Line by line, :meth:`DimtRRT.grow` runs::
 
     1–3   if new x_init: V ← {x_init}, E ← ∅                       (reset)
     4     sample x_rand from Q_free (rejection) or x_f with probability goal_bias
-    5     x_nearest ← argmin_v DIMT(v, x_rand)                      (one vectorized sync_time)
+    5     x_nearest ← argmin_v DIMT(v, x_rand) over the nodes v whose dynamic domain holds
+          x_rand, DIMT(v, x_rand) <= r_v (r_v = ∞, or domain·Δt once an extension from v was
+          blocked; no such v: the sample is dropped)              (one vectorized sync_time)
     6–19  repeat: x_new, a_params ← sat(x_nearest, x_rand, X, U, Δt)
               break if x_new is in inevitable collision (the edge, or the maximum-braking
                     continuation of x_new, hits an obstacle / leaves the bounds)
@@ -50,6 +52,7 @@ class RRTSettings:
     velocity_scale: float = 0.25  # sampled q̇ uniform in ±velocity_scale·v_max
     bridge_bias: float = 0.5  # fraction of Q_free samples drawn by the bridge test
     bridge_spread: float = 0.05  # bridge length (std per dimension) / configuration range
+    domain: float = 2.0  # dynamic-domain radius after a failed extension, in units of Δt
 
 
 @dataclass
@@ -60,6 +63,7 @@ class RRTStats:
     pruned: int = 0
     solutions: int = 0
     resets: int = 0
+    rejected: int = 0  # samples outside every node's dynamic domain
 
 
 class DimtRRT:
@@ -80,10 +84,13 @@ class DimtRRT:
         self._v = np.zeros((cap, n))
         self._cost = np.zeros(cap)
         self._parent = np.full(cap, -1, dtype=np.int64)
+        self._domain = np.full(cap, np.inf)  # DIMT radius a node still extends toward
         self._edges: list[Plan | None] = []
         self.size = 0
         self.root_t = 0.0
         self.best: Plan | None = None  # best τ* found from the current root
+        self._radius = settings.domain * settings.step
+        self._blocked = False  # the last _follow stopped at a collision
         self._pool: list[np.ndarray] = []
         self._last_edges = np.zeros((0, 2, 2))  # sample of the last tree that had edges
 
@@ -99,6 +106,7 @@ class DimtRRT:
             self._last_edges = self.edge_sample()  # what edge_sample() shows if this stays bare
         self.root_t = float(t_root)
         self._q[0], self._v[0], self._cost[0], self._parent[0] = q_root, v_root, 0.0, -1
+        self._domain[0] = np.inf
         self._edges = [None]
         self.size = 1
         self.best = None
@@ -220,8 +228,8 @@ class DimtRRT:
             done += k
             samples = [self.sample() for _ in range(k)]
             self.stats.iterations += k
-            for q_rand, v_rand, is_goal in self._screen(samples):
-                plan = self._extend(q_rand, v_rand, is_goal, bound)
+            for q_rand, v_rand, is_goal, nearest in self._screen(samples):
+                plan = self._extend(q_rand, v_rand, is_goal, bound, nearest)
                 if plan is not None:
                     found = plan
         return found
@@ -232,17 +240,23 @@ class DimtRRT:
         Lines 5–8 for a batch of samples in a few vectorized calls (nearest by DIMT, the
         per-dimension DIMT profiles, one sweep). Most samples of a cluttered map fail here;
         the survivors run the full extension loop, which re-does these lines with the tree
-        as it is then (nodes added by earlier samples of the batch included).
+        as it is then (nodes added by earlier samples of the batch included). Each survivor
+        carries its nearest node among the ``n`` nodes screened, ``(index, DIMT, n)``, so the
+        extension only needs the DIMT to the nodes added since (:meth:`_nearest`).
         """
         if len(samples) <= 1:
-            return samples
+            return [(*smp, None) for smp in samples]
         qr = np.array([s[0] for s in samples])
         vr = np.array([s[1] for s in samples])
         n = self.size
         times = dimt.sync_time(self._q[None, :n], self._v[None, :n], qr[:, None], vr[:, None],
                                self.v_max, self.a_max)
+        times = np.where(times <= self._domain[None, :n], times, np.inf)
         near = np.argmin(times, axis=1)
         t_near = times[np.arange(len(samples)), near]
+        seen = np.isfinite(t_near)  # in some node's dynamic domain
+        near = np.where(seen, near, 0)
+        t_near = np.where(seen, t_near, 0.0)
         q0, v0 = self._q[near], self._v[near]
         dur3, acc3 = dimt.fixed_time_1d(q0, v0, qr, vr, self.v_max, self.a_max,
                                         t_near[:, None])
@@ -253,37 +267,89 @@ class DimtRRT:
         qs = dimt.evaluate_1d(q0[:, None, :], v0[:, None, :], dur3[:, None], acc3[:, None],
                               s[..., None])
         hit = self.checker.collides(qs.reshape(-1, qs.shape[-1])).reshape(len(samples), j)
-        blocked = np.any(hit, axis=1) & (t_near > 0)
+        blocked = np.any(hit, axis=1) & (t_near > 0) & seen
         self.stats.blocked += int(blocked.sum())
-        return [smp for smp, b in zip(samples, blocked, strict=True) if not b]
+        self.stats.rejected += int((~seen).sum())
+        self._domain[near[blocked]] = self._radius
+        blocked |= ~seen
+        return [(*smp, (int(i), float(t), n))
+                for smp, b, i, t in zip(samples, blocked, near, t_near, strict=True) if not b]
 
     def _bound(self, bound: float) -> float:
         return min(bound, self.best.duration) if self.best is not None else bound
 
-    def _extend(self, q_rand: np.ndarray, v_rand: np.ndarray, is_goal: bool,
-                bound: float) -> Plan | None:
-        """Lines 5–19 for one sample ``x_rand``."""
+    def _nearest(self, q_rand: np.ndarray, v_rand: np.ndarray,
+                 known: tuple[int, float, int] | None) -> int:
+        """Line 5: ``argmin_v DIMT(v, x_rand)`` over the nodes whose dynamic domain holds
+        ``x_rand`` (the first such node on ties; -1 if there is none).
+
+        ``known = (index, DIMT, n)``: the nearest among the first ``n`` nodes, already computed
+        (by :meth:`_screen`); only nodes added since are compared with it, which gives the same
+        node as a search over the whole tree (unless that node's domain shrank since: then the
+        whole tree is searched again).
+        """
+        if known is not None and self._domain[known[0]] < known[1]:
+            known = None  # its domain shrank since (an earlier extension failed from it)
+        start = 0 if known is None else known[2]
         n = self.size
-        times = dimt.sync_time(self._q[:n], self._v[:n], q_rand, v_rand, self.v_max, self.a_max)
-        near = int(np.argmin(times))
+        if start >= n:
+            return known[0]
+        times = dimt.sync_time(self._q[start:n], self._v[start:n], q_rand, v_rand, self.v_max,
+                               self.a_max)
+        times = np.where(times <= self._domain[start:n], times, np.inf)
+        k = int(np.argmin(times))
+        if known is not None and known[1] <= times[k]:
+            return known[0]
+        if not np.isfinite(times[k]):
+            self.stats.rejected += 1
+            return -1
+        return start + k
+
+    def _extend(self, q_rand: np.ndarray, v_rand: np.ndarray, is_goal: bool,
+                bound: float, known: tuple[int, float, int] | None = None) -> Plan | None:
+        """Lines 5–19 for one sample ``x_rand``.
+
+        Dynamic domain (Yershova et al. 2005): the node an extension was blocked from (the
+        last one it added, or its start) only extends toward samples within ``domain·Δt`` of
+        DIMT from then on. Nodes facing an obstacle (the inside of a fence) stop drawing the
+        samples beyond it, which go to the nearest node that can still reach them.
+        """
+        near = self._nearest(q_rand, v_rand, known)
+        if near < 0:
+            return None
         t_near = self.root_t + self._cost[near]
         path = self.steer(t_near, self._q[near], self._v[near], q_rand, v_rand)
+        limit = self._bound(bound)
+        plan, last = self._follow(near, path, q_rand, v_rand, limit)
+        if self._blocked:
+            self._domain[last] = self._radius
+        return plan
+
+    def _follow(self, near: int, path: Plan, q_end: np.ndarray, v_end: np.ndarray,
+                limit: float) -> tuple[Plan | None, int]:
+        """Lines 6–19 along ``path`` from node ``near`` to ``x = (q_end, v_end)``.
+
+        Returns ``(τ*, last)``: the solution if ``x_f`` was reached (else None) and the last
+        node added (``near`` if none).
+        """
+        self._blocked = False
         if path.duration <= 0:
-            return None
+            return None, near
+        t_near = path.t0
         step = self.settings.step
         k_all = max(1, int(np.ceil(path.duration / step - 1e-9)))
         t_all = np.minimum(t_near + step * np.arange(1, k_all + 1), path.tf)
-        limit = self._bound(bound)
         c, chunk = 0, 2  # most extensions are blocked early: check 2 nodes, then 4, then 8
         while c < k_all:
             t_nodes = t_all[c:c + chunk]
             q_nodes, v_nodes, _ = path.state(t_nodes)
             if t_nodes[-1] >= path.tf:  # land exactly on x_rand
-                q_nodes[-1], v_nodes[-1] = q_rand, v_rand
+                q_nodes[-1], v_nodes[-1] = q_end, v_end
             self.stats.extensions += len(t_nodes)
             ok = self._first_blocked(path, t_nodes, q_nodes, v_nodes)
             if ok < len(t_nodes):
                 self.stats.blocked += 1
+                self._blocked = True
             t_goal = dimt.sync_time(q_nodes[:ok], v_nodes[:ok], self.goal_q, self.goal_v,
                                     self.v_max, self.a_max)
             cost = t_nodes[:ok] - self.root_t
@@ -293,18 +359,19 @@ class DimtRRT:
                 self.stats.pruned += 1
             t_prev = t_near if c == 0 else t_all[c - 1]
             for k in range(ok):
-                near = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
-                                 path.window(t_prev, t_nodes[k]))
+                nxt = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
+                                path.window(t_prev, t_nodes[k]))
                 t_prev = t_nodes[k]
-                if near < 0:
-                    return None
+                if nxt < 0:
+                    return None, near
+                near = nxt
                 if self._at_goal(q_nodes[k], v_nodes[k]):
-                    return self._solution(near)
+                    return self._solution(near), near
             if ok < len(t_nodes):
-                return None
+                return None, near
             c += len(t_nodes)
             chunk = min(2 * chunk, CHUNK)
-        return None
+        return None, near
 
     def _at_goal(self, q: np.ndarray, v: np.ndarray) -> bool:
         tol = self.settings.goal_tolerance
@@ -315,6 +382,7 @@ class DimtRRT:
         if k >= self.settings.max_nodes:
             return -1
         self._q[k], self._v[k], self._cost[k], self._parent[k] = q, v, cost, parent
+        self._domain[k] = np.inf
         self._edges.append(edge)
         self.size += 1
         return k
