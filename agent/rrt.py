@@ -85,7 +85,8 @@ class DimtRRT:
         self._cost = np.zeros(cap)
         self._parent = np.full(cap, -1, dtype=np.int64)
         self._domain = np.full(cap, np.inf)  # DIMT radius a node still extends toward
-        self._edges: list[Plan | None] = []
+        # edge into each node: (the extension's DIMT path, t_parent, t_node), windowed lazily
+        self._edges: list[tuple[Plan, float, float] | None] = []
         self.size = 0
         self.root_t = 0.0
         self.best: Plan | None = None  # best τ* found from the current root
@@ -185,24 +186,30 @@ class DimtRRT:
     def _first_blocked(self, path: Plan, t_nodes: np.ndarray, q_nodes: np.ndarray,
                        v_nodes: np.ndarray) -> int:
         """Line 8 for a chunk of nodes: index of the first node whose edge sweep or whose
-        maximum-braking continuation collides (``len(t_nodes)`` if none)."""
+        maximum-braking continuation collides (``len(t_nodes)`` if none).
+
+        One collision call for both: the sweep of the chunk's edges and every node's braking
+        continuation, sampled at the finest sweep step ``δt`` of the chunk's velocities.
+        """
         ch = self.checker
         t_lo = t_nodes[0] - self.settings.step
         times = ch.sweep_times(path.window(max(t_lo, path.t0), t_nodes[-1]))
-        hits = ch.collides(path.state(times)[0])
-        first = len(t_nodes)
-        if np.any(hits):
-            t_hit = times[int(np.argmax(hits))]
-            first = int(np.searchsorted(t_nodes, t_hit, side="left"))
-        if first == 0:
-            return 0
-        qn, vn = q_nodes[:first], v_nodes[:first]
-        stop = float(np.max(np.abs(vn) / self.a_max))
+        qs = path.state(times)[0]
+        k = len(t_nodes)
+        stop = float(np.max(np.abs(v_nodes) / self.a_max))
+        j = 0
         if stop > 0:
-            dt = float(np.min(ch.sweep_step(np.abs(vn))))
-            s = np.linspace(0.0, stop, max(2, int(np.ceil(stop / dt)) + 1))
-            qb = braking_states(qn, vn, self.a_max, s)
-            bad = np.any(ch.collides(qb), axis=1)
+            dt = float(np.min(ch.sweep_step(np.abs(v_nodes))))
+            j = max(2, int(np.ceil(stop / dt)) + 1)
+            qb = braking_states(q_nodes, v_nodes, self.a_max, np.linspace(0.0, stop, j))
+            qs = np.concatenate([qs, qb.reshape(-1, qb.shape[-1])])
+        hits = ch.collides(qs)
+        first = k
+        sweep = hits[: len(times)]
+        if np.any(sweep):
+            first = int(np.searchsorted(t_nodes, times[int(np.argmax(sweep))], side="left"))
+        if j and first:
+            bad = np.any(hits[len(times):].reshape(k, j)[:first], axis=1)
             if np.any(bad):
                 first = int(np.argmax(bad))
         return first
@@ -360,7 +367,7 @@ class DimtRRT:
             t_prev = t_near if c == 0 else t_all[c - 1]
             for k in range(ok):
                 nxt = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
-                                path.window(t_prev, t_nodes[k]))
+                                (path, float(t_prev), float(t_nodes[k])))
                 t_prev = t_nodes[k]
                 if nxt < 0:
                     return None, near
@@ -377,7 +384,7 @@ class DimtRRT:
         tol = self.settings.goal_tolerance
         return bool(np.all(np.abs(q - self.goal_q) <= tol) and np.all(np.abs(v) <= tol))
 
-    def _add(self, parent: int, q, v, cost: float, edge: Plan) -> int:
+    def _add(self, parent: int, q, v, cost: float, edge: tuple[Plan, float, float]) -> int:
         k = self.size
         if k >= self.settings.max_nodes:
             return -1
@@ -393,7 +400,7 @@ class DimtRRT:
             chain.append(node)
             node = int(self._parent[node])
         chain.reverse()
-        edges = [self._edges[k] for k in chain]
+        edges = [path.window(t_a, t_b) for path, t_a, t_b in (self._edges[k] for k in chain)]
         durations = np.concatenate([np.diff(e.t) for e in edges])
         acc = np.concatenate([e.a for e in edges])
         plan = Plan.from_controls(self.root_t, self._q[0], self._v[0], durations, acc)

@@ -29,7 +29,6 @@ import numpy as np
 from world.geometry import (
     Obstacle,
     point_ellipse_distance,
-    point_segment_distance,
     points_in_polygons,
     tangent_candidate_distance,
 )
@@ -48,6 +47,21 @@ def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
     return centre, float(np.max(np.hypot(*(o.vertices - centre).T)))
 
 
+def _unit_segment_meets(ux: np.ndarray, uy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
+                        ai: np.ndarray, bi: np.ndarray) -> np.ndarray:
+    """Does the body-frame segment ``u + s v, s ∈ [0, 1]`` enter the open ellipse ``(ai, bi)``?
+
+    Under ``diag(1/ai, 1/bi)`` (the affine map onto the unit disc): the segment's distance to
+    the origin is ``< 1``.
+    """
+    px, py, qx, qy = ux / ai, uy / bi, vx / ai, vy / bi
+    qq = qx * qx + qy * qy
+    s = np.clip(-(px * qx + py * qy) / np.where(qq > 0, qq, 1.0), 0.0, 1.0)
+    px += s * qx
+    py += s * qy
+    return px * px + py * py < 1.0
+
+
 class CollisionChecker:
     """Checks configurations ``q (..., n)`` of one shape against a set of obstacles."""
 
@@ -63,6 +77,10 @@ class CollisionChecker:
         circles = [o for o in self.obstacles if o.kind == "circle"]
         self._edges = (np.concatenate([o.edges() for o in polys]) if polys
                        else np.zeros((0, 2, 2)))
+        e0, d = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
+        len2 = np.sum(d * d, -1)
+        self._edge_terms = (e0[:, 0].copy(), e0[:, 1].copy(), d[:, 0].copy(), d[:, 1].copy(),
+                            1.0 / np.where(len2 > 0, len2, 1.0))
         self._owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
                        if polys else np.zeros(0, np.int64))
         self._n_polys = len(polys)
@@ -129,25 +147,27 @@ class CollisionChecker:
         reach = np.maximum(a, b) + m
         if len(self._edges):
             # broad phase: (configuration, edge) pairs within reach of the centre
-            gap = point_segment_distance(c[:, None, :], self._edges[None, :, 0],
-                                         self._edges[None, :, 1])
-            qi, ei = np.nonzero(gap < reach[:, None])
+            ex, ey, dx, dy, inv_len2 = self._edge_terms
+            rx, ry = ex[None, :] - c[:, None, 0], ey[None, :] - c[:, None, 1]  # e0 − C
+            s = np.clip(-(rx * dx + ry * dy) * inv_len2, 0.0, 1.0)
+            gx, gy = rx + s * dx, ry + s * dy
+            qi, ei = np.nonzero(gx * gx + gy * gy < (reach * reach)[:, None])
             if len(qi):
-                e0, e1 = self._edges[ei, 0], self._edges[ei, 1]
                 cq, ctq, stq = c[qi], ct[qi], st[qi]
                 aq, bq = a[qi], b[qi]
-                inner = point_segment_distance(
-                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + m, bq + m),
-                    self._to_unit(e1, cq, ctq, stq, aq + m, bq + m)) < 1.0
+                # both ends of each edge in the body frame R(θ)ᵀ(p − C), once
+                wx, wy = ex[ei] - cq[:, 0], ey[ei] - cq[:, 1]
+                ux, uy = ctq * wx + stq * wy, ctq * wy - stq * wx
+                wx, wy = dx[ei], dy[ei]
+                vx, vy = ctq * wx + stq * wy, ctq * wy - stq * wx  # edge direction
+                inner = _unit_segment_meets(ux, uy, vx, vy, aq + m, bq + m)
                 mo = m * lam[qi]
-                outer = point_segment_distance(
-                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + mo, bq + mo),
-                    self._to_unit(e1, cq, ctq, stq, aq + mo, bq + mo)) < 1.0
+                outer = _unit_segment_meets(ux, uy, vx, vy, aq + mo, bq + mo)
                 touch = inner.copy()
                 amb = outer & ~inner
                 if np.any(amb):
-                    p0 = self._to_body(e0[amb], cq[amb], ctq[amb], stq[amb])
-                    p1 = self._to_body(e1[amb], cq[amb], ctq[amb], stq[amb])
+                    p0 = np.stack([ux[amb], uy[amb]], -1)
+                    p1 = p0 + np.stack([vx[amb], vy[amb]], -1)
                     touch[amb] = self._edges_within(p0, p1, aq[amb], bq[amb], mo[amb])
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
@@ -201,11 +221,6 @@ class CollisionChecker:
         """World points into the body frame: ``R(θ)ᵀ (p − C)``."""
         d = p - c
         return np.stack([ct * d[:, 0] + st * d[:, 1], -st * d[:, 0] + ct * d[:, 1]], -1)
-
-    @classmethod
-    def _to_unit(cls, p, c, ct, st, ai, bi) -> np.ndarray:
-        """The affine map ``diag(1/a', 1/b') R(θ)ᵀ (p − C)`` onto the unit-disc frame."""
-        return cls._to_body(p, c, ct, st) / np.stack([ai, bi], -1)
 
     def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
         """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
