@@ -357,13 +357,14 @@ class DimtRRT:
             if ok < len(t_nodes):
                 self.stats.blocked += 1
                 self._blocked = True
-            t_goal = dimt.sync_time(q_nodes[:ok], v_nodes[:ok], self.goal_q, self.goal_v,
-                                    self.v_max, self.a_max)
             cost = t_nodes[:ok] - self.root_t
-            over = t_goal + cost >= limit  # line 11: cannot improve cost(τ)
-            if np.any(over):
-                ok = int(np.argmax(over))
-                self.stats.pruned += 1
+            if ok and math.isfinite(limit):  # line 11: cannot improve cost(τ)
+                t_goal = dimt.sync_time(q_nodes[:ok], v_nodes[:ok], self.goal_q, self.goal_v,
+                                        self.v_max, self.a_max)
+                over = t_goal + cost >= limit
+                if np.any(over):
+                    ok = int(np.argmax(over))
+                    self.stats.pruned += 1
             t_prev = t_near if c == 0 else t_all[c - 1]
             for k in range(ok):
                 nxt = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
