@@ -24,6 +24,7 @@ from world.geometry import (
     points_in_polygon,
     points_in_polygons,
     polygon,
+    segment_ellipse_distance,
     segments_intersect,
 )
 from world.shapes import TWO_PI, Ellipse, EllipseFixedArea, FourierStar
@@ -475,6 +476,28 @@ def test_point_ellipse_distance_on_axes_and_vectorized() -> None:
         for j in range(6):
             assert got[i, j] == pytest.approx(
                 float(point_ellipse_distance(pts[i, j], aa[i, j], bb[i, j])), rel=1e-12)
+
+
+def test_segment_ellipse_distance_is_exact() -> None:
+    """Closed form (endpoints, tangent points) against dense sampling along each segment.
+
+    Every candidate is a true point-to-point distance, so the result never exceeds the dense
+    minimum; the dense minimum exceeds the true one by at most half the sample spacing (the
+    distance is 1-Lipschitz along the segment). Segments that meet the ellipse give 0.
+    """
+    rng = np.random.default_rng(11)
+    k = 3000
+    a, b = rng.uniform(0.5, 20.0, k), rng.uniform(0.5, 20.0, k)
+    p0, p1 = rng.uniform(-40.0, 40.0, (k, 2)), rng.uniform(-40.0, 40.0, (k, 2))
+    p1[:10] = p0[:10]  # degenerate segments: points
+    got = segment_ellipse_distance(p0, p1, a, b)
+    s = np.linspace(0.0, 1.0, 4001)
+    pts = p0[:, None] + s[None, :, None] * (p1 - p0)[:, None]
+    dense = np.maximum(point_ellipse_distance(pts, a[:, None], b[:, None]).min(1), 0.0)
+    half_gap = 0.5 * np.hypot(*(p1 - p0).T) / 4000
+    assert np.all(got <= dense + 1e-9)
+    assert np.all(dense - got <= half_gap + 1e-9)
+    assert np.any(got == 0.0) and np.any(got > 1.0)
 
 
 # ----------------------------------------------------------------- planar primitives

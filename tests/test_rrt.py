@@ -147,3 +147,18 @@ def test_nearest_uses_one_vectorized_dimt_call():
     loop = [float(dimt.sync_time(p._q[i], p._v[i], goal, np.zeros(4), sc.v_max, sc.a_max))
             for i in range(n)]
     np.testing.assert_allclose(times, loop, rtol=1e-12)
+
+
+def test_nearest_respects_dynamic_domains():
+    """Line 5: the nearest by DIMT among the nodes whose dynamic domain holds the sample."""
+    p, scen = _planner(_paper(), 2)
+    p.grow(300)
+    n = p.size
+    assert np.any(np.isfinite(p._domain[:n])) and np.any(np.isinf(p._domain[:n]))
+    sc = scen.shape
+    for _ in range(20):
+        q, v, _ = p.sample()
+        t = dimt.sync_time(p._q[:n], p._v[:n], q, v, sc.v_max, sc.a_max)
+        t = np.where(t <= p._domain[:n], t, np.inf)
+        want = int(np.argmin(t)) if np.isfinite(t.min()) else -1
+        assert p._nearest(q, v, None) == want
