@@ -6,9 +6,9 @@ Inflation by the safety margin ``m``:
   Minkowski sum ``E ⊕ disc(m)``, which lies between ``E(a+m, b+m)`` and ``E(a+λm, b+λm)``
   with ``λ = (a+b)/(2√(ab))``. The affine map ``x ↦ diag(1/a', 1/b') R(θ)ᵀ (x − C)`` sends each of
   the two to the unit disc, where a polygon edge touches iff its distance to the origin is
-  ``< 1``; an edge between the two is decided by its exact distance to ``E`` (convex along the
-  edge, golden section). A circle obstacle collides iff the exact point–ellipse distance of its
-  centre is ``< m + r``.
+  ``< 1``; an edge between the two is decided by its exact distance to ``E`` (closed form:
+  least at an endpoint or at the foot of a tangent point parallel to the edge). A circle
+  obstacle collides iff the exact point–ellipse distance of its centre is ``< m + r``.
 * star shapes: ``K`` boundary samples; the shape collides iff a sample lies within
   ``m + h/2`` of an obstacle (``h`` the largest gap between consecutive samples) or an obstacle
   vertex lies inside the shape. This never misses a point within ``m``; it over-inflates by at
@@ -29,9 +29,8 @@ import numpy as np
 from world.geometry import (
     Obstacle,
     point_ellipse_distance,
-    point_segment_distance,
     points_in_polygons,
-    segment_ellipse_distance,
+    tangent_candidate_distance,
 )
 from world.shapes import Ellipse, Shape
 from world.trajectory import Plan
@@ -46,6 +45,21 @@ def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
         return o.center, o.radius
     centre = o.vertices.mean(axis=0)
     return centre, float(np.max(np.hypot(*(o.vertices - centre).T)))
+
+
+def _unit_segment_meets(ux: np.ndarray, uy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
+                        ai: np.ndarray, bi: np.ndarray) -> np.ndarray:
+    """Does the body-frame segment ``u + s v, s ∈ [0, 1]`` enter the open ellipse ``(ai, bi)``?
+
+    Under ``diag(1/ai, 1/bi)`` (the affine map onto the unit disc): the segment's distance to
+    the origin is ``< 1``.
+    """
+    px, py, qx, qy = ux / ai, uy / bi, vx / ai, vy / bi
+    qq = qx * qx + qy * qy
+    s = np.clip(-(px * qx + py * qy) / np.where(qq > 0, qq, 1.0), 0.0, 1.0)
+    px += s * qx
+    py += s * qy
+    return px * px + py * py < 1.0
 
 
 class CollisionChecker:
@@ -63,6 +77,10 @@ class CollisionChecker:
         circles = [o for o in self.obstacles if o.kind == "circle"]
         self._edges = (np.concatenate([o.edges() for o in polys]) if polys
                        else np.zeros((0, 2, 2)))
+        e0, d = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
+        len2 = np.sum(d * d, -1)
+        self._edge_terms = (e0[:, 0].copy(), e0[:, 1].copy(), d[:, 0].copy(), d[:, 1].copy(),
+                            1.0 / np.where(len2 > 0, len2, 1.0))
         self._owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
                        if polys else np.zeros(0, np.int64))
         self._n_polys = len(polys)
@@ -111,10 +129,10 @@ class CollisionChecker:
         ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(a+λm, b+λm)`` with ``λ = (a+b)/(2√(ab)) >= 1`` (the
         largest ratio of ``sqrt(a²w + b²(1−w))`` to ``a w + b(1−w)`` over ``w ∈ [0, 1]``).
         The affine map onto the unit disc decides an edge against each of them exactly; only
-        edges between the two need the exact segment–ellipse distance (convex along the edge,
-        minimized by golden section). Circles compare the exact point–ellipse distance of
-        their centre with ``m + r`` (bracketed the same way first); walls use the exact support
-        ``h_E + m``.
+        edges between the two need the exact segment–ellipse distance (closed form: the
+        endpoints and the tangent points parallel to the edge, :meth:`_edges_within`). Circles
+        compare the exact point–ellipse distance of their centre with ``m + r`` (bracketed the
+        same way first); walls use the exact support ``h_E + m``.
         """
         m = self.margin
         qc, c, th = self.shape.split(q)
@@ -129,39 +147,28 @@ class CollisionChecker:
         reach = np.maximum(a, b) + m
         if len(self._edges):
             # broad phase: (configuration, edge) pairs within reach of the centre
-            gap = point_segment_distance(c[:, None, :], self._edges[None, :, 0],
-                                         self._edges[None, :, 1])
-            qi, ei = np.nonzero(gap < reach[:, None])
+            ex, ey, dx, dy, inv_len2 = self._edge_terms
+            rx, ry = ex[None, :] - c[:, None, 0], ey[None, :] - c[:, None, 1]  # e0 − C
+            s = np.clip(-(rx * dx + ry * dy) * inv_len2, 0.0, 1.0)
+            gx, gy = rx + s * dx, ry + s * dy
+            qi, ei = np.nonzero(gx * gx + gy * gy < (reach * reach)[:, None])
             if len(qi):
-                e0, e1 = self._edges[ei, 0], self._edges[ei, 1]
                 cq, ctq, stq = c[qi], ct[qi], st[qi]
                 aq, bq = a[qi], b[qi]
-                inner = point_segment_distance(
-                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + m, bq + m),
-                    self._to_unit(e1, cq, ctq, stq, aq + m, bq + m)) < 1.0
+                # both ends of each edge in the body frame R(θ)ᵀ(p − C), once
+                wx, wy = ex[ei] - cq[:, 0], ey[ei] - cq[:, 1]
+                ux, uy = ctq * wx + stq * wy, ctq * wy - stq * wx
+                wx, wy = dx[ei], dy[ei]
+                vx, vy = ctq * wx + stq * wy, ctq * wy - stq * wx  # edge direction
+                inner = _unit_segment_meets(ux, uy, vx, vy, aq + m, bq + m)
                 mo = m * lam[qi]
-                outer = point_segment_distance(
-                    np.zeros(2), self._to_unit(e0, cq, ctq, stq, aq + mo, bq + mo),
-                    self._to_unit(e1, cq, ctq, stq, aq + mo, bq + mo)) < 1.0
+                outer = _unit_segment_meets(ux, uy, vx, vy, aq + mo, bq + mo)
                 touch = inner.copy()
                 amb = outer & ~inner
                 if np.any(amb):
-                    p0 = self._to_body(e0[amb], cq[amb], ctq[amb], stq[amb])
-                    p1 = self._to_body(e1[amb], cq[amb], ctq[amb], stq[amb])
-                    aa, bb = aq[amb], bq[amb]
-                    # cheap certain hits first: the edge point nearest the centre in the inner
-                    # ellipse's metric is usually within m already
-                    scale = np.stack([aa + m, bb + m], -1)
-                    u0, du = p0 / scale, (p1 - p0) / scale
-                    s_near = np.clip(-np.sum(u0 * du, -1) / np.maximum(np.sum(du * du, -1),
-                                                                         1e-300), 0.0, 1.0)
-                    probe = p0 + s_near[:, None] * (p1 - p0)
-                    near = point_ellipse_distance(probe, aa, bb) < m
-                    rest = ~near
-                    if np.any(rest):
-                        near[rest] = segment_ellipse_distance(p0[rest], p1[rest], aa[rest],
-                                                              bb[rest]) < m
-                    touch[amb] = near
+                    p0 = np.stack([ux[amb], uy[amb]], -1)
+                    p1 = p0 + np.stack([vx[amb], vy[amb]], -1)
+                    touch[amb] = self._edges_within(p0, p1, aq[amb], bq[amb], mo[amb])
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
             if self._n_big:  # the whole shape inside a (big) polygon
                 hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
@@ -185,16 +192,35 @@ class CollisionChecker:
                 hit |= np.bincount(qi[touch], minlength=len(q)) > 0
         return hit
 
+    def _edges_within(self, p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
+                      mo: np.ndarray) -> np.ndarray:
+        """``dist([p0, p1], E(a, b)) < m`` for body-frame edges between the two bracketing
+        ellipses (they miss ``E(a+m, b+m)``, hence ``E``; ``mo = λm``).
+
+        A segment that misses ``E`` is nearest to it at an endpoint or at the foot of a tangent
+        point parallel to it (:func:`world.geometry.segment_ellipse_distance`): the tangent
+        candidates are closed-form; an endpoint is within ``m`` only inside the outer ellipse
+        ``E(a+λm, b+λm)``, and only those endpoints need the exact point–ellipse distance.
+        """
+        m = self.margin
+        near = tangent_candidate_distance(p0, p1, a, b) < m
+        rest = np.flatnonzero(~near)
+        if len(rest):
+            pts = np.concatenate([p0[rest], p1[rest]])
+            aa, bb = np.tile(a[rest], 2), np.tile(b[rest], 2)
+            mm = np.tile(mo[rest], 2)
+            maybe = (pts[:, 0] / (aa + mm)) ** 2 + (pts[:, 1] / (bb + mm)) ** 2 < 1.0
+            close = np.zeros(len(pts), bool)
+            if np.any(maybe):
+                close[maybe] = point_ellipse_distance(pts[maybe], aa[maybe], bb[maybe]) < m
+            near[rest] = close.reshape(2, -1).any(0)
+        return near
+
     @staticmethod
     def _to_body(p, c, ct, st) -> np.ndarray:
         """World points into the body frame: ``R(θ)ᵀ (p − C)``."""
         d = p - c
         return np.stack([ct * d[:, 0] + st * d[:, 1], -st * d[:, 0] + ct * d[:, 1]], -1)
-
-    @classmethod
-    def _to_unit(cls, p, c, ct, st, ai, bi) -> np.ndarray:
-        """The affine map ``diag(1/a', 1/b') R(θ)ᵀ (p − C)`` onto the unit-disc frame."""
-        return cls._to_body(p, c, ct, st) / np.stack([ai, bi], -1)
 
     def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
         """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
