@@ -153,6 +153,7 @@ class Robot:
         self._quota = 0  # lockstep: chunks to grow before the next tick
         self._grow_deadline = -math.inf  # realtime: grow until then
         self._last_tick_wall = time.monotonic()
+        self._cpu_first_tick: float | None = None  # process CPU time at the first tick
         self._next_hello = 0.0
         self._next_heartbeat = 0.0
         self._next_watchdog = 0.0
@@ -315,6 +316,8 @@ class Robot:
             return
         if self._tick is not None:
             self.stats.skipped_ticks += 1
+        if self._cpu_first_tick is None:
+            self._cpu_first_tick = time.process_time()
         self._ticking = True
         self._last_k, self._t = tick.k, tick.t
         self._last_tick_wall = time.monotonic()
@@ -648,6 +651,8 @@ class Robot:
                                                  "stale": self.proto.stale},
             "stop_reason": self.stop_reason,
             "cpu_s": time.process_time(),
+            "mission_cpu_s": (None if self._cpu_first_tick is None
+                              else time.process_time() - self._cpu_first_tick),
             "plan": None if self.plan_id is None else self.plan_id.to_wire(),
             "plan_digest": None if self.plan is None else self.plan.digest(),
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),

@@ -51,13 +51,20 @@ def stats(xs: list[float], unit: str = "ms", scale: float = 1e3) -> str:
 
 def bench_lockstep(config: str, tmp: Path) -> None:
     s = run(config, tmp, robots=5)
-    cpu_robots = [a["cpu_s"] for a in s["agents"].values() if a]
+    agents = [a for a in s["agents"].values() if a]
+    cpu_robots = [a["cpu_s"] for a in agents]
+    tick_robots = [a["mission_cpu_s"] for a in agents if a.get("mission_cpu_s") is not None]
+    ms = 1e3 / s["ticks"]
+    world_tick = s.get("world_mission_cpu_s")
     print(f"lockstep N=5: real-time factor {s['realtime_factor']:.1f}x "
           f"({s['mission_time']:.1f} s of mission in {s['mission_wall']:.2f} s; "
           f"{s['ticks']} ticks, {1e3 * s['mission_wall'] / s['ticks']:.2f} ms/tick); "
-          f"CPU per tick: world {1e3 * s['world_cpu_s'] / s['ticks']:.2f} ms, robots "
-          f"{1e3 * statistics.mean(cpu_robots) / s['ticks']:.2f} ms each (process totals, "
-          f"start-up included); goal {s['reached_goal']}")
+          f"CPU per tick: world {ms * s['world_cpu_s']:.2f} ms, robots "
+          f"{ms * statistics.mean(cpu_robots):.2f} ms each (process totals, start-up "
+          f"included); mission only: world "
+          f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
+          f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each "
+          f"(zenoh threads included); goal {s['reached_goal']}")
 
 
 def _failure_figures(s: dict[str, Any]) -> tuple[list[float], list[float], list[float]]:

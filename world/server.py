@@ -147,6 +147,7 @@ class World:
         self._q: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
         self._wall0 = time.monotonic()
         self._mission_wall0: float | None = None
+        self._mission_cpu0: float | None = None  # process CPU time when the mission started
         self._next_progress = 0.0
         self._next_watchdog = 0.0
         k = self.keys
@@ -221,6 +222,7 @@ class World:
         limit = self.opts.time_limit or self.scen.time_limit
         reached_at: float | None = None
         self._mission_wall0 = time.monotonic()
+        self._mission_cpu0 = time.process_time()
         while True:
             self._apply_faults()
             ring = self.ring()
@@ -604,6 +606,8 @@ class World:
             "realtime_factor": (self.t / wall) if wall else None,
             "world_overruns": self.overruns,
             "world_cpu_s": time.process_time(),
+            "world_mission_cpu_s": (time.process_time() - self._mission_cpu0
+                                    if self._mission_cpu0 is not None else None),
             "late_ticks": {str(r): v.late for r, v in self.robots.items()},
             "failures": [f.summary() for f in self.ledger.failures.values()],
             "plans": self.ledger.plans_summary(),
