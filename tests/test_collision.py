@@ -20,6 +20,7 @@ from world.geometry import (
     Obstacle,
     circle,
     point_ellipse_distance,
+    point_ellipse_distance_outside,
     point_segment_distance,
     points_in_polygon,
     points_in_polygons,
@@ -539,6 +540,49 @@ def test_clearance_matches_brute_force_within_sample_gap(seed: int, kind: str) -
             assert got < 0, (q.tolist(), got, want)
 
 
+@settings_(25)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
+def test_ellipse_clearance_is_exact_and_never_optimistic(seed: int, kind: str) -> None:
+    """The exact path for ellipses: never above the true clearance (a dense boundary sampling
+    can only overestimate it), never below it by more than the dense sample gap, and taken
+    whenever the shape is clear; overlaps fall back to sampling (negative)."""
+    rng = np.random.default_rng(seed)
+    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
+                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    bounds = (-20.0, -20.0, 100.0, 100.0)
+    obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(4)]
+    checker = CollisionChecker(shape, obstacles, bounds, MARGIN, qmin, qmax)
+    for q in configs_near(rng, obstacles, 12, make_q):
+        got = checker.clearance(q)
+        exact = checker._ellipse_clearance(q, checker.obstacles)
+        dense = shape.boundary(q, 1 << 14)
+        fine = float(np.max(np.linalg.norm(np.roll(dense, -1, 0) - dense, axis=1)))
+        want = min([float(np.min([dense[:, 0] - bounds[0], bounds[2] - dense[:, 0],
+                                  dense[:, 1] - bounds[1], bounds[3] - dense[:, 1]])),
+                    *(float(np.min(o.distance(dense))) for o in obstacles)])
+        probe_in = any(np.any(shape.contains(probe_points(o), q)) for o in obstacles)
+        if exact is not None:
+            assert got == exact
+            assert want - fine / 2 - 1e-9 <= got <= want + 1e-9, (q.tolist(), got, want)
+        if not probe_in and want > fine:  # clearly clear: the exact path must be taken
+            assert exact is not None, q.tolist()
+        elif probe_in or want < -fine:  # clearly overlapping
+            assert exact is None and got < 0, (q.tolist(), got, want)
+
+
+@settings_(20)
+@given(st.integers(0, 2**32 - 1))
+def test_point_ellipse_distance_outside_matches_vectorized(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0.5, 20.0, 2)
+    p = rng.uniform(-60.0, 60.0, (50, 2))
+    p = np.vstack([p, [[a + 1.0, 0.0], [0.0, -b - 2.0], [a * 1.0001, 0.0]]])  # on the axes
+    outside = (p[:, 0] / a) ** 2 + (p[:, 1] / b) ** 2 > 1.0
+    want = point_ellipse_distance(p[outside], a, b)
+    got = [point_ellipse_distance_outside(x, y, a, b) for x, y in p[outside]]
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
 def test_clearance_simple_values() -> None:
     bounds = (0.0, 0.0, 100.0, 100.0)
     ch = CollisionChecker(ELLIPSE, [circle(0, 70.0, 50.0, 5.0)], bounds, MARGIN, E_QMIN,
@@ -547,8 +591,20 @@ def test_clearance_simple_values() -> None:
     assert ch.clearance(np.array([10.0, 10.0, 50.0, 50.0, 0.0])) == pytest.approx(5.0, abs=1e-6)
     assert ch.clearance(np.array([10.0, 10.0, 50.0, 50.0, 0.0]), obstacles=[]) == \
         pytest.approx(40.0, abs=1e-6)
+    assert ch._ellipse_clearance(np.array([10.0, 10.0, 50.0, 50.0, 0.0]), ch.obstacles) == \
+        pytest.approx(5.0, abs=1e-9)  # the exact path
     # overlapping: negative
     assert ch.clearance(np.array([10.0, 10.0, 60.0, 50.0, 0.0])) < 0
+    # a square: nearest to an edge's inside (tangent line), then to a vertex
+    sq = CollisionChecker(ELLIPSE, [polygon(0, [[70, 40], [80, 40], [80, 60], [70, 60]])],
+                          bounds, MARGIN, E_QMIN, E_QMAX)
+    assert sq.clearance(np.array([10.0, 5.0, 50.0, 50.0, 0.0])) == pytest.approx(10.0, abs=1e-9)
+    assert sq.clearance(np.array([10.0, 5.0, 50.0, 50.0, math.pi / 2])) == \
+        pytest.approx(15.0, abs=1e-9)
+    want = float(point_ellipse_distance(np.array([20.0, 15.0]), 10.0, 5.0))  # vertex (70, 65)
+    sq2 = CollisionChecker(ELLIPSE, [polygon(0, [[70, 65], [80, 65], [80, 75], [70, 75]])],
+                           bounds, MARGIN, E_QMIN, E_QMAX)
+    assert sq2.clearance(np.array([10.0, 5.0, 50.0, 50.0, 0.0])) == pytest.approx(want, abs=1e-9)
 
 
 # ---------------------------------------------------------------------------- sweeps

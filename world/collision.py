@@ -16,12 +16,18 @@ Inflation by the safety margin ``m``:
 
 The configuration bounds ``[q_min, q_max]`` are part of the free space. ``clearance`` is the
 signed distance from the (un-inflated) shape to the nearest obstacle or world wall (negative
-means overlap), from ``k`` = 512 boundary samples refined 64-fold around the nearest one
-(within 1 cm of a 8192-sample evaluation on the paper map).
+means overlap). For ellipses it is exact whenever the shape is clear of everything (the
+support function for the walls, the exact point–ellipse distance for circles and polygon
+vertices, the tangent-line distance for the inside of polygon edges): never more than the
+true clearance, within the ~1e-12 relative tolerance of the Newton iteration. Otherwise (star
+shapes, or an ellipse touching or overlapping something) it comes from ``k`` = 512 boundary
+samples refined 64-fold around the nearest one (within 1 cm of a 8192-sample evaluation on
+the paper map; sampling can only overestimate a positive distance).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,6 +35,7 @@ import numpy as np
 from world.geometry import (
     Obstacle,
     point_ellipse_distance,
+    point_ellipse_distance_outside,
     point_segment_distance,
     points_in_polygons,
     segment_ellipse_distance,
@@ -46,6 +53,19 @@ def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
         return o.center, o.radius
     centre = o.vertices.mean(axis=0)
     return centre, float(np.max(np.hypot(*(o.vertices - centre).T)))
+
+
+def _prepare(obstacles: Sequence[Obstacle]) -> list[tuple[tuple[float, float, float],
+                                                         Obstacle,
+                                                         list[tuple[float, float]] | None]]:
+    """Per obstacle: its bounding disc ``(x, y, r)``, itself, and its vertices (None: circle)."""
+    out = []
+    for o in obstacles:
+        oc, orad = _bounding_disc(o)
+        verts = (None if o.kind != "polygon"
+                 else [(float(x), float(y)) for x, y in o.vertices])
+        out.append(((float(oc[0]), float(oc[1]), float(orad)), o, verts))
+    return out
 
 
 class CollisionChecker:
@@ -80,6 +100,8 @@ class CollisionChecker:
         self._big = np.isin(self._owner, big)
         self._big_ids = np.searchsorted(np.asarray(big), self._owner[self._big]) if big else None
         self._n_big = len(big)
+        self._bounds_t = tuple(float(v) for v in self.bounds)
+        self._prepared = _prepare(self.obstacles)
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionChecker:
         return CollisionChecker(self.shape, obstacles, self.bounds, self.margin, self.q_min,
@@ -230,6 +252,10 @@ class CollisionChecker:
         """
         obstacles = self.obstacles if obstacles is None else tuple(obstacles)
         q = np.asarray(q, float)
+        if isinstance(self.shape, Ellipse):
+            exact = self._ellipse_clearance(q, obstacles)
+            if exact is not None:
+                return exact
         gap = 2.0 * np.pi / k
         phi_k = np.arange(k) * gap
         pts = self.shape.boundary(q, phi=phi_k)
@@ -258,6 +284,88 @@ class CollisionChecker:
             if np.any(depth < 0):
                 d = min(d, float(depth.min()))
             best = min(best, d)
+        return best
+
+    def _ellipse_clearance(self, q: np.ndarray, obstacles: Sequence[Obstacle]) -> float | None:
+        """The exact clearance of the ellipse at ``q`` when it is positive, else None.
+
+        In the body frame (centre at the origin, axes ``a, b``):
+
+        * walls: the support function ``h(u) = sqrt(a² (u·e₁)² + b² (u·e₂)²)`` gives the
+          extreme boundary point in each axis direction exactly;
+        * circles: the exact point–ellipse distance of the centre, less the radius;
+        * polygons: when no edge meets the ellipse (each edge tested exactly in the unit-disc
+          frame, where it meets the disc iff its distance to the origin is ``<= 1``) and the
+          centre is not inside, the distance is attained at a vertex (exact point–ellipse
+          distance) or inside an edge, where the ellipse's tangent is parallel to it: the
+          edge's line then lies ``n·p₀ − h(n)`` away (``n`` its unit normal pointing away from
+          the centre), at the foot of the support point ``(a² n_x, b² n_y) / h(n)``, which
+          counts only if that foot falls on the edge. The distance along an edge is convex, so
+          these candidates contain its minimum.
+
+        Anything touching or overlapping (a candidate ``<= 0``) returns None: the caller then
+        measures the overlap by sampling, as before. Scalar Python: a referee evaluates one
+        configuration against a few obstacles, where numpy's per-call overhead dominates.
+        """
+        qc, c, th = self.shape.split(q)
+        a_arr, b_arr = self.shape.axes(qc)
+        a, b = float(a_arr), float(b_arr)
+        cx, cy, ct, st = float(c[0]), float(c[1]), math.cos(float(th)), math.sin(float(th))
+        xmin, ymin, xmax, ymax = self._bounds_t
+        hx, hy = math.hypot(a * ct, b * st), math.hypot(a * st, b * ct)
+        best = min(cx - hx - xmin, xmax - cx - hx, cy - hy - ymin, ymax - cy - hy)
+        if not best > 0.0:
+            return None
+        reach = max(a, b)
+        ia2, ib2 = 1.0 / (a * a), 1.0 / (b * b)
+        prep = self._prepared if obstacles is self.obstacles else _prepare(obstacles)
+        for (ox, oy, orad), o, verts in prep:
+            # broad phase: |C − o_c| − r_o − max(a, b) is a lower bound of the distance to o
+            if math.hypot(cx - ox, cy - oy) - orad - reach >= best:
+                continue
+            if verts is None:  # a circle
+                dx, dy = ox - cx, oy - cy
+                x, y = ct * dx + st * dy, ct * dy - st * dx
+                if x * x * ia2 + y * y * ib2 <= 1.0:
+                    return None
+                best = min(best, point_ellipse_distance_outside(x, y, a, b) - o.radius)
+                if not best > 0.0:
+                    return None
+                continue
+            body = [(ct * (vx - cx) + st * (vy - cy), ct * (vy - cy) - st * (vx - cx))
+                    for vx, vy in verts]
+            inside = False  # even-odd test of the centre (the origin) against the polygon
+            for k, (x0, y0) in enumerate(body):
+                x1, y1 = body[k - 1]
+                if x0 * x0 * ia2 + y0 * y0 * ib2 <= 1.0:
+                    return None  # a vertex inside the ellipse
+                if (y0 > 0.0) != (y1 > 0.0) and 0.0 < x0 + (0.0 - y0) * (x1 - x0) / (y1 - y0):
+                    inside = not inside
+                # the edge against the unit disc (the affine image of the ellipse)
+                u0, w0, du, dw = x0 / a, y0 / b, (x1 - x0) / a, (y1 - y0) / b
+                den = du * du + dw * dw
+                tt = min(1.0, max(0.0, -(u0 * du + w0 * dw) / den)) if den > 0.0 else 0.0
+                if math.hypot(u0 + tt * du, w0 + tt * dw) <= 1.0:
+                    return None  # an edge meets the ellipse
+                d = point_ellipse_distance_outside(x0, y0, a, b)
+                ex, ey = x1 - x0, y1 - y0
+                length = math.hypot(ex, ey)
+                if length > 0.0:
+                    nx, ny = -ey / length, ex / length
+                    s = nx * x0 + ny * y0
+                    if s < 0.0:
+                        nx, ny, s = -nx, -ny, -s
+                    h = math.hypot(a * nx, b * ny)
+                    if s - h > 0.0:
+                        fx, fy = a * a * nx / h, b * b * ny / h
+                        tf = ((fx - x0) * ex + (fy - y0) * ey) / (length * length)
+                        if 0.0 <= tf <= 1.0:
+                            d = min(d, s - h)
+                best = min(best, d)
+            if inside:
+                return None  # the ellipse lies inside the polygon
+            if not best > 0.0:
+                return None
         return best
 
     # ---------- sweeps along τ ----------

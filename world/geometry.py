@@ -5,6 +5,7 @@ All functions are vectorized numpy and pure.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,6 +155,28 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     dy = b * np.sqrt(np.clip(1.0 - (x / a) ** 2, 0.0, None)) - y
     d_in = np.minimum(d, np.minimum(dx, dy))
     return np.where(inside, -d_in, d)
+
+
+def point_ellipse_distance_outside(x: float, y: float, a: float, b: float) -> float:
+    """Distance from one body-frame point ``(x, y)`` outside the ellipse ``(a, b)`` to it.
+
+    The scalar form of :func:`point_ellipse_distance` for an outside point (the same Newton
+    iteration on Eberly's ``f(t)``, from the same start, to the same tolerance): no numpy, for
+    callers that evaluate a handful of points.
+    """
+    x, y = abs(x), abs(y)
+    a2, b2 = a * a, b * b
+    ax2, by2 = (a * x) ** 2, (b * y) ** 2
+    t = max(0.0, a * x - a2, b * y - b2)
+    for _ in range(30):
+        ua, ub = t + a2, t + b2
+        f = ax2 / (ua * ua) + by2 / (ub * ub) - 1.0
+        fp = -2.0 * (ax2 / (ua * ua * ua) + by2 / (ub * ub * ub))
+        step = f / fp if fp < 0 else f / -1.0
+        t -= step
+        if abs(step) <= 1e-12 * (1.0 + abs(t)):
+            break
+    return math.hypot(x - a2 * x / (t + a2), y - b2 * y / (t + b2))
 
 
 def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,

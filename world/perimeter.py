@@ -56,7 +56,7 @@ def winding(phi_ring: np.ndarray) -> int:
     phi_ring = np.asarray(phi_ring, float)
     if len(phi_ring) < 2:
         return 1
-    gaps = wrap_gap(np.roll(phi_ring, -1) - phi_ring, len(phi_ring))
+    gaps = wrap_gap(np.concatenate((phi_ring[1:], phi_ring[:1])) - phi_ring, len(phi_ring))
     return int(round(float(np.sum(gaps)) / TWO_PI))
 
 

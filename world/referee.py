@@ -62,7 +62,9 @@ class Referee:
         rho, phi = self.shape.to_body(p_true[idx], q)
         rho_star = self.shape.g(phi, q[: self.shape.n_c])
         e_rho, e_drho = radius_errors(rho, rho_star)
-        e_phi = phi_error(np.roll(phi, 1), phi, np.roll(phi, -1), len(ring))
+        prev = np.concatenate((phi[-1:], phi[:-1]))  # np.roll(phi, ±1) without its overhead
+        nxt = np.concatenate((phi[1:], phi[:1]))
+        e_phi = phi_error(prev, phi, nxt, len(ring))
         w = winding(phi)
         if w != 1:
             self.winding_ticks += 1

@@ -171,20 +171,34 @@ def _check_tree(obj: Any, depth: int = 0) -> None:
     """Raise WireError if ``obj`` holds a non-finite float, a non-str map key, or nests too deep."""
     if depth > MAX_DEPTH:
         raise WireError(DropReason.BAD_FIELD, "nesting too deep")
-    plain = _PLAIN if depth < MAX_DEPTH else frozenset()  # a leaf one level down is fine
+    leaf = depth < MAX_DEPTH  # a leaf one level down is fine (checked here, not recursed)
+    plain = _PLAIN if leaf else frozenset()
+    _isfinite = math.isfinite
     if isinstance(obj, float):
-        if not math.isfinite(obj):
+        if not _isfinite(obj):
             raise WireError(DropReason.NONFINITE, "non-finite float")
     elif isinstance(obj, dict):
         for k, v in obj.items():
             if type(k) is not str and not isinstance(k, str):
                 raise WireError(DropReason.BAD_FIELD, "map key is not a str")
-            if type(v) not in plain:
-                _check_tree(v, depth + 1)
+            tv = type(v)
+            if tv in plain:
+                continue
+            if tv is float and leaf:
+                if not _isfinite(v):
+                    raise WireError(DropReason.NONFINITE, "non-finite float")
+                continue
+            _check_tree(v, depth + 1)
     elif isinstance(obj, list | tuple):
         for v in obj:
-            if type(v) not in plain:
-                _check_tree(v, depth + 1)
+            tv = type(v)
+            if tv in plain:
+                continue
+            if tv is float and leaf:
+                if not _isfinite(v):
+                    raise WireError(DropReason.NONFINITE, "non-finite float")
+                continue
+            _check_tree(v, depth + 1)
     elif isinstance(obj, np.ndarray):
         if obj.dtype.kind == "f" and not np.isfinite(obj).all():
             raise WireError(DropReason.NONFINITE, "array holds non-finite values")
@@ -237,6 +251,12 @@ def float_array(obj: Any, shape: Sequence[int | None], *, name: str = "array") -
     ``None`` dim then). Returns a new float64 array; raises WireError(BAD_ARRAY / NONFINITE).
     """
     want = tuple(shape)
+    if type(obj) is list and len(want) == 1 and (want[0] is None or want[0] == len(obj)) \
+            and all(type(x) is float or type(x) is int for x in obj):
+        # fast path: a flat list of plain numbers (no bools: their type is bool)
+        if not all(map(math.isfinite, obj)):
+            raise WireError(DropReason.NONFINITE, f"{name}: non-finite values")
+        return np.array(obj, dtype=np.float64)
     if isinstance(obj, bytes | bytearray | memoryview):
         raw = bytes(obj)
         if len(raw) % 8:
