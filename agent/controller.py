@@ -15,12 +15,15 @@ The command is saturated at the robot's speed limit (direction kept).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from world.perimeter import phi_error, radius_errors
-from world.shapes import Shape, rotation
+from world.perimeter import phi_error, radius_errors, ring_slack
+from world.shapes import TWO_PI, Ellipse, EllipseFixedArea, Shape, rotation
+
+_atan2, _power = np.arctan2, np.power  # numpy's (they differ from libm's in the last bit)
 
 
 @dataclass(frozen=True)
@@ -75,3 +78,66 @@ def control(shape: Shape, p, phi_prev, phi_next, q, qd, gains: Gains,
     e_rho, e_drho = radius_errors(rho, rho_star)
     return Command(w=w, rho=rho, phi=phi, rho_star=rho_star, e_rho=e_rho, e_drho=e_drho,
                    e_phi=e_phi, saturated=sat)
+
+
+def command(shape: Shape, p, phi_prev: float, phi_next: float, q, qd, gains: Gains,
+            n: int | None = None) -> np.ndarray:
+    """The velocity ``w (2,)`` of :func:`control` for one robot at ``p (2,)``.
+
+    For ellipses it is computed in scalar Python, operation for operation as :func:`control`
+    does it on arrays (the same IEEE operations in the same order, so the same numbers), at a
+    fraction of numpy's per-call overhead: a robot runs it once per tick. Other shapes use
+    :func:`control`.
+    """
+    if type(shape) not in (Ellipse, EllipseFixedArea):
+        return control(shape, p, phi_prev, phi_next, q, qd, gains, n=n).w
+    q = [float(x) for x in q]
+    qd = [float(x) for x in qd]
+    nc = shape.n_c
+    if nc == 1:  # EllipseFixedArea: q_C = [a], b = A / (π a), ∂(a, b)/∂a = (1, −b/a)
+        a = q[0]
+        b = shape.area_value / (math.pi * a)
+        jb = -b / a
+    else:
+        a, b = q[0], q[1]
+    cx, cy, th = q[nc], q[nc + 1], q[nc + 2]
+    cdx, cdy, thd = qd[nc], qd[nc + 1], qd[nc + 2]
+    # Shape.to_body
+    dx, dy = float(p[0]) - cx, float(p[1]) - cy
+    ct, st = math.cos(th), math.sin(th)
+    bx = ct * dx + st * dy
+    by = -st * dx + ct * dy
+    rho = float(np.hypot(bx, by))
+    phi = float(_atan2(by, bx)) % TWO_PI
+    # world.perimeter.phi_error
+    sl = ring_slack(n)
+    e_phi = 0.5 * (((float(phi_next) - phi + sl) % TWO_PI - sl)
+                   - ((phi - float(phi_prev) + sl) % TWO_PI - sl))
+    phid = gains.omega + gains.k_phi * e_phi  # Eq. 10
+    # Ellipse.g, dg_dphi, dg_dqc
+    c, s = math.cos(phi), math.sin(phi)
+    bc, as_ = b * c, a * s
+    d = bc * bc + as_ * as_
+    d15 = float(_power(d, 1.5))
+    rho_star = a * b / math.sqrt(d)
+    dg_dphi = -a * b * s * c * (a * a - b * b) / d15
+    jab_a = float(_power(b, 3.0)) * c * c / d15
+    jab_b = float(_power(a, 3.0)) * s * s / d15
+    if nc == 1:
+        dq = (jab_a * 1.0 + jab_b * jb) * qd[0]
+    else:
+        dq = (jab_a * 1.0 + jab_b * 0.0) * qd[0] + (jab_a * 0.0 + jab_b * 1.0) * qd[1]
+    rho_star_dot = dg_dphi * phid + dq
+    rhod = rho_star_dot + gains.k_rho * (rho_star - rho)  # Eq. 9
+    ux, uy = c, s
+    px, py = -s, c
+    tang = rho * (thd + phid)
+    body_x = rhod * ux + tang * px
+    body_y = rhod * uy + tang * py
+    wx = ct * body_x + -st * body_y + cdx  # Eq. 8
+    wy = st * body_x + ct * body_y + cdy
+    speed = math.sqrt(wx * wx + wy * wy)
+    if speed > gains.v_max:
+        k = gains.v_max / max(speed, 1e-12)
+        wx, wy = wx * k, wy * k
+    return np.array([wx, wy])

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.controller import control
+from agent.controller import command
 from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
 from agent.planning import first_plan, gains_of
@@ -380,9 +380,9 @@ class Robot:
                  if st is not None and st[1] is not None and st[1].phi is not None}
         prev, nxt = self.node.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
-        cmd = control(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
-                      self.gains, n=len(self.roster) - len(self.failed))
-        self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
+        w = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
+                    self.gains, n=len(self.roster) - len(self.failed))
+        self.node.send_world(msg.CMD, msg.cmd_body(tick.k, w, self.plan_id))
         self._tick = None
         self._sync_neighbours(self._neighbour_states())
         if self.lockstep:

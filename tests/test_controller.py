@@ -8,7 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from agent.controller import Gains, control
+from agent.controller import Gains, command, control
 from ringfence.sim import Simulation
 from world.config import parse
 from world.shapes import Ellipse, EllipseFixedArea
@@ -153,3 +153,24 @@ def test_with_paper_noise_errors_fall_to_noise_level_within_20s():
     assert phi_late < 3 * floor_phi, (phi_late, floor_phi)
     assert np.sqrt(np.mean(rows[early, 3] ** 2)) > 3 * drho_late
     assert np.sqrt(np.mean(rows[early, 4] ** 2)) > 3 * phi_late
+
+
+@pytest.mark.parametrize("shape", [EllipseFixedArea(area_value=math.pi * 64.0), Ellipse()],
+                         ids=["fixed_area", "ellipse"])
+def test_scalar_command_equals_control(shape):
+    """A robot's scalar :func:`command` gives :func:`control`'s velocity: the same operations
+    in the same order (at most a few ulps apart where numpy's vector kernels round differently,
+    as control on one robot and on five already do), saturated or not."""
+    rng = np.random.default_rng(7)
+    nc = shape.n_c
+    for _ in range(500):
+        q = np.r_[rng.uniform(5, 14, nc), rng.uniform(0, 100, 2), rng.uniform(-1.5, 1.5)]
+        qd = rng.normal(0, 1, nc + 3)
+        p = q[nc:nc + 2] + rng.normal(0, 10, 2)
+        gains = Gains(0.2, 1.0, 1.0, float(rng.choice([20.0, 2.0])))
+        n = int(rng.choice([2, 5, 30]))
+        a_prev, a_next = rng.uniform(-7, 7, 2)
+        want = control(shape, p, a_prev, a_next, q, qd, gains, n=n).w
+        got = command(shape, p, a_prev, a_next, q, qd, gains, n=n)
+        assert got.shape == (2,)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
