@@ -105,6 +105,21 @@ def test_state_vectorized_over_any_time_shape(plan: Plan, seed: int) -> None:
 
 @SETTINGS
 @given(plans())
+def test_state_at_one_time_equals_the_array_path_bit_for_bit(plan: Plan) -> None:
+    """The scalar path (one time) at breakpoints and outside the plan, and it never aliases."""
+    times = np.r_[plan.t, plan.t0 - 1.0, plan.tf + 1.0, 0.5 * (plan.t[:-1] + plan.t[1:])]
+    q, v, a = plan.state(times)
+    for k, x in enumerate(times):
+        for got, want in zip(plan.state(float(x)), (q[k], v[k], a[k]), strict=True):
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    before = plan.a.copy()
+    plan.state(plan.t0)[2][:] = 99.0  # the returned arrays are the caller's
+    np.testing.assert_array_equal(plan.a, before)
+
+
+@SETTINGS
+@given(plans())
 def test_state_outside_the_plan_holds_or_coasts(plan: Plan) -> None:
     q, v, a = plan.state(plan.t0 - 2.0)
     np.testing.assert_array_equal(q, plan.q[0])

@@ -98,6 +98,8 @@ class Plan:
     def state(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, q̇, q̈)`` at ``times`` (any shape), each of shape ``times.shape + (n,)``."""
         times = np.asarray(times, float)
+        if times.ndim == 0:
+            return self._state_at(float(times))
         tc = np.clip(times, self.t[0], self.t[-1])
         i = np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, self.m - 1)
         s = (tc - self.t[i])[..., None]
@@ -113,6 +115,29 @@ class Plan:
         if np.any(before):
             v = np.where(before, 0.0 * v, v)
             a = np.where(before, 0.0, a)
+        return q, v, a
+
+    def _state_at(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`state` at one time: the same arithmetic on the segment's rows (so the same
+        numbers), without the array machinery (a tick evaluates τ at one time, many times)."""
+        t = self.t
+        t0, tf = float(t[0]), float(t[-1])
+        if not math.isfinite(x):  # (NaN, ±inf: the array path's clip and masks decide)
+            q, v, a = self.state(np.array([x]))
+            return q[0], v[0], a[0]
+        tc = min(max(x, t0), tf)
+        i = min(max(int(np.searchsorted(t, tc, side="right")) - 1, 0), self.m - 1)
+        s = tc - t[i]
+        a = self.a[i].copy()
+        v0 = self.v[i]
+        v = v0 + a * s
+        q = self.q[i] + v0 * s + 0.5 * a * s * s
+        if x > tf:
+            q = q + v * (x - tf)
+            a = np.zeros_like(a)
+        if x < t0:
+            v = 0.0 * v
+            a = np.zeros_like(a)
         return q, v, a
 
     def segment_velocity_bounds(self) -> np.ndarray:
