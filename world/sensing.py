@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from world.geometry import Obstacle
@@ -22,23 +24,56 @@ class Sensor:
                          else float(np.max(np.linalg.norm(o.vertices - c, axis=1))))
         self._c = np.array(centres).reshape(-1, 2)
         self._r = np.array(radii)
+        self._prep = [((float(c[0]), float(c[1])), float(r), o,
+                       None if o.kind != "polygon" else [(float(x), float(y))
+                                                          for x, y in o.vertices])
+                      for c, r, o in zip(centres, radii, obstacles, strict=True)]
 
     def in_range(self, p: np.ndarray) -> list[list[Obstacle]]:
-        """For robots at ``p (N, 2)``: the obstacles within range of each (exact distance)."""
+        """For robots at ``p (N, 2)``: the obstacles within range of each (exact distance).
+
+        Scalar Python (a handful of robots and obstacles per tick), with the arithmetic of
+        ``Obstacle.distance`` (the same operations, so the same decisions): the bounding circle
+        rules an obstacle out, a polygon vertex within range rules it in, and only the rest
+        need the distance to the edges (and the inside test).
+        """
         out: list[list[Obstacle]] = [[] for _ in range(len(p))]
         if not self.obstacles:
             return out
-        near = np.linalg.norm(p[:, None, :] - self._c[None], axis=-1) - self._r <= self.range
-        for j in np.flatnonzero(near.any(axis=0)):
-            o = self.obstacles[j]
-            rows = np.flatnonzero(near[:, j])
-            if o.kind == "polygon":  # the nearest vertex bounds the distance from above
-                vd = np.linalg.norm(p[rows, None, :] - o.vertices[None], axis=-1).min(axis=1)
-                sure, unsure = rows[vd <= self.range], rows[vd > self.range]
-            else:
-                sure, unsure = rows[:0], rows
-            if len(unsure):
-                sure = np.union1d(sure, unsure[o.distance(p[unsure]) <= self.range])
-            for i in sure:
-                out[i].append(o)
+        rng = self.range
+        pts = [(float(x), float(y)) for x, y in np.asarray(p, float)]
+        for (ox, oy), orad, o, verts in self._prep:
+            for i, (px, py) in enumerate(pts):
+                dx, dy = px - ox, py - oy
+                if math.sqrt(dx * dx + dy * dy) - orad > rng:
+                    continue
+                if verts is None:  # a circle: the bounding circle is exact
+                    out[i].append(o)
+                    continue
+                if any(math.sqrt((px - vx) * (px - vx) + (py - vy) * (py - vy)) <= rng
+                       for vx, vy in verts):
+                    out[i].append(o)
+                    continue
+                if _polygon_distance(px, py, verts) <= rng:
+                    out[i].append(o)
         return out
+
+
+def _polygon_distance(px: float, py: float, verts: list[tuple[float, float]]) -> float:
+    """``Obstacle.distance`` of one point to a polygon, in scalar Python (negative inside)."""
+    best = math.inf
+    inside = False
+    n = len(verts)
+    for k in range(n):
+        ax, ay = verts[k]
+        bx, by = verts[(k + 1) % n]
+        abx, aby = bx - ax, by - ay
+        den = abx * abx + aby * aby
+        t = ((px - ax) * abx + (py - ay) * aby) / (den if den > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        cx, cy = px - (ax + t * abx), py - (ay + t * aby)
+        best = min(best, math.sqrt(cx * cx + cy * cy))
+        dy = by - ay
+        if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (dy if dy != 0 else 1.0):
+            inside = not inside
+    return -best if inside else best
