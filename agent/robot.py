@@ -178,7 +178,7 @@ class Robot:
             self._do(self.proto.expire(time.monotonic()))
             if self._tick is not None:
                 self._try_finish_tick()
-            if self._tick is None and self._can_grow():  # (also right after answering)
+            elif self._can_grow():
                 self._grow_step()
         self.final_report = self.report()
         if self.stop_reason in ("orphaned", "terminated", "world_silent"):
