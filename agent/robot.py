@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.controller import control
+from agent.controller import command
 from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
 from agent.planning import first_plan, gains_of
@@ -159,6 +159,7 @@ class Robot:
         self._quota = 0  # lockstep: chunks to grow before the next tick
         self._grow_deadline = -math.inf  # realtime: grow until then
         self._last_tick_wall = time.monotonic()
+        self._cpu_first_tick: float | None = None  # process CPU time at the first tick
         self._next_hello = 0.0
         self._next_heartbeat = 0.0
         self._next_watchdog = 0.0
@@ -328,6 +329,8 @@ class Robot:
             return
         if self._tick is not None:
             self.stats.skipped_ticks += 1
+        if self._cpu_first_tick is None:
+            self._cpu_first_tick = time.process_time()
         self._ticking = True
         self._last_k, self._t = tick.k, tick.t
         self._last_tick_wall = time.monotonic()
@@ -392,7 +395,7 @@ class Robot:
                  if st is not None and st[1] is not None and st[1].phi is not None}
         prev, nxt = self.node.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
-        cmd = control(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
+        cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
                       self.gains, n=len(self.roster) - len(self.failed))
         self.node.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, self.plan_id))
         self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
@@ -673,6 +676,8 @@ class Robot:
                                                  "stale": self.proto.stale},
             "stop_reason": self.stop_reason,
             "cpu_s": time.process_time(),
+            "mission_cpu_s": (None if self._cpu_first_tick is None
+                              else time.process_time() - self._cpu_first_tick),
             "plan": None if self.plan_id is None else self.plan_id.to_wire(),
             "plan_digest": None if self.plan is None else self.plan.digest(),
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),
