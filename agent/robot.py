@@ -559,6 +559,11 @@ class Robot:
         seq = self.plan_id.seq + 1 if same and self.plan_id is not None else 0
         pid = PlanId(epoch, seq, self.me)
         body = msg.plan_body(pid, plan, base=self.plan_id, t_switch=t_switch, reason=reason)
+        try:  # what the others will check: a plan they would drop is never committed
+            msg.parse_plan_msg(body, self.roster, self.limits)
+        except WireError as err:
+            self._event("plan_invalid", plan=pid.to_wire(), reason=reason, why=str(err)[:120])
+            return
         old = None if self.plan is None else self.rounds.cost(self.plan)
         improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
         self._relay(msg.PLAN, body)

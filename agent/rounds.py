@@ -108,8 +108,9 @@ class RoundPlanner:
         fresh = self.knowledge.learn(seen)
         if fresh:
             self.tree.set_checker(self.knowledge.checker)  # re-rooted at the same root
-            self.tree.reseed([self.seed, self.rnd])
-            self.left = self.budget if self.t_root is not None else 0
+            if self.rnd >= 0:  # (before the first round there is no round to restart)
+                self.tree.reseed([self.seed, self.rnd])
+                self.left = self.budget if self.t_root is not None else 0
         return fresh
 
     def grow_chunk(self) -> int:

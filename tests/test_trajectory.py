@@ -514,3 +514,23 @@ def test_validate_rejects_a_single_segment_running_backwards_in_time() -> None:
     p = Plan(t=np.array([5.0, 3.0]), q=np.zeros((1, 2)), v=np.ones((1, 2)), a=np.zeros((1, 2)))
     with pytest.raises(PlanError, match="not strictly increasing at segment 0"):
         validate(p, **LIMITS)
+
+
+def test_shift_and_join_drop_segments_rounding_left_without_duration() -> None:
+    """A DIMT phase of 1e-16 s vanishes when the plan is shifted by 10 s: the shifted plan,
+    and a join with it, must still pass the receivers' check (strictly increasing times)."""
+    q0, v0 = np.zeros(2), np.zeros(2)
+    p = Plan.from_controls(0.3, q0, v0, [1.0, 1e-16, 1.0], [[1.0, 0.5], [0.0, 0.0],
+                                                           [-1.0, -0.5]])
+    assert p.m == 3
+    s = p.shifted(10.0)
+    assert np.all(np.diff(s.t) > 0) and s.m == 2
+    validate(s, n=2, v_max=[2.0, 2.0], a_max=[1.0, 1.0])
+    q, v, _ = s.state(np.array([10.3, 11.3, 12.3]))
+    q_ref, v_ref, _ = p.state(np.array([0.3, 1.3, 2.3]))
+    np.testing.assert_allclose(q, q_ref, atol=1e-12)
+    np.testing.assert_allclose(v, v_ref, atol=1e-12)
+    rest = Plan.rest(0.0, q0).held(10.3 + 1e-12)  # (no rest segment of 1e-12 s)
+    joined = rest.then(s)
+    validate(joined, n=2, v_max=[2.0, 2.0], a_max=[1.0, 1.0])
+    assert joined.tf == pytest.approx(s.tf)

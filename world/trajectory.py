@@ -200,15 +200,38 @@ class Plan:
             raise PlanError(f"join at t={self.tf:.6g} is not C1 (state mismatch)")
         t = np.concatenate([self.t, other.t[1:] - other.t0 + self.tf])
         return Plan(t=t, q=np.vstack([self.q, other.q]), v=np.vstack([self.v, other.v]),
-                    a=np.vstack([self.a, other.a]))
+                    a=np.vstack([self.a, other.a])).compact()
 
     def shifted(self, dt: float) -> Plan:
-        """The same τ, ``dt`` seconds later (a plan that starts at rest can start any time)."""
-        return Plan(t=self.t + dt, q=self.q, v=self.v, a=self.a)
+        """The same τ, ``dt`` seconds later (a plan that starts at rest can start any time).
+
+        Segments that the shift's rounding leaves without duration are dropped (see
+        :meth:`compact`).
+        """
+        return Plan(t=self.t + dt, q=self.q, v=self.v, a=self.a).compact()
+
+    def compact(self) -> Plan:
+        """τ without its segments of no duration (``t_{i+1} <= t_i`` in floating point).
+
+        Such a segment (a rounding leftover: a DIMT phase of ~1e-16 s, or two times that
+        became equal when added to a large offset) changes nothing of τ, but a plan with one
+        is not strictly increasing in time and the receivers' check would drop it. The
+        segment before it absorbs its (zero) duration.
+        """
+        dt = np.diff(self.t)
+        keep = dt > 0
+        if keep.all():
+            return self
+        idx = np.flatnonzero(keep)
+        if len(idx) == 0:
+            return Plan.rest(float(self.t[0]), self.q[0])
+        t = np.concatenate([self.t[idx], [self.t[-1]]])
+        t[0] = self.t[0]
+        return Plan(t=t, q=self.q[idx].copy(), v=self.v[idx].copy(), a=self.a[idx].copy())
 
     def held(self, t_until: float) -> Plan:
         """τ, then at rest in its final state until ``t_until`` (τ must end at rest)."""
-        if t_until <= self.tf:
+        if t_until <= self.tf + 1e-9:
             return self
         qe, ve = self.end_state()
         if np.any(np.abs(ve) > 1e-9):

@@ -1,0 +1,63 @@
+"""One robot's planning rounds (agent.rounds), in-process: deterministic trees, e-stop recovery.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agent.planning import first_plan
+from agent.rounds import RoundPlanner
+from world.config import load
+from world.messages import PlanLimits, parse_plan
+from world.mission import team_view
+from world.trajectory import emergency_stop
+
+ESTOP = load("configs/estop.toml")
+TEAM = team_view(ESTOP)
+
+
+def test_an_obstacle_learnt_before_the_first_round_is_fine() -> None:
+    rp = RoundPlanner(TEAM, 5)
+    assert rp.learn(ESTOP.world.obstacles)  # the unknown wall, before any round
+    assert rp.rnd == -1 and rp.left == 0
+
+
+def test_a_round_is_the_same_whenever_it_is_restarted() -> None:
+    """Restarting a round mid-way (a plan or an obstacle arrived) gives the tree a round
+    started on that plan would have had: the budget is grown again in the same chunks."""
+    rp_a, rp_b = RoundPlanner(TEAM, 9), RoundPlanner(TEAM, 9)
+    plan, _, _ = first_plan(rp_a.tree, TEAM)
+    assert plan is not None
+    rp_a.start(plan, "p", 3.0, 3, 0.1)
+    rp_a.grow_chunk()
+    rp_a.grow_chunk()  # ... then restarted:
+    rp_a.start(plan, "p", 3.0, 3, 0.1)
+    rp_a.grow_rest()
+    rp_b.start(plan, "p", 3.0, 3, 0.1)
+    rp_b.grow_rest()
+    assert rp_a.tree.size == rp_b.tree.size
+    np.testing.assert_array_equal(rp_a.tree.segments(), rp_b.tree.segments())
+
+
+def test_after_an_estop_the_braked_team_finds_a_valid_way_to_the_goal() -> None:
+    rp = RoundPlanner(TEAM, 11)
+    plan, _, _ = first_plan(rp.tree, TEAM)
+    assert plan is not None
+    stop = emergency_stop(plan, 9.8, TEAM.shape.a_max)
+    assert rp.cost(stop) == float("inf")  # it stops short of the goal
+    rp.learn(ESTOP.world.obstacles)
+    lim = PlanLimits.of(TEAM.shape)
+    for rnd in range(10, 80):
+        rp.start(stop, "estop", float(rnd), rnd, 0.1)
+        assert rp.persistent and rp.t_root == stop.tf
+        rp.grow_rest()
+        cand = rp.finish(stop, float(rnd + 1), 0.1)
+        if cand is not None:
+            break
+    else:
+        raise AssertionError("no way to the goal from the braked state in 70 rounds")
+    assert cand.t_switch >= rnd + 1 + 0.1 - 1e-9 and cand.cost < float("inf")
+    parse_plan(cand.plan.to_dict(), cand.plan.digest(), lim)  # what every receiver checks
+    assert rp.knowledge.checker.plan_free(cand.plan, t_from=cand.t_switch)
+    q, v, _ = cand.plan.state(np.array(cand.t_switch - 1e-6))
+    np.testing.assert_allclose(v, 0.0, atol=1e-9)  # held at rest until the switch
