@@ -122,6 +122,7 @@ class World:
         self.holder = token_holder(seed, self.roster)
         self.faults = sorted(f for f in faults if f.robot in self.roster or f.robot == HOLDER)
         self.token = (0, self.holder)  # (epoch, robot) the robots' events say holds the token
+        self._unreported: set[PlanId] = set()  # named in commands, never reported: not waited
         sc = scen.shape
         self.shape = sc.shape
         self.limits = PlanLimits.of(sc)
@@ -316,7 +317,11 @@ class World:
         while True:
             newest = self._newest_named()
             rec = self.ledger.plans.get(newest) if newest is not None else None
-            if newest is None or rec is not None or time.monotonic() >= deadline:
+            if newest is None or rec is not None:
+                break
+            if time.monotonic() >= deadline:  # never reported (dropped as invalid?): once
+                self._unreported.add(newest)
+                self._event("plan_unreported", plan=newest.to_wire())
                 break
             self._pump(min(0.05, max(0.0, deadline - time.monotonic())))
         if newest is None or rec is None:
@@ -349,7 +354,8 @@ class World:
 
     def _newest_named(self) -> PlanId | None:
         """The newest plan id reported, or named in a live robot's command."""
-        ids = [v.cmd_plan for v in self.robots.values() if v.live and v.cmd_plan is not None]
+        ids = [v.cmd_plan for v in self.robots.values()
+               if v.live and v.cmd_plan is not None and v.cmd_plan not in self._unreported]
         if self.ledger.newest is not None:
             ids.append(self.ledger.newest)
         return max(ids, default=None)
