@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.knowledge import Knowledge
-from agent.planning import MIN_IMPROVEMENT, rrt_settings, start_round
+from agent.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
 from agent.rrt import DimtRRT
 from world.config import Scenario
 from world.geometry import Obstacle
@@ -159,10 +159,11 @@ class RoundPlanner:
             t_switch = max(best.t0, t + lead)
             new = plan.held(t_switch).then(best.shifted(t_switch - best.t0))
         else:
-            if best.t0 != self.t_root or best.tf >= plan.tf - MIN_IMPROVEMENT:
-                return None
             t_switch = self.t_root
-            new = plan.spliced(t_switch, best)
+            spliced = take_improvement(self.tree, plan, t_switch)
+            if spliced is None:
+                return None
+            new = spliced
         cost = self.cost(new)
         if not cost < self.cost(plan) - MIN_IMPROVEMENT:
             return None
