@@ -114,13 +114,12 @@ class Robot:
         self.cfg = cfg or RobotConfig()
         self.seed = seed
         self.holder = token_holder(seed, self.roster)
-        self.has_token = self.holder == self.me
         sc = scen.shape
         self.shape = sc.shape
         self.limits = PlanLimits.of(sc)
         self.gains = gains_of(scen)
         self.knowledge = Knowledge(scen)
-        seed_tree = planner_seed if self.has_token else robot_seed(seed, self.me)
+        seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
         self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
         self.plan: Plan | None = None
@@ -637,8 +636,7 @@ class Robot:
             sent = self._bid_wall.pop(w.round, None)
             if sent is not None and w.epoch == self.proto.epoch:
                 self._latency.append(time.monotonic() - sent)
-            self._do(self.proto.on_winner(w))
-            self._do(self.proto.check_ring(self.node.prev, rnd=max(0, self.rounds.rnd)))
+            self._do(self.proto.on_winner(w))  # (it re-checks my ring gap for a dead holder)
         else:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
 
@@ -676,7 +674,7 @@ class Robot:
         n = self.node
         return {
             "robot": self.me, "incarnation": n.incarnation, "pid": os.getpid(),
-            "holder": self.has_token, "token": {"epoch": self.proto.epoch,
+            "initial_holder": self.holder == self.me, "token": {"epoch": self.proto.epoch,
                                                  "holder": self.proto.holder,
                                                  "stale": self.proto.stale},
             "stop_reason": self.stop_reason,
