@@ -28,7 +28,7 @@ import numpy as np
 from agent.controller import control
 from agent.knowledge import Knowledge
 from agent.planning import first_plan, gains_of, lower_bound, rrt_settings
-from agent.protocol import Commit, Event, SendBid, SendWinner, TokenState
+from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
 from agent.ring import neighbours
 from agent.rounds import Candidate, RoundPlanner
 from world.collision import CollisionChecker
@@ -143,20 +143,7 @@ class Simulation:
             queue += [(r, a) for a in self.tokens[r].end_round(
                 rnd, self.plan_id, None if c is None else c.cost, base_cost, live, t=self.t,
                 deadline=math.inf)]
-        while queue:
-            r, a = queue.pop(0)
-            if isinstance(a, SendBid):
-                for o in live:
-                    if o != r:
-                        queue += [(o, x) for x in self.tokens[o].on_bid(a.bid, r)]
-            elif isinstance(a, SendWinner):
-                for o in live:
-                    if o != r:
-                        queue += [(o, x) for x in self.tokens[o].on_winner(a.winner)]
-            elif isinstance(a, Commit) and r in cands:
-                self._commit(r, cands[r], rnd)
-            elif isinstance(a, Event):
-                self.events.append({"t": self.t, "kind": a.kind, "robot_from": r, **a.fields})
+        self._deliver(queue, live, cands, rnd)
         for r in live:
             self.rounds[r].start(self.plan, self.plan_id, self.t, rnd, self.lead)
             self.rounds[r].grow_rest()
@@ -172,22 +159,36 @@ class Simulation:
                             "reason": "improve", "round": rnd, "cost": self.plan.tf,
                             "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
 
+    def _deliver(self, queue: list[tuple[int, Action]], live: list[int],
+                 cands: dict[int, Candidate], rnd: int) -> None:
+        """Run the token protocol to quiescence over a perfect network: every relay reaches
+        every other live robot at once; a commit takes the author's candidate of the round."""
+        while queue:
+            r, a = queue.pop(0)
+            if isinstance(a, SendBid):
+                for o in live:
+                    if o != r:
+                        queue += [(o, x) for x in self.tokens[o].on_bid(a.bid, r)]
+            elif isinstance(a, SendWinner):
+                for o in live:
+                    if o != r:
+                        queue += [(o, x) for x in self.tokens[o].on_winner(a.winner)]
+            elif isinstance(a, Commit) and r in cands:
+                self._commit(r, cands[r], rnd)
+            elif isinstance(a, Event):
+                self.events.append({"t": self.t, "kind": a.kind, "robot_from": r, **a.fields})
+
     def _failed(self, rid: int) -> None:
         """Robot ``rid`` is gone: the ring closes, the token is regenerated if it held it."""
         self.alive.remove(rid)
-        for r in self.alive:
-            if r not in self.tokens or not self.team:
-                continue
+        if not self.team:
+            return
+        live = [r for r in self.alive if r in self.tokens]
+        rnd = max(0, int(round(self.t / self.scen.planner.round)))
+        for r in live:
             prev, _ = neighbours(self.roster, r, self.alive)
-            for a in self.tokens[r].check_ring(prev, rnd=max(0, int(round(
-                    self.t / self.scen.planner.round)))):
-                if isinstance(a, SendWinner):
-                    for o in self.alive:
-                        if o != r and o in self.tokens:
-                            self.tokens[o].on_winner(a.winner)
-                elif isinstance(a, Event):
-                    self.events.append({"t": self.t, "kind": a.kind, "robot_from": r,
-                                        **a.fields})
+            self._deliver([(r, a) for a in self.tokens[r].check_ring(prev, rnd=rnd)], live, {},
+                          rnd)
 
     # ---------- one tick ----------
     def step(self) -> None:
