@@ -25,6 +25,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from itertools import repeat
 from typing import Any
 
 import msgpack
@@ -177,20 +178,11 @@ def _check_tree(obj: Any, depth: int = 0) -> None:
     if isinstance(obj, float):
         if not _isfinite(obj):
             raise WireError(DropReason.NONFINITE, "non-finite float")
-    elif isinstance(obj, dict):
-        for k, v in obj.items():
-            if type(k) is not str and not isinstance(k, str):
+    elif isinstance(obj, dict | list | tuple):
+        is_map = isinstance(obj, dict)
+        for k, v in (obj.items() if is_map else zip(repeat(None), obj)):
+            if is_map and type(k) is not str and not isinstance(k, str):
                 raise WireError(DropReason.BAD_FIELD, "map key is not a str")
-            tv = type(v)
-            if tv in plain:
-                continue
-            if tv is float and leaf:
-                if not _isfinite(v):
-                    raise WireError(DropReason.NONFINITE, "non-finite float")
-                continue
-            _check_tree(v, depth + 1)
-    elif isinstance(obj, list | tuple):
-        for v in obj:
             tv = type(v)
             if tv in plain:
                 continue
