@@ -19,7 +19,7 @@ print('\n'.join(p['build-system']['requires'] + ['wheel'] + p['project']['depend
 
 FROM ${BASE}
 ENV VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 NUMBA_CACHE_DIR=/opt/numba-cache
 RUN python3 -m venv /opt/venv \
  && (id ringfence >/dev/null 2>&1 || useradd --create-home --uid 1000 ringfence)
 WORKDIR /opt/ringfence
@@ -33,9 +33,12 @@ COPY viz ./viz
 COPY ringfence ./ringfence
 COPY configs ./configs
 COPY README.md ./
+# importing agent.rrt and world.collision compiles the numba kernels (world/jit.py) into
+# NUMBA_CACHE_DIR once, here, so that no container compiles them at start
 RUN pip install --no-cache-dir --no-deps --no-build-isolation . \
- && python3 -c "import agent, world, viz, ringfence, zenoh, numpy, scipy" \
- && rm -rf build *.egg-info && mkdir -p /out && chown ringfence /out
+ && python3 -c "import agent, world, viz, ringfence, zenoh, numpy, scipy, agent.rrt, world.collision" \
+ && rm -rf build *.egg-info && mkdir -p /out && chown ringfence /out \
+ && chown -R ringfence /opt/numba-cache
 USER ringfence
 ENTRYPOINT ["python3", "-m"]
 CMD ["ringfence.cli", "--help"]

@@ -22,19 +22,25 @@ chosen to meet ``T`` exactly.
 Tie handling: where ``Tmin`` is discontinuous (same-sign velocities at the tie) a
 rounded tie counts as the tie (see :data:`TIE_RTOL`); everything else is computed exactly.
 
-All functions are pure numpy and broadcast; nothing expensive is validated (only
-:func:`profile` checks a caller-given ``T``, for a single state).
+The public functions take numpy arrays and broadcast; the per-element work is compiled
+(:mod:`world.jit`: numba, IEEE arithmetic), since the planner calls them on a few elements
+at a time millions of times.  Nothing expensive is validated (only :func:`profile` checks a
+caller-given ``T``, for a single state).
 """
 
 from __future__ import annotations
 
-import threading
+import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from world.jit import R1, R2, helper, njit
+
 __all__ = [
     "evaluate_1d",
+    "nearest",
     "fixed_time_1d",
     "infeasible_interval",
     "integrate",
@@ -66,147 +72,170 @@ def _f(x: ArrayLike) -> FloatArray:
 
 
 _TINY = 1e-300
-#: Elements (columns x dimensions) per block in :func:`sync_time`: keeps the work buffers
-#: cache-resident.
-_BLOCK_ELEMS = 32768
-_N_FLOAT = 17
-_N_BOOL = 5
+_F2 = numba.float64[:, :]
+_F1 = numba.float64[:]
 
 
-class _Workspace:
-    """Preallocated float/bool buffers, so that the kernel allocates nothing per call.
+@helper
+def _tmin(p0: float, v0: float, p1: float, v1: float, vmax: float, amax: float):
+    """``Tmin`` of one dimension and its infeasible interval ``(lo, hi)``, valid if ``has``.
 
-    Allocating and freeing a few dozen 100-kB temporaries per block makes numpy fault in
-    fresh pages again and again (malloc returns them to the OS); reusing buffers keeps
-    :func:`sync_time` fast and its timing steady.
+    The bang-bang and bang-coast-bang times share one formula: with ``s = |vp|`` and
+    ``w = min(s, V)``, ``Tmin = (w + s²/w − σ(v0 + v1)) / a`` (``w = s`` gives
+    ``(2s − σ(v0 + v1))/a``; ``w = V`` gives the two ramps plus the coast).
     """
-
-    __slots__ = ("f", "b", "shape")
-
-    def __init__(self, shape: tuple[int, ...]) -> None:
-        self.shape = shape
-        self.f = [np.empty(shape) for _ in range(_N_FLOAT)]
-        self.b = [np.empty(shape, dtype=bool) for _ in range(_N_BOOL)]
-
-    def view(self, k: int) -> _Workspace:
-        """The first ``k`` columns of a 2-D workspace (no copy)."""
-        if k == self.shape[1]:
-            return self
-        ws = _Workspace.__new__(_Workspace)
-        ws.shape = (self.shape[0], k)
-        ws.f = [x[:, :k] for x in self.f]
-        ws.b = [x[:, :k] for x in self.b]
-        return ws
-
-
-_LOCAL = threading.local()
-
-
-def _block_workspace(n: int, k: int) -> _Workspace:
-    """Thread-local cached workspace of at least ``(n, k)``, viewed as ``(n, k)``."""
-    ws = getattr(_LOCAL, "ws", None)
-    if ws is None or ws.shape[0] != n or ws.shape[1] < k:
-        ws = _Workspace((n, k))
-        _LOCAL.ws = ws
-    return ws.view(k)
-
-
-def _kernel(
-    p0: FloatArray,
-    v0: FloatArray,
-    p1: FloatArray,
-    v1: FloatArray,
-    vmax: FloatArray,
-    amax: FloatArray,
-    ws: _Workspace,
-    interval: bool = True,
-) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Elementwise ``Tmin`` and the infeasible interval ``(lo, hi)`` valid where ``has``.
-
-    Inputs broadcast to ``ws.shape``; every result lives in ``ws`` (valid until its next
-    use).  Written for speed: no allocation, no ``np.where``.  The bang-bang and
-    bang-coast-bang times share one formula: with ``s = |vp|`` and ``w = min(s, V)``,
-    ``Tmin = (w + s²/w − σ(v0 + v1)) / a`` (``w = s`` gives ``(2s − σ(v0 + v1))/a``;
-    ``w = V`` gives the two ramps plus the coast).
-    """
-    f, b = ws.f, ws.b
-    tmp, btmp = f[0], b[0]
-    inv_a = np.divide(1.0, amax, out=f[1])
-    d = np.subtract(p1, p0, out=f[2])
-    ramp = np.subtract(v1, v0, out=f[3])
-    np.abs(ramp, out=ramp)
-    ramp *= inv_a  # |v1 − v0| / a
-    vsum = np.add(v0, v1, out=f[4])
-    h = np.multiply(vsum, ramp, out=f[5])
-    h *= 0.5  # (v0 + v1)|v1 − v0| / (2a)
-    extra = np.subtract(d, h, out=f[6])
-    sq = np.multiply(v0, v0, out=f[7])
-    sq += np.multiply(v1, v1, out=tmp)
-    sq *= 0.5  # (v0² + v1²)/2
-    tol = np.abs(d, out=f[8])
-    tol += np.abs(h, out=tmp)
-    tol *= TIE_RTOL
-    scale = np.multiply(sq, inv_a, out=f[9])
-    scale *= 2.0
-    scale += np.abs(p0, out=tmp)
-    scale += np.abs(p1, out=tmp)
-    scale *= _EPS
-    tol += scale  # rounding of the inputs: ε(|p0| + |p1| + (v0² + v1²)/a)
-    same = np.greater(np.multiply(v0, v1, out=tmp), 0.0, out=b[1])
-    sigma = np.copysign(1.0, extra, out=f[10])
+    inv_a = 1.0 / amax
+    d = p1 - p0
+    ramp = abs(v1 - v0) * inv_a  # |v1 − v0| / a
+    vsum = v0 + v1
+    h = vsum * ramp * 0.5  # (v0 + v1)|v1 − v0| / (2a)
+    extra = d - h
+    sq = (v0 * v0 + v1 * v1) * 0.5  # (v0² + v1²)/2
+    # rounding of the inputs: ε(|p0| + |p1| + (v0² + v1²)/a)
+    tol = (abs(d) + abs(h)) * TIE_RTOL + (sq * inv_a * 2.0 + abs(p0) + abs(p1)) * _EPS
+    same = v0 * v1 > 0.0
+    sigma = math.copysign(1.0, extra)
+    sv0 = sigma * v0
     # snap only on the far (discontinuous) side; the near side is continuous down to the tie
-    tie = np.less_equal(np.abs(extra, out=tmp), tol, out=b[2])
-    tie &= same
-    sv0 = np.multiply(sigma, v0, out=f[11])  # σ v0
-    tie &= np.less(sv0, 0.0, out=btmp)
-    tie |= np.equal(extra, 0.0, out=btmp)
-    r = np.multiply(sigma, d, out=f[12])
-    r *= amax
-    r += sq
+    tie = (abs(extra) <= tol and same and sv0 < 0.0) or extra == 0.0
     # vp² = σ a d + (v0² + v1²)/2.  |vp| >= σv0, σv1 holds exactly (both ramps take t >= 0);
     # enforce it under rounding (r is left untouched, and exact, when it already holds).
-    floor = np.maximum(sv0, np.multiply(sigma, v1, out=tmp), out=f[13])
-    np.maximum(floor, 0.0, out=floor)
-    floor *= floor
-    np.maximum(r, floor, out=r)
-    s = np.sqrt(r, out=f[13])
-    w = np.minimum(s, vmax, out=f[14])
-    np.maximum(w, _TINY, out=w)
-    t = np.divide(r, w, out=f[15])
-    t += w
-    t -= np.multiply(sigma, vsum, out=tmp)
-    t *= inv_a
-    np.maximum(t, ramp, out=t)  # |v1 − v0|/a is a lower bound (cancellation above)
-    np.copyto(t, ramp, where=tie)  # the tie is a single ramp
-    if not interval:
-        return t, t, t, tie
-    ad = np.abs(d, out=f[5])
-    ad *= amax
-    g = np.subtract(sq, ad, out=f[6])  # vm² = (v0² + v1²)/2 − a|d|
-    has = np.greater(sv0, 0.0, out=b[3])
-    has |= tie
-    has &= same
-    has &= np.greater_equal(g, 0.0, out=btmp)
-    np.maximum(g, 0.0, out=g)
-    vm2 = np.sqrt(g, out=g)
-    vm2 *= 2.0
-    speed = np.abs(v0, out=f[7])
-    speed += np.abs(v1, out=tmp)
-    lo = np.subtract(speed, vm2, out=f[8])
-    lo *= inv_a
-    np.maximum(lo, t, out=lo)  # mathematically lo >= Tmin; keeps Tmin out of its own interval
-    hi = np.add(speed, vm2, out=f[9])
-    hi *= inv_a
-    np.maximum(hi, lo, out=hi)
+    r = sigma * d * amax + sq
+    floor = max(max(sv0, sigma * v1), 0.0)
+    r = max(r, floor * floor)
+    s = math.sqrt(r)
+    w = max(min(s, vmax), _TINY)
+    t = (r / w + w - sigma * vsum) * inv_a
+    t = max(t, ramp)  # |v1 − v0|/a is a lower bound (cancellation above)
+    if tie:
+        t = ramp  # the tie is a single ramp
+    g = sq - abs(d) * amax  # vm² = (v0² + v1²)/2 − a|d|
+    has = (sv0 > 0.0 or tie) and same and g >= 0.0
+    vm2 = math.sqrt(max(g, 0.0)) * 2.0
+    speed = abs(v0) + abs(v1)
+    lo = max((speed - vm2) * inv_a, t)  # mathematically lo >= Tmin: keeps Tmin outside
+    hi = max((speed + vm2) * inv_a, lo)
     return t, lo, hi, has
 
 
-def _analyze(
-    args: list[FloatArray], interval: bool = True
-) -> tuple[tuple[int, ...], FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-    """:func:`_kernel` on arbitrary broadcasting inputs, with a one-off workspace."""
+@helper
+def _el(x, i):
+    """Element ``i`` of a flat argument, or its only element (a broadcast constant)."""
+    return x[i] if x.shape[0] > 1 else x[0]
+
+
+@helper
+def _row(x, i):
+    """Row index ``i`` of a ``(m, n)`` argument, or 0 for a ``(1, n)`` one (broadcast)."""
+    return i if x.shape[0] > 1 else 0
+
+
+@njit(numba.void(R1, R1, R1, R1, R1, R1, _F1, _F1, _F1, numba.boolean[:]))
+def _tmin_all(p0, v0, p1, v1, vmax, amax, t, lo, hi, has):
+    """:func:`_tmin` elementwise over flat arrays (length k, or 1: the same for all), results
+    written into ``t, lo, hi, has``."""
+    for i in range(t.shape[0]):
+        t[i], lo[i], hi[i], has[i] = _tmin(_el(p0, i), _el(v0, i), _el(p1, i), _el(v1, i),
+                                           _el(vmax, i), _el(amax, i))
+
+
+@helper
+def _sync_pair(q0, v0, q1, v1, vmax, amax, lo, hi, has, limit, best) -> float:
+    """Synchronized time from ``(q0, v0)`` to ``(q1, v1)`` (rows of n; ``lo, hi, has``:
+    scratch of n), or ``inf`` as soon as it is certain to exceed ``limit`` or to reach
+    ``best`` (every partial ``max Tminᵢ`` is a lower bound: raising only increases it)."""
+    n = lo.shape[0]
+    tt = 0.0
+    any_has = False
+    for j in range(n):
+        t, lo[j], hi[j], has[j] = _tmin(q0[j], v0[j], q1[j], v1[j], vmax[j], amax[j])
+        tt = max(tt, t)
+        if tt > limit or tt >= best:
+            return math.inf
+        any_has = any_has or has[j]
+    if any_has:
+        for _ in range(n):  # T ← the largest upper end of an interval that contains it
+            raised = -1.0
+            for j in range(n):
+                if has[j] and lo[j] < tt < hi[j]:
+                    raised = max(raised, hi[j])
+            if raised < 0.0:
+                break
+            tt = max(tt, raised)
+    return math.inf if tt > limit or tt >= best else tt
+
+
+@njit(numba.void(R2, R2, R2, R2, R2, R2, _F1))
+def _sync_rows(q0, v0, q1, v1, vmax, amax, out):
+    """:func:`sync_time` of ``(m, n)`` rows; an argument of one row ``(1, n)`` is broadcast."""
+    n = q0.shape[1]
+    lo, hi = np.empty(n), np.empty(n)
+    has = np.empty(n, np.bool_)
+    for i in range(out.shape[0]):
+        out[i] = _sync_pair(q0[_row(q0, i)], v0[_row(v0, i)], q1[_row(q1, i)], v1[_row(v1, i)],
+                            vmax[_row(vmax, i)], amax[_row(amax, i)], lo, hi, has, math.inf,
+                            math.inf)
+
+
+@njit(numba.void(R2, R2, R1, numba.int64, R2, R2, R1, R1, numba.int64[:], _F1))
+def _nearest_rows(q, v, radius, start, qs, vs, vmax, amax, idx, t_out):
+    n = q.shape[1]
+    lo, hi = np.empty(n), np.empty(n)
+    has = np.empty(n, np.bool_)
+    for b in range(qs.shape[0]):
+        best, k = math.inf, -1
+        for i in range(start, q.shape[0]):
+            t = _sync_pair(q[i], v[i], qs[b], vs[b], vmax, amax, lo, hi, has, radius[i], best)
+            if t < best:
+                best, k = t, i
+        idx[b], t_out[b] = k, best
+
+
+def nearest(q: FloatArray, v: FloatArray, radius: FloatArray, qs: FloatArray, vs: FloatArray,
+            v_max: FloatArray, a_max: FloatArray, start: int = 0
+            ) -> tuple[NDArray[np.int64], FloatArray]:
+    """Nearest node by DIMT for each query: ``argmin_i sync_time(x_i, x_b)`` over the nodes
+    ``i >= start`` of ``q, v (m, n)`` with ``sync_time <= radius[i]`` (the first on ties).
+
+    ``qs, vs (B, n)`` queries -> ``(index (B,), time (B,))``; index -1 and time ``inf``
+    where no node qualifies. The same times as :func:`sync_time`, computed only as far as
+    they can still win (a partial ``max Tminᵢ`` already above the best so far, or above the
+    node's radius, ends that pair).
+    """
+    qs, vs = np.atleast_2d(_f(qs)), np.atleast_2d(_f(vs))
+    idx, t = np.empty(len(qs), np.int64), np.empty(len(qs))
+    _nearest_rows(q, v, radius, start, qs, vs, _f(v_max), _f(a_max), idx, t)
+    return idx, t
+
+
+def _flat(args: list[FloatArray]) -> tuple[tuple[int, ...], list[FloatArray]]:
+    """The broadcast shape of ``args`` and each of them flat: of its full size, or of one
+    element (a constant, broadcast by the kernels)."""
     shape = np.broadcast_shapes(*(x.shape for x in args))
-    return (shape, *_kernel(*args, ws=_Workspace(shape), interval=interval))
+    return shape, [x.reshape(-1) if x.size == 1 or x.shape == shape
+                   else np.broadcast_to(x, shape).reshape(-1) for x in args]
+
+
+def _rows(x: FloatArray, shape: tuple[int, ...], m: int) -> FloatArray:
+    """``x`` as ``(m, n)`` rows of the broadcast ``shape = (..., n)``, or as one ``(1, n)`` row
+    when it is the same for every row (the kernels broadcast it)."""
+    n = shape[-1]
+    if x.shape == shape:
+        return x if x.ndim == 2 else x.reshape(m, n)
+    if x.ndim == 1 and x.shape[0] == n:
+        return x[None]
+    if x.size == n:
+        return x.reshape(1, n)
+    return np.broadcast_to(x, shape).reshape(m, n)
+
+
+def _analyze(args: list[FloatArray]):
+    """``(shape, Tmin, lo, hi, has)`` elementwise for broadcasting inputs."""
+    shape, flat = _flat(args)
+    k = math.prod(shape)
+    t, lo, hi, has = np.empty(k), np.empty(k), np.empty(k), np.empty(k, bool)
+    _tmin_all(*flat, t, lo, hi, has)
+    return shape, t.reshape(shape), lo.reshape(shape), hi.reshape(shape), has.reshape(shape)
 
 
 def min_time(
@@ -221,7 +250,7 @@ def min_time(
     All arguments broadcast (e.g. ``(..., n)`` states against ``(n,)`` limits); the result
     has the broadcast shape.  Requires ``|v0|, |v1| <= V`` and ``a > 0``.
     """
-    _, t, _, _, _ = _analyze([_f(x) for x in (p0, v0, p1, v1, v_max, a_max)], interval=False)
+    _, t, _, _, _ = _analyze([_f(x) for x in (p0, v0, p1, v1, v_max, a_max)])
     return t
 
 
@@ -239,61 +268,74 @@ def infeasible_interval(
     return np.where(has, lo, np.nan), np.where(has, hi, np.nan)
 
 
-def _rows(x: FloatArray, shape: tuple[int, ...], m: int) -> FloatArray:
-    """``x`` broadcast to ``shape = (..., n)`` as ``(m, n)``, or ``(1, n)`` if constant."""
-    n = shape[-1]
-    if x.ndim <= 1 or all(k == 1 for k in x.shape[:-1]):
-        return np.broadcast_to(x.reshape(x.shape[-1:]) if x.ndim > 1 else x, (n,)).reshape(1, n)
-    return np.broadcast_to(x, shape).reshape(m, n)
-
-
-def _sync_block(args: list[FloatArray], ws: _Workspace) -> FloatArray:
-    """:func:`sync_time` on one block of ``(n, k)`` (or ``(n, 1)``) columns; returns ``(k,)``."""
-    t, lo, hi, has = _kernel(*args, ws=ws)
-    n = ws.shape[0]
-    tt = np.maximum.reduce(t, axis=0)
-    if not has.any():
-        return tt
-    inside = ws.b[4]
-    raised = ws.f[16]
-    for _ in range(n):
-        np.less(lo, tt, out=inside)
-        inside &= np.less(tt, hi, out=ws.b[0])
-        inside &= has
-        if not inside.any():
-            break
-        np.multiply(inside, hi, out=raised)
-        np.maximum(tt, np.maximum.reduce(raised, axis=0), out=tt)
-    return tt
-
-
 def sync_time(
     q0: ArrayLike, v0: ArrayLike, q1: ArrayLike, v1: ArrayLike, v_max: ArrayLike, a_max: ArrayLike
 ) -> FloatArray:
     """Synchronized minimum time of ``(..., n)`` states; returns shape ``(...)``.
 
     ``T = maxᵢ Tminᵢ``; while ``loᵢ < T < hiᵢ`` for some dimension, ``T ← hiᵢ`` (the largest
-    such upper end; at most ``n`` rounds).  Fully vectorized over the leading axes; the work
-    is done on a transposed ``(n, m)`` layout in cache-sized blocks with reused buffers.
+    such upper end; at most ``n`` rounds).  One compiled loop over the pairs; arguments that
+    broadcast along the leading axes (one query state against a tree) are not copied.
     """
     args = [_f(x) for x in (q0, v0, q1, v1, v_max, a_max)]
     shape = np.broadcast_shapes(*(x.shape for x in args))
-    n = shape[-1]
     lead = shape[:-1]
-    m = int(np.prod(lead)) if lead else 1
+    m = math.prod(lead)
     rows = [_rows(x, shape, m) for x in args]
-    # Transposed (n, block) layout: long inner loops, cache-resident buffers.
-    consts = [r.T if r.shape[0] == 1 else None for r in rows]
     out = np.empty(m)
-    step = max(256, _BLOCK_ELEMS // max(n, 1))
-    for j in range(0, m, step):
-        k = min(step, m - j)
-        blk = [
-            c if c is not None else np.ascontiguousarray(r[j : j + k].T)
-            for c, r in zip(consts, rows, strict=True)
-        ]
-        out[j : j + k] = _sync_block(blk, _block_workspace(n, min(step, m)).view(k))
+    _sync_rows(*rows, out)
     return out.reshape(lead)
+
+
+@helper
+def _fixed(p0, v0, p1, v1, vm, am, T, clip, dur, acc, k):
+    """:func:`fixed_time_1d` of one dimension, written into ``dur[k], acc[k]`` (3 pieces)."""
+    if not T > 0.0:
+        for j in range(3):
+            dur[k, j] = 0.0
+            acc[k, j] = 0.0
+        return
+    tt = T
+    d = p1 - p0
+    dv = v1 - v0
+    b = 2.0 * d - (v0 + v1) * tt
+    disc = math.hypot(b, tt * dv)  # √(b² + T²(v1 − v0)²) without under/overflow
+    if b > 0.0:
+        sgn = 1.0
+    elif b < 0.0:
+        sgn = -1.0
+    else:
+        sgn = 1.0 if dv > 0.0 else (-1.0 if dv < 0.0 else 0.0)
+    alpha = (b + sgn * disc) / tt / tt  # (not / T²: no underflow for tiny T)
+    if clip:
+        alpha = min(max(alpha, -am), am)
+    t1 = 0.5 * (tt + dv / alpha) if alpha != 0.0 else tt
+    t1 = min(max(t1, 0.0), tt)
+    vp = v0 + alpha * t1
+    if abs(vp) > vm:
+        sv = 1.0 if alpha >= 0.0 else -1.0
+        vc = sv * vm
+        num = (vc - v0) * (vc - v0) + (vc - v1) * (vc - v1)
+        ap = 0.0
+        if num > 0.0:
+            ap = num / (2.0 * (vm * tt - sv * d))
+            if clip and (ap > am or ap < 0.0):
+                ap = am
+        apd = ap if ap > 0.0 else 1.0
+        u1 = abs(vc - v0) / apd if num > 0.0 else 0.0
+        u3 = abs(vc - v1) / apd if num > 0.0 else 0.0
+        dur[k, 0], dur[k, 1], dur[k, 2] = u1, max(tt - u1 - u3, 0.0), u3
+        acc[k, 0], acc[k, 1], acc[k, 2] = sv * ap, 0.0, -sv * ap
+    else:
+        dur[k, 0], dur[k, 1], dur[k, 2] = t1, 0.0, tt - t1
+        acc[k, 0], acc[k, 1], acc[k, 2] = alpha, 0.0, -alpha
+
+
+@njit(numba.void(R1, R1, R1, R1, R1, R1, R1, numba.boolean, _F2, _F2))
+def _fixed_all(p0, v0, p1, v1, vm, am, T, clip, dur, acc):
+    for k in range(dur.shape[0]):
+        _fixed(_el(p0, k), _el(v0, k), _el(p1, k), _el(v1, k), _el(vm, k), _el(am, k),
+               _el(T, k), clip, dur, acc, k)
 
 
 def fixed_time_1d(
@@ -324,57 +366,31 @@ def fixed_time_1d(
     ``clip=False`` returns the raw least acceleration (> ``a`` inside an infeasible
     interval).
     """
-    p0a, v0a, p1a, v1a, vm, am, ta = np.broadcast_arrays(
-        *(_f(x) for x in (p0, v0, p1, v1, v_max, a_max, T))
-    )
-    d = p1a - p0a
-    dv = v1a - v0a
-    pos = ta > 0.0
-    tt = np.where(pos, ta, 1.0)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        b = 2.0 * d - (v0a + v1a) * tt
-        disc = np.hypot(b, tt * dv)  # √(b² + T²(v1 − v0)²) without under/overflow
-        sgn = np.where(b > 0.0, 1.0, np.where(b < 0.0, -1.0, np.sign(dv)))
-        alpha = (b + sgn * disc) / tt / tt  # (not / T²: no underflow for tiny T)
-        if clip:
-            alpha = np.clip(alpha, -am, am)
-        nz = alpha != 0.0
-        t1 = np.clip(np.where(nz, 0.5 * (tt + dv / np.where(nz, alpha, 1.0)), tt), 0.0, tt)
-        vp = v0a + alpha * t1
-        over = np.abs(vp) > vm
-        sv = np.where(alpha >= 0.0, 1.0, -1.0)
-        vc = sv * vm
-        num = (vc - v0a) ** 2 + (vc - v1a) ** 2
-        den = 2.0 * (vm * tt - sv * d)
-        ok = over & (num > 0.0)
-        ap = np.where(ok, num / np.where(ok, den, 1.0), 0.0)
-        if clip:
-            ap = np.where(ok & ((ap > am) | (ap < 0.0)), am, ap)
-        apd = np.where(ap > 0.0, ap, 1.0)
-        u1 = np.where(ok, np.abs(vc - v0a) / apd, 0.0)
-        u3 = np.where(ok, np.abs(vc - v1a) / apd, 0.0)
-    u2 = np.maximum(tt - u1 - u3, 0.0)
+    shape, flat = _flat([_f(x) for x in (p0, v0, p1, v1, v_max, a_max, T)])
+    k = math.prod(shape)
+    dur, acc = np.empty((k, 3)), np.empty((k, 3))
+    _fixed_all(*flat, bool(clip), dur, acc)
+    return dur.reshape(shape + (3,)), acc.reshape(shape + (3,))
 
-    durations = np.stack(
-        [
-            np.where(over, u1, t1),
-            np.where(over, u2, 0.0),
-            np.where(over, u3, tt - t1),
-        ],
-        axis=-1,
-    )
-    acc = np.stack(
-        [
-            np.where(over, sv * ap, alpha),
-            np.zeros_like(alpha),
-            np.where(over, -sv * ap, -alpha),
-        ],
-        axis=-1,
-    )
-    zero = ~pos[..., None]
-    durations = np.where(zero, 0.0, durations)
-    acc = np.where(zero, 0.0, acc)
-    return durations, acc
+
+@helper
+def profile_state_1d(p0, v0, u1, u2, u3, a1, a3, s):
+    """Position and velocity at ``s`` of one dimension's three-piece profile."""
+    s1 = min(s, u1)
+    s2 = min(max(s - u1, 0.0), u2)
+    s3 = max(s - u1 - u2, 0.0)
+    s3c = min(s3, u3)
+    vb = v0 + a1 * s1
+    q = p0 + v0 * s1 + 0.5 * a1 * s1 * s1 + vb * (s2 + s3) + 0.5 * a3 * s3c * (2 * s3 - s3c)
+    return q, vb + a3 * s3c
+
+
+@njit(numba.void(R1, R1, R2, R2, R1, _F2, _F2))
+def _profile_states(p0, v0, dur, acc, s, q, v):
+    for i in range(s.shape[0]):
+        for j in range(p0.shape[0]):
+            q[i, j], v[i, j] = profile_state_1d(p0[j], v0[j], dur[j, 0], dur[j, 1],
+                                                dur[j, 2], acc[j, 0], acc[j, 2], s[i])
 
 
 def evaluate_1d(
@@ -395,6 +411,19 @@ def evaluate_1d(
     s3c = np.minimum(s3, u3)
     vb = v0 + a1 * s1
     return p0 + v0 * s1 + 0.5 * a1 * s1 * s1 + vb * (s2 + s3) + 0.5 * a3 * s3c * (2 * s3 - s3c)
+
+
+def profile_states(p0: FloatArray, v0: FloatArray, durations: FloatArray, acc: FloatArray,
+                   s: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """``(q, q̇)`` at offsets ``s (k,)`` of one state's per-dimension three-piece profiles.
+
+    ``p0, v0 (n,)``, ``durations, acc (n, 3)`` (:func:`fixed_time_1d` of one state) ->
+    two ``(k, n)`` arrays; after the last piece the state continues at the final velocity.
+    """
+    s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+    q, v = np.empty((len(s), len(p0))), np.empty((len(s), len(p0)))
+    _profile_states(p0, v0, durations, acc, s, q, v)
+    return q, v
 
 
 def profile(
@@ -424,8 +453,7 @@ def profile(
     if q0a.ndim != 1:
         raise ValueError(f"profile expects single (n,) states, got shape {q0a.shape}")
     n = q0a.shape[0]
-    cols = [x.reshape(n, 1) for x in (q0a, v0a, q1a, v1a, vm, am)]
-    t_sync = float(_sync_block(cols, _Workspace((n, 1)))[0])
+    t_sync = float(sync_time(q0a, v0a, q1a, v1a, vm, am))
     if T is None:
         t_total = t_sync
     else:
@@ -433,7 +461,7 @@ def profile(
         slack = T_RTOL * max(t_total, t_sync, 1e-300)
         if t_total < t_sync - slack:
             raise ValueError(f"T = {t_total!r} is below the synchronized minimum {t_sync!r}")
-        _, _, lo, hi, has = _analyze(cols)
+        _, _, lo, hi, has = _analyze([q0a, v0a, q1a, v1a, vm, am])
         bad = has & (lo + slack < t_total) & (t_total < hi - slack)
         if bad.any():
             i = int(np.flatnonzero(bad.ravel())[0])
@@ -444,6 +472,18 @@ def profile(
     if t_total <= 0.0:
         return np.zeros(0), np.zeros((0, n))
     dur3, acc3 = fixed_time_1d(q0a, v0a, q1a, v1a, vm, am, t_total)
+    return merge_pieces(dur3, acc3, t_total)
+
+
+def merge_pieces(dur3: FloatArray, acc3: FloatArray, t_total: float
+                 ) -> tuple[FloatArray, FloatArray]:
+    """One synchronized profile from per-dimension three-piece ones of duration ``t_total``.
+
+    ``dur3, acc3 (n, 3)`` (:func:`fixed_time_1d`) -> ``durations (k,)``, ``acc (k, n)``: the
+    switch times of all dimensions merged, pieces shorter than :data:`PIECE_TOL` absorbed.
+    """
+    if t_total <= 0.0:
+        return np.zeros(0), np.zeros((0, dur3.shape[0]))
     c1 = dur3[:, 0]
     c2 = dur3[:, 0] + dur3[:, 1]
     cuts = np.sort(np.concatenate([c1, c2]))

@@ -35,12 +35,36 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent import dimt
+from agent.rrt_kernels import chunk_states, first_blocked
 from world.collision import CollisionChecker
-from world.trajectory import Plan, braking_states
+from world.trajectory import Plan
 
 CHUNK = 8  # nodes checked per vectorized collision call while extending
 POOL = 256  # configurations drawn per vectorized rejection-sampling batch
 BATCH = 16  # samples screened together (lines 5–8 vectorized over the batch)
+
+
+@dataclass(frozen=True, eq=False)
+class _Path:
+    """One extension's DIMT path: from ``node`` (``cost0`` after the root) to ``(q1, v1)``
+    in ``T``, per dimension the three pieces ``dur, acc (n, 3)`` of
+    :func:`agent.dimt.fixed_time_1d`; ``dt`` is its sweep step ``δt`` (from its peak speeds)."""
+
+    node: int
+    cost0: float
+    q0: np.ndarray
+    v0: np.ndarray
+    dur: np.ndarray
+    acc: np.ndarray
+    T: float
+    dt: float
+    q1: np.ndarray
+    v1: np.ndarray
+
+    def plan(self, root_t: float) -> Plan:
+        """The path as a plan ``τ`` starting at its node's time."""
+        durations, acc = dimt.merge_pieces(self.dur, self.acc, self.T)
+        return Plan.from_controls(root_t + self.cost0, self.q0, self.v0, durations, acc)
 
 
 @dataclass(frozen=True)
@@ -85,8 +109,11 @@ class DimtRRT:
         self._cost = np.zeros(cap)
         self._parent = np.full(cap, -1, dtype=np.int64)
         self._domain = np.full(cap, np.inf)  # DIMT radius a node still extends toward
-        # edge into each node: (the extension's DIMT path, t_parent, t_node), windowed lazily
-        self._edges: list[tuple[Plan, float, float] | None] = []
+        # edge into each node k: offsets (s_a, s_b) along the DIMT path of extension
+        # _edge_path[k] (an index into _paths), windowed only when a solution is built
+        self._edge_path = np.full(cap, -1, dtype=np.int64)
+        self._edge_s = np.zeros((cap, 2))
+        self._paths: list[_Path] = []
         self.size = 0
         self.root_t = 0.0
         self.best: Plan | None = None  # best τ* found from the current root
@@ -108,7 +135,7 @@ class DimtRRT:
         self.root_t = float(t_root)
         self._q[0], self._v[0], self._cost[0], self._parent[0] = q_root, v_root, 0.0, -1
         self._domain[0] = np.inf
-        self._edges = [None]
+        self._paths = []
         self.size = 1
         self.best = None
         self.stats.resets += 1
@@ -173,46 +200,21 @@ class DimtRRT:
         self._pool = list(free[::-1])
 
     # ---------- line 7: sat ----------
-    def steer(self, t0: float, q0: np.ndarray, v0: np.ndarray, q1: np.ndarray,
-              v1: np.ndarray) -> Plan:
-        """The DIMT trajectory from ``(q0, v0)`` at ``t0`` to ``(q1, v1)``.
+    def steer(self, near: int, q1: np.ndarray, v1: np.ndarray) -> _Path | None:
+        """The DIMT trajectory from node ``near`` to ``(q1, v1)`` (None if they coincide).
 
         ``sat`` of Algorithm 1 is its first Δt; repeating ``sat`` from each ``x_new`` follows
         consecutive Δt windows of it, which is how the extension loop uses it (in chunks).
         """
-        durations, acc = dimt.profile(q0, v0, q1, v1, self.v_max, self.a_max)
-        return Plan.from_controls(t0, q0, v0, durations, acc)
-
-    def _first_blocked(self, path: Plan, t_nodes: np.ndarray, q_nodes: np.ndarray,
-                       v_nodes: np.ndarray) -> int:
-        """Line 8 for a chunk of nodes: index of the first node whose edge sweep or whose
-        maximum-braking continuation collides (``len(t_nodes)`` if none).
-
-        One collision call for both: the sweep of the chunk's edges and every node's braking
-        continuation, sampled at the finest sweep step ``δt`` of the chunk's velocities.
-        """
-        ch = self.checker
-        t_lo = t_nodes[0] - self.settings.step
-        times = ch.sweep_times(path.window(max(t_lo, path.t0), t_nodes[-1]))
-        qs = path.state(times)[0]
-        k = len(t_nodes)
-        stop = float(np.max(np.abs(v_nodes) / self.a_max))
-        j = 0
-        if stop > 0:
-            dt = float(np.min(ch.sweep_step(np.abs(v_nodes))))
-            j = max(2, int(np.ceil(stop / dt)) + 1)
-            qb = braking_states(q_nodes, v_nodes, self.a_max, np.linspace(0.0, stop, j))
-            qs = np.concatenate([qs, qb.reshape(-1, qb.shape[-1])])
-        hits = ch.collides(qs)
-        first = k
-        sweep = hits[: len(times)]
-        if np.any(sweep):
-            first = int(np.searchsorted(t_nodes, times[int(np.argmax(sweep))], side="left"))
-        if j and first:
-            bad = np.any(hits[len(times):].reshape(k, j)[:first], axis=1)
-            if np.any(bad):
-                first = int(np.argmax(bad))
-        return first
+        q0, v0 = self._q[near].copy(), self._v[near].copy()
+        T = float(dimt.sync_time(q0, v0, q1, v1, self.v_max, self.a_max))
+        if not T > 0.0:
+            return None
+        dur, acc = dimt.fixed_time_1d(q0, v0, q1, v1, self.v_max, self.a_max, T)
+        # |q̇| per dimension peaks at a piece boundary (velocity is linear on each piece)
+        v_peak = np.maximum(np.maximum(np.abs(v0), np.abs(v1)), np.abs(v0 + acc[:, 0] * dur[:, 0]))
+        return _Path(near, float(self._cost[near]), q0, v0, dur, acc, T,
+                     float(self.checker.sweep_step(v_peak)), q1, v1)
 
     # ---------- the loop ----------
     def grow(self, iterations: int | None = None, *, bound: float = math.inf,
@@ -256,12 +258,9 @@ class DimtRRT:
         qr = np.array([s[0] for s in samples])
         vr = np.array([s[1] for s in samples])
         n = self.size
-        times = dimt.sync_time(self._q[None, :n], self._v[None, :n], qr[:, None], vr[:, None],
-                               self.v_max, self.a_max)
-        times = np.where(times <= self._domain[None, :n], times, np.inf)
-        near = np.argmin(times, axis=1)
-        t_near = times[np.arange(len(samples)), near]
-        seen = np.isfinite(t_near)  # in some node's dynamic domain
+        near, t_near = dimt.nearest(self._q[:n], self._v[:n], self._domain[:n], qr, vr,
+                                    self.v_max, self.a_max)
+        seen = near >= 0  # in some node's dynamic domain
         near = np.where(seen, near, 0)
         t_near = np.where(seen, t_near, 0.0)
         q0, v0 = self._q[near], self._v[near]
@@ -301,16 +300,15 @@ class DimtRRT:
         n = self.size
         if start >= n:
             return known[0]
-        times = dimt.sync_time(self._q[start:n], self._v[start:n], q_rand, v_rand, self.v_max,
-                               self.a_max)
-        times = np.where(times <= self._domain[start:n], times, np.inf)
-        k = int(np.argmin(times))
-        if known is not None and known[1] <= times[k]:
+        idx, t = dimt.nearest(self._q[:n], self._v[:n], self._domain[:n], q_rand, v_rand,
+                              self.v_max, self.a_max, start)
+        k, t_k = int(idx[0]), float(t[0])
+        if known is not None and known[1] <= t_k:
             return known[0]
-        if not np.isfinite(times[k]):
+        if k < 0:
             self.stats.rejected += 1
             return -1
-        return start + k
+        return k
 
     def _extend(self, q_rand: np.ndarray, v_rand: np.ndarray, is_goal: bool,
                 bound: float, known: tuple[int, float, int] | None = None) -> Plan | None:
@@ -324,87 +322,107 @@ class DimtRRT:
         near = self._nearest(q_rand, v_rand, known)
         if near < 0:
             return None
-        t_near = self.root_t + self._cost[near]
-        path = self.steer(t_near, self._q[near], self._v[near], q_rand, v_rand)
-        limit = self._bound(bound)
-        plan, last = self._follow(near, path, q_rand, v_rand, limit)
+        path = self.steer(near, q_rand, v_rand)
+        if path is None:
+            return None
+        plan, last = self._follow(path, self._bound(bound))
         if self._blocked:
             self._domain[last] = self._radius
         return plan
 
-    def _follow(self, near: int, path: Plan, q_end: np.ndarray, v_end: np.ndarray,
-                limit: float) -> tuple[Plan | None, int]:
-        """Lines 6–19 along ``path`` from node ``near`` to ``x = (q_end, v_end)``.
+    def _follow(self, path: _Path, limit: float) -> tuple[Plan | None, int]:
+        """Lines 6–19 along ``path`` from its node to ``x_rand``, in chunks of nodes.
 
-        Returns ``(τ*, last)``: the solution if ``x_f`` was reached (else None) and the last
-        node added (``near`` if none).
+        Each chunk of up to :data:`CHUNK` new nodes ``Δt`` apart (2, then 4, then 8: most
+        extensions are blocked early) is checked in one collision call
+        (:func:`agent.rrt_kernels.chunk_states`: the edge sweep and every node's braking
+        continuation), pruned by ``cost(x_new) + DIMT(x_new, x_f) >= cost(τ)`` (line 11) and
+        added. Returns ``(τ*, last)``: the solution if ``x_f`` was reached (else None) and the
+        last node added (the start node if none).
         """
         self._blocked = False
-        if path.duration <= 0:
-            return None, near
-        t_near = path.t0
-        step = self.settings.step
-        k_all = max(1, int(np.ceil(path.duration / step - 1e-9)))
-        t_all = np.minimum(t_near + step * np.arange(1, k_all + 1), path.tf)
-        c, chunk = 0, 2  # most extensions are blocked early: check 2 nodes, then 4, then 8
-        while c < k_all:
-            t_nodes = t_all[c:c + chunk]
-            q_nodes, v_nodes, _ = path.state(t_nodes)
-            if t_nodes[-1] >= path.tf:  # land exactly on x_rand
-                q_nodes[-1], v_nodes[-1] = q_end, v_end
-            self.stats.extensions += len(t_nodes)
-            ok = self._first_blocked(path, t_nodes, q_nodes, v_nodes)
-            if ok < len(t_nodes):
+        step, T, near = self.settings.step, path.T, path.node
+        s_all = np.minimum(step * np.arange(1, max(1, math.ceil(T / step - 1e-9)) + 1), T)
+        c, chunk = 0, 2
+        while c < len(s_all):
+            s_nodes = s_all[c:c + chunk]
+            s_from = max(float(s_nodes[0]) - step, 0.0)
+            qn, vn, checks, s_sweep, j = chunk_states(
+                path.q0, path.v0, path.dur, path.acc, s_from, s_nodes, path.dt, self.a_max,
+                path.q1, path.v1, T)
+            self.stats.extensions += len(s_nodes)
+            ok = first_blocked(self.checker.collides(checks), s_sweep, s_nodes, j)
+            if ok < len(s_nodes):
                 self.stats.blocked += 1
                 self._blocked = True
-            cost = t_nodes[:ok] - self.root_t
+            cost = path.cost0 + s_nodes[:ok]
             if ok and math.isfinite(limit):  # line 11: cannot improve cost(τ)
-                t_goal = dimt.sync_time(q_nodes[:ok], v_nodes[:ok], self.goal_q, self.goal_v,
+                t_goal = dimt.sync_time(qn[:ok], vn[:ok], self.goal_q, self.goal_v,
                                         self.v_max, self.a_max)
                 over = t_goal + cost >= limit
                 if np.any(over):
                     ok = int(np.argmax(over))
                     self.stats.pruned += 1
-            t_prev = t_near if c == 0 else t_all[c - 1]
-            for k in range(ok):
-                nxt = self._add(near, q_nodes[k], v_nodes[k], float(cost[k]),
-                                (path, float(t_prev), float(t_nodes[k])))
-                t_prev = t_nodes[k]
-                if nxt < 0:
-                    return None, near
-                near = nxt
-                if self._at_goal(q_nodes[k], v_nodes[k]):
-                    return self._solution(near), near
-            if ok < len(t_nodes):
+            tol = self.settings.goal_tolerance
+            at_goal = np.flatnonzero(np.all((np.abs(qn[:ok] - self.goal_q) <= tol)
+                                            & (np.abs(vn[:ok]) <= tol), axis=1))
+            if len(at_goal):
+                ok = int(at_goal[0]) + 1
+            s_prev = s_all[c - 1] if c else 0.0
+            added = self._add(near, path, qn[:ok], vn[:ok], cost, s_prev, s_nodes[:ok])
+            if added < ok:  # the tree is full
+                return None, near if added == 0 else self.size - 1
+            if ok:
+                near = self.size - 1
+            if len(at_goal):
+                return self._solution(near), near
+            if ok < len(s_nodes):
                 return None, near
-            c += len(t_nodes)
+            c += len(s_nodes)
             chunk = min(2 * chunk, CHUNK)
         return None, near
 
-    def _at_goal(self, q: np.ndarray, v: np.ndarray) -> bool:
-        tol = self.settings.goal_tolerance
-        return bool(np.all(np.abs(q - self.goal_q) <= tol) and np.all(np.abs(v) <= tol))
-
-    def _add(self, parent: int, q, v, cost: float, edge: tuple[Plan, float, float]) -> int:
-        k = self.size
-        if k >= self.settings.max_nodes:
-            return -1
-        self._q[k], self._v[k], self._cost[k], self._parent[k] = q, v, cost, parent
-        self._domain[k] = np.inf
-        self._edges.append(edge)
-        self.size += 1
+    def _add(self, parent: int, path: _Path, q: np.ndarray, v: np.ndarray, cost: np.ndarray,
+             s_prev: float, s_nodes: np.ndarray) -> int:
+        """Append nodes ``q, v (k, n)`` in a chain below ``parent`` (as many as fit)."""
+        k0 = self.size
+        k = min(len(q), self.settings.max_nodes - k0)
+        if k <= 0:
+            return 0
+        if not self._paths or self._paths[-1] is not path:
+            self._paths.append(path)
+        sl = slice(k0, k0 + k)
+        self._q[sl], self._v[sl], self._cost[sl] = q[:k], v[:k], cost[:k]
+        self._parent[sl] = np.arange(k0 - 1, k0 + k - 1)
+        self._parent[k0] = parent
+        self._domain[sl] = np.inf
+        self._edge_path[sl] = len(self._paths) - 1
+        self._edge_s[sl, 1] = s_nodes[:k]
+        self._edge_s[k0, 0] = s_prev
+        self._edge_s[k0 + 1:k0 + k, 0] = s_nodes[:k - 1]
+        self.size += k
         return k
 
     def _solution(self, node: int) -> Plan:
+        """τ* from the root to ``node``: the windows of the DIMT paths along the chain."""
         chain = []
         while node > 0:
             chain.append(node)
             node = int(self._parent[node])
         chain.reverse()
-        edges = [path.window(t_a, t_b) for path, t_a, t_b in (self._edges[k] for k in chain)]
-        durations = np.concatenate([np.diff(e.t) for e in edges])
-        acc = np.concatenate([e.a for e in edges])
-        plan = Plan.from_controls(self.root_t, self._q[0], self._v[0], durations, acc)
+        plans: dict[int, Plan] = {}
+        durations, acc = [], []
+        for k in chain:
+            i = int(self._edge_path[k])
+            if i not in plans:
+                plans[i] = self._paths[i].plan(self.root_t)
+            s_a, s_b = self._edge_s[k]
+            t0 = plans[i].t0
+            e = plans[i].window(t0 + s_a, t0 + s_b)
+            durations.append(np.diff(e.t))
+            acc.append(e.a)
+        plan = Plan.from_controls(self.root_t, self._q[0], self._v[0], np.concatenate(durations),
+                                  np.concatenate(acc))
         self.best = plan
         self.stats.solutions += 1
         return plan

@@ -25,6 +25,8 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any
 
+# (importing the planner compiles its numba kernels, or loads them from the cache, here in the
+# launcher, before any robot starts: processes started together never compile in parallel)
 from agent.planning import lower_bound
 from ringfence.procs import Child, ProcessGroup, free_port
 from ringfence.progress import RunView

@@ -30,6 +30,7 @@ from agent.dimt import (
     infeasible_interval,
     integrate,
     min_time,
+    nearest,
     profile,
     sync_time,
     truncate,
@@ -412,9 +413,34 @@ def test_vectorized_equals_scalar(n, m, seed):
     assert min_time(q0, v0, q, v, vmax, amax).shape == (m, n)
 
 
-def test_vectorized_large_batch_uses_blocks():
+@settings(derandomize=True, deadline=None, max_examples=30)
+@given(st.integers(1, 5), st.integers(1, 60), st.integers(0, 2**31 - 1))
+def test_nearest_equals_brute_force(n, m, seed):
+    """``nearest`` (pruned search) == argmin of ``sync_time`` over the nodes within radius,
+    ties to the first, ``-1``/``inf`` when none qualifies."""
+    rng = np.random.default_rng(seed)
+    vmax = rng.uniform(0.2, 3.0, n)
+    amax = rng.uniform(0.2, 5.0, n)
+    q = np.round(rng.uniform(-3.0, 3.0, (m, n)), 1)  # coarse: duplicate nodes, exact ties
+    v = np.round(vmax * rng.uniform(-1.0, 1.0, (m, n)), 1).clip(-vmax, vmax)
+    q[m // 2:] = q[: m - m // 2]
+    v[m // 2:] = v[: m - m // 2]
+    radius = np.where(rng.random(m) < 0.3, rng.uniform(0.0, 3.0, m), np.inf)
+    qs, vs = q[rng.integers(0, m, 7)] + rng.normal(0, 0.5, (7, n)), np.zeros((7, n))
+    for start in (0, m // 3):
+        idx, t = nearest(q, v, radius, qs, vs, vmax, amax, start)
+        for b in range(len(qs)):
+            times = sync_time(q[start:], v[start:], qs[b], vs[b], vmax, amax)
+            times = np.where(times <= radius[start:], times, np.inf)
+            if np.isfinite(times.min()):
+                assert idx[b] == start + int(np.argmin(times)) and t[b] == times.min()
+            else:
+                assert idx[b] == -1 and t[b] == np.inf
+
+
+def test_vectorized_large_batch():
     rng = np.random.default_rng(7)
-    n, m = 4, 20_011  # several blocks plus a ragged tail
+    n, m = 4, 20_011
     vmax = np.array([1.0, 1.5, 2.0, 0.8])
     amax = np.array([2.0, 1.0, 3.0, 0.5])
     q = rng.uniform(-2.0, 2.0, (m, n))

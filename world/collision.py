@@ -32,12 +32,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from world.ellipse_hits import ellipse_hits
 from world.geometry import (
     Obstacle,
-    point_ellipse_distance,
     point_ellipse_distance_outside,
-    points_in_polygons,
-    tangent_candidate_distance,
 )
 from world.shapes import Ellipse, Shape
 from world.trajectory import Plan
@@ -52,21 +50,6 @@ def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
         return o.center, o.radius
     centre = o.vertices.mean(axis=0)
     return centre, float(np.max(np.hypot(*(o.vertices - centre).T)))
-
-
-def _unit_segment_meets(ux: np.ndarray, uy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
-                        ai: np.ndarray, bi: np.ndarray) -> np.ndarray:
-    """Does the body-frame segment ``u + s v, s ∈ [0, 1]`` enter the open ellipse ``(ai, bi)``?
-
-    Under ``diag(1/ai, 1/bi)`` (the affine map onto the unit disc): the segment's distance to
-    the origin is ``< 1``.
-    """
-    px, py, qx, qy = ux / ai, uy / bi, vx / ai, vy / bi
-    qq = qx * qx + qy * qy
-    s = np.clip(-(px * qx + py * qy) / np.where(qq > 0, qq, 1.0), 0.0, 1.0)
-    px += s * qx
-    py += s * qy
-    return px * px + py * py < 1.0
 
 
 def _prepare(obstacles: Sequence[Obstacle]) -> list[tuple[tuple[float, float, float],
@@ -99,11 +82,11 @@ class CollisionChecker:
                        else np.zeros((0, 2, 2)))
         e0, d = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
         len2 = np.sum(d * d, -1)
-        self._edge_terms = (e0[:, 0].copy(), e0[:, 1].copy(), d[:, 0].copy(), d[:, 1].copy(),
-                            1.0 / np.where(len2 > 0, len2, 1.0))
-        self._owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
-                       if polys else np.zeros(0, np.int64))
-        self._n_polys = len(polys)
+        # the compiled kernel's view of the obstacles (world.ellipse_hits): (x0, y0, dx, dy)
+        self._edge_rows = np.ascontiguousarray(np.concatenate([e0, d], 1))
+        self._inv_len2 = 1.0 / np.where(len2 > 0, len2, 1.0)
+        owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
+                 if polys else np.zeros(0, np.int64))
         self._vertices = (np.concatenate([o.vertices for o in polys]) if polys
                           else np.zeros((0, 2)))
         self._circles = (np.array([[*o.center, o.radius] for o in circles]) if circles
@@ -115,8 +98,10 @@ class CollisionChecker:
         rho_min = shape.radius_lower_bound(qc_lo, qc_hi)
         big = [i for i, o in enumerate(polys)
                if np.min(np.ptp(o.vertices, axis=0)) >= 2 * rho_min]
-        self._big = np.isin(self._owner, big)
-        self._big_ids = np.searchsorted(np.asarray(big), self._owner[self._big]) if big else None
+        in_big = np.isin(owner, big)
+        self._big_rows = np.ascontiguousarray(self._edge_rows[in_big].reshape(-1, 4))
+        self._big_owner = (np.searchsorted(np.asarray(big), owner[in_big]).astype(np.int64)
+                           if big else np.zeros(0, np.int64))
         self._n_big = len(big)
         self._bounds_t = tuple(float(v) for v in self.bounds)
         self._prepared = _prepare(self.obstacles)
@@ -134,115 +119,35 @@ class CollisionChecker:
     def collides(self, q: np.ndarray) -> np.ndarray:
         """True where the inflated shape at ``q`` hits an obstacle, a wall, or leaves the bounds."""
         q = np.atleast_1d(np.asarray(q, float))
+        if isinstance(self.shape, Ellipse):
+            return self._ellipse_hits(q.reshape(-1, q.shape[-1])).reshape(q.shape[:-1])
         ok = self.in_bounds(q)
         hit = np.zeros(q.shape[:-1], bool)
         if np.any(ok):
-            qs = q[ok]
-            if isinstance(self.shape, Ellipse):
-                hit[ok] = self._ellipse_hits(qs)
-            else:
-                hit[ok] = self._star_hits(qs)
+            hit[ok] = self._star_hits(q[ok])
         return hit | ~ok
 
     def _ellipse_hits(self, q: np.ndarray) -> np.ndarray:
-        """Exact test of ``dist(E, obstacle) < m`` for the ellipse ``E`` of semi-axes (a, b).
+        """Exact test of ``dist(E, obstacle) < m`` for the ellipse ``E`` of semi-axes (a, b)
+        at configurations ``q (k, n)`` (and of the bounds, as :meth:`in_bounds`).
 
         ``E ⊕ disc(m)`` lies between two ellipses (compare support functions):
         ``E(a+m, b+m) ⊆ E ⊕ disc(m) ⊆ E(a+λm, b+λm)`` with ``λ = (a+b)/(2√(ab)) >= 1`` (the
         largest ratio of ``sqrt(a²w + b²(1−w))`` to ``a w + b(1−w)`` over ``w ∈ [0, 1]``).
         The affine map onto the unit disc decides an edge against each of them exactly; only
         edges between the two need the exact segment–ellipse distance (closed form: the
-        endpoints and the tangent points parallel to the edge, :meth:`_edges_within`). Circles
-        compare the exact point–ellipse distance of their centre with ``m + r`` (bracketed the
-        same way first); walls use the exact support ``h_E + m``.
+        endpoints and the tangent points parallel to the edge). Circles compare the exact
+        point–ellipse distance of their centre with ``m + r`` (bracketed the same way first);
+        walls use the exact support ``h_E + m``. Compiled:
+        :func:`world.ellipse_hits.ellipse_hits`.
         """
-        m = self.margin
-        qc, c, th = self.shape.split(q)
-        a, b = self.shape.axes(qc)
-        ct, st = np.cos(th), np.sin(th)
-        hx = np.hypot(a * ct, b * st) + m
-        hy = np.hypot(a * st, b * ct) + m
-        xmin, ymin, xmax, ymax = self.bounds
-        hit = ((c[:, 0] - hx < xmin) | (c[:, 0] + hx > xmax) | (c[:, 1] - hy < ymin)
-               | (c[:, 1] + hy > ymax))
-        lam = (a + b) / (2.0 * np.sqrt(a * b))
-        reach = np.maximum(a, b) + m
-        if len(self._edges):
-            # broad phase: (configuration, edge) pairs within reach of the centre
-            ex, ey, dx, dy, inv_len2 = self._edge_terms
-            rx, ry = ex[None, :] - c[:, None, 0], ey[None, :] - c[:, None, 1]  # e0 − C
-            s = np.clip(-(rx * dx + ry * dy) * inv_len2, 0.0, 1.0)
-            gx, gy = rx + s * dx, ry + s * dy
-            qi, ei = np.nonzero(gx * gx + gy * gy < (reach * reach)[:, None])
-            if len(qi):
-                cq, ctq, stq = c[qi], ct[qi], st[qi]
-                aq, bq = a[qi], b[qi]
-                # both ends of each edge in the body frame R(θ)ᵀ(p − C), once
-                wx, wy = ex[ei] - cq[:, 0], ey[ei] - cq[:, 1]
-                ux, uy = ctq * wx + stq * wy, ctq * wy - stq * wx
-                wx, wy = dx[ei], dy[ei]
-                vx, vy = ctq * wx + stq * wy, ctq * wy - stq * wx  # edge direction
-                inner = _unit_segment_meets(ux, uy, vx, vy, aq + m, bq + m)
-                mo = m * lam[qi]
-                outer = _unit_segment_meets(ux, uy, vx, vy, aq + mo, bq + mo)
-                touch = inner.copy()
-                amb = outer & ~inner
-                if np.any(amb):
-                    p0 = np.stack([ux[amb], uy[amb]], -1)
-                    p1 = p0 + np.stack([vx[amb], vy[amb]], -1)
-                    touch[amb] = self._edges_within(p0, p1, aq[amb], bq[amb], mo[amb])
-                hit |= np.bincount(qi[touch], minlength=len(q)) > 0
-            if self._n_big:  # the whole shape inside a (big) polygon
-                hit |= np.any(points_in_polygons(c, self._edges[self._big], self._big_ids,
-                                                 self._n_big), -1)
-        if len(self._circles):
-            d = self._circles[None, :, :2] - c[:, None, :]
-            r = self._circles[None, :, 2]
-            qi, ki = np.nonzero(np.hypot(d[..., 0], d[..., 1]) < reach[:, None] + r)
-            if len(qi):
-                body = self._to_body(self._circles[ki, :2], c[qi], ct[qi], st[qi])
-                aq, bq, mr = a[qi], b[qi], m + r[0, ki]
-                # the same bracket for E ⊕ disc(m + r): inside the inner ellipse is a hit,
-                # outside the outer one is free, only centres in between need the distance
-                inner = (body[:, 0] / (aq + mr)) ** 2 + (body[:, 1] / (bq + mr)) ** 2 < 1.0
-                lo = lam[qi] * mr
-                outer = (body[:, 0] / (aq + lo)) ** 2 + (body[:, 1] / (bq + lo)) ** 2 < 1.0
-                touch = inner.copy()
-                amb = outer & ~inner
-                if np.any(amb):
-                    touch[amb] = point_ellipse_distance(body[amb], aq[amb], bq[amb]) < mr[amb]
-                hit |= np.bincount(qi[touch], minlength=len(q)) > 0
-        return hit
-
-    def _edges_within(self, p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray,
-                      mo: np.ndarray) -> np.ndarray:
-        """``dist([p0, p1], E(a, b)) < m`` for body-frame edges between the two bracketing
-        ellipses (they miss ``E(a+m, b+m)``, hence ``E``; ``mo = λm``).
-
-        A segment that misses ``E`` is nearest to it at an endpoint or at the foot of a tangent
-        point parallel to it (:func:`world.geometry.segment_ellipse_distance`): the tangent
-        candidates are closed-form; an endpoint is within ``m`` only inside the outer ellipse
-        ``E(a+λm, b+λm)``, and only those endpoints need the exact point–ellipse distance.
-        """
-        m = self.margin
-        near = tangent_candidate_distance(p0, p1, a, b) < m
-        rest = np.flatnonzero(~near)
-        if len(rest):
-            pts = np.concatenate([p0[rest], p1[rest]])
-            aa, bb = np.tile(a[rest], 2), np.tile(b[rest], 2)
-            mm = np.tile(mo[rest], 2)
-            maybe = (pts[:, 0] / (aa + mm)) ** 2 + (pts[:, 1] / (bb + mm)) ** 2 < 1.0
-            close = np.zeros(len(pts), bool)
-            if np.any(maybe):
-                close[maybe] = point_ellipse_distance(pts[maybe], aa[maybe], bb[maybe]) < m
-            near[rest] = close.reshape(2, -1).any(0)
-        return near
-
-    @staticmethod
-    def _to_body(p, c, ct, st) -> np.ndarray:
-        """World points into the body frame: ``R(θ)ᵀ (p − C)``."""
-        d = p - c
-        return np.stack([ct * d[:, 0] + st * d[:, 1], -st * d[:, 0] + ct * d[:, 1]], -1)
+        a, b = self.shape.axes(q[:, : self.shape.n_c])
+        out = np.empty(len(q), bool)
+        ellipse_hits(q, self.q_min, self.q_max, self.shape.n_c, np.broadcast_to(a, out.shape),
+                     np.broadcast_to(b, out.shape), self.margin, self.bounds, self._edge_rows,
+                     self._inv_len2, self._big_rows, self._big_owner, self._n_big,
+                     self._circles, out)
+        return out
 
     def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
         """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""

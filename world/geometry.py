@@ -1,6 +1,8 @@
 """Planar primitives: obstacles, segment distances, point-in-polygon, point-to-ellipse distance.
 
-All functions are vectorized numpy and pure.
+All functions are pure; the array ones are vectorized numpy, the scalar ellipse helpers
+(used per configuration by the compiled collision kernel, :mod:`world.ellipse_hits`) are
+compiled (:mod:`world.jit`).
 """
 
 from __future__ import annotations
@@ -8,7 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
+
+from world.jit import R1, helper, njit
 
 
 @dataclass(frozen=True)
@@ -157,12 +162,13 @@ def point_ellipse_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.where(inside, -d_in, d)
 
 
+@njit(numba.float64(numba.float64, numba.float64, numba.float64, numba.float64))
 def point_ellipse_distance_outside(x: float, y: float, a: float, b: float) -> float:
     """Distance from one body-frame point ``(x, y)`` outside the ellipse ``(a, b)`` to it.
 
     The scalar form of :func:`point_ellipse_distance` for an outside point (the same Newton
-    iteration on Eberly's ``f(t)``, from the same start, to the same tolerance): no numpy, for
-    callers that evaluate a handful of points.
+    iteration on Eberly's ``f(t)``, from the same start, to the same tolerance), compiled:
+    for callers that evaluate a handful of points, and for the collision kernel.
     """
     x, y = abs(x), abs(y)
     a2, b2 = a * a, b * b
@@ -179,20 +185,6 @@ def point_ellipse_distance_outside(x: float, y: float, a: float, b: float) -> fl
     return math.hypot(x - a2 * x / (t + a2), y - b2 * y / (t + b2))
 
 
-def ellipse_tangent_points(d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The two points of the ellipse ``(a, b)`` whose tangent is parallel to ``d (k, 2)``.
-
-    ``e± = ±(a² d_y, −b² d_x) / √(a² d_y² + b² d_x²)``: on the ellipse, with normal
-    ``(e_x/a², e_y/b²) ⊥ d``. Shape ``(2, k, 2)``; rows with ``d = 0`` are NaN.
-    """
-    d = np.asarray(d, float)
-    ex, ey = a * a * d[..., 1], -b * b * d[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        norm = np.sqrt(a * a * d[..., 1] ** 2 + b * b * d[..., 0] ** 2)
-        e = np.stack([ex / norm, ey / norm], -1)
-    return np.stack([e, -e])
-
-
 def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
                              b: np.ndarray) -> np.ndarray:
     """Exact distance from body-frame segments ``[p0, p1] (k, 2)`` to ellipses ``(a, b) (k,)``.
@@ -201,8 +193,9 @@ def segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
     ``diag(1/a, 1/b)`` the segment comes within 1 of the origin. Otherwise the distance, convex
     along the segment, is least at an endpoint or at an interior point ``s*`` where it is
     stationary; there the foot ``e*`` on the ellipse has its normal ``s* − e*`` perpendicular to
-    the segment, so ``e*`` is one of the two tangent points parallel to it
-    (:func:`ellipse_tangent_points`) and ``s*`` is its foot on the segment's line. Every
+    the segment, so ``e*`` is one of the two tangent points parallel to it,
+    ``e± = ±(a² d_y, −b² d_x) / √(a² d_y² + b² d_x²)`` (:func:`tangent_gap`), and ``s*`` is its
+    foot on the segment's line. Every
     candidate is the distance of a point of the segment to a point of the ellipse (never below
     the minimum), and the minimum is among them: the least candidate is exact.
     """
@@ -224,6 +217,31 @@ def _disjoint_segment_ellipse_distance(p0: np.ndarray, p1: np.ndarray, a: np.nda
     return np.minimum(best, tangent_candidate_distance(p0, p1, a, b))
 
 
+@helper
+def tangent_gap(x0: float, y0: float, x1: float, y1: float, a: float, b: float) -> float:
+    """:func:`tangent_candidate_distance` of one segment ``[(x0, y0), (x1, y1)]``."""
+    dx, dy = x1 - x0, y1 - y0
+    dd = dx * dx + dy * dy
+    best = math.inf
+    if not dd > 0.0:
+        return best
+    inv = 1.0 / dd
+    norm = math.sqrt(a * a * dy * dy + b * b * dx * dx)
+    tx, ty = a * a * dy / norm, -b * b * dx / norm
+    for sign in (1.0, -1.0):
+        ex, ey = sign * tx, sign * ty
+        s = ((ex - x0) * dx + (ey - y0) * dy) * inv
+        if 0.0 <= s <= 1.0:
+            best = min(best, math.hypot(x0 + s * dx - ex, y0 + s * dy - ey))
+    return best
+
+
+@njit(numba.void(R1, R1, R1, R1, R1, R1, numba.float64[:]))
+def _tangent_gaps(x0, y0, x1, y1, a, b, out):
+    for i in range(x0.shape[0]):
+        out[i] = tangent_gap(x0[i], y0[i], x1[i], y1[i], a[i], b[i])
+
+
 def tangent_candidate_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
                                b: np.ndarray) -> np.ndarray:
     """Least distance from a tangent point parallel to ``[p0, p1]`` to its foot on the segment.
@@ -233,15 +251,10 @@ def tangent_candidate_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
     :func:`segment_ellipse_distance`; equal to it when the segment misses the ellipse and the
     minimum is interior.
     """
-    d = p1 - p0
-    dd = np.sum(d * d, -1)
-    ok_d = dd > 0
-    inv = 1.0 / np.where(ok_d, dd, 1.0)
-    best = np.full(p0.shape[:-1], np.inf)
-    for e in ellipse_tangent_points(d, a, b):
-        s = np.sum((e - p0) * d, -1) * inv
-        on = ok_d & (s >= 0.0) & (s <= 1.0)
-        foot = p0 + np.clip(s, 0.0, 1.0)[..., None] * d
-        gap = np.hypot(foot[..., 0] - e[..., 0], foot[..., 1] - e[..., 1])
-        best = np.where(on, np.minimum(best, gap), best)
-    return best
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    shape = np.broadcast_shapes(p0.shape[:-1], p1.shape[:-1], np.shape(a), np.shape(b))
+    args = [np.broadcast_to(x, shape).reshape(-1)
+            for x in (p0[..., 0], p0[..., 1], p1[..., 0], p1[..., 1], a, b)]
+    out = np.empty(math.prod(shape))
+    _tangent_gaps(*[np.asarray(x, float) for x in args], out)
+    return out.reshape(shape)

@@ -16,7 +16,10 @@ import hashlib
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
+
+from world.jit import R1, R2, helper, njit
 
 WIRE_VERSION = 1
 MAX_SEGMENTS = 4096
@@ -334,16 +337,37 @@ def braking(t0: float, q0, v0, a_max) -> Plan:
     return Plan.from_controls(t0, q0, v0, durations, acc)
 
 
+@helper
+def brake_position(q0: float, v0: float, a: float, s: float) -> float:
+    """One dimension under maximum braking ``a`` from ``(q0, v0)``, ``s`` later.
+
+    ``q0 + v0 s − ½ sign(v0) a s²`` until it stops at ``|v0|/a``, then it stays.
+    """
+    ss = min(s, abs(v0) / a)
+    return q0 + v0 * ss - 0.5 * math.copysign(1.0, v0) * a * ss * ss if v0 != 0.0 else q0
+
+
+@njit(numba.void(R2, R2, R1, R1, numba.float64[:, :, :]))
+def _braking_rows(q0, v0, a_max, s, out):
+    for k in range(q0.shape[0]):
+        for i in range(s.shape[0]):
+            for j in range(q0.shape[1]):
+                out[k, i, j] = brake_position(q0[k, j], v0[k, j], a_max[j], s[i])
+
+
 def braking_states(q0: np.ndarray, v0: np.ndarray, a_max, s: np.ndarray) -> np.ndarray:
     """Positions along maximum braking from many states at once.
 
     ``q0, v0 (K, n)``, offsets ``s (J,)`` -> ``(K, J, n)``: dimension ``j`` follows
-    ``q0 + v0 s − ½ sign(v0) a_j s²`` until it stops at ``|v0|/a_j``, then stays.
+    :func:`brake_position` (``q0 + v0 s − ½ sign(v0) a_j s²`` until it stops at
+    ``|v0|/a_j``, then stays).
     """
-    a_max = np.asarray(a_max, float)
-    stop = np.abs(v0) / a_max
-    ss = np.minimum(np.asarray(s, float)[None, :, None], stop[:, None, :])
-    return q0[:, None, :] + v0[:, None, :] * ss - 0.5 * np.sign(v0)[:, None, :] * a_max * ss * ss
+    q0, v0 = np.asarray(q0, float), np.asarray(v0, float)
+    s = np.asarray(s, float).reshape(-1)
+    a_max = np.broadcast_to(np.asarray(a_max, float), q0.shape[-1:])
+    out = np.empty((q0.shape[0], len(s), q0.shape[1]))
+    _braking_rows(q0, v0, a_max, s, out)
+    return out
 
 
 def emergency_stop(plan: Plan, t_switch: float, a_max) -> Plan:
