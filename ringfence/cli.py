@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from world.config import ConfigError, load
+from world.jit import compile_notice
 
 
 def _sim(args: argparse.Namespace) -> int:
@@ -14,7 +15,9 @@ def _sim(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ringfence.output import write_metrics, write_summary
-    from ringfence.sim import Simulation
+
+    with compile_notice():
+        from ringfence.sim import Simulation
 
     console = Console(stderr=True)
     scen = load(args.config)
@@ -160,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ringfence.launcher import Launcher, RunOptions
+    with compile_notice():
+        from ringfence.launcher import Launcher, RunOptions
     from world.faults import FaultSpec
 
     try:

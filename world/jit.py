@@ -17,7 +17,10 @@ compile at import, once per machine thanks to the cache.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import sys
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numba
@@ -35,3 +38,18 @@ helper = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always"
 #: Input array types of the kernels' signatures: float64, any strides (views, broadcasts).
 R1 = numba.types.Array(numba.float64, 1, "A", readonly=True)
 R2 = numba.types.Array(numba.float64, 2, "A", readonly=True)
+
+
+@contextlib.contextmanager
+def compile_notice(after_s: float = 1.5) -> Iterator[None]:
+    """Say on stderr that the kernels are being compiled when the enclosed imports take longer
+    than ``after_s`` (the first run on a machine: ~8 s; later runs load the cache)."""
+    timer = threading.Timer(after_s, lambda: print(
+        "ringfence: compiling the planner's kernels (numba; once per machine, ~10 s) ...",
+        file=sys.stderr, flush=True))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
