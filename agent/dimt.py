@@ -393,6 +393,13 @@ def _profile_states(p0, v0, dur, acc, s, q, v):
                                                 dur[j, 2], acc[j, 0], acc[j, 2], s[i])
 
 
+@njit(numba.void(R1, R1, R2, R2, R1, _F1))
+def _positions(p0, v0, dur, acc, s, q):
+    for i in range(q.shape[0]):
+        q[i] = profile_state_1d(p0[i], v0[i], dur[i, 0], dur[i, 1], dur[i, 2], acc[i, 0],
+                                acc[i, 2], s[i])[0]
+
+
 def evaluate_1d(
     p0: ArrayLike, v0: ArrayLike, durations: ArrayLike, acc: ArrayLike, s: ArrayLike
 ) -> FloatArray:
@@ -403,14 +410,13 @@ def evaluate_1d(
     """
     p0, v0, s = _f(p0), _f(v0), _f(s)
     durations, acc = _f(durations), _f(acc)
-    u1, u2, u3 = durations[..., 0], durations[..., 1], durations[..., 2]
-    a1, a3 = acc[..., 0], acc[..., 2]
-    s1 = np.minimum(s, u1)
-    s2 = np.clip(s - u1, 0.0, u2)
-    s3 = np.maximum(s - u1 - u2, 0.0)
-    s3c = np.minimum(s3, u3)
-    vb = v0 + a1 * s1
-    return p0 + v0 * s1 + 0.5 * a1 * s1 * s1 + vb * (s2 + s3) + 0.5 * a3 * s3c * (2 * s3 - s3c)
+    shape = np.broadcast_shapes(p0.shape, v0.shape, s.shape, durations.shape[:-1],
+                                acc.shape[:-1])
+    flat = [np.broadcast_to(x, shape).reshape(-1) for x in (p0, v0)]
+    pieces = [np.broadcast_to(x, shape + (3,)).reshape(-1, 3) for x in (durations, acc)]
+    q = np.empty(math.prod(shape))
+    _positions(*flat, *pieces, np.broadcast_to(s, shape).reshape(-1), q)
+    return q.reshape(shape)
 
 
 def profile_states(p0: FloatArray, v0: FloatArray, durations: FloatArray, acc: FloatArray,
