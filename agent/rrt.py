@@ -6,7 +6,7 @@ Line by line, :meth:`DimtRRT.grow` runs::
     4     sample x_rand from Q_free (rejection) or x_f with probability goal_bias
     5     x_nearest ← argmin_v DIMT(v, x_rand) over the nodes v whose dynamic domain holds
           x_rand, DIMT(v, x_rand) <= r_v (r_v = ∞, or domain·Δt once an extension from v was
-          blocked; no such v: the sample is dropped)              (one vectorized sync_time)
+          blocked; no such v: the sample is dropped)           (one compiled dimt.nearest)
     6–19  repeat: x_new, a_params ← sat(x_nearest, x_rand, X, U, Δt)
               break if x_new is in inevitable collision (the edge, or the maximum-braking
                     continuation of x_new, hits an obstacle / leaves the bounds)
@@ -19,6 +19,10 @@ Line by line, :meth:`DimtRRT.grow` runs::
 ``x_rand`` for ``Δt`` (or to ``x_rand`` if it is closer): a few constant-acceleration pieces
 that respect ``|q̇| <= v_max`` and ``|q̈| <= a_max``. ``cost(x)`` is the time from ``x_init``.
 States are ``x = (q, q̇)``; the goal is ``x_f = (q_f, 0)``.
+
+Lines 5–8 are screened for a batch of samples at once (:meth:`DimtRRT._screen`); an
+extension checks its new nodes in chunks, each in one collision call
+(:mod:`agent.rrt_kernels`).
 
 The tree is anytime and resumable: every :meth:`grow` call continues it with an iteration
 budget (deterministic for a seed) or a wall-clock deadline, and the bound ``cost(τ)`` tightens
