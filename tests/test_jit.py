@@ -1,0 +1,50 @@
+"""The compiled kernels' cache (world/jit.py): keyed by the kernels' sources, shared by children."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHOW = ("import os, world.jit; "
+        "print(os.environ['NUMBA_CACHE_DIR']); print(os.environ['RINGFENCE_NUMBA_BASE'])")
+
+
+def _dirs(env: dict[str, str], root: Path = ROOT) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", SHOW], cwd=root, env=env, capture_output=True,
+                         text=True, timeout=60, check=True)
+    return out.stdout.split()
+
+
+def test_cache_is_keyed_under_the_given_base_and_inherited(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("RINGFENCE_NUMBA_BASE",)}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)
+    cache, base = _dirs(env)
+    assert base == str(tmp_path) and Path(cache).parent == tmp_path
+    # a child process sees the keyed dir in NUMBA_CACHE_DIR and keeps the same key, not a
+    # key under the key
+    env["NUMBA_CACHE_DIR"], env["RINGFENCE_NUMBA_BASE"] = cache, base
+    assert _dirs(env) == [cache, base]
+
+
+def test_editing_a_helper_module_changes_the_key(tmp_path: Path) -> None:
+    """numba checks only a kernel's own file: an edit of a module it inlines from must move
+    the cache (here: geometry.py, inlined by ellipse_hits.py)."""
+    env = {k: v for k, v in os.environ.items() if k != "RINGFENCE_NUMBA_BASE"}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    copy = tmp_path / "src"
+    for pkg in ("world", "agent"):
+        (copy / pkg).mkdir(parents=True)
+        for f in (ROOT / pkg).glob("*.py"):
+            (copy / pkg / f.name).write_bytes(f.read_bytes())
+    before = _dirs(env, copy)[0]
+    assert _dirs(env, ROOT)[0] == before  # same sources, same key
+    geo = copy / "world" / "geometry.py"
+    geo.write_text(geo.read_text() + "\n# an edit\n")
+    edited = _dirs(env, copy)[0]
+    assert edited != before and Path(edited).parent == Path(before).parent
+    robot = copy / "agent" / "robot.py"  # defines no kernel: the cache stays valid
+    robot.write_text(robot.read_text() + "\n# an edit\n")
+    assert _dirs(env, copy)[0] == edited
