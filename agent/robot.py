@@ -12,8 +12,10 @@ publish. Per tick ``k`` at mission time ``t``:
 4. read its neighbours' ``φ_{i−1}, φ_{i+1}`` (in ``lockstep`` it waits, bounded, for their
    state of the same tick, so the outcome does not depend on scheduling), run the controller
    (Eq. 8–10) and answer the world with the velocity command ``w_i``;
-5. until the next tick, grow its DIMT-RRT tree (the round's iteration budget, spread over the
-   round's ticks).
+5. until the next tick, grow its DIMT-RRT tree: in ``lockstep`` one tick's share of the
+   round's iteration budget; in ``realtime`` for ``min(grow_fraction, f · cores / N)`` of the
+   tick (:func:`grow_share`: the N robots' trees together take at most a share ``f`` of the
+   cores they share with the world).
 
 Team-wide messages arrive by relay (Algorithm 3): ``τ_new`` is adopted when its id is newer;
 ``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners drive the
@@ -68,6 +70,27 @@ RESEND_PERIOD = 1.0  # s between two such re-relays (no ticks)
 RESEND_AFTER_TICKS = 3  # of the neighbour's ticks it must lag behind my plan ...
 RESEND_AFTER_MIN = 0.1  # ... and this many s (a plan takes ~30 ms to reach 5 robots)
 RESEND_EVERY_TICKS = 5  # of mine between two re-relays
+CPU_SHARE = 0.25  # realtime: f, the share of the cores the team's trees may take together
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its affinity mask; ``os.cpu_count()`` without one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def grow_share(grow_fraction: float, cpu_share: float, cores: int, team: int) -> float:
+    """Realtime: the share of a tick ``dt`` a robot's tree may grow for,
+    ``min(grow_fraction, f · cores / N)``.
+
+    The ``N`` robots of a run share ``cores`` cores with the world, so their trees together
+    take at most ``f`` of the machine (``N · share · dt <= f · cores · dt``); the rest is
+    headroom for every robot's per-tick work (messages, controller, sensing), the world's tick
+    and the Zenoh threads. With few robots per core the cap ``grow_fraction`` applies.
+    """
+    return min(grow_fraction, cpu_share * cores / max(1, team))
 
 
 @dataclass
@@ -77,7 +100,9 @@ class RobotConfig:
     clock: str = "lockstep"  # "lockstep" | "realtime"
     nb_wait: float = 0.5  # lockstep: longest wait (s) for a neighbour's state of this tick
     switch_lead: float = 0.0  # extra time (s) added to the measured lead of a switch
-    grow_fraction: float = 0.4  # realtime: share of a tick the tree may grow for
+    grow_fraction: float = 0.4  # realtime: most of a tick the tree may grow for
+    cpu_share: float = CPU_SHARE  # realtime: share f of the machine the team's trees may use
+    cores: int | None = None  # realtime: cores the team shares (default: this process's)
     idle_timeout: float = 60.0  # s without any tick once the mission runs: the world is gone
     parent_pid: int | None = None  # exit when this process is gone
     die_on_win: bool = False  # fault injection: SIGKILL myself when announced a round's winner
@@ -156,6 +181,7 @@ class Robot:
         self._last_resend_k = -(10**9)
         self._next_round = 0.0
         self._quota = 0  # lockstep: chunks to grow before the next tick
+        self._cores = self.cfg.cores or usable_cores()
         self._grow_deadline = -math.inf  # realtime: grow until then
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
@@ -259,11 +285,12 @@ class Robot:
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
-        if (self._ticking and self._tick is None and self._state is not None
+        if (self.lockstep and self._ticking and self._tick is None and self._state is not None
                 and now >= self._republish_at):
             # States are sent with Zenoh's DROP policy (the newest supersedes a lost one); one
             # lost in a burst of relays would leave a neighbour waiting for it until its
-            # --nb-wait: while the world waits for somebody, say it again.
+            # --nb-wait: while the world waits for somebody, say it again. (In realtime nobody
+            # waits for a state: the next tick's supersedes it within dt.)
             self.node.publish_state(self._state)
             self._republish_at = now + REPUBLISH_PERIOD
         if not self._ticking:
@@ -404,7 +431,7 @@ class Robot:
         if self.lockstep:
             self._quota = 1  # one chunk of the round's budget before the next tick
         else:
-            self._grow_deadline = time.monotonic() + self.cfg.grow_fraction * self.scen.world.dt
+            self._grow_deadline = time.monotonic() + self._grow_share * self.scen.world.dt
 
     def _neighbour_states(self) -> dict[int, msg.State]:
         """The current neighbours' latest valid states."""
@@ -520,6 +547,12 @@ class Robot:
             return
         self._commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
 
+    @property
+    def _grow_share(self) -> float:
+        """Realtime: the share of a tick my tree grows for, with the live team on the cores."""
+        team = len(self.roster) - len(self.failed)
+        return grow_share(self.cfg.grow_fraction, self.cfg.cpu_share, self._cores, team)
+
     def _can_grow(self) -> bool:
         if self.rounds.t_root is None or self.plan is None:
             return False
@@ -532,7 +565,7 @@ class Robot:
             self.stats.iterations += self.rounds.grow_chunk()
             self._quota = 0
         else:
-            self.stats.iterations += self.rounds.grow(None, deadline=self._grow_deadline)
+            self.stats.iterations += self.rounds.grow_for(self._grow_deadline)
 
     def _check_blocked(self, why: str, **info: Any) -> None:
         """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""

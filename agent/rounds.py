@@ -22,18 +22,21 @@ obstacle and lowers ``cost(τ)``.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from agent.knowledge import Knowledge
 from agent.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
-from agent.rrt import DimtRRT
+from agent.rrt import BATCH, DimtRRT
 from world.config import Scenario
 from world.geometry import Obstacle
 from world.mission import plan_cost
 from world.trajectory import Plan
+
+ITERATION_S = 2e-3  # s: the first guess of an iteration's wall time (then measured)
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,7 @@ class RoundPlanner:
         self.left = 0  # iterations left in this round
         self.iterations = 0
         self._bound = math.inf
+        self._iteration_s = ITERATION_S  # realtime: wall time per iteration, measured
 
     def cost(self, plan: Plan) -> float:
         """cost(τ) (infinite when τ stops short of the goal)."""
@@ -131,16 +135,42 @@ class RoundPlanner:
             done += got
         return done
 
-    def grow(self, iterations: int | None = None, deadline: float | None = None) -> int:
-        """Grow the tree (``iterations`` of the round's budget, or until ``deadline``)."""
+    def grow(self, iterations: int) -> int:
+        """Grow the tree by ``iterations`` of the round's budget (fewer if less is left)."""
         if self.t_root is None:
             return 0
-        if iterations is not None:
-            iterations = min(iterations, self.left)
-            if iterations <= 0:
-                return 0
+        iterations = min(iterations, self.left)
+        if iterations <= 0:
+            return 0
+        return self._grow(iterations)
+
+    def grow_for(self, deadline: float, clock: Callable[[], float] = time.monotonic) -> int:
+        """Realtime: grow until ``deadline`` (on ``clock``), whatever the round's budget says.
+
+        The tree checks a deadline only between batches of up to ``rrt.BATCH`` samples, so one
+        call could overrun it by a whole batch (tens of ms on a loaded machine). Each call here
+        asks for as many iterations as fit in the time left at the measured wall time per
+        iteration (at least one), so the growth ends within about one iteration of
+        ``deadline``.
+        """
+        done = 0
+        while self.t_root is not None:
+            now = clock()
+            left = deadline - now
+            if left <= 0:
+                break
+            k = max(1, min(BATCH, int(left / self._iteration_s)))
+            got = self._grow(k)
+            if got <= 0:
+                break
+            done += got
+            per = (clock() - now) / got
+            self._iteration_s += 0.25 * (per - self._iteration_s)  # a running mean
+        return done
+
+    def _grow(self, iterations: int) -> int:
         before = self.tree.stats.iterations
-        self.tree.grow(iterations, bound=self._bound, deadline=deadline)
+        self.tree.grow(iterations, bound=self._bound)
         done = self.tree.stats.iterations - before
         self.left -= done
         self.iterations += done

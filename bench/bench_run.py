@@ -103,10 +103,18 @@ def bench_realtime30(config: str, tmp: Path) -> None:
     late = sum(s["late_ticks"].values())
     total = s["ticks"] * 30
     behind = sum(1 for e in s["events"] if e["kind"] == "robot_behind")
+    agents = [a for a in s["agents"].values() if a]
+    tick_robots = [a["mission_cpu_s"] for a in agents if a.get("mission_cpu_s") is not None]
+    iters = [a["stats"]["iterations"] for a in agents]
+    ms = 1e3 / s["ticks"]
+    world_tick = s.get("world_mission_cpu_s")
     print(f"realtime N=30: {late} late answers of {total} ({100 * late / total:.2f}%), "
           f"{behind} robot_behind events, world overran {s['world_overruns']} of "
           f"{s['ticks']} ticks; real-time factor {s['realtime_factor']:.3f}; goal "
-          f"{s['reached_goal']}")
+          f"{s['reached_goal']}; CPU per tick: world "
+          f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
+          f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each; "
+          f"RRT iterations per robot: median {statistics.median(iters) if iters else 0:.0f}")
 
 
 BENCHES = {

@@ -61,3 +61,36 @@ def test_after_an_estop_the_braked_team_finds_a_valid_way_to_the_goal() -> None:
     assert rp.knowledge.checker.plan_free(cand.plan, t_from=cand.t_switch)
     q, v, _ = cand.plan.state(np.array(cand.t_switch - 1e-6))
     np.testing.assert_allclose(v, 0.0, atol=1e-9)  # held at rest until the switch
+
+
+def test_realtime_growth_ends_near_its_deadline_in_small_calls() -> None:
+    """``grow_for`` asks the tree for what fits in the time left (at least one iteration), so
+    it never runs a whole batch past the deadline. A fake clock: 1 ms per iteration."""
+    rp = RoundPlanner(TEAM, 3)
+    plan, _, _ = first_plan(rp.tree, TEAM)
+    assert plan is not None
+    rp.start(plan, "p", 3.0, 3, 0.1)
+    now = [0.0]
+    real_grow = rp.tree.grow
+
+    def grow(iterations: int | None = None, **kw: object) -> object:
+        assert iterations is not None and iterations >= 1
+        before = rp.tree.stats.iterations
+        out = real_grow(iterations, **kw)  # type: ignore[arg-type]
+        now[0] += 1e-3 * (rp.tree.stats.iterations - before)
+        return out
+
+    rp.tree.grow = grow  # type: ignore[method-assign]
+    assert rp.grow_for(-1.0, clock=lambda: now[0]) == 0  # past its deadline: nothing
+    done = rp.grow_for(0.0105, clock=lambda: now[0])
+    assert 10 <= done <= 11 and now[0] < 0.0105 + 1e-3  # within one iteration of it
+    assert rp.grow_for(now[0] + 1e-6, clock=lambda: now[0]) == 1  # at least one
+
+
+def test_the_realtime_tree_share_shrinks_with_robots_per_core() -> None:
+    from agent.robot import grow_share
+
+    assert grow_share(0.4, 0.25, 2, 1) == 0.4  # few robots per core: the cap
+    assert abs(grow_share(0.4, 0.25, 2, 30) - 0.25 * 2 / 30) < 1e-12
+    assert grow_share(0.4, 0.25, 2, 30) < grow_share(0.4, 0.25, 4, 30)
+    assert grow_share(0.4, 0.25, 2, 0) == 0.4  # (an empty team: no division by zero)
