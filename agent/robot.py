@@ -183,6 +183,7 @@ class Robot:
         self._quota = 0  # lockstep: chunks to grow before the next tick
         self._cores = self.cfg.cores or usable_cores()
         self._grow_deadline = -math.inf  # realtime: grow until then
+        self._grow_credit = 0.0  # realtime: CPU s of growth left (< 0: overrun, paid back)
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
         self._next_hello = 0.0
@@ -431,7 +432,11 @@ class Robot:
         if self.lockstep:
             self._quota = 1  # one chunk of the round's budget before the next tick
         else:
-            self._grow_deadline = time.monotonic() + self._grow_share * self.scen.world.dt
+            # this tick's share, less the CPU time earlier growth overran it by (one iteration
+            # can outlast a tick's share): on average the tree takes exactly its share
+            share = self._grow_share * self.scen.world.dt
+            self._grow_credit = min(share, self._grow_credit + share)
+            self._grow_deadline = time.monotonic() + self._grow_credit
 
     def _neighbour_states(self) -> dict[int, msg.State]:
         """The current neighbours' latest valid states."""
@@ -565,7 +570,10 @@ class Robot:
             self.stats.iterations += self.rounds.grow_chunk()
             self._quota = 0
         else:
+            cpu = time.thread_time()  # (CPU, not wall: time preempted is not the tree's)
             self.stats.iterations += self.rounds.grow_for(self._grow_deadline)
+            self._grow_credit -= time.thread_time() - cpu
+            self._grow_deadline = -math.inf
 
     def _check_blocked(self, why: str, **info: Any) -> None:
         """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""

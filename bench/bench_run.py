@@ -1,6 +1,6 @@
 """Figures of the distributed runtime (real processes, real Zenoh on loopback). By hand:
 
-    python bench/bench_run.py [--config configs/small.toml] [--only NAME ...]
+    python bench/bench_run.py [--config configs/small.toml] [--only NAME ...] [--lease-ms MS]
 
 - ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
   ticking part), and the CPU it took per tick (world, robots);
@@ -30,10 +30,13 @@ from world.faults import FaultSpec
 ROOT = Path(__file__).resolve().parents[1]
 
 
+LEASE_MS: dict[str, int] = {}  # --lease-ms, when given, for every run
+
+
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
     d = tmp / uuid.uuid4().hex[:8]
     opts = RunOptions(config=config, headless=True, quiet=True, run_dir=str(d),
-                      summary_json=str(d / "summary.json"), **kw)
+                      summary_json=str(d / "summary.json"), **LEASE_MS, **kw)
     t0 = time.perf_counter()
     rc = Launcher(opts).run()
     s = json.loads((d / "summary.json").read_text())
@@ -131,7 +134,11 @@ def main() -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=str(ROOT / "configs" / "small.toml"))
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
+    ap.add_argument("--lease-ms", type=int, default=None,
+                    help="Zenoh lease of every process (default: the launcher's)")
     args = ap.parse_args()
+    if args.lease_ms is not None:
+        LEASE_MS["lease_ms"] = args.lease_ms
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.only or list(BENCHES):
