@@ -30,13 +30,14 @@ import numpy as np
 
 from agent.knowledge import Knowledge
 from agent.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
-from agent.rrt import BATCH, DimtRRT
+from agent.rrt import DimtRRT
 from world.config import Scenario
 from world.geometry import Obstacle
 from world.mission import plan_cost
 from world.trajectory import Plan
 
 ITERATION_S = 2e-3  # s: the first guess of an iteration's wall time (then measured)
+MAX_CALL = 16  # realtime: iterations asked of the tree in one call at most (its batch size)
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ class RoundPlanner:
     def grow_for(self, deadline: float, clock: Callable[[], float] = time.monotonic) -> int:
         """Realtime: grow until ``deadline`` (on ``clock``), whatever the round's budget says.
 
-        The tree checks a deadline only between batches of up to ``rrt.BATCH`` samples, so one
+        The tree checks a deadline only between batches of samples (``agent.rrt.BATCH``), so one
         call could overrun it by a whole batch (tens of ms on a loaded machine). Each call here
         asks for as many iterations as fit in the time left at the measured wall time per
         iteration (at least one), so the growth ends within about one iteration of
@@ -159,7 +160,7 @@ class RoundPlanner:
             left = deadline - now
             if left <= 0:
                 break
-            k = max(1, min(BATCH, int(left / self._iteration_s)))
+            k = max(1, min(MAX_CALL, int(left / self._iteration_s)))
             got = self._grow(k)
             if got <= 0:
                 break
