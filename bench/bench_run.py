@@ -1,6 +1,6 @@
 """Figures of the distributed runtime (real processes, real Zenoh on loopback). By hand:
 
-    python bench/bench_run.py [--config configs/small.toml] [--only NAME ...]
+    python bench/bench_run.py [--config configs/small.toml] [--only NAME ...] [--lease-ms MS]
 
 - ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
   ticking part), and the CPU it took per tick (world, robots);
@@ -30,10 +30,13 @@ from world.faults import FaultSpec
 ROOT = Path(__file__).resolve().parents[1]
 
 
+LEASE_MS: dict[str, int] = {}  # --lease-ms, when given, for every run
+
+
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
     d = tmp / uuid.uuid4().hex[:8]
     opts = RunOptions(config=config, headless=True, quiet=True, run_dir=str(d),
-                      summary_json=str(d / "summary.json"), **kw)
+                      summary_json=str(d / "summary.json"), **LEASE_MS, **kw)
     t0 = time.perf_counter()
     rc = Launcher(opts).run()
     s = json.loads((d / "summary.json").read_text())
@@ -103,10 +106,18 @@ def bench_realtime30(config: str, tmp: Path) -> None:
     late = sum(s["late_ticks"].values())
     total = s["ticks"] * 30
     behind = sum(1 for e in s["events"] if e["kind"] == "robot_behind")
+    agents = [a for a in s["agents"].values() if a]
+    tick_robots = [a["mission_cpu_s"] for a in agents if a.get("mission_cpu_s") is not None]
+    iters = [a["stats"]["iterations"] for a in agents]
+    ms = 1e3 / s["ticks"]
+    world_tick = s.get("world_mission_cpu_s")
     print(f"realtime N=30: {late} late answers of {total} ({100 * late / total:.2f}%), "
           f"{behind} robot_behind events, world overran {s['world_overruns']} of "
           f"{s['ticks']} ticks; real-time factor {s['realtime_factor']:.3f}; goal "
-          f"{s['reached_goal']}")
+          f"{s['reached_goal']}; CPU per tick: world "
+          f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
+          f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each; "
+          f"RRT iterations per robot: median {statistics.median(iters) if iters else 0:.0f}")
 
 
 BENCHES = {
@@ -123,7 +134,11 @@ def main() -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=str(ROOT / "configs" / "small.toml"))
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
+    ap.add_argument("--lease-ms", type=int, default=None,
+                    help="Zenoh lease of every process (default: the launcher's)")
     args = ap.parse_args()
+    if args.lease_ms is not None:
+        LEASE_MS["lease_ms"] = args.lease_ms
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.only or list(BENCHES):
