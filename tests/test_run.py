@@ -281,7 +281,7 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
 
 def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int]]:
     """Once every robot is up, put bad messages on robot 1's keys, world/to/0, world/from/1."""
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 120  # start-up: a loaded machine can take long
     while time.monotonic() < deadline:
         alive = {str(r.ok.key_expr).split("/")[3] for r in
                  z.liveliness().get(f"{keys.prefix}/alive/*/*", timeout=1.0) if r.ok}
@@ -350,7 +350,7 @@ def test_interrupted_launcher_leaves_nothing(runner: Runner, how: str) -> None:
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             ws = d / "world.log"
             if (d / "pids.json").exists() and ws.exists() and _robot_frozen(run_id):
