@@ -385,14 +385,6 @@ def profile_state_1d(p0, v0, u1, u2, u3, a1, a3, s):
     return q, vb + a3 * s3c
 
 
-@njit(numba.void(R1, R1, R2, R2, R1, _F2, _F2))
-def _profile_states(p0, v0, dur, acc, s, q, v):
-    for i in range(s.shape[0]):
-        for j in range(p0.shape[0]):
-            q[i, j], v[i, j] = profile_state_1d(p0[j], v0[j], dur[j, 0], dur[j, 1],
-                                                dur[j, 2], acc[j, 0], acc[j, 2], s[i])
-
-
 @njit(numba.void(R1, R1, R2, R2, R1, _F1))
 def _positions(p0, v0, dur, acc, s, q):
     for i in range(q.shape[0]):
@@ -417,19 +409,6 @@ def evaluate_1d(
     q = np.empty(math.prod(shape))
     _positions(*flat, *pieces, np.broadcast_to(s, shape).reshape(-1), q)
     return q.reshape(shape)
-
-
-def profile_states(p0: FloatArray, v0: FloatArray, durations: FloatArray, acc: FloatArray,
-                   s: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """``(q, q̇)`` at offsets ``s (k,)`` of one state's per-dimension three-piece profiles.
-
-    ``p0, v0 (n,)``, ``durations, acc (n, 3)`` (:func:`fixed_time_1d` of one state) ->
-    two ``(k, n)`` arrays; after the last piece the state continues at the final velocity.
-    """
-    s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
-    q, v = np.empty((len(s), len(p0))), np.empty((len(s), len(p0)))
-    _profile_states(p0, v0, durations, acc, s, q, v)
-    return q, v
 
 
 def profile(
