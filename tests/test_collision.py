@@ -160,13 +160,18 @@ def star_q(rng, c):
             rng.uniform(-math.pi, math.pi)]
 
 
+#: shape, bounds on q and a configuration maker near a point, per kind of test shape
+SHAPES = {"ellipse": (ELLIPSE, E_QMIN, E_QMAX, ellipse_q),
+          "fixed": (FIXED, F_QMIN, F_QMAX, fixed_q),
+          "star": (STAR, S_QMIN, S_QMAX, star_q)}
+
+
 # ------------------------------------------------------------- ellipses vs brute force
 
 
 def check_ellipse_against_brute_force(seed: int, kind: str, obstacle_kinds) -> None:
     rng = np.random.default_rng(seed)
-    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
-                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    shape, qmin, qmax, make_q = SHAPES[kind]
     obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2), obstacle_kinds)
                  for i in range(int(rng.integers(1, 5)))]
     checker = CollisionChecker(shape, obstacles, FAR, MARGIN, qmin, qmax)
@@ -230,8 +235,7 @@ def test_ellipse_brute_force_agreement_covers_both_outcomes() -> None:
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
 def test_ellipse_world_walls_match_brute_force(seed: int, kind: str) -> None:
     rng = np.random.default_rng(seed)
-    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
-                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    shape, qmin, qmax, make_q = SHAPES[kind]
     bounds = (0.0, 0.0, 100.0, 60.0)
     checker = CollisionChecker(shape, [], bounds, MARGIN, qmin, qmax)
     qs = np.array([make_q(rng, rng.uniform([-5, -5], [105, 65])) for _ in range(10)])
@@ -536,8 +540,7 @@ def test_obstacle_signed_distance_and_polygon_tests() -> None:
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "star"]))
 def test_clearance_matches_brute_force_within_sample_gap(seed: int, kind: str) -> None:
     rng = np.random.default_rng(seed)
-    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
-                                 else (STAR, S_QMIN, S_QMAX, star_q))
+    shape, qmin, qmax, make_q = SHAPES[kind]
     bounds = (-20.0, -20.0, 100.0, 100.0)
     obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(3)]
     checker = CollisionChecker(shape, obstacles, bounds, MARGIN, qmin, qmax)
@@ -570,8 +573,7 @@ def test_ellipse_clearance_is_exact_and_never_optimistic(seed: int, kind: str) -
     can only overestimate it), never below it by more than the dense sample gap, and taken
     whenever the shape is clear; overlaps fall back to sampling (negative)."""
     rng = np.random.default_rng(seed)
-    shape, qmin, qmax, make_q = ((ELLIPSE, E_QMIN, E_QMAX, ellipse_q) if kind == "ellipse"
-                                 else (FIXED, F_QMIN, F_QMAX, fixed_q))
+    shape, qmin, qmax, make_q = SHAPES[kind]
     bounds = (-20.0, -20.0, 100.0, 100.0)
     obstacles = [random_obstacle(rng, i, rng.uniform(0, 60, 2)) for i in range(4)]
     checker = CollisionChecker(shape, obstacles, bounds, MARGIN, qmin, qmax)
