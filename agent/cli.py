@@ -25,7 +25,7 @@ from viz.setup import agent_viz
 from world.config import ConfigError, load
 from world.messages import PLAN_MAX_BYTES
 from world.mission import mission_draws, team_view, with_robots
-from world.netconf import quiet_gc
+from world.netconf import MODES, quiet_gc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Zenoh endpoint to listen on (default tcp/127.0.0.1:0)")
     p.add_argument("--zenoh-config", default=None, help="JSON5 Zenoh config file")
     p.add_argument("--multicast", action="store_true", help="multicast scouting on")
+    p.add_argument("--zenoh-mode", choices=MODES, default="peer",
+                   help="router: link only to --connect (the launcher's ring topology)")
     p.add_argument("--lease-ms", type=int, default=1000,
                    help="Zenoh lease: a frozen robot is detected after about this long")
     p.add_argument("--nb-wait", type=float, default=0.5,
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                       parent_pid=args.parent_pid, die_on_win=args.die_on_win)
     conf = zenoh_config(listen=args.listen or ["tcp/127.0.0.1:0"], connect=args.connect,
                         multicast=args.multicast, lease_ms=args.lease_ms,
-                        config_file=args.zenoh_config)
+                        config_file=args.zenoh_config, mode=args.zenoh_mode)
     out = Path(args.out)
     quiet_gc()
     viz = agent_viz(scen, args.run_id, args.me, rrd=args.rrd, url=args.rerun_url)

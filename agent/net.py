@@ -33,13 +33,14 @@ import queue
 import random
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
 
-from agent.ring import RelayDeduper, check_roster, neighbours, walk
+from agent.ring import RelayDeduper, check_roster, neighbours, on_way, walk
 from world import wire
 from world.keys import RunKeys
 from world.netconf import zenoh_config as zenoh_config  # re-exported
@@ -78,6 +79,7 @@ class RelayMessage:
     kind: str
     body: dict[str, Any]
     via: int  # the neighbour it came from
+    target: int | None = None  # None: every robot; else only the robots on its way there
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,6 +197,7 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         self._drop_rng = random.Random(drop_seed)
         self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
         self.drops = DropCounter()
+        self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.dedup = RelayDeduper()
         self.declared_keys: list[KeyDeclaration] = []
         self.queried_keys: list[tuple[float, str]] = []
@@ -273,11 +276,16 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         nb = [r for r in dict.fromkeys((self.prev, self.next)) if r is not None]
         self._put("state", STATE_KIND, {"nb": nb, "i": self.incarnation, "b": body})
 
-    def relay(self, kind: str, body: dict[str, Any]) -> int:
-        """Originate a team-wide message; returns its relay seq."""
+    def relay(self, kind: str, body: dict[str, Any], to: int | None = None) -> int:
+        """Originate a team-wide message (or, with ``to``, one for robot ``to``: carried only
+        by the robots on its way, :func:`agent.ring.on_way`); returns its relay seq."""
         wire.str_field(kind, max_len=wire.MAX_KIND_LEN, name="kind")
+        if to is not None and (to not in self.roster or to == self.me):
+            raise ValueError(f"relay target {to} is not another robot of the roster")
         seq = self._relay_seq
         head = {"o": self.me, "i": self.incarnation, "q": seq, "h": 0, "k": kind, "b": body}
+        if to is not None:
+            head["t"] = to
         self._put("relay", RELAY_KIND, head)  # raises (seq not used) on a bad body
         self._relay_seq += 1
         self.dedup.accept((self.me, self.incarnation), seq)
@@ -293,6 +301,7 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         if pub == "relay" and self.drop_rate and self._drop_rng.random() < self.drop_rate:
             self.injected_drops += 1  # message-loss injection: lost at the sender
             return
+        self.traffic["tx " + pub] += 1
         self._pubs[pub].put(payload)
 
     # ----------------------------------------------------------------------------- receiving
@@ -403,6 +412,7 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
 
     def _handle(self, item: tuple[Any, ...], relays: list[tuple[int, RelayMessage]]) -> None:
         tag, rid, data, t = item
+        self.traffic["rx " + tag] += 1
         if tag == "alive":
             self._on_alive(rid, data[0], data[1], t)
             return
@@ -452,18 +462,30 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         hops = wire.int_field(wire.require(b, "h"), lo=0, hi=len(self.roster), name="hops")
         kind = wire.str_field(wire.require(b, "k"), max_len=wire.MAX_KIND_LEN, name="kind")
         body = wire.require(b, "b")
+        target = b.get("t")
+        if target is not None and (not wire.is_int(target) or target not in self.roster
+                                   or target == origin):
+            raise WireError(DropReason.BAD_BODY, "relay target")
         if origin not in self.roster or not isinstance(body, dict):
             raise WireError(DropReason.BAD_BODY, "relay origin/body")
-        return RelayMessage(origin, inc, seq, hops + 1, kind, body, rid)
+        return RelayMessage(origin, inc, seq, hops + 1, kind, body, rid, target)
 
     def _deliver_relay(self, r: RelayMessage) -> None:
-        """Deliver and forward a relay the first time it is seen."""
-        if not self.dedup.accept((r.origin, r.incarnation), r.seq):
+        """Deliver and forward a relay the first time it is seen (one for a target: only on
+        its way, and no further than the target)."""
+        if r.target is not None and not on_way(self.roster, r.origin, r.target, self.me):
+            self.traffic["rx relay off-way"] += 1
             return
+        if not self.dedup.accept((r.origin, r.incarnation), r.seq):
+            self.traffic["rx relay seen"] += 1
+            return
+        self.traffic["rx relay " + r.kind] += 1
         self._pending.relays.append(r)
-        if r.hops < len(self.roster):
+        if r.hops < len(self.roster) and r.target != self.me:
             fwd = {"o": r.origin, "i": r.incarnation, "q": r.seq, "h": r.hops, "k": r.kind,
                    "b": r.body}
+            if r.target is not None:
+                fwd["t"] = r.target
             self._put("relay", RELAY_KIND, fwd)
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:

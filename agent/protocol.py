@@ -43,9 +43,15 @@ from world.messages import Bid, PlanId, Winner
 
 @dataclass(frozen=True)
 class SendBid:
-    """Relay my bid for ``round``."""
+    """Relay my bid for ``round`` to the holder I know: only the robots on its way there see
+    it (:func:`agent.ring.on_way`), not the whole ring."""
 
     bid: Bid
+
+    @property
+    def to(self) -> int | None:
+        """The token holder the bid is for (None: every robot)."""
+        return None if self.bid.holder is None else self.bid.holder.winner
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,22 @@ def neighbours(
     return prev, nxt
 
 
+def on_way(roster: Sequence[int], origin: int, target: int, me: int) -> bool:
+    """Whether ``me`` lies on the way of a relay from ``origin`` to ``target``: the shorter arc
+    of the roster between them, ``origin`` excluded and ``target`` included (the increasing
+    way when both arcs are as long).
+
+    Dead robots on the arc are skipped by the ring's links, so the live robots of the arc
+    carry it (a message to a target that is itself dead ends at the gap).
+    """
+    n = len(roster)
+    i, j, k = roster.index(origin), roster.index(target), roster.index(me)
+    ahead = (j - i) % n
+    if ahead <= n - ahead:
+        return 0 < (k - i) % n <= ahead
+    return 0 < (i - k) % n <= n - ahead
+
+
 class RelayDeduper:
     """Remembers which ``(origin, seq)`` pairs were seen, in bounded memory.
 

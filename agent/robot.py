@@ -509,8 +509,8 @@ class Robot:
     def _do(self, actions: list[Action]) -> None:
         """Carry out what the token protocol asks."""
         for a in actions:
-            if isinstance(a, SendBid):
-                self._relay(msg.BID, a.bid.to_body())
+            if isinstance(a, SendBid):  # to the holder I know, along the shorter way
+                self._relay(msg.BID, a.bid.to_body(), to=a.to)
             elif isinstance(a, SendWinner):
                 self._relay(msg.WINNER, a.winner.to_body())
                 if a.winner.winner != self.me:
@@ -649,8 +649,8 @@ class Robot:
                 self.stats.resends += 1
                 self._relay(msg.PLAN, self._plan_body)
 
-    def _relay(self, kind: str, body: dict[str, Any]) -> None:
-        self.node.relay(kind, body)
+    def _relay(self, kind: str, body: dict[str, Any], to: int | None = None) -> None:
+        self.node.relay(kind, body, to=to)
 
     # ------------------------------------------------------------------------------- relays
 
@@ -726,6 +726,7 @@ class Robot:
             "plan_digest": None if self.plan is None else self.plan.digest(),
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),
             "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
+            "traffic": dict(n.traffic),
             "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
                       "rejected": dict(self.stats.rejected)},
             "rewires": [{"cause": e.cause, "robot": e.robot, "old": list(e.old),

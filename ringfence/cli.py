@@ -7,6 +7,7 @@ import sys
 
 from world.config import ConfigError, load
 from world.jit import compile_notice
+from world.netconf import TOPOLOGIES
 
 
 def _sim(args: argparse.Namespace) -> int:
@@ -135,6 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--listen", action="append", default=[], metavar="EP",
                    help="endpoint the world listens on (default tcp/127.0.0.1:<free port>)")
     r.add_argument("--multicast", action="store_true", help="multicast scouting on")
+    r.add_argument("--topology", choices=TOPOLOGIES, default=None,
+                   help="ring: Zenoh routers, each robot linked to the world and its next "
+                        "robots over Unix sockets (default); mesh: peers over TCP, gossip "
+                        "links all (the default with --connect/--listen/--multicast/"
+                        "--zenoh-config)")
     r.add_argument("--lease-ms", type=int, default=1000,
                    help="Zenoh lease of every process: a frozen one is noticed after ~this")
     r.add_argument("--tick-deadline", type=float, default=1.0,
@@ -182,11 +188,19 @@ def _run(args: argparse.Namespace) -> int:
         headless=args.headless, kills=kills, freezes=freezes, summary_json=args.summary_json,
         metrics=args.metrics, time_limit=args.time_limit, settle=args.settle,
         zenoh_config=args.zenoh_config, connect=args.connect, listen=args.listen,
-        multicast=args.multicast, lease_ms=args.lease_ms, tick_deadline=args.tick_deadline,
+        multicast=args.multicast, topology=args.topology, lease_ms=args.lease_ms,
+        tick_deadline=args.tick_deadline,
         nb_wait=args.nb_wait, drop_rate=args.drop_rate, kill_on_win=args.kill_on_win,
         run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit,
         viewer=args.viewer, viewer_url=args.viewer_url, rrd=args.rrd)
-    return Launcher(opts).run()
+    try:
+        launcher = Launcher(opts)
+    except ConfigError:
+        raise
+    except ValueError as e:  # options that do not go together (e.g. --topology)
+        print(f"ringfence run: {e}", file=sys.stderr)
+        return 2
+    return launcher.run()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,8 +1,12 @@
 """``ringfence run``: the world and N robots as separate OS processes over Zenoh.
 
-The launcher picks a run id (a uuid) and a run directory, starts ``python -m world`` listening
-on ``tcp/127.0.0.1:<free port>`` (or ``--listen``), then one ``python -m agent`` per robot
-connecting to it (and listening on ``tcp/127.0.0.1:0``; gossip meshes them), writes their pids
+The launcher picks a run id (a uuid) and a run directory, starts ``python -m world``, then one
+``python -m agent`` per robot, wired in one of two topologies (``world.netconf``): ``ring`` (the
+default: Zenoh routers, each robot linked to the world and its next ``CHORDS`` robots over Unix
+sockets in a fresh directory of its own, removed at the end) or ``mesh`` (peers: the world
+listens on ``tcp/127.0.0.1:<free port>`` or ``--listen``, robots connect to it and listen on
+``tcp/127.0.0.1:0``, gossip meshes them; chosen by ``--connect``, ``--listen``,
+``--multicast`` or ``--zenoh-config``, which span hosts and containers), writes their pids
 for the world (which applies the faults at exact mission times), shows the world's progress,
 and at the end merges the world's summary with the robots' reports. Whatever happens (goal,
 failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
@@ -17,6 +21,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -34,6 +39,7 @@ from viz import viewer
 from world.config import load
 from world.faults import FaultSpec
 from world.mission import with_robots
+from world.netconf import TOPOLOGIES, Endpoints, ring_endpoints
 from world.output import write_summary
 
 
@@ -59,6 +65,7 @@ class RunOptions:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     multicast: bool = False
+    topology: str | None = None  # "ring" | "mesh"; None: ring unless the options above ask mesh
     lease_ms: int = 1000
     tick_deadline: float = 1.0
     nb_wait: float = 0.5
@@ -87,9 +94,29 @@ def _reader(stream: Any, out: SimpleQueue[dict[str, Any] | None]) -> None:
     out.put(None)
 
 
+def choose_topology(opts: RunOptions) -> str:
+    """``opts.topology``, or ``ring`` unless an option that needs the peer mesh is given."""
+    asks = (("--zenoh-config", opts.zenoh_config), ("--connect", opts.connect),
+            ("--listen", opts.listen), ("--multicast", opts.multicast))
+    meshy = [name for name, on in asks if on]
+    if opts.topology is None:
+        return "mesh" if meshy else "ring"
+    if opts.topology not in TOPOLOGIES:
+        raise ValueError(f"topology must be one of {TOPOLOGIES}, got {opts.topology!r}")
+    if opts.topology == "ring" and meshy:
+        raise ValueError(f"--topology ring is one host's Unix sockets; {', '.join(meshy)} "
+                         "ask for --topology mesh")
+    return opts.topology
+
+
 def _connectable(ep: str) -> str:
     """An endpoint the robots can connect to for one the world listens on."""
     return ep.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+
+def _endpoint_args(eps: Endpoints) -> list[str]:
+    return ([a for ep in eps.listen for a in ("--listen", ep)]
+            + [a for ep in eps.connect for a in ("--connect", ep)])
 
 
 class Launcher:
@@ -101,7 +128,9 @@ class Launcher:
         self.seed = self.scen.seed if opts.seed is None else opts.seed
         self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
-        self.listen = opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        self.topology = choose_topology(opts)  # ValueError early
+        self.listen = opts.listen or [f"tcp/127.0.0.1:{free_port()}"]  # (mesh)
+        self.sock_dir: str | None = None  # (ring) made by _start, removed by _stop
         self.procs = ProcessGroup()
         self.viewer_procs = ProcessGroup()  # a web viewer outlives the mission's processes
         self.world: Child | None = None
@@ -169,10 +198,12 @@ class Launcher:
                   "--parent-pid", str(os.getpid())]
         zen = (["--zenoh-config", o.zenoh_config] if o.zenoh_config else []) + (
             ["--multicast"] if o.multicast else [])
+        world_eps, robot_eps = self._endpoints()
+        if self.topology == "ring":
+            zen += ["--zenoh-mode", "router"]
         cmd = py + ["world", *common, *zen, "--pids-file", str(self.run_dir / "pids.json"),
                     "--settle", str(o.settle), "--tick-deadline", str(o.tick_deadline)]
-        cmd += [a for ep in self.listen for a in ("--listen", ep)]
-        cmd += [a for ep in o.connect for a in ("--connect", ep)]
+        cmd += _endpoint_args(world_eps)
         cmd += [a for f in o.kills for a in ("--kill", f.arg())]
         cmd += [a for f in o.freezes for a in ("--freeze", f.arg())]
         if o.time_limit is not None:
@@ -184,13 +215,12 @@ class Launcher:
         threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
                          daemon=True).start()
         self._await_listening()
-        connect = [_connectable(ep) for ep in self.listen] + list(o.connect)
         for rid in range(self.scen.team.robots):
             acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
                          "--drop-rate", str(o.drop_rate)]
             if rid in o.kill_on_win:
                 acmd.append("--die-on-win")
-            acmd += [a for ep in connect for a in ("--connect", ep)]
+            acmd += _endpoint_args(robot_eps[rid])
             acmd += self._viz_args(f"robot-{rid}")
             self.agents[rid] = self.procs.start(f"robot{rid}", acmd,
                                                 self.run_dir / f"agent-{rid}.log")
@@ -198,6 +228,17 @@ class Launcher:
         tmp = self.run_dir / "pids.json.tmp"
         tmp.write_text(json.dumps(pids))
         tmp.replace(self.run_dir / "pids.json")
+
+    def _endpoints(self) -> tuple[Endpoints, dict[int, Endpoints]]:
+        """Zenoh endpoints of the world and of each robot, for the run's topology."""
+        roster = list(range(self.scen.team.robots))
+        if self.topology == "ring":
+            # a short fresh directory: AF_UNIX paths are short, and no two runs share one
+            self.sock_dir = tempfile.mkdtemp(prefix="rf-")
+            return ring_endpoints(self.sock_dir, roster)
+        connect = [_connectable(ep) for ep in self.listen] + list(self.opts.connect)
+        world = Endpoints(listen=list(self.listen), connect=list(self.opts.connect))
+        return world, {r: Endpoints(listen=[], connect=connect) for r in roster}
 
     # ------------------------------------------------------------------------------- rerun
 
@@ -378,6 +419,8 @@ class Launcher:
         self.procs.wait_all(3.0)
         self.procs.stop_all(grace=2.0)
         self.procs.kill_all()
+        if self.sock_dir is not None:  # (every process that listened there is gone)
+            shutil.rmtree(self.sock_dir, ignore_errors=True)
 
     # ------------------------------------------------------------------------------- output
 
@@ -421,6 +464,7 @@ class Launcher:
             "viewer": [c.pid for c in self.viewer_procs.children],
         }
         summary["run_dir"] = str(self.run_dir)
+        summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir}
         summary["viewer"] = self.viewer.mode
         summary["recording"] = None if self.recording is None else str(self.recording)
         return summary

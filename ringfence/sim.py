@@ -29,7 +29,7 @@ from agent.controller import control
 from agent.knowledge import Knowledge
 from agent.planning import first_plan, gains_of, lower_bound, rrt_settings
 from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
-from agent.ring import neighbours
+from agent.ring import neighbours, on_way
 from agent.rounds import Candidate, RoundPlanner
 from world.collision import CollisionChecker
 from world.config import Scenario
@@ -162,12 +162,13 @@ class Simulation:
     def _deliver(self, queue: list[tuple[int, Action]], live: list[int],
                  cands: dict[int, Candidate], rnd: int) -> None:
         """Run the token protocol to quiescence over a perfect network: every relay reaches
-        every other live robot at once; a commit takes the author's candidate of the round."""
+        every other live robot at once (a bid: the live robots on its way to its holder, as in
+        ``ringfence run``); a commit takes the author's candidate of the round."""
         while queue:
             r, a = queue.pop(0)
             if isinstance(a, SendBid):
                 for o in live:
-                    if o != r:
+                    if o != r and (a.to is None or on_way(self.roster, r, a.to, o)):
                         queue += [(o, x) for x in self.tokens[o].on_bid(a.bid, r)]
             elif isinstance(a, SendWinner):
                 for o in live:

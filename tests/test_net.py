@@ -35,6 +35,7 @@ import zenoh
 from agent.net import zenoh_config
 from world import wire
 from world.keys import RunKeys
+from world.netconf import CHORDS, ring_endpoints
 from world.wire import DropCounter, DropReason, WireError
 
 PEER = Path(__file__).with_name("ring_peer.py")
@@ -377,6 +378,27 @@ def test_a_relay_reaches_everyone_exactly_once(cluster: Callable[[int], Cluster]
 
 @pytest.mark.slow
 @pytest.mark.timeout(40)
+def test_a_relay_to_a_target_goes_only_the_short_way(cluster: Callable[[int], Cluster]) -> None:
+    """A relay for one robot (a bid for the holder) is delivered by the robots on the shorter
+    arc to it, the target included, and by nobody else; both directions."""
+    c = cluster(7)
+    for origin, target, way in ((0, 3, [1, 2, 3]), (0, 5, [6, 5]), (4, 1, [3, 2, 1])):
+        tag = f"t{origin}.{target}"
+        c.peers[origin].send(cmd="relay", kind="test", body={"tag": tag}, to=target)
+        got = {r: c.peers[r].wait(lambda e, tag=tag: e["ev"] == "relay"
+                                  and e["body"].get("tag") == tag, 5.0, f"relay {tag}")
+               for r in way}
+        assert [got[r]["hops"] for r in way] == list(range(1, len(way) + 1))
+        time.sleep(0.3)  # anything that was going the wrong way has arrived by now
+        for p in c.peers:
+            n = sum(1 for e in p.of("relay") if e["body"].get("tag") == tag)
+            assert n == (1 if p.rid in way else 0), (tag, p.rid, n)
+        report = c.peers[way[-1]].report()
+        assert report["drops"] == {}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(40)
 def test_b_sigkill_one_neighbours_rewire(cluster: Callable[[int], Cluster]) -> None:
     c = cluster(5)
     t_kill = c.kill(2)
@@ -612,3 +634,34 @@ def test_lone_robot_drops_missing_neighbours_in_process() -> None:
                 d.key for d in node.declared_keys if d.op == "undeclare"}
             assert all("/robot/0/" in k or "/world/" in k or "/alive/0/" in k for k in active)
         assert node.declared_keys[-1].op == "undeclare"
+
+
+# ======================================================================================
+# topology (pure)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 8, 30])
+def test_ring_topology_links_near_robots_once_and_grows_no_links(n: int) -> None:
+    roster = [7 * k for k in range(n)]
+    world, robots = ring_endpoints("/tmp/rf-x", roster)
+    assert world.connect == [] and len(world.listen) == 1
+    listens = [e.listen[0] for e in robots.values()] + world.listen
+    assert len(set(listens)) == n + 1  # one socket per process
+    sock = {e.listen[0]: rid for rid, e in robots.items()}
+    links: Counter[frozenset[int]] = Counter()
+    for rid, e in robots.items():
+        assert e.connect[0] == world.listen[0]  # everyone links to the world
+        for ep in e.connect[1:]:
+            links[frozenset((rid, sock[ep]))] += 1
+    assert set(links.values()) <= {1}  # each link opened from one side only
+    for j in range(n):  # robots up to CHORDS apart on the roster are linked, nobody else
+        for d in range(1, n):
+            pair = frozenset((roster[j], roster[(j + d) % n]))
+            assert (pair in links) == (min(d, n - d) <= CHORDS), (j, d)
+    degree = Counter(r for pair in links for r in pair)
+    assert max(degree.values(), default=0) <= 2 * CHORDS
+
+
+def test_ring_topology_refuses_socket_paths_too_long() -> None:
+    with pytest.raises(ValueError, match="too long"):
+        ring_endpoints("/tmp/" + "d" * 120, [0, 1, 2])

@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from agent.ring import RelayDeduper, check_roster, neighbours, next_alive, walk
+from agent.ring import RelayDeduper, check_roster, neighbours, next_alive, on_way, walk
 
 ROSTER = [0, 1, 2, 3, 4]
 
@@ -191,3 +191,20 @@ def test_dedup_rejects_negative_seq_and_bad_params() -> None:
         RelayDeduper().accept("a", -1)
     with pytest.raises(ValueError):
         RelayDeduper(window=0)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 10])
+def test_on_way_is_the_shorter_arc_to_the_target(n: int) -> None:
+    roster = [10 * k + 3 for k in range(n)]  # ids are not positions
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                continue
+            way = [k for k in range(n) if on_way(roster, roster[i], roster[j], roster[k])]
+            ahead, back = (j - i) % n, (i - j) % n
+            assert len(way) == min(ahead, back)  # target included, origin not
+            assert j in way and i not in way
+            if ahead <= back:  # (a tie goes the increasing way)
+                assert way == sorted((i + d) % n for d in range(1, ahead + 1))
+            else:
+                assert way == sorted((i - d) % n for d in range(1, back + 1))

@@ -134,6 +134,8 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert set(s["processes"]["robots"]) == {str(r) for r in ROSTER}
     pids = [s["processes"]["world"], *s["processes"]["robots"].values()]
     assert len(set(pids)) == N + 1 and os.getpid() not in pids
+    assert s["topology"]["kind"] == "ring"  # the default: routers over Unix sockets ...
+    assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
     assert kinds["plan_committed"] == 1 + s["improvements"]
@@ -331,6 +333,15 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
     for p in pubs.values():
         p.undeclare()
     return expect, expect_world
+
+
+def test_ring_topology_with_a_mesh_option_is_refused() -> None:
+    """--topology ring (one host's Unix sockets) cannot honour --multicast: said, exit 2."""
+    proc = subprocess.run([sys.executable, "-m", "ringfence.cli", "run", str(CONFIG),
+                           "--headless", "--topology", "ring", "--multicast"],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 2
+    assert "--topology ring" in proc.stderr and "--multicast" in proc.stderr
 
 
 def test_world_does_not_import_robot_code() -> None:

@@ -26,7 +26,7 @@ from viz.setup import world_viz
 from world.config import ConfigError, load
 from world.faults import FaultSpec, scenario_faults
 from world.mission import with_robots
-from world.netconf import quiet_gc, zenoh_config
+from world.netconf import MODES, quiet_gc, zenoh_config
 from world.server import ServerOptions, World
 
 
@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--zenoh-config", default=None)
     p.add_argument("--multicast", action="store_true")
+    p.add_argument("--zenoh-mode", choices=MODES, default="peer")
     p.add_argument("--lease-ms", type=int, default=1000)
     p.add_argument("--kill", action="append", default=[], metavar="ID@T")
     p.add_argument("--freeze", action="append", default=[], metavar="ID@T")
@@ -81,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
                          pids_file=Path(args.pids_file) if args.pids_file else None,
                          parent_pid=args.parent_pid)
     conf = zenoh_config(listen=args.listen, connect=args.connect, multicast=args.multicast,
-                        lease_ms=args.lease_ms, config_file=args.zenoh_config)
+                        lease_ms=args.lease_ms, config_file=args.zenoh_config,
+                        mode=args.zenoh_mode)
     out = Path(args.out)
     quiet_gc()
     viz = world_viz(scen, args.run_id, rrd=args.rrd, url=args.rerun_url)

@@ -1,7 +1,16 @@
 """Zenoh session configuration shared by the world and the robot processes.
 
-Peer mode; by default multicast scouting is off and peers find each other through explicit
-``connect`` endpoints plus gossip (a full mesh), which works everywhere (tests, CI, containers).
+Two topologies (``ringfence run --topology``):
+
+- ``mesh``: peer mode; multicast scouting off unless asked for, peers find each other through
+  explicit ``connect`` endpoints plus gossip, and every process links to every other (a full
+  mesh: ``N (N + 1) / 2`` links, each with its keep-alives). Works everywhere, across hosts and
+  container networks too.
+- ``ring``: every process is a Zenoh router with a few links that do not grow with ``N``: robot
+  ``i`` links to the world and to the robots ``i+1 … i+CHORDS`` of the roster (so to ``i-1 …
+  i-CHORDS`` through their links), over Unix sockets in a run's own directory; the routers'
+  link-state routing carries anything else (a neighbour across a gap of dead robots is reached
+  over the chords or the world). No gossip, no multicast. One host only.
 """
 
 from __future__ import annotations
@@ -9,8 +18,11 @@ from __future__ import annotations
 import gc
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import zenoh
+if TYPE_CHECKING:
+    import zenoh
 
 
 def zenoh_config(
@@ -22,18 +34,30 @@ def zenoh_config(
     keep_alive: int = 4,
     gossip: bool = True,
     config_file: str | None = None,
+    mode: str = "peer",
 ) -> zenoh.Config:
-    """A peer-mode config. Explicit arguments override what ``config_file`` says.
+    """A Zenoh config (peer mode unless ``mode="router"``). Explicit arguments override what
+    ``config_file`` says.
 
     ``lease_ms`` is the lease *this* process announces: a frozen process is noticed by the
     others after its own lease, so 1000 ms gives a SIGSTOP detection within ~1 s.
     ``keep_alive`` is the number of keep-alives sent per lease. With ``multicast=False``,
     peers find each other through ``connect`` endpoints plus gossip (full mesh).
+    ``mode="router"`` (the ``ring`` topology) links only to ``connect`` and whoever connects
+    here: no gossip or multicast auto-connection; endpoints not up yet are retried quickly.
     """
     if lease_ms <= 0 or keep_alive <= 0:
         raise ValueError("lease_ms and keep_alive must be positive")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    import zenoh  # (here: the launcher's command line reads TOPOLOGIES without loading Zenoh)
+
     conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", json.dumps(mode))
+    if mode == "router":
+        multicast = False
+        conf.insert_json5("scouting/gossip/autoconnect", '{router: [], peer: []}')
+        conf.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
@@ -41,6 +65,53 @@ def zenoh_config(
     conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
     conf.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
     return conf
+
+
+MODES = ("peer", "router")
+TOPOLOGIES = ("ring", "mesh")
+CHORDS = 2  # ring: links to the next CHORDS robots of the roster (any CHORDS adjacent deaths
+#             still leave a robot linked to a live one of each side; the world links to all)
+CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}
+SOCKET_PATH_MAX = 100  # bytes; AF_UNIX allows 107 on Linux
+
+
+@dataclass(frozen=True)
+class Endpoints:
+    """One process's Zenoh endpoints."""
+
+    listen: list[str]
+    connect: list[str]
+
+
+def ring_endpoints(sock_dir: str, roster: Sequence[int],
+                   chords: int = CHORDS) -> tuple[Endpoints, dict[int, Endpoints]]:
+    """The ``ring`` topology: ``(world, {robot id: endpoints})`` over Unix sockets in
+    ``sock_dir``. Robot ``roster[j]`` connects to the world and to ``roster[j+1 … j+chords]``
+    (cyclically; a link is opened by one side only), so a robot has at most
+    ``2·chords + 1`` links whatever the team size."""
+    if chords < 1:
+        raise ValueError(f"chords must be >= 1, got {chords}")
+    def ep(name: str) -> str:
+        path = f"{sock_dir.rstrip('/')}/{name}.sock"
+        if len(path.encode()) > SOCKET_PATH_MAX:
+            raise ValueError(f"Unix socket path too long ({len(path.encode())} bytes > "
+                             f"{SOCKET_PATH_MAX}): {path}")
+        return f"unixsock-stream/{path}"
+
+    world = Endpoints(listen=[ep("world")], connect=[])
+    n = len(roster)
+    opened: set[frozenset[int]] = set()
+    robots = {}
+    for j, rid in enumerate(roster):
+        ahead = []
+        for d in range(1, chords + 1):
+            pair = frozenset((j, (j + d) % n))
+            if len(pair) == 2 and pair not in opened:  # each link opened by one side only
+                opened.add(pair)
+                ahead.append(roster[(j + d) % n])
+        robots[rid] = Endpoints(listen=[ep(f"r{rid}")],
+                                connect=[world.listen[0], *(ep(f"r{r}") for r in ahead)])
+    return world, robots
 
 
 def quiet_gc() -> None:
