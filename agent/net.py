@@ -40,7 +40,7 @@ from typing import Any
 
 import zenoh
 
-from agent.ring import RelayDeduper, check_roster, neighbours, on_way, walk
+from agent.ring import RelayDeduper, check_roster, neighbours, walk
 from world import wire
 from world.keys import RunKeys
 from world.netconf import zenoh_config as zenoh_config  # re-exported
@@ -79,7 +79,7 @@ class RelayMessage:
     kind: str
     body: dict[str, Any]
     via: int  # the neighbour it came from
-    target: int | None = None  # None: every robot; else only the robots on its way there
+    target: int | None = None  # None: every robot; else that neighbour of the sender only
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,12 +276,19 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         nb = [r for r in dict.fromkeys((self.prev, self.next)) if r is not None]
         self._put("state", STATE_KIND, {"nb": nb, "i": self.incarnation, "b": body})
 
-    def relay(self, kind: str, body: dict[str, Any], to: int | None = None) -> int:
-        """Originate a team-wide message (or, with ``to``, one for robot ``to``: carried only
-        by the robots on its way, :func:`agent.ring.on_way`); returns its relay seq."""
+    def relay(self, kind: str, body: dict[str, Any]) -> int:
+        """Originate a team-wide message; returns its relay seq."""
+        return self._originate(kind, body, None)
+
+    def tell(self, rid: int, kind: str, body: dict[str, Any]) -> int:
+        """A message for my neighbour ``rid`` only, on my relay key: it delivers it, nobody
+        forwards it. Returns its relay seq."""
+        if rid == self.me or rid not in self._links:
+            raise ValueError(f"robot {rid} is not a neighbour of robot {self.me}")
+        return self._originate(kind, body, rid)
+
+    def _originate(self, kind: str, body: dict[str, Any], to: int | None) -> int:
         wire.str_field(kind, max_len=wire.MAX_KIND_LEN, name="kind")
-        if to is not None and (to not in self.roster or to == self.me):
-            raise ValueError(f"relay target {to} is not another robot of the roster")
         seq = self._relay_seq
         head = {"o": self.me, "i": self.incarnation, "q": seq, "h": 0, "k": kind, "b": body}
         if to is not None:
@@ -464,28 +471,26 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         body = wire.require(b, "b")
         target = b.get("t")
         if target is not None and (not wire.is_int(target) or target not in self.roster
-                                   or target == origin):
+                                   or target == origin or origin != rid):
             raise WireError(DropReason.BAD_BODY, "relay target")
         if origin not in self.roster or not isinstance(body, dict):
             raise WireError(DropReason.BAD_BODY, "relay origin/body")
         return RelayMessage(origin, inc, seq, hops + 1, kind, body, rid, target)
 
     def _deliver_relay(self, r: RelayMessage) -> None:
-        """Deliver and forward a relay the first time it is seen (one for a target: only on
-        its way, and no further than the target)."""
-        if r.target is not None and not on_way(self.roster, r.origin, r.target, self.me):
-            self.traffic["rx relay off-way"] += 1
+        """Deliver and forward a relay the first time it is seen (one told to a neighbour:
+        delivered by that one only, never forwarded)."""
+        if r.target is not None and r.target != self.me:
+            self.traffic["rx relay for another"] += 1  # (my neighbour's other neighbour's)
             return
         if not self.dedup.accept((r.origin, r.incarnation), r.seq):
             self.traffic["rx relay seen"] += 1
             return
         self.traffic["rx relay " + r.kind] += 1
         self._pending.relays.append(r)
-        if r.hops < len(self.roster) and r.target != self.me:
+        if r.hops < len(self.roster) and r.target is None:
             fwd = {"o": r.origin, "i": r.incarnation, "q": r.seq, "h": r.hops, "k": r.kind,
                    "b": r.body}
-            if r.target is not None:
-                fwd["t"] = r.target
             self._put("relay", RELAY_KIND, fwd)
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:

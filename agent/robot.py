@@ -15,7 +15,7 @@ publish. Per tick ``k`` at mission time ``t``:
 5. until the next tick, grow its DIMT-RRT tree: in ``lockstep`` one tick's share of the
    round's iteration budget; in ``realtime`` for ``min(grow_fraction, f · cores / N)`` of the
    tick (:func:`grow_share`: the N robots' trees together take at most a share ``f`` of the
-   cores they share with the world).
+   cores they share with the world), scaled down while robots answer late (:class:`Yield`).
 
 Team-wide messages arrive by relay (Algorithm 3): ``τ_new`` is adopted when its id is newer;
 ``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners drive the
@@ -32,6 +32,7 @@ round trips measured (my bid sent -> the round's winner received), at least ``2�
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -51,6 +52,7 @@ from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
 from agent.planning import first_plan, gains_of
 from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from agent.ring import on_way
 from agent.rounds import Candidate, RoundPlanner, blocked, estop_switch
 from viz.hooks import AgentViz
 from world import messages as msg
@@ -70,6 +72,8 @@ RESEND_PERIOD = 1.0  # s between two such re-relays (no ticks)
 RESEND_AFTER_TICKS = 3  # of the neighbour's ticks it must lag behind my plan ...
 RESEND_AFTER_MIN = 0.1  # ... and this many s (a plan takes ~30 ms to reach 5 robots)
 RESEND_EVERY_TICKS = 5  # of mine between two re-relays
+BID_WAIT_ROUNDS = 0.25  # realtime: the holder waits this many rounds for the bids
+BUNDLE_WAIT = 0.5  # of that wait (lockstep: of --nb-wait): a robot's wait for the bids behind it
 CPU_SHARE = 0.25  # realtime: f, the share of the cores the team's trees may take together
 
 
@@ -91,6 +95,44 @@ def grow_share(grow_fraction: float, cpu_share: float, cores: int, team: int) ->
     and the Zenoh threads. With few robots per core the cap ``grow_fraction`` applies.
     """
     return min(grow_fraction, cpu_share * cores / max(1, team))
+
+
+@dataclass
+class _Bundle:
+    """My bids of a round on their way to holder ``to``, waiting for the bundle of the
+    neighbour ``behind`` me (until ``deadline``, monotonic)."""
+
+    to: int
+    bids: dict[int, dict[str, Any]]  # robot -> its bid body
+    behind: int
+    deadline: float
+
+
+class Yield:
+    """Realtime: the trees give way when the team falls behind.
+
+    Every tick tells how many robots answered the previous one too late (the world counts
+    them). A late tick halves the scale ``s`` of every robot's tree share; each tick without
+    one gives back ``dt / planner.round`` of it (a full share again after a round of prompt
+    answers). Whatever made the team late (its trees, a burst of messages, another program on
+    the machine), the one part of a robot's work that can wait waits.
+    """
+
+    def __init__(self, recover_per_tick: float) -> None:
+        if not recover_per_tick > 0:
+            raise ValueError(f"recover_per_tick must be > 0, got {recover_per_tick}")
+        self.recover = recover_per_tick
+        self.scale = 1.0
+        self.backoffs = 0
+
+    def tick(self, late: int) -> float:
+        """The scale after a tick that reports ``late`` robots late."""
+        if late > 0:
+            self.scale *= 0.5
+            self.backoffs += 1
+        else:
+            self.scale = min(1.0, self.scale + self.recover)
+        return self.scale
 
 
 @dataclass
@@ -123,6 +165,7 @@ class RobotStats:
     obstacles_sensed: int = 0
     obstacles_learnt: int = 0
     iterations: int = 0
+    tree_backoffs: int = 0  # realtime: ticks that halved the tree share (robots were late)
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
 
 
@@ -153,6 +196,7 @@ class Robot:
         self.failed: set[int] = set()
         self._candidates: dict[int, Candidate] = {}
         self._bid_wall: dict[int, float] = {}
+        self._bundles: dict[int, _Bundle] = {}  # round -> my bids waiting for those behind me
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
         self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
         self.stats = RobotStats()
@@ -184,6 +228,7 @@ class Robot:
         self._cores = self.cfg.cores or usable_cores()
         self._grow_deadline = -math.inf  # realtime: grow until then
         self._grow_credit = 0.0  # realtime: CPU s of growth left (< 0: overrun, paid back)
+        self._yield = Yield(scen.world.dt / scen.planner.round)
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
         self._next_hello = 0.0
@@ -286,6 +331,9 @@ class Robot:
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
+        for rnd in [r for r, b in self._bundles.items() if now >= b.deadline]:
+            b = self._bundles.pop(rnd)  # whoever is behind me is late: go on without them
+            self._pass_bids(b.to, b.bids)
         if (self.lockstep and self._ticking and self._tick is None and self._state is not None
                 and now >= self._republish_at):
             # States are sent with Zenoh's DROP policy (the newest supersedes a lost one); one
@@ -362,6 +410,9 @@ class Robot:
         self._last_k, self._t = tick.k, tick.t
         self._last_tick_wall = time.monotonic()
         self.stats.ticks += 1
+        if not self.lockstep:
+            self._yield.tick(tick.late)
+            self.stats.tree_backoffs = self._yield.backoffs
         self._sense(tick)
         if self.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.node.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
@@ -434,7 +485,7 @@ class Robot:
         else:
             # this tick's share, less the CPU time earlier growth overran it by (one iteration
             # can outlast a tick's share): on average the tree takes exactly its share
-            share = self._grow_share * self.scen.world.dt
+            share = self._grow_share * self._yield.scale * self.scen.world.dt
             self._grow_credit = min(share, self._grow_credit + share)
             self._grow_deadline = time.monotonic() + self._grow_credit
 
@@ -497,7 +548,7 @@ class Robot:
         self._candidates = {r: c for r, c in self._candidates.items() if r >= rnd - 4}
         self.rounds.start(self.plan, self.plan_id, t, rnd, self.lead)
         now = time.monotonic()
-        wait = self.cfg.nb_wait if self.lockstep else 0.25 * round_s
+        wait = self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * round_s
         alive = [r for r in self.roster if r not in self.failed]
         acts = self.proto.end_round(rnd, self.plan_id, None if cand is None else cand.cost,
                                     self.rounds.cost(self.plan), alive, t=t,
@@ -509,8 +560,8 @@ class Robot:
     def _do(self, actions: list[Action]) -> None:
         """Carry out what the token protocol asks."""
         for a in actions:
-            if isinstance(a, SendBid):  # to the holder I know, along the shorter way
-                self._relay(msg.BID, a.bid.to_body(), to=a.to)
+            if isinstance(a, SendBid):
+                self._send_bid(a)
             elif isinstance(a, SendWinner):
                 self._relay(msg.WINNER, a.winner.to_body())
                 if a.winner.winner != self.me:
@@ -649,8 +700,57 @@ class Robot:
                 self.stats.resends += 1
                 self._relay(msg.PLAN, self._plan_body)
 
-    def _relay(self, kind: str, body: dict[str, Any], to: int | None = None) -> None:
-        self.node.relay(kind, body, to=to)
+    def _relay(self, kind: str, body: dict[str, Any]) -> None:
+        self.node.relay(kind, body)
+
+    # ------------------------------------------------------------------------------- bids
+
+    def _send_bid(self, a: SendBid) -> None:
+        """My bid goes to the holder I know by convergecast along the shorter way round: if a
+        neighbour's bids come through me, I wait (bounded) for its bundle and send one."""
+        if a.to is None:
+            return
+        mine = {self.me: a.bid.to_body()}
+        behind = self._behind(a.to)
+        if behind is None:  # nobody's bids come through me
+            self._pass_bids(a.to, mine)
+            return
+        wait = self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * self.scen.planner.round
+        self._bundles[a.bid.round] = _Bundle(a.to, mine, behind,
+                                             time.monotonic() + BUNDLE_WAIT * wait)
+
+    def _behind(self, to: int) -> int | None:
+        """My neighbour whose way to robot ``to`` passes through me, if any."""
+        for nb in self.node.neighbours:
+            if nb is not None and nb != to and on_way(self.roster, nb, to, self.me):
+                return nb
+        return None
+
+    def _pass_bids(self, to: int, bids: dict[int, dict[str, Any]]) -> None:
+        """Tell ``bids`` to my neighbour toward holder ``to`` (the holder itself, at the end)."""
+        for nb in self.node.neighbours:
+            if nb is not None and (nb == to or on_way(self.roster, self.me, to, nb)):
+                with contextlib.suppress(ValueError):  # (a rewire took it away just now)
+                    self.node.tell(nb, msg.BIDS, msg.bids_body(to, list(bids.items())))
+                return
+
+    def _on_bids(self, r: RelayMessage) -> None:
+        """A bundle from the neighbour behind me: every bid in it is for the holder and for
+        the robots on the way (they learn the newest winner from it); then it goes on,
+        with my own bids when I was waiting for it."""
+        bundle = msg.parse_bids(r.body, self.roster)
+        for sender, bid in bundle.bids:
+            self._do(self.proto.on_bid(bid, sender))
+        if bundle.to == self.me:
+            return
+        bodies = {int(rid): body for rid, body in r.body["bids"]}
+        rounds = {bid.round for _, bid in bundle.bids}
+        mine = self._bundles.get(next(iter(rounds))) if len(rounds) == 1 else None
+        if mine is not None and mine.behind == r.via and mine.to == bundle.to:
+            del self._bundles[next(iter(rounds))]
+            mine.bids.update(bodies)
+            bodies = mine.bids
+        self._pass_bids(bundle.to, bodies)
 
     # ------------------------------------------------------------------------------- relays
 
@@ -667,9 +767,8 @@ class Robot:
                 self._event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.parse_failure(r.body, self.roster).robot)
-        elif r.kind == msg.BID:
-            bid = msg.parse_bid(r.body, self.roster)
-            self._do(self.proto.on_bid(bid, r.origin))
+        elif r.kind == msg.BIDS:
+            self._on_bids(r)
         elif r.kind == msg.WINNER:
             w = msg.parse_winner(r.body, self.roster)
             if self.cfg.die_on_win and w.winner == self.me and not self.proto.has_token:

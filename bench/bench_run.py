@@ -1,6 +1,7 @@
 """Figures of the distributed runtime (real processes, real Zenoh on loopback). By hand:
 
     python bench/bench_run.py [--config configs/small.toml] [--only NAME ...] [--lease-ms MS]
+                              [--topology ring|mesh]
 
 - ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
   ticking part), and the CPU it took per tick (world, robots);
@@ -30,13 +31,13 @@ from world.faults import FaultSpec
 ROOT = Path(__file__).resolve().parents[1]
 
 
-LEASE_MS: dict[str, int] = {}  # --lease-ms, when given, for every run
+RUN_OPTIONS: dict[str, Any] = {}  # --lease-ms / --topology, when given, for every run
 
 
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
     d = tmp / uuid.uuid4().hex[:8]
     opts = RunOptions(config=config, headless=True, quiet=True, run_dir=str(d),
-                      summary_json=str(d / "summary.json"), **LEASE_MS, **kw)
+                      summary_json=str(d / "summary.json"), **RUN_OPTIONS, **kw)
     t0 = time.perf_counter()
     rc = Launcher(opts).run()
     s = json.loads((d / "summary.json").read_text())
@@ -118,6 +119,12 @@ def bench_realtime30(config: str, tmp: Path) -> None:
           f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
           f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each; "
           f"RRT iterations per robot: median {statistics.median(iters) if iters else 0:.0f}")
+    traffic: dict[str, int] = {}
+    for a in agents:
+        for k, v in a.get("traffic", {}).items():
+            traffic[k] = traffic.get(k, 0) + v
+    print("  messages per robot per tick: " + ", ".join(
+        f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
 
 
 BENCHES = {
@@ -136,9 +143,13 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
     ap.add_argument("--lease-ms", type=int, default=None,
                     help="Zenoh lease of every process (default: the launcher's)")
+    ap.add_argument("--topology", choices=("ring", "mesh"), default=None,
+                    help="Zenoh topology of every run (default: the launcher's, ring)")
     args = ap.parse_args()
     if args.lease_ms is not None:
-        LEASE_MS["lease_ms"] = args.lease_ms
+        RUN_OPTIONS["lease_ms"] = args.lease_ms
+    if args.topology is not None:
+        RUN_OPTIONS["topology"] = args.topology
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.only or list(BENCHES):

@@ -6,8 +6,8 @@ Opens its own Zenoh session (listening on ``tcp/127.0.0.1:0``, connecting to ``-
 runs a :class:`agent.net.RingNode`, publishes a state at ``--state-hz`` and prints one JSON
 object per line on stdout (``{"ev": ...}``). Commands arrive as JSON lines on stdin:
 
-- ``{"cmd": "relay", "kind": K, "body": {...}[, "to": ID]}`` -> originate a relay (for robot
-  ``ID``: only on its way there), prints ``sent``;
+- ``{"cmd": "relay", "kind": K, "body": {...}[, "to": ID]}`` -> originate a relay (with
+  ``to``: tell neighbour ``ID`` only, ``RingNode.tell``), prints ``sent``;
 - ``{"cmd": "world", "kind": K, "body": {...}}`` -> publish on ``world/from/<me>``;
 - ``{"cmd": "report"}`` -> prints ``report`` (drops, declared keys, neighbours, rewires);
 - ``{"cmd": "quit"}`` or end of stdin -> clean shutdown, prints ``bye``.
@@ -136,7 +136,9 @@ def run_command(node: RingNode, cmd: dict[str, Any]) -> None:
     """Execute one stdin command."""
     what = cmd.get("cmd")
     if what == "relay":
-        seq = node.relay(cmd.get("kind", "test"), cmd.get("body", {}), to=cmd.get("to"))
+        kind, body = cmd.get("kind", "test"), cmd.get("body", {})
+        seq = (node.relay(kind, body) if cmd.get("to") is None
+               else node.tell(cmd["to"], kind, body))
         emit("sent", seq=seq)
     elif what == "world":
         node.send_world(cmd.get("kind", "test"), cmd.get("body", {}))

@@ -239,3 +239,35 @@ def test_at_goal() -> None:
     plan = Plan.rest(0.0, sc.goal)
     assert at_goal(plan, 0.0, sc) and not at_goal(Plan.rest(0.0, sc.start), 1.0, sc)
     assert math.isfinite(a_plan().cost())
+
+
+def test_bids_bundles_roundtrip_and_reject_what_they_must() -> None:
+    roster = [0, 1, 2, 3]
+    base = PlanId(0, 2, 1)
+    b1 = msg.Bid(0, 5, base, 1.5, 30.0, msg.Winner(0, 4, 2))
+    b3 = msg.Bid(0, 5, base, None, None, msg.Winner(0, 4, 2))
+    got = msg.parse_bids(through_wire("relay", msg.bids_body(2, [(1, b1.to_body()),
+                                                                (3, b3.to_body())])), roster)
+    assert got.to == 2 and got.bids == ((1, b1), (3, b3))
+    good = b1.to_body()
+    for bad in (
+        {"to": 2, "bids": []},  # empty
+        {"to": 2, "bids": [[1, good]] * 5},  # more entries than robots
+        {"to": 2, "bids": [[1, good], [1, good]]},  # one robot twice
+        {"to": 9, "bids": [[1, good]]},  # holder not on the roster
+        {"to": 2, "bids": [[7, good]]},  # bidder not on the roster
+        {"to": 2, "bids": [[1, {**good, "bid": -1.0}]]},  # a bad bid inside
+        {"to": 2, "bids": [1, good]},  # entries not [robot, bid]
+        {"to": 2},  # field missing
+    ):
+        with pytest.raises(WireError):
+            msg.parse_bids(bad, roster)
+
+
+def test_tick_says_how_many_answered_late() -> None:
+    body = through_wire("tick", msg.tick_body(9, 0.45, np.zeros(2), None, late=3))
+    assert msg.parse_tick(body).late == 3
+    del body["late"]  # optional
+    assert msg.parse_tick(body).late == 0
+    with pytest.raises(WireError):
+        msg.parse_tick({**body, "late": -1})

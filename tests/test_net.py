@@ -378,23 +378,21 @@ def test_a_relay_reaches_everyone_exactly_once(cluster: Callable[[int], Cluster]
 
 @pytest.mark.slow
 @pytest.mark.timeout(40)
-def test_a_relay_to_a_target_goes_only_the_short_way(cluster: Callable[[int], Cluster]) -> None:
-    """A relay for one robot (a bid for the holder) is delivered by the robots on the shorter
-    arc to it, the target included, and by nobody else; both directions."""
-    c = cluster(7)
-    for origin, target, way in ((0, 3, [1, 2, 3]), (0, 5, [6, 5]), (4, 1, [3, 2, 1])):
-        tag = f"t{origin}.{target}"
-        c.peers[origin].send(cmd="relay", kind="test", body={"tag": tag}, to=target)
-        got = {r: c.peers[r].wait(lambda e, tag=tag: e["ev"] == "relay"
-                                  and e["body"].get("tag") == tag, 5.0, f"relay {tag}")
-               for r in way}
-        assert [got[r]["hops"] for r in way] == list(range(1, len(way) + 1))
-        time.sleep(0.3)  # anything that was going the wrong way has arrived by now
+def test_a_message_told_to_a_neighbour_reaches_it_only(cluster: Callable[[int], Cluster]) -> None:
+    """``tell`` (a bids bundle on its way to the holder) is delivered by that neighbour only:
+    the other neighbour hears it on the same key and drops it, nobody forwards it."""
+    c = cluster(5)
+    for origin, to in ((0, 1), (0, 4), (3, 2)):
+        tag = f"t{origin}.{to}"
+        c.peers[origin].send(cmd="relay", kind="test", body={"tag": tag}, to=to)
+        got = c.peers[to].wait(lambda e, tag=tag: e["ev"] == "relay"
+                               and e["body"].get("tag") == tag, 5.0, f"told {tag}")
+        assert got["hops"] == 1 and got["origin"] == origin
+        time.sleep(0.3)  # a forwarded copy would have arrived by now
         for p in c.peers:
             n = sum(1 for e in p.of("relay") if e["body"].get("tag") == tag)
-            assert n == (1 if p.rid in way else 0), (tag, p.rid, n)
-        report = c.peers[way[-1]].report()
-        assert report["drops"] == {}
+            assert n == (1 if p.rid == to else 0), (tag, p.rid, n)
+    assert all(p.report()["drops"] == {} for p in c.peers)
 
 
 @pytest.mark.slow

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agent.planning import first_plan
 from agent.rounds import RoundPlanner
@@ -94,3 +95,19 @@ def test_the_realtime_tree_share_shrinks_with_robots_per_core() -> None:
     assert abs(grow_share(0.4, 0.25, 2, 30) - 0.25 * 2 / 30) < 1e-12
     assert grow_share(0.4, 0.25, 2, 30) < grow_share(0.4, 0.25, 4, 30)
     assert grow_share(0.4, 0.25, 2, 0) == 0.4  # (an empty team: no division by zero)
+
+
+def test_the_trees_give_way_while_robots_answer_late() -> None:
+    from agent.robot import Yield
+
+    y = Yield(recover_per_tick=0.05)
+    assert y.tick(0) == 1.0  # prompt answers: the full share
+    assert y.tick(3) == 0.5 and y.tick(1) == 0.25  # every late tick halves it
+    for _ in range(5):
+        y.tick(0)
+    assert abs(y.scale - 0.5) < 1e-12  # and prompt ticks give it back step by step
+    for _ in range(100):
+        y.tick(0)
+    assert y.scale == 1.0 and y.backoffs == 2  # never above the full share
+    with pytest.raises(ValueError):
+        Yield(0.0)

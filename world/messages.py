@@ -9,10 +9,11 @@ the keys) because it must read it without importing robot code.
 World -> robot ``i`` (``world/to/<i>``, sender :data:`WORLD`):
 
 - ``start {"holder": int, "roster": [int]}``: every robot is wired; the holder plans ``τ``.
-- ``tick {"k": int, "t": float, "p": [x, y], "obs": [obstacle] | None}``: tick ``k`` at
-  mission time ``t``: the robot's own noisy position and the true obstacles within
+- ``tick {"k": int, "t": float, "p": [x, y], "obs": [obstacle] | None, "late": int}``: tick
+  ``k`` at mission time ``t``: the robot's own noisy position and the true obstacles within
   ``sensing_range`` (None: the same as in the previous tick; the set is sent whenever it
-  changes and at least once a second).
+  changes and at least once a second); ``late``: how many robots answered tick ``k − 1`` too
+  late (optional, default 0).
 - ``stop {"reason": str}``: the mission is over: a robot takes its final report (so it shows
   the ring as the mission ended) and answers ``bye``.
 - ``exit {}``: every live robot said bye (or time is up): close and leave.
@@ -43,6 +44,10 @@ membership:
   too when ``τ`` does not reach the goal (after an e-stop ``cost(τ)`` is infinite): the holder
   ranks by ``cost``, which for bids grown on one ``base`` is the same order. ``holder`` is the
   newest ``winner`` the bidder saw: a robot that missed it learns it from the others' bids.
+  Bids are not flooded: they travel to the holder in ``bids {"to": holder, "bids": [[robot,
+  bid], ...]}`` bundles, each told by one robot to its neighbour toward the holder
+  (``RingNode.tell``), which adds its own and those of the robots behind it (a convergecast:
+  ``N − 1`` messages a round instead of one per bid per hop).
 - ``winner {"epoch": int, "round": int, "winner": int}``: the token passes to ``winner``.
 - ``obstacles`` (O_new) ``{"obs": [obstacle]}``.
 - ``failure {"robot": int, "cause": "delete" | "missing"}``: a neighbour's token went away.
@@ -79,8 +84,8 @@ FAILURE_CAUSES = ("delete", "missing", "vanished")
 # kinds
 START, TICK, STOP, EXIT = "start", "tick", "stop", "exit"
 HELLO, CMD, PLAN_REPORT, EVENT, BYE = "hello", "cmd", "plan", "event", "bye"
-PLAN, BID, WINNER, OBSTACLES, FAILURE = "plan", "bid", "winner", "obstacles", "failure"
-RELAY_KINDS = (PLAN, BID, WINNER, OBSTACLES, FAILURE)
+PLAN, BIDS, WINNER, OBSTACLES, FAILURE = "plan", "bids", "winner", "obstacles", "failure"
+RELAY_KINDS = (PLAN, BIDS, WINNER, OBSTACLES, FAILURE)
 
 
 def _bad(detail: str) -> WireError:
@@ -282,19 +287,21 @@ class Tick:
     t: float
     p: np.ndarray  # (2,) noisy position
     obs: tuple[Obstacle, ...] | None  # None: unchanged
+    late: int = 0  # robots whose answer to the previous tick came too late
 
 
 def tick_body(k: int, t: float, p: np.ndarray,
-              obs: Sequence[Obstacle] | None) -> dict[str, Any]:
+              obs: Sequence[Obstacle] | None, late: int = 0) -> dict[str, Any]:
     return {"k": int(k), "t": float(t), "p": [float(p[0]), float(p[1])],
-            "obs": None if obs is None else [o.to_wire() for o in obs]}
+            "obs": None if obs is None else [o.to_wire() for o in obs], "late": int(late)}
 
 
 def parse_tick(body: Any) -> Tick:
-    b = _body(body, {"k", "t", "p", "obs"})
+    b = _body(body, {"k", "t", "p", "obs"}, optional=frozenset({"late"}))
     obs = None if b["obs"] is None else obstacles_from_wire(b["obs"])
     return Tick(wire.int_field(b["k"], lo=0, name="k"), wire.finite_float(b["t"], name="t"),
-                wire.float_array(b["p"], (2,), name="p"), obs)
+                wire.float_array(b["p"], (2,), name="p"), obs,
+                wire.int_field(b.get("late", 0), lo=0, name="late"))
 
 
 @dataclass(frozen=True)
@@ -461,6 +468,34 @@ def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None,
             "bid": None if bid is None else float(bid),
             "cost": None if cost is None else float(cost),
             "holder": None if holder is None else [holder.epoch, holder.round, holder.winner]}
+
+
+@dataclass(frozen=True)
+class BidBundle:
+    """Bids on their way to the token holder ``to``: ``(robot, its bid)``, one per robot."""
+
+    to: int
+    bids: tuple[tuple[int, Bid], ...]
+
+
+def bids_body(to: int, bids: Sequence[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
+    """A ``bids`` bundle of ``(robot, bid body)`` for holder ``to``."""
+    return {"to": int(to), "bids": [[int(r), b] for r, b in bids]}
+
+
+def parse_bids(body: Any, roster: Sequence[int]) -> BidBundle:
+    b = _body(body, {"to", "bids"})
+    items = b["bids"]
+    if not isinstance(items, list) or not 0 < len(items) <= len(roster):
+        raise _bad("bids is not a list of 1 to N entries")
+    out = []
+    for item in items:
+        if not isinstance(item, list) or len(item) != 2:
+            raise _bad("a bids entry is not [robot, bid]")
+        out.append((robot_id(item[0], roster), parse_bid(item[1], roster)))
+    if len({r for r, _ in out}) != len(out):
+        raise _bad("two bids of one robot in a bundle")
+    return BidBundle(robot_id(b["to"], roster, name="to"), tuple(out))
 
 
 def parse_bid(body: Any, roster: Sequence[int]) -> Bid:

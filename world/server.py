@@ -144,6 +144,7 @@ class World:
         self.k = 0
         self.terminate = False
         self.overruns = 0
+        self._late_prev = 0  # robots late with the previous tick (told to all with the next)
         self.divergence = {"ticks": 0, "effective_ticks": 0, "longest_ticks": 0, "run": 0}
         self.reached_at: float | None = None
         self._ending = False
@@ -238,7 +239,8 @@ class World:
             seen = self.sensor.in_range(self.p[ring])
             for i, r in enumerate(ring):
                 obs = self._sensed(self.robots[r], seen[i])
-                self._send(r, msg.TICK, msg.tick_body(self.k, self.t, est[i], obs))
+                self._send(r, msg.TICK, msg.tick_body(self.k, self.t, est[i], obs,
+                                                      self._late_prev))
             q, _, _ = plan.state(np.array(self.t))
             m = self.referee.measure(self.t, q, self.p, ring)
             self.rows.extend(m.rows())
@@ -280,8 +282,10 @@ class World:
             while True:
                 waiting = [r for r in self.ring() if self.robots[r].cmd_k < self.k]
                 if not waiting:
+                    self._late_prev = 0
                     break
                 if time.monotonic() >= deadline or self._stopped():
+                    self._late_prev = len(waiting)
                     for r in waiting:
                         self.robots[r].late += 1
                     self._event("tick_deadline", robots=waiting)
@@ -296,9 +300,11 @@ class World:
         while time.monotonic() < next_wall and not self._stopped():
             self._pump(max(0.0, next_wall - time.monotonic()))
         self._pump(0.0)
+        self._late_prev = 0
         for r in self.ring():
             v = self.robots[r]
             if v.cmd_k < self.k:
+                self._late_prev += 1
                 v.late += 1
                 v.streak += 1
                 if v.streak == BEHIND_STREAK:
