@@ -99,8 +99,9 @@ def grow_share(grow_fraction: float, cpu_share: float, cores: int, team: int) ->
 
 @dataclass
 class _Bundle:
-    """My bids of a round on their way to holder ``to``, waiting for the bundle of the
-    neighbour ``behind`` me (until ``deadline``, monotonic)."""
+    """Bids of a round on their way to holder ``to``, held until ``deadline`` (monotonic):
+    mine, waiting for the bundle of the neighbour ``behind`` me, or that bundle, come before
+    my own bid."""
 
     to: int
     bids: dict[int, dict[str, Any]]  # robot -> its bid body
@@ -165,6 +166,7 @@ class RobotStats:
     obstacles_sensed: int = 0
     obstacles_learnt: int = 0
     iterations: int = 0
+    bundle_timeouts: int = 0  # bids that went on without the rest of their round's bundle
     tree_backoffs: int = 0  # realtime: ticks that halved the tree share (robots were late)
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
 
@@ -196,7 +198,8 @@ class Robot:
         self.failed: set[int] = set()
         self._candidates: dict[int, Candidate] = {}
         self._bid_wall: dict[int, float] = {}
-        self._bundles: dict[int, _Bundle] = {}  # round -> my bids waiting for those behind me
+        self._bundles: dict[int, _Bundle] = {}  # round -> bids waiting for the rest of theirs
+        self._bid_round = -1  # the last round I bid in
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
         self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
         self.stats = RobotStats()
@@ -333,6 +336,7 @@ class Robot:
         now = time.monotonic()
         for rnd in [r for r, b in self._bundles.items() if now >= b.deadline]:
             b = self._bundles.pop(rnd)  # whoever is behind me is late: go on without them
+            self.stats.bundle_timeouts += 1
             self._pass_bids(b.to, b.bids)
         if (self.lockstep and self._ticking and self._tick is None and self._state is not None
                 and now >= self._republish_at):
@@ -707,17 +711,28 @@ class Robot:
 
     def _send_bid(self, a: SendBid) -> None:
         """My bid goes to the holder I know by convergecast along the shorter way round: if a
-        neighbour's bids come through me, I wait (bounded) for its bundle and send one."""
+        neighbour's bids come through me, one bundle goes on with theirs and mine (I wait for
+        theirs, bounded, or they were here first and waited for mine)."""
         if a.to is None:
             return
+        rnd = a.bid.round
+        self._bid_round = max(self._bid_round, rnd)
         mine = {self.me: a.bid.to_body()}
         behind = self._behind(a.to)
+        held = self._bundles.pop(rnd, None)
+        if held is not None and held.to == a.to and held.behind == behind:
+            self._pass_bids(a.to, {**held.bids, **mine})  # theirs came first
+            return
+        if held is not None:
+            self._pass_bids(held.to, held.bids)
         if behind is None:  # nobody's bids come through me
             self._pass_bids(a.to, mine)
             return
+        self._bundles[rnd] = _Bundle(a.to, mine, behind, time.monotonic() + self._bundle_wait())
+
+    def _bundle_wait(self) -> float:
         wait = self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * self.scen.planner.round
-        self._bundles[a.bid.round] = _Bundle(a.to, mine, behind,
-                                             time.monotonic() + BUNDLE_WAIT * wait)
+        return BUNDLE_WAIT * wait
 
     def _behind(self, to: int) -> int | None:
         """My neighbour whose way to robot ``to`` passes through me, if any."""
@@ -745,12 +760,18 @@ class Robot:
             return
         bodies = {int(rid): body for rid, body in r.body["bids"]}
         rounds = {bid.round for _, bid in bundle.bids}
-        mine = self._bundles.get(next(iter(rounds))) if len(rounds) == 1 else None
-        if mine is not None and mine.behind == r.via and mine.to == bundle.to:
-            del self._bundles[next(iter(rounds))]
-            mine.bids.update(bodies)
-            bodies = mine.bids
-        self._pass_bids(bundle.to, bodies)
+        rnd = next(iter(rounds)) if len(rounds) == 1 else None
+        held = None if rnd is None else self._bundles.get(rnd)
+        if held is not None and held.behind == r.via and held.to == bundle.to:
+            del self._bundles[rnd]  # I was waiting for it
+            self._pass_bids(bundle.to, {**bodies, **held.bids})
+        elif (held is None and rnd is not None and rnd > self._bid_round
+              and r.via == self._behind(bundle.to)):
+            # here before my own bid of that round (my tick is behind theirs): wait for it
+            self._bundles[rnd] = _Bundle(bundle.to, bodies, r.via,
+                                         time.monotonic() + self._bundle_wait())
+        else:
+            self._pass_bids(bundle.to, bodies)
 
     # ------------------------------------------------------------------------------- relays
 

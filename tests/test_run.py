@@ -134,6 +134,8 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert set(s["processes"]["robots"]) == {str(r) for r in ROSTER}
     pids = [s["processes"]["world"], *s["processes"]["robots"].values()]
     assert len(set(pids)) == N + 1 and os.getpid() not in pids
+    # every round's bids reached the holder in one bundle per robot, nobody waited in vain
+    assert all(a["stats"]["bundle_timeouts"] == 0 for a in s["agents"].values())
     assert s["topology"]["kind"] == "ring"  # the default: routers over Unix sockets ...
     assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
     assert s["drops_total"] == 0 and s["world_drops"] == {}

@@ -145,6 +145,7 @@ class World:
         self.terminate = False
         self.overruns = 0
         self._late_prev = 0  # robots late with the previous tick (told to all with the next)
+        self.late_by_tick: list[tuple[int, int]] = []  # (k, robots late) where any was
         self.divergence = {"ticks": 0, "effective_ticks": 0, "longest_ticks": 0, "run": 0}
         self.reached_at: float | None = None
         self._ending = False
@@ -286,6 +287,7 @@ class World:
                     break
                 if time.monotonic() >= deadline or self._stopped():
                     self._late_prev = len(waiting)
+                    self.late_by_tick.append((self.k, len(waiting)))
                     for r in waiting:
                         self.robots[r].late += 1
                     self._event("tick_deadline", robots=waiting)
@@ -313,6 +315,8 @@ class World:
                 if v.streak >= BEHIND_STREAK:
                     self._event("robot_caught_up", robot=r, ticks=v.streak)
                 v.streak = 0
+        if self._late_prev:
+            self.late_by_tick.append((self.k, self._late_prev))
 
     def _plan_barrier(self, deadline: float) -> None:
         """Lockstep: no tick at or after τ_new's switch time until every live robot holds it.
@@ -627,6 +631,7 @@ class World:
             "world_mission_cpu_s": (time.process_time() - self._mission_cpu0
                                     if self._mission_cpu0 is not None else None),
             "late_ticks": {str(r): v.late for r, v in self.robots.items()},
+            "late_by_tick": [list(x) for x in self.late_by_tick],
             "failures": [f.summary() for f in self.ledger.failures.values()],
             "plans": self.ledger.plans_summary(),
             "plan_conflicts": self.ledger.conflicts,
