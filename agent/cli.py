@@ -12,6 +12,8 @@ stats). Exit code 0 after a normal stop.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import signal
 import sys
 from pathlib import Path
@@ -58,12 +60,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--die-on-win", action="store_true",
                    help="fault injection: SIGKILL myself when I am announced a round's winner")
     p.add_argument("--parent-pid", type=int, default=None, help="exit when it is gone")
+    p.add_argument("--nice", type=int, default=0,
+                   help="lower this process's CPU priority by N (ringfence run: --agent-nice)")
     add_viz_arguments(p)
     return p
 
 
+def lower_priority(n: int) -> None:
+    """Add ``n`` to the niceness of every thread of this process (Linux sets it per thread;
+    threads started later inherit it from the main one)."""
+    if n <= 0:
+        return
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + n)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    lower_priority(args.nice)
     try:
         full = with_robots(load(args.config), args.robots)
     except ConfigError as e:

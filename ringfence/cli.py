@@ -136,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--listen", action="append", default=[], metavar="EP",
                    help="endpoint the world listens on (default tcp/127.0.0.1:<free port>)")
     r.add_argument("--multicast", action="store_true", help="multicast scouting on")
+    r.add_argument("--agent-nice", type=int, default=None, metavar="N",
+                   help="robots run N nice levels below the world (default 5; 0: equal)")
     r.add_argument("--topology", choices=TOPOLOGIES, default=None,
                    help="ring: Zenoh routers, each robot linked to the world and its next "
                         "robots over Unix sockets (default); mesh: peers over TCP, gossip "
@@ -192,7 +194,8 @@ def _run(args: argparse.Namespace) -> int:
         tick_deadline=args.tick_deadline,
         nb_wait=args.nb_wait, drop_rate=args.drop_rate, kill_on_win=args.kill_on_win,
         run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit,
-        viewer=args.viewer, viewer_url=args.viewer_url, rrd=args.rrd)
+        viewer=args.viewer, viewer_url=args.viewer_url, rrd=args.rrd,
+        **({} if args.agent_nice is None else {"agent_nice": args.agent_nice}))
     try:
         launcher = Launcher(opts)
     except ConfigError:

@@ -42,6 +42,12 @@ from world.mission import with_robots
 from world.netconf import TOPOLOGIES, Endpoints, ring_endpoints
 from world.output import write_summary
 
+# The world simulates physics and keeps the clock; on a machine it shares with N robots, at
+# equal priority it gets 1/(N+1) of the CPU when all are busy, less than one tick of its own
+# work needs at N = 30 (~5.5 ms of each 50 ms tick on 2 cores: it stalled every robot at
+# once). At nice 5 a robot weighs a third of the world (CFS weights 335 vs 1024).
+AGENT_NICE = 5
+
 
 class Interrupted(Exception):
     """SIGINT / SIGTERM / SIGHUP reached the launcher."""
@@ -67,6 +73,7 @@ class RunOptions:
     multicast: bool = False
     topology: str | None = None  # "ring" | "mesh"; None: ring unless the options above ask mesh
     lease_ms: int = 1000
+    agent_nice: int = AGENT_NICE
     tick_deadline: float = 1.0
     nb_wait: float = 0.5
     drop_rate: float = 0.0
@@ -217,7 +224,7 @@ class Launcher:
         self._await_listening()
         for rid in range(self.scen.team.robots):
             acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
-                         "--drop-rate", str(o.drop_rate)]
+                         "--drop-rate", str(o.drop_rate), "--nice", str(o.agent_nice)]
             if rid in o.kill_on_win:
                 acmd.append("--die-on-win")
             acmd += _endpoint_args(robot_eps[rid])

@@ -81,6 +81,11 @@ class Ledger:
             self.newest = rep.id
         return rec
 
+    def known(self, pid: PlanId) -> Plan | None:
+        """The plan recorded under ``pid``, if any."""
+        rec = self.plans.get(pid)
+        return None if rec is None else rec.plan
+
     @property
     def plan(self) -> Plan | None:
         """The newest committed plan: the true shape τ(t) the referee evaluates."""

@@ -60,7 +60,7 @@ regenerated, ``seq`` with every commit in an epoch, and the author breaks ties. 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -233,10 +233,17 @@ def plan_report_body(pid: PlanId, plan: Plan, *, t_switch: float, at: float,
             "t_switch": float(t_switch), "at": float(at), "hops": int(hops)}
 
 
-def parse_plan_report(body: Any, roster: Sequence[int], limits: PlanLimits) -> PlanReport:
+def parse_plan_report(body: Any, roster: Sequence[int], limits: PlanLimits,
+                      known: Callable[[PlanId], Plan | None] | None = None) -> PlanReport:
+    """A robot's report of the plan it adopted. A plan ``known(id)`` already holds with the
+    same digest is not parsed again (every robot reports each plan, and the world holds it
+    after the first): the known one is returned."""
     b = _body(body, {"id", "digest", "plan", "t_switch", "at", "hops"})
-    return PlanReport(plan_id(b["id"], roster), parse_plan(b["plan"], b["digest"], limits),
-                      wire.finite_float(b["t_switch"], name="t_switch"),
+    pid = plan_id(b["id"], roster)
+    seen = None if known is None else known(pid)
+    plan = (seen if seen is not None and b["digest"] == seen.digest()
+            else parse_plan(b["plan"], b["digest"], limits))
+    return PlanReport(pid, plan, wire.finite_float(b["t_switch"], name="t_switch"),
                       wire.finite_float(b["at"], name="at"),
                       wire.int_field(b["hops"], lo=0, hi=len(roster), name="hops"))
 

@@ -469,7 +469,7 @@ class World:
                 if cmd.plan is not None and (v.plan is None or cmd.plan > v.plan):
                     v.plan = cmd.plan
         elif m.kind == msg.PLAN_REPORT:
-            rep = msg.parse_plan_report(m.body, self.roster, self.limits)
+            rep = msg.parse_plan_report(m.body, self.roster, self.limits, self.ledger.known)
             rec = self.ledger.plan_report(v.rid, rep)
             if v.plan is None or rep.id > v.plan:
                 v.plan = rep.id
