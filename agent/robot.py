@@ -167,7 +167,6 @@ class RobotStats:
     obstacles_learnt: int = 0
     iterations: int = 0
     bundle_timeouts: int = 0  # bids that went on without the rest of their round's bundle
-    tree_backoffs: int = 0  # realtime: ticks that halved the tree share (robots were late)
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
 
 
@@ -416,7 +415,6 @@ class Robot:
         self.stats.ticks += 1
         if not self.lockstep:
             self._yield.tick(tick.late)
-            self.stats.tree_backoffs = self._yield.backoffs
         self._sense(tick)
         if self.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.node.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
@@ -552,7 +550,7 @@ class Robot:
         self._candidates = {r: c for r, c in self._candidates.items() if r >= rnd - 4}
         self.rounds.start(self.plan, self.plan_id, t, rnd, self.lead)
         now = time.monotonic()
-        wait = self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * round_s
+        wait = self._bid_wait()
         alive = [r for r in self.roster if r not in self.failed]
         acts = self.proto.end_round(rnd, self.plan_id, None if cand is None else cand.cost,
                                     self.rounds.cost(self.plan), alive, t=t,
@@ -730,9 +728,12 @@ class Robot:
             return
         self._bundles[rnd] = _Bundle(a.to, mine, behind, time.monotonic() + self._bundle_wait())
 
+    def _bid_wait(self) -> float:
+        """How long the holder waits for a round's bids (s, wall)."""
+        return self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * self.scen.planner.round
+
     def _bundle_wait(self) -> float:
-        wait = self.cfg.nb_wait if self.lockstep else BID_WAIT_ROUNDS * self.scen.planner.round
-        return BUNDLE_WAIT * wait
+        return BUNDLE_WAIT * self._bid_wait()
 
     def _behind(self, to: int) -> int | None:
         """My neighbour whose way to robot ``to`` passes through me, if any."""
@@ -848,7 +849,8 @@ class Robot:
             "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
             "traffic": dict(n.traffic),
             "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
-                      "rejected": dict(self.stats.rejected)},
+                      "rejected": dict(self.stats.rejected),
+                      "tree_backoffs": self._yield.backoffs},  # (realtime: late ticks)
             "rewires": [{"cause": e.cause, "robot": e.robot, "old": list(e.old),
                          "new": list(e.new), "latency": e.latency} for e in n.rewires],
             "declared_keys": [[d.t, d.op, d.role, d.key] for d in n.declared_keys],

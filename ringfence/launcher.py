@@ -136,7 +136,6 @@ class Launcher:
         self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
         self.topology = choose_topology(opts)  # ValueError early
-        self.listen = opts.listen or [f"tcp/127.0.0.1:{free_port()}"]  # (mesh)
         self.sock_dir: str | None = None  # (ring) made by _start, removed by _stop
         self.procs = ProcessGroup()
         self.viewer_procs = ProcessGroup()  # a web viewer outlives the mission's processes
@@ -243,8 +242,9 @@ class Launcher:
             # a short fresh directory: AF_UNIX paths are short, and no two runs share one
             self.sock_dir = tempfile.mkdtemp(prefix="rf-")
             return ring_endpoints(self.sock_dir, roster)
-        connect = [_connectable(ep) for ep in self.listen] + list(self.opts.connect)
-        world = Endpoints(listen=list(self.listen), connect=list(self.opts.connect))
+        listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        connect = [_connectable(ep) for ep in listen] + list(self.opts.connect)
+        world = Endpoints(listen=list(listen), connect=list(self.opts.connect))
         return world, {r: Endpoints(listen=[], connect=connect) for r in roster}
 
     # ------------------------------------------------------------------------------- rerun

@@ -283,11 +283,10 @@ class World:
             while True:
                 waiting = [r for r in self.ring() if self.robots[r].cmd_k < self.k]
                 if not waiting:
-                    self._late_prev = 0
+                    self._note_late(0)
                     break
                 if time.monotonic() >= deadline or self._stopped():
-                    self._late_prev = len(waiting)
-                    self.late_by_tick.append((self.k, len(waiting)))
+                    self._note_late(len(waiting))
                     for r in waiting:
                         self.robots[r].late += 1
                     self._event("tick_deadline", robots=waiting)
@@ -302,11 +301,11 @@ class World:
         while time.monotonic() < next_wall and not self._stopped():
             self._pump(max(0.0, next_wall - time.monotonic()))
         self._pump(0.0)
-        self._late_prev = 0
+        late = 0
         for r in self.ring():
             v = self.robots[r]
             if v.cmd_k < self.k:
-                self._late_prev += 1
+                late += 1
                 v.late += 1
                 v.streak += 1
                 if v.streak == BEHIND_STREAK:
@@ -315,8 +314,13 @@ class World:
                 if v.streak >= BEHIND_STREAK:
                     self._event("robot_caught_up", robot=r, ticks=v.streak)
                 v.streak = 0
-        if self._late_prev:
-            self.late_by_tick.append((self.k, self._late_prev))
+        self._note_late(late)
+
+    def _note_late(self, n: int) -> None:
+        """``n`` robots answered tick k late: the next tick tells them all; kept if any."""
+        self._late_prev = n
+        if n:
+            self.late_by_tick.append((self.k, n))
 
     def _plan_barrier(self, deadline: float) -> None:
         """Lockstep: no tick at or after τ_new's switch time until every live robot holds it.
