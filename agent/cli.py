@@ -66,9 +66,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def lower_priority(n: int) -> None:
+AUTOGROUP = Path("/proc/self/autogroup")
+
+
+def lower_priority(n: int, autogroup: Path = AUTOGROUP) -> None:
     """Add ``n`` to the niceness of every thread of this process (Linux sets it per thread;
-    threads started later inherit it from the main one)."""
+    threads started later inherit it from the main one), and of its autogroup.
+
+    With Linux's autogroup scheduling on (``kernel.sched_autogroup_enabled``), each session is
+    a scheduling group and the CPU is shared between groups first: a thread's nice weighs only
+    within its group. The launcher starts every process of a run in its own session, so
+    without the group's nice (``/proc/self/autogroup``) 30 robots would take 30/31 of a busy
+    machine from the world, whatever their threads' nice says.
+    """
     if n <= 0:
         return
     try:
@@ -78,6 +88,9 @@ def lower_priority(n: int) -> None:
     for tid in tids:
         with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + n)
+    with contextlib.suppress(OSError, ValueError, IndexError):  # no autogroups here
+        now = int(autogroup.read_text().split("nice")[1])  # "/autogroup-123 nice 0"
+        autogroup.write_text(str(min(19, now + n)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,55 @@
+"""A robot's lower CPU priority (``--nice``, the launcher's ``--agent-nice``): its threads and,
+where Linux groups each session for scheduling, its autogroup."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agent.cli import AUTOGROUP, lower_priority
+
+CHILD = """
+import json, os
+from agent.cli import AUTOGROUP, lower_priority
+before = os.getpriority(os.PRIO_PROCESS, 0)
+group = AUTOGROUP.read_text() if AUTOGROUP.exists() else None
+lower_priority(4)
+print(json.dumps({"before": before, "after": os.getpriority(os.PRIO_PROCESS, 0),
+                  "group_before": group,
+                  "group_after": AUTOGROUP.read_text() if AUTOGROUP.exists() else None}))
+"""
+
+
+def _group_nice(text: str) -> int:
+    return int(text.split("nice")[1])
+
+
+def test_autogroup_nice_is_raised_by_n(tmp_path: Path) -> None:
+    f = tmp_path / "autogroup"
+    f.write_text("/autogroup-77 nice 2\n")
+    lower_priority(0, autogroup=f)  # nothing to do
+    assert f.read_text() == "/autogroup-77 nice 2\n"
+    lower_priority(3, autogroup=f)
+    assert f.read_text() == "5"
+    f.write_text("/autogroup-77 nice 18\n")
+    lower_priority(3, autogroup=f)
+    assert f.read_text() == "19"  # (nice stops at 19)
+
+
+def test_no_autogroup_file_is_fine(tmp_path: Path) -> None:
+    lower_priority(1, autogroup=tmp_path / "absent")  # (the process's own nice goes up by 1)
+
+
+def test_a_new_session_lowers_its_threads_and_its_group() -> None:
+    """As the launcher starts a robot: in a session of its own (its own autogroup)."""
+    out = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
+                         start_new_session=True, check=True, timeout=60)
+    got = json.loads(out.stdout)
+    assert got["after"] == min(19, got["before"] + 4)
+    if got["group_before"] is None:
+        pytest.skip(f"no {AUTOGROUP} on this kernel")
+    assert _group_nice(got["group_after"]) == min(19, _group_nice(got["group_before"]) + 4)
