@@ -7,15 +7,18 @@ publish. Per tick ``k`` at mission time ``t``:
 1. take the world's tick: the noisy position ``p̂_i`` and the obstacles in sensing range; an
    obstacle it did not know is learnt and relayed as ``O_new`` (Algorithm 2, line 7);
 2. at a round boundary, end the round (the token holder commits its ``τ*`` if it is cheaper:
-   line 10) and re-root the tree at ``τ.next_node()`` (line 21);
+   line 10) and re-root the tree at ``τ.next_node()`` (line 21); in ``realtime`` only once the
+   tick is answered (after step 4: the answer does not depend on it);
 3. publish its state ``φ_i`` (its angle around ``τ(t)``) and its plan id to its neighbours;
 4. read its neighbours' ``φ_{i−1}, φ_{i+1}`` (in ``lockstep`` it waits, bounded, for their
    state of the same tick, so the outcome does not depend on scheduling), run the controller
    (Eq. 8–10) and answer the world with the velocity command ``w_i``;
 5. until the next tick, grow its DIMT-RRT tree: in ``lockstep`` one tick's share of the
    round's iteration budget; in ``realtime`` for ``min(grow_fraction, f · cores / N)`` of the
-   tick (:func:`grow_share`: the N robots' trees together take at most a share ``f`` of the
-   cores they share with the world), scaled down while robots answer late (:class:`Yield`).
+   tick (:func:`agent.pacing.grow_share`: the N robots' trees together take at most a share
+   ``f`` of the cores they share with the world), scaled down while robots answer late
+   (:class:`agent.pacing.Yield`), at the end of the tick period, before the next tick is due
+   (:class:`agent.pacing.TickPhase`).
 
 Team-wide messages arrive by relay (Algorithm 3): ``τ_new`` is adopted when its id is newer;
 ``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners drive the
@@ -50,6 +53,14 @@ import numpy as np
 from agent.controller import command
 from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
+from agent.pacing import (
+    CPU_SHARE,
+    GROW_FRACTION,
+    TickPhase,
+    Yield,
+    grow_share,
+    usable_cores,
+)
 from agent.planning import first_plan, gains_of
 from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
 from agent.ring import on_way
@@ -74,27 +85,6 @@ RESEND_AFTER_MIN = 0.1  # ... and this many s (a plan takes ~30 ms to reach 5 ro
 RESEND_EVERY_TICKS = 5  # of mine between two re-relays
 BID_WAIT_ROUNDS = 0.25  # realtime: the holder waits this many rounds for the bids
 BUNDLE_WAIT = 0.5  # of that wait (lockstep: of --nb-wait): a robot's wait for the bids behind it
-CPU_SHARE = 0.25  # realtime: f, the share of the cores the team's trees may take together
-
-
-def usable_cores() -> int:
-    """Cores this process may run on (its affinity mask; ``os.cpu_count()`` without one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def grow_share(grow_fraction: float, cpu_share: float, cores: int, team: int) -> float:
-    """Realtime: the share of a tick ``dt`` a robot's tree may grow for,
-    ``min(grow_fraction, f · cores / N)``.
-
-    The ``N`` robots of a run share ``cores`` cores with the world, so their trees together
-    take at most ``f`` of the machine (``N · share · dt <= f · cores · dt``); the rest is
-    headroom for every robot's per-tick work (messages, controller, sensing), the world's tick
-    and the Zenoh threads. With few robots per core the cap ``grow_fraction`` applies.
-    """
-    return min(grow_fraction, cpu_share * cores / max(1, team))
 
 
 @dataclass
@@ -109,33 +99,6 @@ class _Bundle:
     deadline: float
 
 
-class Yield:
-    """Realtime: the trees give way when the team falls behind.
-
-    Every tick tells how many robots answered the previous one too late (the world counts
-    them). A late tick halves the scale ``s`` of every robot's tree share; each tick without
-    one gives back ``dt / planner.round`` of it (a full share again after a round of prompt
-    answers). Whatever made the team late (its trees, a burst of messages, another program on
-    the machine), the one part of a robot's work that can wait waits.
-    """
-
-    def __init__(self, recover_per_tick: float) -> None:
-        if not recover_per_tick > 0:
-            raise ValueError(f"recover_per_tick must be > 0, got {recover_per_tick}")
-        self.recover = recover_per_tick
-        self.scale = 1.0
-        self.backoffs = 0
-
-    def tick(self, late: int) -> float:
-        """The scale after a tick that reports ``late`` robots late."""
-        if late > 0:
-            self.scale *= 0.5
-            self.backoffs += 1
-        else:
-            self.scale = min(1.0, self.scale + self.recover)
-        return self.scale
-
-
 @dataclass
 class RobotConfig:
     """Run-time knobs of one robot (the scenario holds the rest)."""
@@ -143,7 +106,7 @@ class RobotConfig:
     clock: str = "lockstep"  # "lockstep" | "realtime"
     nb_wait: float = 0.5  # lockstep: longest wait (s) for a neighbour's state of this tick
     switch_lead: float = 0.0  # extra time (s) added to the measured lead of a switch
-    grow_fraction: float = 0.4  # realtime: most of a tick the tree may grow for
+    grow_fraction: float = GROW_FRACTION  # realtime: most of a tick the tree may grow for
     cpu_share: float = CPU_SHARE  # realtime: share f of the machine the team's trees may use
     cores: int | None = None  # realtime: cores the team shares (default: this process's)
     idle_timeout: float = 60.0  # s without any tick once the mission runs: the world is gone
@@ -228,9 +191,10 @@ class Robot:
         self._next_round = 0.0
         self._quota = 0  # lockstep: chunks to grow before the next tick
         self._cores = self.cfg.cores or usable_cores()
-        self._grow_deadline = -math.inf  # realtime: grow until then
+        self._grow_start = self._grow_deadline = -math.inf  # realtime: grow from, until
         self._grow_credit = 0.0  # realtime: CPU s of growth left (< 0: overrun, paid back)
         self._yield = Yield(scen.world.dt / scen.planner.round)
+        self._phase = TickPhase(scen.world.dt, fraction=self.cfg.grow_fraction)
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
         self._next_hello = 0.0
@@ -277,7 +241,8 @@ class Robot:
             return min(0.05, max(0.0, self._nb_deadline - time.monotonic()))
         if self._can_grow():
             return 0.0
-        return 0.05
+        wait = self._grow_start - time.monotonic()  # realtime: until my tree's window opens
+        return min(0.05, wait) if 0 < wait and self._grow_start < self._grow_deadline else 0.05
 
     def _handle(self, res: PollResult) -> None:
         while self._backlog:
@@ -415,11 +380,13 @@ class Robot:
         self.stats.ticks += 1
         if not self.lockstep:
             self._yield.tick(tick.late)
+            self._phase.observe(tick.k, self._last_tick_wall)
         self._sense(tick)
         if self.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.node.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
             return
-        self._round(tick.t)
+        if self.lockstep:  # (realtime: once the tick is answered, see _try_finish_tick)
+            self._round(tick.t)
         q, qd, _ = self.plan.state(np.array(tick.t))
         _, phi = self.shape.to_body(tick.p, q)
         self._phi = float(phi)
@@ -481,6 +448,10 @@ class Robot:
         self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
                       (a_prev, a_next), (prev, nxt), self.rounds.tree)
         self._tick = None
+        if not self.lockstep:
+            # The round's end and the next root wait for the answer: every robot reaches a
+            # boundary on the same tick, and the answers of that tick share the cores.
+            self._round(tick.t)
         self._sync_neighbours(self._neighbour_states())
         if self.lockstep:
             self._quota = 1  # one chunk of the round's budget before the next tick
@@ -489,7 +460,8 @@ class Robot:
             # can outlast a tick's share): on average the tree takes exactly its share
             share = self._grow_share * self._yield.scale * self.scen.world.dt
             self._grow_credit = min(share, self._grow_credit + share)
-            self._grow_deadline = time.monotonic() + self._grow_credit
+            self._grow_start, self._grow_deadline = self._phase.grow_window(tick.k,
+                                                                            time.monotonic())
 
     def _neighbour_states(self) -> dict[int, msg.State]:
         """The current neighbours' latest valid states."""
@@ -616,15 +588,18 @@ class Robot:
             return False
         if self.lockstep:
             return self._quota > 0
-        return time.monotonic() < self._grow_deadline
+        return (self._grow_credit > 0
+                and self._grow_start <= time.monotonic() < self._grow_deadline)
 
     def _grow_step(self) -> None:
         if self.lockstep:
             self.stats.iterations += self.rounds.grow_chunk()
             self._quota = 0
         else:
-            cpu = time.thread_time()  # (CPU, not wall: time preempted is not the tree's)
-            self.stats.iterations += self.rounds.grow_for(self._grow_deadline)
+            # my CPU credit (time preempted is not the tree's), within my window of the tick
+            cpu = time.thread_time()
+            self.stats.iterations += self.rounds.grow_for(
+                cpu + self._grow_credit, clock=time.thread_time, until=self._grow_deadline)
             self._grow_credit -= time.thread_time() - cpu
             self._grow_deadline = -math.inf
 

@@ -145,12 +145,15 @@ class RoundPlanner:
             return 0
         return self._grow(iterations)
 
-    def grow_for(self, deadline: float, clock: Callable[[], float] = time.monotonic) -> int:
-        """Realtime: grow until ``deadline`` (on ``clock``), whatever the round's budget says.
+    def grow_for(self, deadline: float, clock: Callable[[], float] = time.monotonic, *,
+                 until: float = math.inf, wall: Callable[[], float] = time.monotonic) -> int:
+        """Realtime: grow until ``deadline`` (on ``clock``: the thread's CPU time for a CPU
+        budget), and no later than ``until`` on the ``wall`` clock, whatever the round's
+        budget says.
 
         The tree checks a deadline only between batches of samples (``agent.rrt.BATCH``), so one
         call could overrun it by a whole batch (tens of ms on a loaded machine). Each call here
-        asks for as many iterations as fit in the time left at the measured wall time per
+        asks for as many iterations as fit in the time left at the measured time per
         iteration (at least one), so the growth ends within about one iteration of
         ``deadline``.
         """
@@ -158,7 +161,7 @@ class RoundPlanner:
         while self.t_root is not None:
             now = clock()
             left = deadline - now
-            if left <= 0:
+            if left <= 0 or wall() >= until:
                 break
             k = max(1, min(MAX_CALL, int(left / self._iteration_s)))
             got = self._grow(k)

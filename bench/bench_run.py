@@ -22,10 +22,12 @@ import statistics
 import tempfile
 import time
 import uuid
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 from ringfence.launcher import Launcher, RunOptions
+from world.config import load
 from world.faults import FaultSpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,6 +125,13 @@ def bench_realtime30(config: str, tmp: Path) -> None:
     for a in agents:
         for k, v in a.get("traffic", {}).items():
             traffic[k] = traffic.get(k, 0) + v
+    scen = load(config)
+    per_round = max(1, round(scen.planner.round / scen.world.dt))
+    by_phase = Counter(k % per_round for k, _ in s["late_by_tick"])
+    at = {ph: sum(n for k, n in s["late_by_tick"] if k % per_round == ph)
+          for ph in sorted(by_phase)}
+    print(f"  late answers by tick of the round ({per_round} ticks; 0 = boundary): "
+          + ", ".join(f"{ph}: {n}" for ph, n in at.items()))
     print("  messages per robot per tick: " + ", ".join(
         f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
 

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from agent.planning import first_plan
 from agent.rounds import RoundPlanner
@@ -86,28 +85,11 @@ def test_realtime_growth_ends_near_its_deadline_in_small_calls() -> None:
     done = rp.grow_for(0.0105, clock=lambda: now[0])
     assert 10 <= done <= 11 and now[0] < 0.0105 + 1e-3  # within one iteration of it
     assert rp.grow_for(now[0] + 1e-6, clock=lambda: now[0]) == 1  # at least one
-
-
-def test_the_realtime_tree_share_shrinks_with_robots_per_core() -> None:
-    from agent.robot import grow_share
-
-    assert grow_share(0.4, 0.25, 2, 1) == 0.4  # few robots per core: the cap
-    assert abs(grow_share(0.4, 0.25, 2, 30) - 0.25 * 2 / 30) < 1e-12
-    assert grow_share(0.4, 0.25, 2, 30) < grow_share(0.4, 0.25, 4, 30)
-    assert grow_share(0.4, 0.25, 2, 0) == 0.4  # (an empty team: no division by zero)
-
-
-def test_the_trees_give_way_while_robots_answer_late() -> None:
-    from agent.robot import Yield
-
-    y = Yield(recover_per_tick=0.05)
-    assert y.tick(0) == 1.0  # prompt answers: the full share
-    assert y.tick(3) == 0.5 and y.tick(1) == 0.25  # every late tick halves it
-    for _ in range(5):
-        y.tick(0)
-    assert abs(y.scale - 0.5) < 1e-12  # and prompt ticks give it back step by step
-    for _ in range(100):
-        y.tick(0)
-    assert y.scale == 1.0 and y.backoffs == 2  # never above the full share
-    with pytest.raises(ValueError):
-        Yield(0.0)
+    # a CPU budget (clock) cut short by the end of the window on the wall clock
+    wall = [5.0]
+    assert rp.grow_for(now[0] + 1.0, clock=lambda: now[0], until=5.0,
+                       wall=lambda: wall[0]) == 0
+    t0 = now[0]
+    done = rp.grow_for(now[0] + 1.0, clock=lambda: now[0], until=5.0 + 4.5e-3,
+                       wall=lambda: wall[0] + now[0] - t0)
+    assert 1 <= done <= 5 + 16  # stopped by the wall, not the budget (1000 iterations)

@@ -99,7 +99,6 @@ class RobotView:
     events: int = 0
     bye: bool = False
     seen: tuple[int, ...] | None = None  # obstacle ids last sent
-    seen_k: int = -(10**9)  # tick they were sent at
 
 
 class World:
@@ -268,10 +267,12 @@ class World:
                 return "time_limit"
 
     def _sensed(self, v: RobotView, seen: list[Obstacle]) -> list[Obstacle] | None:
-        """The tick's obstacle field: the set when it changed (or every second), else None."""
+        """The tick's obstacle field: the set when it changed, and again every
+        ``SENSE_REFRESH`` ticks (at robot ``i``'s own phase ``k ≡ −i``: the robots' refreshes
+        are spread over the period, not all encoded, sent and parsed on one tick), else None."""
         ids = tuple(o.id for o in seen)
-        if ids != v.seen or self.k >= v.seen_k + SENSE_REFRESH:
-            v.seen, v.seen_k = ids, self.k
+        if ids != v.seen or (self.k + v.rid) % SENSE_REFRESH == 0:
+            v.seen = ids
             return seen
         return None
 
