@@ -194,6 +194,7 @@ class Robot:
         self._grow_start = self._grow_deadline = -math.inf  # realtime: grow from, until
         self._grow_credit = 0.0  # realtime: CPU s of growth left (< 0: overrun, paid back)
         self._yield = Yield(scen.world.dt / scen.planner.round)
+        self._round_at: float | None = None  # realtime: mission time of a round still to do
         self._phase = TickPhase(scen.world.dt, fraction=self.cfg.grow_fraction)
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
@@ -221,6 +222,8 @@ class Robot:
             self._do(self.proto.expire(time.monotonic()))
             if self._tick is not None:
                 self._try_finish_tick()
+            elif self._round_at is not None and time.monotonic() >= self._grow_start:
+                self._due_round()
             elif self._can_grow():
                 self._grow_step()
         self.final_report = self.report()
@@ -242,7 +245,8 @@ class Robot:
         if self._can_grow():
             return 0.0
         wait = self._grow_start - time.monotonic()  # realtime: until my tree's window opens
-        return min(0.05, wait) if 0 < wait and self._grow_start < self._grow_deadline else 0.05
+        opens = self._round_at is not None or self._grow_start < self._grow_deadline
+        return min(0.05, wait) if 0 < wait and opens else 0.05
 
     def _handle(self, res: PollResult) -> None:
         while self._backlog:
@@ -372,6 +376,7 @@ class Robot:
             return
         if self._tick is not None:
             self.stats.skipped_ticks += 1
+        self._due_round()  # (realtime: its window did not open before this tick)
         if self._cpu_first_tick is None:
             self._cpu_first_tick = time.process_time()
         self._ticking = True
@@ -449,9 +454,10 @@ class Robot:
                       (a_prev, a_next), (prev, nxt), self.rounds.tree)
         self._tick = None
         if not self.lockstep:
-            # The round's end and the next root wait for the answer: every robot reaches a
-            # boundary on the same tick, and the answers of that tick share the cores.
-            self._round(tick.t)
+            # The round's end and the next root (and the bids) wait for the tree's window:
+            # every robot reaches a boundary on the same tick, and the answers of that tick
+            # share the cores.
+            self._round_at = tick.t
         self._sync_neighbours(self._neighbour_states())
         if self.lockstep:
             self._quota = 1  # one chunk of the round's budget before the next tick
@@ -501,6 +507,12 @@ class Robot:
         else:
             measured = max(2 * dt, 0.5 * self.scen.planner.round)
         return min(measured, self.scen.planner.round) + self.cfg.switch_lead
+
+    def _due_round(self) -> None:
+        """Realtime: the round boundary work of the last answered tick, if still to do."""
+        if self._round_at is not None:
+            t, self._round_at = self._round_at, None
+            self._round(t)
 
     def _round(self, t: float) -> None:
         """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""

@@ -137,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="endpoint the world listens on (default tcp/127.0.0.1:<free port>)")
     r.add_argument("--multicast", action="store_true", help="multicast scouting on")
     r.add_argument("--agent-nice", type=int, default=None, metavar="N",
-                   help="robots run N nice levels below the world (default 5; 0: equal)")
+                   help="robots run N nice levels below the world (default: the least N with "
+                        "1.25^N >= robots, so the team weighs no more than the world; 0: equal)")
     r.add_argument("--topology", choices=TOPOLOGIES, default=None,
                    help="ring: Zenoh routers, each robot linked to the world and its next "
                         "robots over Unix sockets (default); mesh: peers over TCP, gossip "

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -42,11 +43,21 @@ from world.mission import with_robots
 from world.netconf import TOPOLOGIES, Endpoints, ring_endpoints
 from world.output import write_summary
 
-# The world simulates physics and keeps the clock; on a machine it shares with N robots, at
-# equal priority it gets 1/(N+1) of the CPU when all are busy, less than one tick of its own
-# work needs at N = 30 (~5.5 ms of each 50 ms tick on 2 cores: it stalled every robot at
-# once). At nice 5 a robot weighs a third of the world (CFS weights 335 vs 1024).
-AGENT_NICE = 5
+NICE_STEP = 1.25  # Linux: each nice level weighs 1.25 times less (1024 at 0, 335 at 5, 15 at 19)
+
+
+def agent_nice(robots: int) -> int:
+    """The robots' nice below the world's: the least ``n`` at which ``N`` robots together weigh
+    no more than the world, ``1.25^n >= N`` (at most 19).
+
+    The world simulates physics and keeps the clock. On a machine it shares with ``N`` busy
+    robots at equal priority it gets ``1/(N+1)`` of the CPU, less than its own tick needs at
+    N = 30 on 2 cores (~6 ms of each 50 ms): every robot then waits for it at once. With the
+    team's weight no more than its own, it gets at least half of the machine whenever it
+    wants it, and it wants ~6% of it. (Each process is its own autogroup: see
+    :func:`agent.cli.lower_priority`.)
+    """
+    return min(19, math.ceil(math.log(max(1, robots)) / math.log(NICE_STEP) - 1e-9))
 
 
 class Interrupted(Exception):
@@ -73,7 +84,7 @@ class RunOptions:
     multicast: bool = False
     topology: str | None = None  # "ring" | "mesh"; None: ring unless the options above ask mesh
     lease_ms: int = 1000
-    agent_nice: int = AGENT_NICE
+    agent_nice: int | None = None  # None: agent_nice(robots)
     tick_deadline: float = 1.0
     nb_wait: float = 0.5
     drop_rate: float = 0.0
@@ -221,9 +232,10 @@ class Launcher:
         threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
                          daemon=True).start()
         self._await_listening()
+        nice = agent_nice(self.scen.team.robots) if o.agent_nice is None else o.agent_nice
         for rid in range(self.scen.team.robots):
             acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
-                         "--drop-rate", str(o.drop_rate), "--nice", str(o.agent_nice)]
+                         "--drop-rate", str(o.drop_rate), "--nice", str(nice)]
             if rid in o.kill_on_win:
                 acmd.append("--die-on-win")
             acmd += _endpoint_args(robot_eps[rid])

@@ -53,3 +53,13 @@ def test_a_new_session_lowers_its_threads_and_its_group() -> None:
     if got["group_before"] is None:
         pytest.skip(f"no {AUTOGROUP} on this kernel")
     assert _group_nice(got["group_after"]) == min(19, _group_nice(got["group_before"]) + 4)
+
+
+def test_the_team_weighs_no_more_than_the_world() -> None:
+    from ringfence.launcher import NICE_STEP, agent_nice
+
+    assert agent_nice(1) == 0  # one robot: equal to the world
+    for n in (2, 3, 5, 8, 15, 30, 60):
+        k = agent_nice(n)
+        assert NICE_STEP ** k >= n > NICE_STEP ** (k - 1)  # the least such nice
+    assert agent_nice(30) == 16 and agent_nice(10**6) == 19  # (Linux stops at 19)
