@@ -346,6 +346,17 @@ def test_ring_topology_with_a_mesh_option_is_refused() -> None:
     assert "--topology ring" in proc.stderr and "--multicast" in proc.stderr
 
 
+def test_obstacle_refreshes_are_spread_over_the_robots() -> None:
+    from world.server import SENSE_REFRESH, refresh_due
+
+    for n in (5, SENSE_REFRESH, 30, 61):
+        per_tick = [sum(refresh_due(k, r) for r in range(n)) for k in range(3 * SENSE_REFRESH)]
+        assert max(per_tick) == math.ceil(n / SENSE_REFRESH)  # not all on one tick
+        for r in range(n):  # and each robot's once every SENSE_REFRESH ticks
+            due = [k for k in range(3 * SENSE_REFRESH) if refresh_due(k, r)]
+            assert len(due) == 3 and set(np.diff(due)) == {SENSE_REFRESH}
+
+
 def test_world_does_not_import_robot_code() -> None:
     code = ("import sys, world.cli, world.server, world.messages; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('agent', 'ringfence')]; "
@@ -408,4 +419,9 @@ def test_realtime_clock_ticks_at_wall_speed(runner: Runner) -> None:
     assert run.rc == 1 and s["end_reason"] == "time_limit" and s["clock"] == "realtime"
     assert s["ticks"] == 80 and 0.5 < s["realtime_factor"] <= 1.05
     assert set(s["late_ticks"]) == {str(r) for r in ROSTER}
+    # every robot ended its rounds (after answering their boundary ticks) and grew its tree
+    # (in its window at the end of the tick period)
+    stats = [a["stats"] for a in s["agents"].values()]
+    rounds = s["ticks"] * SCEN.world.dt / SCEN.planner.round
+    assert all(st["rounds"] >= rounds - 1 and st["iterations"] > 0 for st in stats), stats
 

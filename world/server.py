@@ -64,6 +64,12 @@ BEHIND_STREAK = 3  # realtime: consecutive late ticks before a robot is reported
 _BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK, "express": True}
 
 
+def refresh_due(k: int, rid: int, period: int = SENSE_REFRESH) -> bool:
+    """Tick ``k`` re-sends robot ``rid`` its obstacle field: once every ``period`` ticks, at the
+    robot's own phase, so at most ``⌈N / period⌉`` of ``N`` robots get it on any one tick."""
+    return (k + rid) % period == 0
+
+
 @dataclass
 class ServerOptions:
     """Run-time knobs of the world (the scenario holds the rest)."""
@@ -271,7 +277,7 @@ class World:
         ``SENSE_REFRESH`` ticks (at robot ``i``'s own phase ``k ≡ −i``: the robots' refreshes
         are spread over the period, not all encoded, sent and parsed on one tick), else None."""
         ids = tuple(o.id for o in seen)
-        if ids != v.seen or (self.k + v.rid) % SENSE_REFRESH == 0:
+        if ids != v.seen or refresh_due(self.k, v.rid):
             v.seen = ids
             return seen
         return None
