@@ -224,9 +224,28 @@ class World:
                         self._send(r, msg.START, msg.start_body(self.holder, self.roster))
             self._pump(0.02)
             self._progress(phase="planning")
+        self._settle()
         self._event("mission_started", plan=self.ledger.newest.to_wire() if self.ledger.newest
                     else None)
         return None
+
+    def _settle(self) -> None:
+        """Realtime: before tick 0, wait as long again as the first plan took to reach every
+        robot (at least ``2·dt``, at most a round).
+
+        When the last robot reports τ, copies of it are still going round the ring (relayed
+        both ways, and reported by each robot that adopts them); tick 0 sent into that tail was
+        answered late by the robots still busy with it (N = 30: ~90 late answers in the first
+        10 ticks and 12–14 ``robot_behind`` events in the first 0.5 s, against 9–20 and none).
+        """
+        rec = None if self.ledger.newest is None else self.ledger.plans.get(self.ledger.newest)
+        if self.opts.clock != "realtime" or rec is None:
+            return
+        dt = self.scen.world.dt
+        spread = rec.spread() or 0.0
+        until = time.monotonic() + min(max(2 * dt, spread), self.scen.planner.round)
+        while time.monotonic() < until and not self._stopped():
+            self._pump(max(0.0, min(0.02, until - time.monotonic())))
 
     def _mission(self) -> str:
         sc, dt = self.scen.shape, self.scen.world.dt
