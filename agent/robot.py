@@ -509,10 +509,13 @@ class Robot:
         return min(measured, self.scen.planner.round) + self.cfg.switch_lead
 
     def _due_round(self) -> None:
-        """Realtime: the round boundary work of the last answered tick, if still to do."""
+        """Realtime: the round boundary work of the last answered tick, if still to do; its
+        CPU time comes out of the tree's credit (it is planning work, in the tree's window)."""
         if self._round_at is not None:
             t, self._round_at = self._round_at, None
+            cpu = time.thread_time()
             self._round(t)
+            self._grow_credit -= time.thread_time() - cpu
 
     def _round(self, t: float) -> None:
         """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""

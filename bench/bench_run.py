@@ -1,7 +1,7 @@
 """Figures of the distributed runtime (real processes, real Zenoh on loopback). By hand:
 
     python bench/bench_run.py [--config configs/small.toml] [--only NAME ...] [--lease-ms MS]
-                              [--topology ring|mesh]
+                              [--topology ring|mesh] [--agent-nice N]
 
 - ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
   ticking part), and the CPU it took per tick (world, robots);
@@ -33,7 +33,7 @@ from world.faults import FaultSpec
 ROOT = Path(__file__).resolve().parents[1]
 
 
-RUN_OPTIONS: dict[str, Any] = {}  # --lease-ms / --topology, when given, for every run
+RUN_OPTIONS: dict[str, Any] = {}  # --lease-ms / --topology / --agent-nice, when given
 
 
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
@@ -154,11 +154,15 @@ def main() -> None:
                     help="Zenoh lease of every process (default: the launcher's)")
     ap.add_argument("--topology", choices=("ring", "mesh"), default=None,
                     help="Zenoh topology of every run (default: the launcher's, ring)")
+    ap.add_argument("--agent-nice", type=int, default=None,
+                    help="robots' nice below the world (default: the launcher's, from N)")
     args = ap.parse_args()
     if args.lease_ms is not None:
         RUN_OPTIONS["lease_ms"] = args.lease_ms
     if args.topology is not None:
         RUN_OPTIONS["topology"] = args.topology
+    if args.agent_nice is not None:
+        RUN_OPTIONS["agent_nice"] = args.agent_nice
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.only or list(BENCHES):
