@@ -8,7 +8,7 @@ publish. Per tick ``k`` at mission time ``t``:
    obstacle it did not know is learnt and relayed as ``O_new`` (Algorithm 2, line 7);
 2. at a round boundary, end the round (the token holder commits its ``τ*`` if it is cheaper:
    line 10) and re-root the tree at ``τ.next_node()`` (line 21); in ``realtime`` only once the
-   tick is answered (after step 4: the answer does not depend on it);
+   tick is answered, when the tree's window opens (step 5: the answer does not depend on it);
 3. publish its state ``φ_i`` (its angle around ``τ(t)``) and its plan id to its neighbours;
 4. read its neighbours' ``φ_{i−1}, φ_{i+1}`` (in ``lockstep`` it waits, bounded, for their
    state of the same tick, so the outcome does not depend on scheduling), run the controller

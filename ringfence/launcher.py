@@ -147,6 +147,8 @@ class Launcher:
         self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
         self.topology = choose_topology(opts)  # ValueError early
+        self.agent_nice = (agent_nice(self.scen.team.robots) if opts.agent_nice is None
+                           else opts.agent_nice)
         self.sock_dir: str | None = None  # (ring) made by _start, removed by _stop
         self.procs = ProcessGroup()
         self.viewer_procs = ProcessGroup()  # a web viewer outlives the mission's processes
@@ -232,10 +234,9 @@ class Launcher:
         threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
                          daemon=True).start()
         self._await_listening()
-        nice = agent_nice(self.scen.team.robots) if o.agent_nice is None else o.agent_nice
         for rid in range(self.scen.team.robots):
             acmd = py + ["agent", *common, *zen, "--id", str(rid), "--nb-wait", str(o.nb_wait),
-                         "--drop-rate", str(o.drop_rate), "--nice", str(nice)]
+                         "--drop-rate", str(o.drop_rate), "--nice", str(self.agent_nice)]
             if rid in o.kill_on_win:
                 acmd.append("--die-on-win")
             acmd += _endpoint_args(robot_eps[rid])
@@ -481,6 +482,7 @@ class Launcher:
             "robots": {str(r): c.pid for r, c in self.agents.items()},
             "exit_codes": self.procs.exit_codes(),
             "viewer": [c.pid for c in self.viewer_procs.children],
+            "agent_nice": self.agent_nice,
         }
         summary["run_dir"] = str(self.run_dir)
         summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir}

@@ -43,6 +43,7 @@ from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
 from agent.protocol import next_epoch
+from ringfence.launcher import agent_nice
 from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
 from world import wire
@@ -132,6 +133,7 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert_same_as_sim(run, sim, sim_metrics)
     # outputs of a distributed run
     assert set(s["processes"]["robots"]) == {str(r) for r in ROSTER}
+    assert s["processes"]["agent_nice"] == agent_nice(len(ROSTER))  # (from the team size)
     pids = [s["processes"]["world"], *s["processes"]["robots"].values()]
     assert len(set(pids)) == N + 1 and os.getpid() not in pids
     # every round's bids reached the holder in one bundle per robot, nobody waited in vain
