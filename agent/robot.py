@@ -395,11 +395,14 @@ class Robot:
         q, qd, _ = self.plan.state(np.array(tick.t))
         _, phi = self.shape.to_body(tick.p, q)
         self._phi = float(phi)
-        self._publish_state(tick.k, self._phi)
+        if self.lockstep:  # (my neighbours wait for it before they answer)
+            self._publish_state(tick.k, self._phi)
         self._tick, self._tick_q, self._tick_qd = tick, q, qd
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
         self._republish_at = time.monotonic() + REPUBLISH_PERIOD
         self._try_finish_tick()
+        if not self.lockstep:  # realtime: the answer first; nobody waits for my state
+            self._publish_state(tick.k, self._phi)
 
     def _sense(self, tick: msg.Tick) -> None:
         if tick.obs is None:
