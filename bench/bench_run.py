@@ -127,11 +127,11 @@ def bench_realtime30(config: str, tmp: Path) -> None:
             traffic[k] = traffic.get(k, 0) + v
     scen = load(config)
     per_round = max(1, round(scen.planner.round / scen.world.dt))
-    by_phase = Counter(k % per_round for k, _ in s["late_by_tick"])
-    at = {ph: sum(n for k, n in s["late_by_tick"] if k % per_round == ph)
-          for ph in sorted(by_phase)}
+    at: Counter[int] = Counter()
+    for k, n in s["late_by_tick"]:
+        at[k % per_round] += n
     print(f"  late answers by tick of the round ({per_round} ticks; 0 = boundary): "
-          + ", ".join(f"{ph}: {n}" for ph, n in at.items()))
+          + ", ".join(f"{ph}: {at[ph]}" for ph in sorted(at)))
     print("  messages per robot per tick: " + ", ".join(
         f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
 

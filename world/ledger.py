@@ -87,9 +87,15 @@ class Ledger:
         return None if rec is None else rec.plan
 
     @property
+    def newest_record(self) -> PlanRecord | None:
+        """The record of the newest committed plan, if any."""
+        return None if self.newest is None else self.plans[self.newest]
+
+    @property
     def plan(self) -> Plan | None:
         """The newest committed plan: the true shape τ(t) the referee evaluates."""
-        return None if self.newest is None else self.plans[self.newest].plan
+        rec = self.newest_record
+        return None if rec is None else rec.plan
 
     def check_everywhere(self, rec: PlanRecord, live: list[int], now: float) -> bool:
         """Mark ``rec`` as held by every live robot if so (first time only)."""

@@ -238,7 +238,7 @@ class World:
         answered late by the robots still busy with it (N = 30: ~90 late answers in the first
         10 ticks and 12–14 ``robot_behind`` events in the first 0.5 s, against 9–20 and none).
         """
-        rec = None if self.ledger.newest is None else self.ledger.plans.get(self.ledger.newest)
+        rec = self.ledger.newest_record
         if self.opts.clock != "realtime" or rec is None:
             return
         dt = self.scen.world.dt
