@@ -123,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     with zenoh.open(conf) as session:
         node = RingNode(session, run_id=args.run_id, roster=roster, me=args.me,
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=args.missing_grace,
-                        drop_rate=args.drop_rate, drop_seed=seed * 1009 + args.me)
+                        drop_rate=args.drop_rate, drop_seed=seed * 1009 + args.me,
+                        state_wakes=args.clock == "lockstep")
         robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg, viz=viz)
 
         def on_term(*_: object) -> None:

@@ -151,7 +151,10 @@ class RingNode:
     ``incarnation`` defaults to a fresh random id. ``max_bytes`` bounds an accepted payload,
     ``max_queue`` the samples waiting for :meth:`poll` (more are dropped as ``queue_full``),
     ``max_batch`` the samples handled per poll. ``probe_timeout_s`` bounds a liveliness get.
-``drop_rate`` drops that fraction of my relay publications (originated or forwarded) at the
+    With ``state_wakes`` off, a neighbour's state does not wake a waiting :meth:`poll`: it is
+    queued aside and taken at the next poll that something else (a tick, a relay) wakes
+    (``realtime``, where nobody waits for a state: two wake-ups fewer per robot per tick).
+    ``drop_rate`` drops that fraction of my relay publications (originated or forwarded) at the
 sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy path.
     ``on_new_neighbour(rid)`` is called (in the owner's thread) for every neighbour that
     becomes current after the start, and for a neighbour seen with a new incarnation: both may
@@ -176,6 +179,7 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         clock: Callable[[], float] = time.monotonic,
         drop_rate: float = 0.0,
         drop_seed: int | None = None,
+        state_wakes: bool = True,
     ) -> None:
         check_roster(roster, me)
         self.session = session
@@ -207,6 +211,9 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         self._links: dict[int, _Link] = {}
         self._states: dict[int, NeighbourState] = {}
         self._q: queue.SimpleQueue[tuple[Any, ...]] = queue.SimpleQueue()
+        # states aside (state_wakes off): nobody blocks on this queue, so a put wakes no one
+        self._aside: queue.SimpleQueue[tuple[Any, ...]] | None = (
+            None if state_wakes else queue.SimpleQueue())
         self._pending = PollResult()
         self._own: list[tuple[str, Any, str]] = []  # (role, entity, key) on my own keys
         self._pubs: dict[str, zenoh.Publisher] = {}
@@ -366,7 +373,8 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
         self.declared_keys.append(KeyDeclaration(self.clock(), op, role, key))
 
     def _data_cb(self, tag: str, rid: int) -> Callable[[zenoh.Sample], None]:
-        q, clock = self._q, self.clock
+        clock = self.clock
+        q = self._aside if tag == "state" and self._aside is not None else self._q
 
         def cb(sample: zenoh.Sample) -> None:
             if q.qsize() >= self.max_queue:
@@ -396,6 +404,12 @@ sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy pat
             item = self._q.get(timeout=block_s) if block_s > 0 else self._q.get_nowait()
         except queue.Empty:
             item = None
+        if self._aside is not None:  # (before the item that woke me: a tick uses them)
+            for _ in range(self.max_batch):
+                try:
+                    self._handle(self._aside.get_nowait(), relays)
+                except queue.Empty:
+                    break
         for _ in range(self.max_batch):
             if item is None:
                 break

@@ -195,6 +195,7 @@ class Robot:
         self._grow_credit = 0.0  # realtime: CPU s of growth left (< 0: overrun, paid back)
         self._yield = Yield(scen.world.dt / scen.planner.round)
         self._round_at: float | None = None  # realtime: mission time of a round still to do
+        self._state_k: int | None = None  # realtime: the answered tick whose state is to go
         self._phase = TickPhase(scen.world.dt, fraction=self.cfg.grow_fraction)
         self._last_tick_wall = time.monotonic()
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
@@ -395,14 +396,12 @@ class Robot:
         q, qd, _ = self.plan.state(np.array(tick.t))
         _, phi = self.shape.to_body(tick.p, q)
         self._phi = float(phi)
-        if self.lockstep:  # (my neighbours wait for it before they answer)
-            self._publish_state(tick.k, self._phi)
+        if self.lockstep:  # (my neighbours wait for it before they answer; in realtime it
+            self._publish_state(tick.k, self._phi)  # goes out in my tree's window: _due_round)
         self._tick, self._tick_q, self._tick_qd = tick, q, qd
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
         self._republish_at = time.monotonic() + REPUBLISH_PERIOD
         self._try_finish_tick()
-        if not self.lockstep:  # realtime: the answer first; nobody waits for my state
-            self._publish_state(tick.k, self._phi)
 
     def _sense(self, tick: msg.Tick) -> None:
         if tick.obs is None:
@@ -460,7 +459,7 @@ class Robot:
             # The round's end and the next root (and the bids) wait for the tree's window:
             # every robot reaches a boundary on the same tick, and the answers of that tick
             # share the cores.
-            self._round_at = tick.t
+            self._round_at, self._state_k = tick.t, tick.k
         self._sync_neighbours(self._neighbour_states())
         if self.lockstep:
             self._quota = 1  # one chunk of the round's budget before the next tick
@@ -512,8 +511,15 @@ class Robot:
         return min(measured, self.scen.planner.round) + self.cfg.switch_lead
 
     def _due_round(self) -> None:
-        """Realtime: the round boundary work of the last answered tick, if still to do; its
-        CPU time comes out of the tree's credit (it is planning work, in the tree's window)."""
+        """Realtime: what the last answered tick left for the tree's window, if still to do.
+
+        First my state of that tick: my neighbours use it at the next tick, and nobody waits
+        for it; sent with the answer, it would only reach them in the burst of the whole team's
+        answers, and wake them there. Then the round boundary work; its CPU time comes out of
+        the tree's credit (it is planning work, in the tree's window)."""
+        if self._state_k is not None:
+            k, self._state_k = self._state_k, None
+            self._publish_state(k, self._phi)
         if self._round_at is not None:
             t, self._round_at = self._round_at, None
             cpu = time.thread_time()

@@ -49,6 +49,19 @@ class Child:
             pass
 
 
+# Each process of a run is one robot (or the world) among many on few cores: a BLAS thread
+# pool per process only adds threads that wake, spin and compete for those cores.
+SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def child_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """``base`` (default: this process's environment) with one-thread BLAS, unless set there."""
+    env = dict(os.environ if base is None else base)
+    for k, v in SINGLE_THREAD_ENV.items():
+        env.setdefault(k, v)
+    return env
+
+
 class ProcessGroup:
     """The children of one run."""
 
@@ -58,12 +71,14 @@ class ProcessGroup:
 
     def start(self, name: str, cmd: list[str], log: Path, *, stdout: int | IO[bytes] | None = None,
               env: dict[str, str] | None = None) -> Child:
-        """Start ``cmd`` in a new session; stderr (and stdout unless given) go to ``log``."""
+        """Start ``cmd`` in a new session; stderr (and stdout unless given) go to ``log``;
+        ``env`` defaults to :func:`child_env`."""
         log.parent.mkdir(parents=True, exist_ok=True)
         with log.open("ab") as f:
             proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
                                     stdout=f if stdout is None else stdout, stderr=f,
-                                    start_new_session=True, env=env)
+                                    start_new_session=True,
+                                    env=child_env() if env is None else env)
         child = Child(name, proc, log)
         self.children.append(child)
         return child

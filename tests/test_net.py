@@ -634,6 +634,32 @@ def test_lone_robot_drops_missing_neighbours_in_process() -> None:
         assert node.declared_keys[-1].op == "undeclare"
 
 
+def test_states_aside_wake_no_poll_but_reach_the_next() -> None:
+    """``state_wakes`` off (realtime): a neighbour's state waits aside, taken by the next poll
+    that ends; on (lockstep, the default), the state itself ends a waiting poll."""
+    from agent.net import RingNode
+
+    port, run = free_port(), "t" + uuid.uuid4().hex[:12]
+    quiet_conf = zenoh_config(listen=[f"tcp/127.0.0.1:{port}"], connect=[])
+    loud_conf = zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[f"tcp/127.0.0.1:{port}"])
+    with zenoh.open(quiet_conf) as sq, zenoh.open(loud_conf) as sl:
+        quiet = RingNode(sq, run_id=run, roster=[0, 1], me=0, state_wakes=False,
+                         maintenance_s=None)
+        loud = RingNode(sl, run_id=run, roster=[0, 1], me=1, maintenance_s=None)
+        with quiet, loud:
+            assert quiet.wait_ready(10) and loud.wait_ready(10)
+            quiet.poll(0.2)  # (whatever else was pending)
+            quiet.publish_state({"x": 1})
+            t0 = time.monotonic()
+            got = loud.poll(10.0)
+            assert time.monotonic() - t0 < 8 and got.states[0].body == {"x": 1}
+            loud.publish_state({"x": 2})
+            t0 = time.monotonic()
+            got = quiet.poll(0.5)
+            assert time.monotonic() - t0 >= 0.45  # not woken by the state ...
+            assert got.states[1].body == {"x": 2}  # ... but it was taken
+
+
 # ======================================================================================
 # topology (pure)
 

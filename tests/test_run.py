@@ -426,4 +426,8 @@ def test_realtime_clock_ticks_at_wall_speed(runner: Runner) -> None:
     stats = [a["stats"] for a in s["agents"].values()]
     rounds = s["ticks"] * SCEN.world.dt / SCEN.planner.round
     assert all(st["rounds"] >= rounds - 1 and st["iterations"] > 0 for st in stats), stats
+    # and published its state every tick (in that window, not with its answer): both
+    # neighbours heard it
+    heard = [a["traffic"].get("rx state", 0) for a in s["agents"].values()]
+    assert all(h >= 1.8 * s["ticks"] for h in heard), heard
 

@@ -12,7 +12,8 @@ the committed plan ``τ``. Per tick ``k`` at ``t = k·dt`` it
 4. collects the velocity commands: ``lockstep`` waits until every live robot answered tick
    ``k`` (or ``tick_deadline`` passes, so a dead or frozen robot never stalls it) and, before a
    tick at or after a new plan's switch time, until every live robot holds that plan;
-   ``realtime`` ticks every ``dt`` of wall time and counts robots that fall behind;
+   ``realtime`` ticks every ``dt`` of wall time and counts robots that fall behind (it sleeps
+   through the tick and takes the answers at its end, not one wake-up per answer);
 5. integrates every live robot's held command (clamped to ``team.v_max``) with RK4.
 
 Before tick 0 it waits for every robot's ``hello`` (both ring links confirmed), sends
@@ -324,8 +325,8 @@ class World:
         next_wall = self._mission_wall0 + (self.k + 1) * self.scen.world.dt
         if now > next_wall:
             self.overruns += 1
-        while time.monotonic() < next_wall and not self._stopped():
-            self._pump(max(0.0, next_wall - time.monotonic()))
+        while (left := next_wall - time.monotonic()) > 0 and not self._stopped():
+            time.sleep(min(left, 0.05))  # (the answers wait in the queue)
         self._pump(0.0)
         late = 0
         for r in self.ring():
