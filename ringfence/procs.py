@@ -49,8 +49,8 @@ class Child:
             pass
 
 
-# Each process of a run is one robot (or the world) among many on few cores: a BLAS thread
-# pool per process only adds threads that wake, spin and compete for those cores.
+# Each process of a run is one robot (or the world) among many on few cores, and its arrays
+# are small: a BLAS thread pool per process (numpy's and scipy's) is only more threads.
 SINGLE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 

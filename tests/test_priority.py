@@ -63,3 +63,23 @@ def test_the_team_weighs_no_more_than_the_world() -> None:
         k = agent_nice(n)
         assert NICE_STEP ** k >= n > NICE_STEP ** (k - 1)  # the least such nice
     assert agent_nice(30) == 16 and agent_nice(10**6) == 19  # (Linux stops at 19)
+
+
+def test_children_of_a_run_get_one_thread_blas(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every child the launcher starts imports numpy and scipy without their BLAS thread pools
+    (unless the user's environment says otherwise)."""
+    from ringfence.procs import SINGLE_THREAD_ENV, ProcessGroup, child_env
+
+    for k in SINGLE_THREAD_ENV:
+        monkeypatch.delenv(k, raising=False)
+    assert child_env({"OPENBLAS_NUM_THREADS": "4"})["OPENBLAS_NUM_THREADS"] == "4"  # (kept)
+    code = ("import os, numpy, scipy.linalg; print(len(os.listdir('/proc/self/task')), "
+            "os.environ['OPENBLAS_NUM_THREADS'])")
+    group = ProcessGroup()
+    out = tmp_path / "out.txt"
+    with out.open("wb") as f:
+        child = group.start("blas", [sys.executable, "-c", code], tmp_path / "log", stdout=f)
+        assert child.proc.wait(timeout=60) == 0
+    threads, blas = out.read_text().split()
+    assert (int(threads), blas) == (1, "1")
