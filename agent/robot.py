@@ -258,8 +258,12 @@ class Robot:
     def _handle_one(self, res: PollResult) -> None:
         for ev in res.rewires:
             self._on_rewire(ev)
-        for r in res.relays:
-            self._guarded(self._on_relay, r)
+        if res.relays:
+            cpu = time.thread_time()
+            for r in res.relays:
+                self._guarded(self._on_relay, r)
+            if not self.lockstep:  # planning work too (bids, winner, τ_new): the tree's credit
+                self._grow_credit -= time.thread_time() - cpu  # pays for it (see _due_round)
         ticks: list[msg.Tick] = []
         for m in res.world:
             if m.sender != msg.WORLD:
