@@ -155,7 +155,7 @@ class RingNode:
     queued aside and taken at the next poll that something else (a tick, a relay) wakes
     (``realtime``, where nobody waits for a state: two wake-ups fewer per robot per tick).
     ``drop_rate`` drops that fraction of my relay publications (originated or forwarded) at the
-sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy path.
+    sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy path.
     ``on_new_neighbour(rid)`` is called (in the owner's thread) for every neighbour that
     becomes current after the start, and for a neighbour seen with a new incarnation: both may
     have missed relays.
