@@ -2,6 +2,7 @@
 
     python bench/bench_run.py [--config configs/small.toml] [--only NAME ...] [--lease-ms MS]
                               [--topology ring|mesh] [--agent-nice N]
+                              [--against REV [--pairs K]]
 
 - ``lockstep``: real-time factor of a lockstep run, N = 5 (mission time / wall time of the
   ticking part), and the CPU it took per tick (world, robots);
@@ -10,7 +11,13 @@
 - ``spread``: commit of a plan -> every robot holds it, N = 5 and N = 15 (lockstep);
 - ``realtime30``: N = 30 robots in realtime: late answers, world overruns.
 
-Each prints one line per figure; machine load matters (say what else ran).
+Each prints one line per figure; machine load matters (say what else ran). With
+``--against REV`` the benches run side by side with the code of git revision ``REV`` (a
+worktree of it, removed at the end): ``K`` pairs of runs, each pair baseline then this code,
+each run a process of this script with the side's code first on ``PYTHONPATH`` (the same
+measurement, and by default this code's ``configs/small.toml``, on both sides); then the
+median of each figure on both sides and their ratio. The host is noisy: compare only runs
+taken alternately, like these.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import uuid
@@ -34,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 RUN_OPTIONS: dict[str, Any] = {}  # --lease-ms / --topology / --agent-nice, when given
+Figures = dict[str, float]  # a bench's key figures, for the side-by-side comparison
 
 
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
@@ -55,7 +65,7 @@ def stats(xs: list[float], unit: str = "ms", scale: float = 1e3) -> str:
             f"(n={len(xs)})")
 
 
-def bench_lockstep(config: str, tmp: Path) -> None:
+def bench_lockstep(config: str, tmp: Path) -> Figures:
     s = run(config, tmp, robots=5)
     agents = [a for a in s["agents"].values() if a]
     cpu_robots = [a["cpu_s"] for a in agents]
@@ -71,6 +81,7 @@ def bench_lockstep(config: str, tmp: Path) -> None:
           f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
           f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each "
           f"(zenoh threads included); goal {s['reached_goal']}")
+    return {"real-time factor": s["realtime_factor"], "world CPU ms/tick": ms * s["world_cpu_s"]}
 
 
 def _failure_figures(s: dict[str, Any]) -> tuple[list[float], list[float], list[float]]:
@@ -84,7 +95,7 @@ def _failure_figures(s: dict[str, Any]) -> tuple[list[float], list[float], list[
     return detect, rewired, latency
 
 
-def bench_faults(config: str, tmp: Path, kind: str) -> None:
+def bench_faults(config: str, tmp: Path, kind: str) -> Figures:
     faults = [FaultSpec(t, r, kind) for t, r in ((5.0, 1), (10.0, 4), (15.0, 6))]
     kw = {"kills": faults} if kind == "kill" else {"freezes": faults}
     s = run(config, tmp, robots=8, settle=5.0, **kw)
@@ -93,18 +104,23 @@ def bench_faults(config: str, tmp: Path, kind: str) -> None:
     print(f"{name} -> neighbour rewired (N=8, 3 faults): detection {stats(detect)}; "
           f"rewired {stats(rewired)}; rewire itself {stats(latency)}; goal "
           f"{s['reached_goal']}, collisions {s['collisions']}")
+    return {"rewired ms (median)": 1e3 * statistics.median(rewired)} if rewired else {}
 
 
-def bench_spread(config: str, tmp: Path) -> None:
+def bench_spread(config: str, tmp: Path) -> Figures:
+    out: Figures = {}
     for n in (5, 15):
         s = run(config, tmp, robots=n)
         spread = [p["spread"] for p in s["plans"] if p["spread"] is not None]
         hops = max(p["max_hops"] for p in s["plans"])
         print(f"plan commit -> held by all N={n} (lockstep): {stats(spread)}; max hops {hops}"
               f" (ceil(N/2) = {(n + 1) // 2}); goal {s['reached_goal']}")
+        if spread:
+            out[f"spread N={n} ms (median)"] = 1e3 * statistics.median(spread)
+    return out
 
 
-def bench_realtime30(config: str, tmp: Path) -> None:
+def bench_realtime30(config: str, tmp: Path) -> Figures:
     s = run(config, tmp, robots=30, clock="realtime")
     late = sum(s["late_ticks"].values())
     total = s["ticks"] * 30
@@ -134,6 +150,9 @@ def bench_realtime30(config: str, tmp: Path) -> None:
           + ", ".join(f"{ph}: {at[ph]}" for ph in sorted(at)))
     print("  messages per robot per tick: " + ", ".join(
         f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
+    return {"late answers %": 100 * late / total, "robot_behind": behind,
+            "world overruns": s["world_overruns"],
+            "world CPU ms/tick": ms * world_tick if world_tick is not None else float("nan")}
 
 
 BENCHES = {
@@ -148,7 +167,8 @@ BENCHES = {
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(ROOT / "configs" / "small.toml"))
+    ap.add_argument("--config", default=None,
+                    help="scenario (default: configs/small.toml of the code that runs)")
     ap.add_argument("--only", nargs="*", choices=sorted(BENCHES), default=None)
     ap.add_argument("--lease-ms", type=int, default=None,
                     help="Zenoh lease of every process (default: the launcher's)")
@@ -156,18 +176,86 @@ def main() -> None:
                     help="Zenoh topology of every run (default: the launcher's, ring)")
     ap.add_argument("--agent-nice", type=int, default=None,
                     help="robots' nice below the world (default: the launcher's, from N)")
+    ap.add_argument("--against", metavar="REV", default=None,
+                    help="run side by side with the code of git revision REV")
+    ap.add_argument("--pairs", type=int, default=3, help="with --against: pairs of runs")
+    ap.add_argument("--emit", default=None, help=argparse.SUPPRESS)  # (a side's figures)
     args = ap.parse_args()
+    names = args.only or list(BENCHES)
+    if args.against is not None:
+        side_by_side(args, names)
+        return
     if args.lease_ms is not None:
         RUN_OPTIONS["lease_ms"] = args.lease_ms
     if args.topology is not None:
         RUN_OPTIONS["topology"] = args.topology
     if args.agent_nice is not None:
         RUN_OPTIONS["agent_nice"] = args.agent_nice
+    config = args.config or str(Path(__file__).resolve().parents[1] / "configs" / "small.toml")
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    figures: dict[str, Figures] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.only or list(BENCHES):
-            BENCHES[name](args.config, Path(tmp))
+        for name in names:
+            figures[name] = BENCHES[name](config, Path(tmp))
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.emit:
+        with open(args.emit, "a") as f:
+            f.write(json.dumps(figures) + "\n")
+
+
+def side_by_side(args: argparse.Namespace, names: list[str]) -> None:
+    """``--against REV``: alternate runs of REV's code (a worktree) and this code."""
+    if args.pairs < 1:
+        raise SystemExit(f"--pairs must be >= 1, got {args.pairs}")
+    passed: list[str] = ["--only", *names]
+    if args.config is not None:
+        passed += ["--config", str(Path(args.config).resolve())]
+    for flag, value in (("--lease-ms", args.lease_ms), ("--topology", args.topology),
+                        ("--agent-nice", args.agent_nice)):
+        if value is not None:
+            passed += [flag, str(value)]
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        made = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q",
+                               str(base), args.against], capture_output=True, text=True)
+        if made.returncode != 0:
+            raise SystemExit(f"bench_run: no worktree of {args.against!r}: "
+                             f"{made.stderr.strip()}")
+        try:
+            sides = {"base": base, "head": ROOT}
+            emitted = {side: Path(tmp) / f"{side}.jsonl" for side in sides}
+            for i in range(args.pairs):
+                for side, root in sides.items():
+                    print(f"--- pair {i + 1}/{args.pairs}, {side} "
+                          f"({args.against if side == 'base' else 'this code'})", flush=True)
+                    env = {**os.environ, "PYTHONPATH": str(root)}
+                    subprocess.run([sys.executable, __file__, *passed,
+                                    "--emit", str(emitted[side])],
+                                   cwd=root, env=env, check=False)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                            str(base)], capture_output=True)
+        runs = {side: [json.loads(line) for line in path.read_text().splitlines()]
+                if path.exists() else [] for side, path in emitted.items()}
+    print(f"--- medians over {args.pairs} alternating pairs: {args.against} vs this code")
+    for name in names:
+        keys = dict.fromkeys(k for r in runs["base"] + runs["head"] for k in r.get(name, {}))
+        for key in keys:
+            med = {side: _median([r[name][key] for r in rs if key in r.get(name, {})])
+                   for side, rs in runs.items()}
+            ratio = (f"{med['head'] / med['base']:.2f}"
+                     if med["base"] not in (0.0, None) and med["head"] is not None else "n/a")
+            print(f"{name}: {key}: {_fmt(med['base'])} vs {_fmt(med['head'])} "
+                  f"(this / base = {ratio})")
+
+
+def _median(xs: list[float]) -> float | None:
+    xs = [x for x in xs if x == x]  # (no NaN)
+    return statistics.median(xs) if xs else None
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
 
 
 if __name__ == "__main__":
