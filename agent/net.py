@@ -221,6 +221,9 @@ class RingNode:
         self._relay_seq = 0
         self._next_maintenance = 0.0
         self._verify: list[float] = []  # times to re-probe the neighbours after a rewire
+        # incarnations whose token I saw go: never alive again (a restart is a new incarnation),
+        # whatever a lagging router still answers for them
+        self._gone: dict[int, set[str]] = {}
         self._started = False
         self._closed = False
 
@@ -514,10 +517,13 @@ class RingNode:
             return
         inc = parsed[1]
         if gone:
+            self._gone.setdefault(rid, set()).add(inc)
             link.alive.discard(inc)
             if not link.alive and link.ever_alive:
                 self._lost(rid, t, cause="delete")
             return
+        if inc in self._gone.get(rid, ()):
+            return  # (a stale copy of a token that went)
         restarted = bool(link.seen) and inc not in link.seen
         link.alive.add(inc)
         link.seen.add(inc)
@@ -526,7 +532,10 @@ class RingNode:
             self.on_new_neighbour(rid)  # same id, new incarnation: it may have missed relays
 
     def _probe(self, rid: int) -> set[str]:
-        """Incarnations of ``rid`` whose token is alive, by a liveliness get on that robot."""
+        """Incarnations of ``rid`` whose token is alive, by a liveliness get on that robot;
+        not those I saw go (in the ``ring`` topology a router that has not yet heard of a
+        death may still answer for the dead robot's token: seen here, two robots wired back to
+        a robot SIGKILLed 6 s before, and the survivors' spacing never recovered)."""
         key = self.keys.alive_any(rid)
         self.queried_keys.append((self.clock(), key))
         incs: set[str] = set()
@@ -535,7 +544,7 @@ class RingNode:
                 parsed = self.keys.parse_alive(str(reply.ok.key_expr))
                 if parsed is not None and parsed[0] == rid:
                     incs.add(parsed[1])
-        return incs
+        return incs - self._gone.get(rid, set())
 
     def _is_alive(self, rid: int) -> bool:
         link = self._links.get(rid)

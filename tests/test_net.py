@@ -660,6 +660,35 @@ def test_states_aside_wake_no_poll_but_reach_the_next() -> None:
             assert got.states[1].body == {"x": 2}  # ... but it was taken
 
 
+def test_a_token_seen_gone_is_not_wired_back_in() -> None:
+    """A robot whose token I saw go stays out of the ring even if a liveliness get still
+    answers for that incarnation (a router that has not heard of the death yet: here the token
+    is simply still declared); a new incarnation of it (a restart) is wired back in."""
+    from agent.net import RingNode
+
+    port, run = free_port(), "t" + uuid.uuid4().hex[:12]
+    keys = RunKeys(run)
+    node_conf = zenoh_config(listen=[f"tcp/127.0.0.1:{port}"], connect=[])
+    others_conf = zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[f"tcp/127.0.0.1:{port}"])
+    with zenoh.open(node_conf) as sn, zenoh.open(others_conf) as so:
+        tokens = [so.liveliness().declare_token(keys.alive(r, f"i{r}")) for r in (1, 2)]
+        node = RingNode(sn, run_id=run, roster=[0, 1, 2], me=0, maintenance_s=None)
+        with node:
+            assert node.wait_ready(10) and node.neighbours == (2, 1)
+            node._on_alive(2, keys.alive(2, "i2"), True, node.clock())  # its DELETE
+            assert node.neighbours == (1, 1) and node.rewires[-1].cause == "delete"
+            node._maintain()  # probes the gap: robot 2's "i2" still answers
+            assert node.neighbours == (1, 1), "wired back to a token it saw go"
+            tokens.append(so.liveliness().declare_token(keys.alive(2, "i2-restarted")))
+            deadline = time.monotonic() + 10
+            while node.neighbours != (2, 1) and time.monotonic() < deadline:
+                node._maintain()
+                node.poll(0.1)
+            assert node.neighbours == (2, 1) and node.rewires[-1].cause == "rejoin"
+        for tok in tokens:
+            tok.undeclare()
+
+
 # ======================================================================================
 # topology (pure)
 
