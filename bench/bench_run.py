@@ -191,7 +191,7 @@ def main() -> None:
         RUN_OPTIONS["topology"] = args.topology
     if args.agent_nice is not None:
         RUN_OPTIONS["agent_nice"] = args.agent_nice
-    config = args.config or str(Path(__file__).resolve().parents[1] / "configs" / "small.toml")
+    config = args.config or str(ROOT / "configs" / "small.toml")
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     figures: dict[str, Figures] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -228,7 +228,8 @@ def side_by_side(args: argparse.Namespace, names: list[str]) -> None:
                 for side, root in sides.items():
                     print(f"--- pair {i + 1}/{args.pairs}, {side} "
                           f"({args.against if side == 'base' else 'this code'})", flush=True)
-                    env = {**os.environ, "PYTHONPATH": str(root)}
+                    path = [str(root), *filter(None, [os.environ.get("PYTHONPATH")])]
+                    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
                     subprocess.run([sys.executable, __file__, *passed,
                                     "--emit", str(emitted[side])],
                                    cwd=root, env=env, check=False)
