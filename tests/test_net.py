@@ -689,6 +689,33 @@ def test_a_token_seen_gone_is_not_wired_back_in() -> None:
             tok.undeclare()
 
 
+def test_large_messages_map_no_shared_memory() -> None:
+    """A plan (over Zenoh's 3 KB shared-memory threshold) crosses a real session pair from
+    :func:`zenoh_config` as plain bytes: no shared-memory pool is mapped (by default Zenoh made
+    a 16 MiB one at the first such put, ~30 ms of CPU mid-mission; a SIGKILLed robot left it in
+    ``/dev/shm``)."""
+    shm = Path("/dev/shm")
+    if not shm.is_dir():
+        pytest.skip("no /dev/shm here")
+    port, key = free_port(), "t" + uuid.uuid4().hex[:12] + "/plan"
+    before = {p.name for p in shm.glob("*.zenoh")}
+    got: list[int] = []
+    with (zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{port}"], connect=[])) as a,
+          zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:0"],
+                                  connect=[f"tcp/127.0.0.1:{port}"])) as b):
+        sub = b.declare_subscriber(key, lambda s: got.append(len(s.payload.to_bytes())))
+        pub = a.declare_publisher(key)
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:
+            pub.put(b"p" * 6000)
+            time.sleep(0.05)
+        made = {p.name for p in shm.glob("*.zenoh")} - before
+        sub.undeclare()
+        pub.undeclare()
+    assert got and got[0] == 6000
+    assert not made, f"Zenoh mapped shared memory: {sorted(made)}"
+
+
 # ======================================================================================
 # topology (pure)
 

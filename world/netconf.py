@@ -45,6 +45,7 @@ def zenoh_config(
     peers find each other through ``connect`` endpoints plus gossip (full mesh).
     ``mode="router"`` (the ``ring`` topology) links only to ``connect`` and whoever connects
     here: no gossip or multicast auto-connection; endpoints not up yet are retried quickly.
+    Zenoh's shared memory is off, whatever ``config_file`` says (see the comment below).
     """
     if lease_ms <= 0 or keep_alive <= 0:
         raise ValueError("lease_ms and keep_alive must be positive")
@@ -64,6 +65,12 @@ def zenoh_config(
     conf.insert_json5("scouting/gossip/enabled", json.dumps(bool(gossip)))
     conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
     conf.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
+    # Zenoh's shared memory is on by default, its pool made lazily: the first put over 3 KB
+    # (a plan; commands and states are far smaller) mapped a 16 MiB pool there and then, and
+    # took ~30 ms of CPU mid-mission, in every robot in turn (N = 30: up to 28 robots late
+    # per tick for the first 2 s after the first improvement; a SIGKILLed robot left its pool
+    # in /dev/shm). Our messages are a few KB: nothing to gain from it.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 
