@@ -126,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                         drop_rate=args.drop_rate, drop_seed=seed * 1009 + args.me,
                         state_wakes=args.clock == "lockstep")
         robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg, viz=viz)
+        robot.rounds.warm_up()  # (before my token: nobody waits for me yet)
 
         def on_term(*_: object) -> None:
             robot.terminate = True

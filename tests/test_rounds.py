@@ -39,6 +39,21 @@ def test_a_round_is_the_same_whenever_it_is_restarted() -> None:
     np.testing.assert_array_equal(rp_a.tree.segments(), rp_b.tree.segments())
 
 
+def test_a_warm_up_grows_a_scratch_tree_and_leaves_mine_as_it_was() -> None:
+    """``warm_up`` (at a robot's start-up) grows iterations, but a round grown after it is the
+    tree that round would have been without it: its own tree, stream and budget untouched."""
+    rp_a, rp_b = RoundPlanner(TEAM, 9), RoundPlanner(TEAM, 9)
+    assert rp_a.warm_up(16) == 16
+    assert rp_a.tree.size == 0 and rp_a.iterations == 0 and rp_a.left == 0
+    plan, _, _ = first_plan(rp_a.tree, TEAM)
+    plan_b, _, _ = first_plan(rp_b.tree, TEAM)
+    assert plan is not None and plan_b is not None and plan.cost() == plan_b.cost()
+    for rp, p in ((rp_a, plan), (rp_b, plan_b)):
+        rp.start(p, "p", 3.0, 3, 0.1)
+        rp.grow_rest()
+    np.testing.assert_array_equal(rp_a.tree.segments(), rp_b.tree.segments())
+
+
 def test_after_an_estop_the_braked_team_finds_a_valid_way_to_the_goal() -> None:
     rp = RoundPlanner(TEAM, 11)
     plan, _, _ = first_plan(rp.tree, TEAM)
