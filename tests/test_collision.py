@@ -191,6 +191,23 @@ def check_ellipse_against_brute_force(seed: int, kind: str, obstacle_kinds) -> N
         assert bool(checker.collides(q)) == bool(hit)
 
 
+@pytest.mark.parametrize("kind", sorted(SHAPES))
+def test_a_checker_with_more_obstacles_is_a_fresh_one(kind: str) -> None:
+    """``with_obstacles`` (a robot learnt obstacles) carries the shape's radius bounds over
+    instead of computing them again: the checker answers as one built from scratch."""
+    rng = np.random.default_rng(3)
+    shape, qmin, qmax, make_q = SHAPES[kind]
+    first = [random_obstacle(rng, 0, rng.uniform(0, 60, 2), POLYGONS)]
+    more = [*first, random_obstacle(rng, 1, rng.uniform(0, 60, 2), POLYGONS),
+            random_obstacle(rng, 2, rng.uniform(0, 60, 2), ("circle",))]
+    grown = CollisionChecker(shape, first, FAR, MARGIN, qmin, qmax).with_obstacles(more)
+    fresh = CollisionChecker(shape, more, FAR, MARGIN, qmin, qmax)
+    assert grown.obstacles == fresh.obstacles and grown.rho_max == fresh.rho_max
+    np.testing.assert_array_equal(grown.dg_max, fresh.dg_max)
+    qs = configs_near(rng, more, 60, make_q)
+    np.testing.assert_array_equal(grown.collides(qs), fresh.collides(qs))
+
+
 @settings_(10)
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["ellipse", "fixed"]))
 def test_ellipse_collides_matches_brute_force_polygons(seed: int, kind: str) -> None:

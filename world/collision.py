@@ -69,7 +69,11 @@ class CollisionChecker:
     """Checks configurations ``q (..., n)`` of one shape against a set of obstacles."""
 
     def __init__(self, shape: Shape, obstacles: Sequence[Obstacle], bounds, margin: float,
-                 q_min, q_max) -> None:
+                 q_min, q_max, *,
+                 radius: tuple[float, np.ndarray, float] | None = None) -> None:
+        """``radius``: the shape's ``(ρ_max, |∂g/∂q_C|_max, ρ_min)`` over the ``q_C`` box, when
+        already known (:meth:`with_obstacles`); else computed here (on a grid: they cost more
+        than the rest of the set-up)."""
         self.shape = shape
         self.obstacles = tuple(obstacles)
         self.bounds = np.asarray(bounds, float)
@@ -91,11 +95,14 @@ class CollisionChecker:
                           else np.zeros((0, 2)))
         self._circles = (np.array([[*o.center, o.radius] for o in circles]) if circles
                          else np.zeros((0, 3)))
-        qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
-        self.rho_max, self.dg_max = shape.radius_bounds(qc_lo, qc_hi)
+        if radius is None:
+            qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
+            rho_max, dg_max = shape.radius_bounds(qc_lo, qc_hi)
+            radius = (rho_max, dg_max, shape.radius_lower_bound(qc_lo, qc_hi))
+        self.rho_max, self.dg_max, rho_min = radius
+        self._radius = radius
         # Only polygons wide enough to hold the smallest inscribed disc of the shape can contain
         # it whole; the others are caught by their edges alone.
-        rho_min = shape.radius_lower_bound(qc_lo, qc_hi)
         big = [i for i, o in enumerate(polys)
                if np.min(np.ptp(o.vertices, axis=0)) >= 2 * rho_min]
         in_big = np.isin(owner, big)
@@ -107,8 +114,10 @@ class CollisionChecker:
         self._prepared = _prepare(self.obstacles)
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionChecker:
+        """The same shape, bounds and margin against ``obstacles`` (a robot's ``O`` grew): the
+        shape's radius bounds are carried over, not computed again."""
         return CollisionChecker(self.shape, obstacles, self.bounds, self.margin, self.q_min,
-                                self.q_max)
+                                self.q_max, radius=self._radius)
 
     # ---------- point-wise predicates ----------
     def in_bounds(self, q: np.ndarray) -> np.ndarray:
