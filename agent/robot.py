@@ -44,6 +44,7 @@ import sys
 import time
 import traceback
 from collections import Counter, deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -259,11 +260,9 @@ class Robot:
         for ev in res.rewires:
             self._on_rewire(ev)
         if res.relays:
-            cpu = time.thread_time()
-            for r in res.relays:
-                self._guarded(self._on_relay, r)
-            if not self.lockstep:  # planning work too (bids, winner, τ_new): the tree's credit
-                self._grow_credit -= time.thread_time() - cpu  # pays for it (see _due_round)
+            with self._on_tree_credit():  # planning work too (bids, winner, τ_new)
+                for r in res.relays:
+                    self._guarded(self._on_relay, r)
         ticks: list[msg.Tick] = []
         for m in res.world:
             if m.sender != msg.WORLD:
@@ -526,9 +525,19 @@ class Robot:
             self._publish_state(k, self._phi)
         if self._round_at is not None:
             t, self._round_at = self._round_at, None
-            cpu = time.thread_time()
-            self._round(t)
-            self._grow_credit -= time.thread_time() - cpu
+            with self._on_tree_credit():
+                self._round(t)
+
+    @contextlib.contextmanager
+    def _on_tree_credit(self) -> Iterator[None]:
+        """Realtime: the main thread's CPU time in the block is paid from the tree's credit
+        (it is planning work, done outside the tree's own growth); lockstep: nothing."""
+        cpu = time.thread_time()
+        try:
+            yield
+        finally:
+            if not self.lockstep:
+                self._grow_credit -= time.thread_time() - cpu
 
     def _round(self, t: float) -> None:
         """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""
