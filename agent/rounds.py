@@ -60,8 +60,7 @@ class RoundPlanner:
         self.shape_cfg = sc
         self.seed = seed
         self.knowledge = knowledge or Knowledge(scen)
-        self.tree = DimtRRT(self.knowledge.checker, sc.v_max, sc.a_max, sc.goal,
-                            rrt_settings(scen), seed=seed)
+        self.tree = self._new_tree(seed)
         self.round_s = scen.planner.round
         self.budget = scen.planner.iterations_per_round
         ticks = max(1, round(self.round_s / scen.world.dt))
@@ -83,11 +82,16 @@ class RoundPlanner:
         robot's first growth of the mission cost ~3.5 ms of CPU (with it ~2.0 ms; paper map,
         N = 30), all 30 of them in the same tick window. Returns the iterations grown."""
         sc = self.shape_cfg
-        scratch = DimtRRT(self.knowledge.checker, sc.v_max, sc.a_max, sc.goal,
-                          rrt_settings(self.scen), seed=[self.seed, 2**32 - 1])
+        scratch = self._new_tree([self.seed, 2**32 - 1])
         scratch.reset(0.0, sc.start, np.zeros_like(sc.start))
         scratch.grow(iterations)
         return scratch.stats.iterations
+
+    def _new_tree(self, seed: int | list[int]) -> DimtRRT:
+        """A DIMT-RRT tree of the scenario's shape against my current knowledge ``O``."""
+        sc = self.shape_cfg
+        return DimtRRT(self.knowledge.checker, sc.v_max, sc.a_max, sc.goal,
+                       rrt_settings(self.scen), seed=seed)
 
     def cost(self, plan: Plan) -> float:
         """cost(τ) (infinite when τ stops short of the goal)."""

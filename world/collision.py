@@ -99,12 +99,11 @@ class CollisionChecker:
             qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
             rho_max, dg_max = shape.radius_bounds(qc_lo, qc_hi)
             radius = (rho_max, dg_max, shape.radius_lower_bound(qc_lo, qc_hi))
-        self.rho_max, self.dg_max, rho_min = radius
-        self._radius = radius
+        self.rho_max, self.dg_max, self._rho_min = radius
         # Only polygons wide enough to hold the smallest inscribed disc of the shape can contain
         # it whole; the others are caught by their edges alone.
         big = [i for i, o in enumerate(polys)
-               if np.min(np.ptp(o.vertices, axis=0)) >= 2 * rho_min]
+               if np.min(np.ptp(o.vertices, axis=0)) >= 2 * self._rho_min]
         in_big = np.isin(owner, big)
         self._big_rows = np.ascontiguousarray(self._edge_rows[in_big].reshape(-1, 4))
         self._big_owner = (np.searchsorted(np.asarray(big), owner[in_big]).astype(np.int64)
@@ -117,7 +116,7 @@ class CollisionChecker:
         """The same shape, bounds and margin against ``obstacles`` (a robot's ``O`` grew): the
         shape's radius bounds are carried over, not computed again."""
         return CollisionChecker(self.shape, obstacles, self.bounds, self.margin, self.q_min,
-                                self.q_max, radius=self._radius)
+                                self.q_max, radius=(self.rho_max, self.dg_max, self._rho_min))
 
     # ---------- point-wise predicates ----------
     def in_bounds(self, q: np.ndarray) -> np.ndarray:
