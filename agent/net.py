@@ -17,7 +17,9 @@ robot that (re)appears there is wired back in (cause ``"rejoin"``), and, if ``mi
 is set, drops a neighbour whose token never showed up in that time (cause ``"missing"``).
 
 Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring: each robot re-publishes
-on its own relay key what it has not seen, de-duplicated by ``(origin, incarnation, seq)``.
+on its own relay key what it has not seen, de-duplicated by ``(origin, incarnation, seq)``;
+and once more a duplicate that came the short way after a copy that went the long way
+(:class:`agent.ring.RelayFlood`), so that every robot hears a copy within ``⌈N/2⌉`` hops.
 A neighbour that appears after a rewire may have missed relays: ``on_new_neighbour`` is called
 for it (anti-entropy is the owner's business).
 
@@ -40,7 +42,7 @@ from typing import Any
 
 import zenoh
 
-from agent.ring import RelayDeduper, check_roster, neighbours, walk
+from agent.ring import RelayFlood, check_roster, neighbours, walk
 from world import wire
 from world.keys import RunKeys
 from world.netconf import zenoh_config as zenoh_config  # re-exported
@@ -202,7 +204,7 @@ class RingNode:
         self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
         self.drops = DropCounter()
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
-        self.dedup = RelayDeduper()
+        self.flood = RelayFlood(len(self.roster))
         self.declared_keys: list[KeyDeclaration] = []
         self.queried_keys: list[tuple[float, str]] = []
         self.rewires: list[RewireEvent] = []
@@ -305,7 +307,7 @@ class RingNode:
             head["t"] = to
         self._put("relay", RELAY_KIND, head)  # raises (seq not used) on a bad body
         self._relay_seq += 1
-        self.dedup.accept((self.me, self.incarnation), seq)
+        self.flood.originated((self.me, self.incarnation), seq)
         return seq
 
     def send_world(self, kind: str, body: dict[str, Any]) -> None:
@@ -495,20 +497,27 @@ class RingNode:
         return RelayMessage(origin, inc, seq, hops + 1, kind, body, rid, target)
 
     def _deliver_relay(self, r: RelayMessage) -> None:
-        """Deliver and forward a relay the first time it is seen (one told to a neighbour:
-        delivered by that one only, never forwarded)."""
+        """Deliver and forward a relay the first time it is seen, forward a duplicate that came
+        the short way (:class:`agent.ring.RelayFlood`); one told to a neighbour is delivered by
+        that one only, never forwarded."""
         if r.target is not None and r.target != self.me:
             self.traffic["rx relay for another"] += 1  # (my neighbour's other neighbour's)
             return
-        if not self.dedup.accept((r.origin, r.incarnation), r.seq):
+        deliver, forward = self.flood.receive((r.origin, r.incarnation), r.seq, r.hops)
+        if deliver:
+            self.traffic["rx relay " + r.kind] += 1
+            self._pending.relays.append(r)
+        else:
             self.traffic["rx relay seen"] += 1
-            return
-        self.traffic["rx relay " + r.kind] += 1
-        self._pending.relays.append(r)
-        if r.hops < len(self.roster) and r.target is None:
-            fwd = {"o": r.origin, "i": r.incarnation, "q": r.seq, "h": r.hops, "k": r.kind,
-                   "b": r.body}
-            self._put("relay", RELAY_KIND, fwd)
+            if forward:
+                self.traffic["tx relay shorter"] += 1  # (RelayFlood: the short way's copy)
+        if forward and r.target is None:
+            self._forward(r)
+
+    def _forward(self, r: RelayMessage) -> None:
+        fwd = {"o": r.origin, "i": r.incarnation, "q": r.seq, "h": r.hops, "k": r.kind,
+               "b": r.body}
+        self._put("relay", RELAY_KIND, fwd)
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:
         parsed = self.keys.parse_alive(key)

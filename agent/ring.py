@@ -1,4 +1,5 @@
-"""Ring membership logic, pure (no Zenoh): neighbours on a roster and relay de-duplication.
+"""Ring membership logic, pure (no Zenoh): neighbours on a roster, relay de-duplication and
+flooding.
 
 The roster is the list of robot ids in ring order; ``roster[k + 1]`` follows ``roster[k]`` and
 the last robot is followed by the first. A robot always counts itself alive.
@@ -13,7 +14,7 @@ Survivor cases of :func:`neighbours`:
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Callable, Collection, Hashable, Iterator, Sequence
 
 AlivePredicate = Callable[[int], bool] | Collection[int]
@@ -151,6 +152,69 @@ class RelayDeduper:
     def __len__(self) -> int:
         """Number of origins tracked."""
         return len(self._origins)
+
+
+class RelayFlood:
+    """What one robot does with each copy of a flooded relay: deliver it? forward it?
+
+    Each robot publishes what it forwards on its own relay key, which both its neighbours
+    hear, so the flood goes both ways round the ring: every robot is at most
+    ``bound = ⌊N/2⌋ <= ⌈N/2⌉`` publications from the origin along one of them (``N =
+    roster_size``; fewer robots alive only shorten the ring).
+    The first copy to arrive is delivered and forwarded (:class:`RelayDeduper`), but under
+    load it may be one that went the long way. Forwarded, it is first at the robots behind it
+    too, and the short way's copy is then dropped before them as a duplicate. So a duplicate
+    is forwarded once more when it came within ``bound`` hops and every copy here so far took
+    more: each robot then hears a copy that came the short way, within ``bound`` hops, while
+    it still takes the first (fastest) one. This costs a publication only when copies
+    overtook each other.
+
+    ``first`` and ``fewest`` count the relays seen here by the hops of their first copy and of
+    their fewest-hops copy so far (the newest ``memory`` relays' copies are compared).
+    """
+
+    def __init__(self, roster_size: int, memory: int = 1024) -> None:
+        if roster_size < 1 or memory < 1:
+            raise ValueError("roster_size and memory must be >= 1")
+        self.roster_size = roster_size
+        self.bound = roster_size // 2
+        self.memory = memory
+        self.dedup = RelayDeduper()
+        self._fewest: OrderedDict[Hashable, int] = OrderedDict()
+        self.first: Counter[int] = Counter()
+        self.fewest: Counter[int] = Counter()
+
+    def originated(self, origin: Hashable, seq: int) -> None:
+        """I published relay ``(origin, seq)`` myself (its copies coming back are duplicates)."""
+        self.dedup.accept(origin, seq)
+        self._remember((origin, seq), 0)
+
+    def receive(self, origin: Hashable, seq: int, hops: int) -> tuple[bool, bool]:
+        """A copy of ``(origin, seq)`` that took ``hops`` publications: ``(deliver, forward)``."""
+        key = (origin, seq)
+        if self.dedup.accept(origin, seq):
+            self._remember(key, hops)
+            self.first[hops] += 1
+            self.fewest[hops] += 1
+            return True, hops < self.roster_size
+        best = self._fewest.get(key)
+        if best is None or hops >= best:
+            return False, False
+        self._fewest[key] = hops
+        if best > 0:
+            self.fewest[best] -= 1
+            self.fewest[hops] += 1
+        return False, hops <= self.bound < best
+
+    def _remember(self, key: Hashable, hops: int) -> None:
+        self._fewest[key] = hops
+        if len(self._fewest) > self.memory:
+            self._fewest.popitem(last=False)
+
+    def hops(self) -> dict[str, dict[int, int]]:
+        """``{"first": {hops: relays}, "fewest": {hops: relays}}`` (JSON-able)."""
+        return {"first": {h: n for h, n in sorted(self.first.items()) if n},
+                "fewest": {h: n for h, n in sorted(self.fewest.items()) if n}}
 
 
 class _OriginState:

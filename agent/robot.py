@@ -860,6 +860,7 @@ class Robot:
             "neighbours": list(n.neighbours), "failed": sorted(self.failed),
             "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
             "traffic": dict(n.traffic),
+            "relay_hops": n.flood.hops(),  # (relays by the hops of their first/fewest copy)
             "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
                       "rejected": dict(self.stats.rejected),
                       "tree_backoffs": self._yield.backoffs},  # (realtime: late ticks)

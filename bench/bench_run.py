@@ -113,8 +113,13 @@ def bench_spread(config: str, tmp: Path) -> Figures:
         s = run(config, tmp, robots=n)
         spread = [p["spread"] for p in s["plans"] if p["spread"] is not None]
         hops = max(p["max_hops"] for p in s["plans"])
-        print(f"plan commit -> held by all N={n} (lockstep): {stats(spread)}; max hops {hops}"
-              f" (ceil(N/2) = {(n + 1) // 2}); goal {s['reached_goal']}")
+        fewest = max((int(h) for a in s["agents"].values() if a
+                      for h in a["relay_hops"]["fewest"]), default=0)
+        resent = sum(a["traffic"].get("tx relay shorter", 0) for a in s["agents"].values() if a)
+        print(f"plan commit -> held by all N={n} (lockstep): {stats(spread)}; max hops of a"
+              f" plan's first copy {hops}, of any relay's fewest-hops copy {fewest}"
+              f" (floor(N/2) = {n // 2}; {resent} short-way resends);"
+              f" goal {s['reached_goal']}")
         if spread:
             out[f"spread N={n} ms (median)"] = 1e3 * statistics.median(spread)
     return out

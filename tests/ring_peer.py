@@ -9,7 +9,8 @@ object per line on stdout (``{"ev": ...}``). Commands arrive as JSON lines on st
 - ``{"cmd": "relay", "kind": K, "body": {...}[, "to": ID]}`` -> originate a relay (with
   ``to``: tell neighbour ``ID`` only, ``RingNode.tell``), prints ``sent``;
 - ``{"cmd": "world", "kind": K, "body": {...}}`` -> publish on ``world/from/<me>``;
-- ``{"cmd": "report"}`` -> prints ``report`` (drops, declared keys, neighbours, rewires);
+- ``{"cmd": "report"}`` -> prints ``report`` (drops, declared keys, neighbours, rewires, relay
+  hops, traffic);
 - ``{"cmd": "quit"}`` or end of stdin -> clean shutdown, prints ``bye``.
 """
 
@@ -152,6 +153,8 @@ def run_command(node: RingNode, cmd: dict[str, Any]) -> None:
             declared=[[d.t, d.op, d.role, d.key] for d in node.declared_keys],
             queried=[k for _, k in node.queried_keys],
             rewires=[rewire_dict(e) for e in node.rewires],
+            hops=node.flood.hops(),
+            traffic=dict(node.traffic),
         )
     else:
         emit("bad_command", cmd=cmd)

@@ -10,7 +10,6 @@ child process may be left.
 from __future__ import annotations
 
 import json
-import math
 import os
 import queue
 import random
@@ -344,36 +343,35 @@ def rewire_of(peer: Peer, failed: int, timeout: float) -> dict[str, Any]:
 @pytest.mark.slow
 @pytest.mark.timeout(40)
 def test_a_relay_reaches_everyone_exactly_once(cluster: Callable[[int], Cluster]) -> None:
-    """Every relay is delivered exactly once to every other robot, by the short way round.
+    """Every relay is delivered exactly once to every other robot, and each robot hears a copy
+    of it within floor(N/2) <= ceil(N/2) hops (the ring's diameter).
 
     Flooding delivers the first copy to arrive; under heavy CPU contention the copy going the
     long way round can win (measured: 0/400 deliveries idle, ~2/400 with 4 CPU burners on 2
-    cores, ~12/600 with 6). So each origin gets up to 5 attempts and one must meet the
-    ceil(N/2) bound with both direct neighbours at 1 hop; a one-way relay would fail them all.
+    cores, ~12/600 with 6). The short way's copy is then forwarded once more
+    (:class:`agent.ring.RelayFlood`), so the bound holds for the fewest-hops copy whatever the
+    load; a one-way relay would fail it.
     """
     c = cluster(5)
-    bound = math.ceil(c.n / 2)
+    bound = c.n // 2
     sent = 0
     for origin in c.roster:
         others = [r for r in c.roster if r != origin]
-        best = None
-        for attempt in range(5):
+        for attempt in range(3):
             got = c.relay_once(origin, others, f"a{origin}.{attempt}")
             sent += 1
             assert all(ev["origin"] == origin for ev in got.values())
-            hops = {r: ev["hops"] for r, ev in got.items()}
-            assert max(hops.values()) <= c.n - 1
-            if max(hops.values()) <= bound and hops[(origin - 1) % c.n] == 1 == hops[
-                (origin + 1) % c.n
-            ]:
-                best = hops
-                break
-            time.sleep(0.1)  # let a CPU burst pass
-        assert best is not None, f"origin {origin}: never within {bound} hops"
+            assert max(ev["hops"] for ev in got.values()) <= c.n - 1
     counts = {p.rid: count_relays(p, settle=0.3 if p.rid == 0 else 0.0) for p in c.peers}
     assert sum(len(v) for v in counts.values()) == sent * (c.n - 1)
     for rid, cnt in counts.items():
         assert set(cnt.values()) == {1}, (rid, cnt)
+    for p in c.peers:
+        hops = p.report()["hops"]
+        fewest = {int(h): k for h, k in hops["fewest"].items()}
+        assert sum(fewest.values()) == sent - 3, (p.rid, hops)  # (all but its own 3)
+        assert max(fewest) <= bound, (p.rid, hops)
+        assert fewest.get(1) == 6, (p.rid, hops)  # its two neighbours' relays, straight
 
 
 @pytest.mark.slow

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import heapq
 import random
 
 import pytest
 
-from agent.ring import RelayDeduper, check_roster, neighbours, next_alive, on_way, walk
+from agent.ring import RelayDeduper, RelayFlood, check_roster, neighbours, next_alive, on_way, walk
 
 ROSTER = [0, 1, 2, 3, 4]
 
@@ -191,6 +192,74 @@ def test_dedup_rejects_negative_seq_and_bad_params() -> None:
         RelayDeduper().accept("a", -1)
     with pytest.raises(ValueError):
         RelayDeduper(window=0)
+
+
+# ---------------------------------------------------------------------------------- flood
+
+
+def flood_ring(n: int, seed: int, *, resend_shorter: bool = True
+               ) -> tuple[list[int], list[int], int]:
+    """Flood one relay from robot 0 round an ``n``-ring of :class:`RelayFlood`, each
+    publication reaching each neighbour after its own random (heavy-tailed) delay.
+
+    Returns per robot how many times it was delivered, the hops of its fewest-hops copy, and
+    the number of publications. ``resend_shorter=False``: the short way's duplicate is never
+    forwarded (plain first-copy flooding), for comparison.
+    """
+    rng = random.Random(seed)
+    floods = [RelayFlood(n) for _ in range(n)]
+    delivered = [0] * n
+    events: list[tuple[float, int, int]] = []  # (arrival time, robot, hops)
+    pubs = 0
+
+    def publish(at: float, me: int, hops: int) -> None:
+        nonlocal pubs
+        pubs += 1
+        for nb in {(me - 1) % n, (me + 1) % n} - {me}:
+            heapq.heappush(events, (at + rng.paretovariate(1.2), nb, hops + 1))
+
+    floods[0].originated("o", 0)
+    publish(0.0, 0, 0)
+    while events:
+        at, me, hops = heapq.heappop(events)
+        deliver, forward = floods[me].receive("o", 0, hops)
+        delivered[me] += deliver
+        if forward and (deliver or resend_shorter):
+            publish(at, me, hops)
+    fewest = [min(f.hops()["fewest"], default=0) for f in floods]
+    return delivered, fewest, pubs
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 8, 15, 30])
+def test_flood_delivers_once_and_within_half_the_ring(n: int) -> None:
+    """Whatever the order copies arrive in, every robot is delivered the relay exactly once
+    and hears a copy within ⌊N/2⌋ hops (the ring's diameter); a resend happens only when
+    copies overtook."""
+    over_plain = 0
+    for seed in range(300):
+        delivered, fewest, pubs = flood_ring(n, seed)
+        assert delivered == [0] + [1] * (n - 1), seed
+        assert max(fewest) <= n // 2, (seed, fewest)
+        plain_delivered, plain_fewest, plain_pubs = flood_ring(n, seed, resend_shorter=False)
+        assert plain_delivered == delivered and plain_pubs == n and pubs >= n
+        over_plain += max(plain_fewest) > n // 2
+    if n >= 8:  # (the check has teeth: plain flooding breaks the bound for these orders)
+        assert over_plain > 0
+
+
+def test_flood_counts_first_and_fewest_hops() -> None:
+    f = RelayFlood(7)  # bound 3
+    assert f.receive("o", 0, 6) == (True, True)  # first copy, the long way: delivered
+    assert f.receive("o", 0, 6) == (False, False)  # same hops again: nothing
+    assert f.receive("o", 0, 2) == (False, True)  # the short way: forwarded once more
+    assert f.receive("o", 0, 1) == (False, False)  # (already within the bound)
+    assert f.receive("o", 1, 3) == (True, True)
+    assert f.receive("o", 1, 7) == (False, False)
+    assert f.hops() == {"first": {3: 1, 6: 1}, "fewest": {1: 1, 3: 1}}
+    f.originated("me", 0)
+    assert f.receive("me", 0, 7) == (False, False)  # my own relay coming back
+    with pytest.raises(ValueError):
+        RelayFlood(0)
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 10])
