@@ -197,8 +197,12 @@ class DimtRRT:
             q1 = self.rng.uniform(lo, hi, size=(4 * POOL, len(lo)))
             q2 = q1 + self.rng.normal(0.0, 1.0, q1.shape) * spread
             mid = 0.5 * (q1 + q2)
-            hit = ch.collides(np.concatenate([q1, q2, mid])).reshape(3, -1)
-            bridges = mid[hit[0] & hit[1] & ~hit[2]][:want]
+            # q2 only where q1 collides, the midpoint only where both do (same bridges as
+            # checking all three: a third fewer checks on a cluttered map)
+            pair = np.flatnonzero(ch.collides(q1))
+            pair = pair[ch.collides(q2[pair])] if len(pair) else pair
+            pair = pair[~ch.collides(mid[pair])] if len(pair) else pair
+            bridges = mid[pair[:want]]
             order = self.rng.permutation(len(free) - len(bridges) + len(bridges))
             free = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
         self._pool = list(free[::-1])

@@ -92,6 +92,33 @@ def test_deterministic_for_seed_and_budget():
     assert c.size != a.size or not np.array_equal(c.segments(), a.segments())
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_refill_is_the_bridge_test(seed):
+    """The pool holds the free configurations of a uniform batch, a ``bridge_bias`` share of
+    them replaced by bridge midpoints (both ends collide, the midpoint is free), shuffled:
+    checked against the definition, every configuration of the batch checked."""
+    p, _ = _planner(_paper(), seed)
+    ch, st = p.checker, p.settings
+    p.reseed([seed, 9])
+    p._refill()
+    got = np.array(p._pool[::-1])
+    rng = np.random.default_rng([seed, 9])
+    lo, hi = ch.q_min, ch.q_max
+    qs = rng.uniform(lo, hi, size=(256, len(lo)))
+    free = qs[~ch.collides(qs)]
+    want = int(round(st.bridge_bias * len(free)))
+    q1 = rng.uniform(lo, hi, size=(4 * 256, len(lo)))
+    spread = st.bridge_spread * (hi - lo)
+    q2 = q1 + rng.normal(0.0, 1.0, q1.shape) * spread
+    mid = 0.5 * (q1 + q2)
+    bridges = mid[ch.collides(q1) & ch.collides(q2) & ~ch.collides(mid)][:want]
+    assert 0 < len(bridges) <= want
+    order = rng.permutation(len(free))
+    want_pool = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
+    np.testing.assert_array_equal(got, want_pool)
+    assert not ch.collides(got).any()
+
+
 def test_anytime_solutions_only_improve_and_respect_the_bound():
     p, scen = _planner(_open_field(), 1)
     first = _solve(p, 3000)
