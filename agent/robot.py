@@ -863,7 +863,9 @@ class Robot:
             "relay_hops": n.flood.hops(),  # (relays by the hops of their first/fewest copy)
             "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
                       "rejected": dict(self.stats.rejected),
-                      "tree_backoffs": self._yield.backoffs},  # (realtime: late ticks)
+                      "tree_backoffs": self._yield.backoffs,  # (realtime: late ticks)
+                      "tree_refills": self.rounds.tree.stats.refills,
+                      "tree_refills_reused": self.rounds.tree.stats.refills_reused},
             "rewires": [{"cause": e.cause, "robot": e.robot, "old": list(e.old),
                          "new": list(e.new), "latency": e.latency} for e in n.rewires],
             "declared_keys": [[d.t, d.op, d.role, d.key] for d in n.declared_keys],

@@ -92,6 +92,14 @@ class RRTStats:
     solutions: int = 0
     resets: int = 0
     rejected: int = 0  # samples outside every node's dynamic domain
+    refills: int = 0  # rejection-sampling batches drawn and checked
+    refills_reused: int = 0  # ... taken from the stream's last first batch (_refill)
+
+
+def _seed_key(seed: int | Sequence[int]) -> object:
+    """What tells two seeds of :func:`numpy.random.default_rng` apart (a comparable key)."""
+    return ("int", int(seed)) if isinstance(seed, int | np.integer) else (
+        "seq", tuple(int(s) for s in seed))
 
 
 class DimtRRT:
@@ -106,6 +114,10 @@ class DimtRRT:
         self.goal_v = np.zeros_like(self.goal_q)
         self.settings = settings
         self.rng = np.random.default_rng(seed)
+        self._seed_key = _seed_key(seed)
+        self._fresh = True  # no refill yet from this random stream
+        # (seed, checker, stream state after it, pool): the first refill of the last stream
+        self._first_refill: tuple[object, CollisionChecker, dict, np.ndarray] | None = None
         self.stats = RRTStats()
         n, cap = len(self.goal_q), settings.max_nodes
         self._q = np.zeros((cap, n))
@@ -155,6 +167,8 @@ class DimtRRT:
     def reseed(self, seed: int | Sequence[int]) -> None:
         """A fresh random stream (a round's tree then depends only on its root and seed)."""
         self.rng = np.random.default_rng(seed)
+        self._seed_key = _seed_key(seed)
+        self._fresh = True
         self._pool = []
 
     def set_checker(self, checker: CollisionChecker) -> None:
@@ -184,7 +198,21 @@ class DimtRRT:
         free midpoints of two colliding configurations a short distance apart. They are still
         samples of ``Q_free``, concentrated in its narrow passages (a fence exit, say), where
         uniform samples almost never land.
+
+        The first refill of a random stream always starts at the same point of it (after the
+        goal-bias draws that precede the first non-goal sample). So when a round restarts on
+        a new ``τ`` with the same seed and checker (a plan adopted, an e-stop), that batch and
+        the stream's state after it are taken from the last time instead of drawn and checked
+        again: the same tree, ~0.4 ms less (paper map) for every robot at once.
         """
+        first, self._fresh = self._fresh, False
+        memo = self._first_refill
+        if first and memo is not None and memo[0] == self._seed_key and memo[1] is self.checker:
+            self.rng.bit_generator.state = memo[2]
+            self._pool = list(memo[3].copy())
+            self.stats.refills_reused += 1
+            return
+        self.stats.refills += 1
         ch = self.checker
         lo, hi = ch.q_min, ch.q_max
         qs = self.rng.uniform(lo, hi, size=(POOL, len(lo)))
@@ -205,7 +233,10 @@ class DimtRRT:
             bridges = mid[pair[:want]]
             order = self.rng.permutation(len(free) - len(bridges) + len(bridges))
             free = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
-        self._pool = list(free[::-1])
+        pool = free[::-1]
+        self._pool = list(pool)
+        if first:
+            self._first_refill = (self._seed_key, ch, self.rng.bit_generator.state, pool.copy())
 
     # ---------- line 7: sat ----------
     def steer(self, near: int, q1: np.ndarray, v1: np.ndarray) -> _Path | None:

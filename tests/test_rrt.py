@@ -119,6 +119,40 @@ def test_refill_is_the_bridge_test(seed):
     assert not ch.collides(got).any()
 
 
+def test_a_restart_with_the_same_seed_reuses_its_first_batch_and_grows_the_same_tree():
+    """A round restarted on a new root with the seed it had (a plan adopted mid-round) takes
+    its first sampling batch from the last time, and grows exactly the tree a fresh one does."""
+    data = _paper()
+    a, scen = _planner(data, 4)
+    b, _ = _planner(data, 4)
+    sc = scen.shape
+    root = (np.asarray(sc.start) + [0.0, 3.0, 2.0, 0.1], np.array([0.0, 0.5, 0.2, 0.0]))
+    a.reseed([4, 17])
+    a.grow(60)
+    assert a.stats.refills >= 1 and a.stats.refills_reused == 0
+    a.clear()
+    a.reseed([4, 17])
+    a.reset(5.0, *root)
+    before = a.stats.refills
+    got = a.grow(120)
+    assert a.stats.refills_reused == 1
+    b.reseed([4, 17])
+    b.clear()
+    b.reset(5.0, *root)
+    want = b.grow(120)
+    assert b.stats.refills_reused == 0 and a.stats.refills - before == b.stats.refills - 1
+    assert a.size == b.size and a.stats.iterations - 60 == b.stats.iterations
+    np.testing.assert_array_equal(a.segments(), b.segments())
+    assert (got is None) == (want is None) and (got is None or got.digest() == want.digest())
+    # another seed, or new obstacle knowledge, draws its own batch
+    a.reseed([4, 18])
+    a.grow(10)
+    a.set_checker(a.checker.with_obstacles(scen.world.obstacles))
+    a.reseed([4, 17])
+    a.grow(10)
+    assert a.stats.refills_reused == 1
+
+
 def test_anytime_solutions_only_improve_and_respect_the_bound():
     p, scen = _planner(_open_field(), 1)
     first = _solve(p, 3000)
