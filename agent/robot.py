@@ -73,7 +73,7 @@ from world.messages import PlanId, PlanLimits
 from world.mission import robot_seed, token_holder
 from world.perimeter import wrap_pos
 from world.trajectory import Plan, emergency_stop
-from world.wire import DropReason, WireError
+from world.wire import DropReason, Message, WireError
 
 EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
 HELLO_PERIOD = 0.2  # s, until the first tick
@@ -257,14 +257,30 @@ class Robot:
         self._handle_one(res)
 
     def _handle_one(self, res: PollResult) -> None:
+        """Rewires, then relays and the world's messages; in ``realtime`` the world's first.
+
+        A tick's answer cannot wait, the relays that came with it can: the command of tick
+        ``k`` follows ``τ(t_k)``, and a ``τ_new`` switches at ``t_k + dt`` at the earliest (an
+        e-stop; an improvement ``lead >= 2·dt`` later). In ``lockstep`` the order stays as it
+        was, relays first, so the outcome does not depend on how messages were batched.
+        """
         for ev in res.rewires:
             self._on_rewire(ev)
-        if res.relays:
+        if self.lockstep:
+            self._handle_relays(res.relays)
+        self._handle_world(res.world)
+        if not self.lockstep:
+            self._handle_relays(res.relays)
+
+    def _handle_relays(self, relays: list[RelayMessage]) -> None:
+        if relays:
             with self._on_tree_credit():  # planning work too (bids, winner, τ_new)
-                for r in res.relays:
+                for r in relays:
                     self._guarded(self._on_relay, r)
+
+    def _handle_world(self, world: list[Message]) -> None:
         ticks: list[msg.Tick] = []
-        for m in res.world:
+        for m in world:
             if m.sender != msg.WORLD:
                 self.node.drops.add(DropReason.WRONG_SENDER)
                 continue
@@ -380,7 +396,10 @@ class Robot:
             return
         if self._tick is not None:
             self.stats.skipped_ticks += 1
-        self._due_round()  # (realtime: its window did not open before this tick)
+        # realtime: what the last tick left for a window that did not open before this one;
+        # my state of it now, its round boundary work once this tick is answered
+        due, self._round_at = self._round_at, None
+        self._due_round()
         if self._cpu_first_tick is None:
             self._cpu_first_tick = time.process_time()
         self._ticking = True
@@ -390,7 +409,9 @@ class Robot:
         if not self.lockstep:
             self._yield.tick(tick.late)
             self._phase.observe(tick.k, self._last_tick_wall)
-        self._sense(tick)
+        after = not self.lockstep and self.plan is not None
+        if not after:
+            self._sense(tick)
         if self.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.node.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
             return
@@ -405,6 +426,11 @@ class Robot:
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
         self._republish_at = time.monotonic() + REPUBLISH_PERIOD
         self._try_finish_tick()
+        if after:  # realtime, once the tick is answered: an e-stop switches at t_k + dt at
+            self._sense(tick)  # the earliest, a round's work never changes τ(t_k)
+            if due is not None:
+                with self._on_tree_credit():
+                    self._round(due)
 
     def _sense(self, tick: msg.Tick) -> None:
         if tick.obs is None:
