@@ -224,7 +224,8 @@ class Robot:
             self._do(self.proto.expire(time.monotonic()))
             if self._tick is not None:
                 self._try_finish_tick()
-            elif self._round_at is not None and time.monotonic() >= self._grow_start:
+            elif (self._state_k is not None or self._round_at is not None and
+                  time.monotonic() < self._grow_deadline) and time.monotonic() >= self._grow_start:
                 self._due_round()
             elif self._can_grow():
                 self._grow_step()
@@ -396,10 +397,7 @@ class Robot:
             return
         if self._tick is not None:
             self.stats.skipped_ticks += 1
-        # realtime: what the last tick left for a window that did not open before this one;
-        # my state of it now, its round boundary work once this tick is answered
-        due, self._round_at = self._round_at, None
-        self._due_round()
+        self._due_round()  # (realtime: my state of the last tick, if its window did not open)
         if self._cpu_first_tick is None:
             self._cpu_first_tick = time.process_time()
         self._ticking = True
@@ -426,11 +424,8 @@ class Robot:
         self._nb_deadline = time.monotonic() + (self.cfg.nb_wait if self.lockstep else 0.0)
         self._republish_at = time.monotonic() + REPUBLISH_PERIOD
         self._try_finish_tick()
-        if after:  # realtime, once the tick is answered: an e-stop switches at t_k + dt at
-            self._sense(tick)  # the earliest, a round's work never changes τ(t_k)
-            if due is not None:
-                with self._on_tree_credit():
-                    self._round(due)
+        if after:  # realtime, once the tick is answered (an e-stop switches at t_k + dt at
+            self._sense(tick)  # the earliest)
 
     def _sense(self, tick: msg.Tick) -> None:
         if tick.obs is None:
@@ -545,11 +540,14 @@ class Robot:
         First my state of that tick: my neighbours use it at the next tick, and nobody waits
         for it; sent with the answer, it would only reach them in the burst of the whole team's
         answers, and wake them there. Then the round boundary work; its CPU time comes out of
-        the tree's credit (it is planning work, in the tree's window)."""
+        the tree's credit (it is planning work, in the tree's window), and it starts only
+        before the window's end: else the answer to the next tick would wait for it, so it
+        waits for the next tick's window instead (:meth:`_round` at that tick's time ends
+        the same round)."""
         if self._state_k is not None:
             k, self._state_k = self._state_k, None
             self._publish_state(k, self._phi)
-        if self._round_at is not None:
+        if self._round_at is not None and time.monotonic() < self._grow_deadline:
             t, self._round_at = self._round_at, None
             with self._on_tree_credit():
                 self._round(t)
