@@ -153,6 +153,13 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
         at[k % per_round] += n
     print(f"  late answers by tick of the round ({per_round} ticks; 0 = boundary): "
           + ", ".join(f"{ph}: {at[ph]}" for ph in sorted(at)))
+    behind_at = [e for e in s["events"] if e["kind"] == "robot_behind"]
+    if behind_at:  # (when, and what the team did around then)
+        marks = sorted({round(e["t"], 2) for e in behind_at})
+        near = Counter(e["kind"] for e in s["events"] if e["kind"] not in ("robot_behind",
+                       "robot_caught_up") and any(abs(e["t"] - m) <= 0.3 for m in marks))
+        print(f"  robot_behind at t = {', '.join(f'{m:.2f}' for m in marks)} s; events within"
+              f" 0.3 s: " + (", ".join(f"{k} {n}" for k, n in near.most_common(6)) or "none"))
     print("  messages per robot per tick: " + ", ".join(
         f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
     return {"late answers %": 100 * late / total, "robot_behind": behind,
