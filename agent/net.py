@@ -19,7 +19,8 @@ is set, drops a neighbour whose token never showed up in that time (cause ``"mis
 Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring: each robot re-publishes
 on its own relay key what it has not seen, de-duplicated by ``(origin, incarnation, seq)``;
 and once more a duplicate that came the short way after a copy that went the long way
-(:class:`agent.ring.RelayFlood`), so that every robot hears a copy within ``⌈N/2⌉`` hops.
+(:class:`agent.ring.RelayFlood`), so that every robot hears a copy within
+``⌊N/2⌋ <= ⌈N/2⌉`` hops.
 A neighbour that appears after a rewire may have missed relays: ``on_new_neighbour`` is called
 for it (anti-entropy is the owner's business).
 

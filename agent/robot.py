@@ -224,9 +224,10 @@ class Robot:
             self._do(self.proto.expire(time.monotonic()))
             if self._tick is not None:
                 self._try_finish_tick()
-            elif (self._state_k is not None or self._round_at is not None and
-                  time.monotonic() < self._grow_deadline) and time.monotonic() >= self._grow_start:
-                self._due_round()
+            elif time.monotonic() >= self._grow_start and (
+                    self._state_k is not None
+                    or (self._round_at is not None and time.monotonic() < self._grow_deadline)):
+                self._due_round()  # (realtime: the window is open)
             elif self._can_grow():
                 self._grow_step()
         self.final_report = self.report()
