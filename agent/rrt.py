@@ -96,12 +96,6 @@ class RRTStats:
     refills_reused: int = 0  # ... taken from the stream's last first batch (_refill)
 
 
-def _seed_key(seed: int | Sequence[int]) -> object:
-    """What tells two seeds of :func:`numpy.random.default_rng` apart (a comparable key)."""
-    return ("int", int(seed)) if isinstance(seed, int | np.integer) else (
-        "seq", tuple(int(s) for s in seed))
-
-
 class DimtRRT:
     """One robot's DIMT-RRT tree for the shared shape-planning problem."""
 
@@ -114,10 +108,10 @@ class DimtRRT:
         self.goal_v = np.zeros_like(self.goal_q)
         self.settings = settings
         self.rng = np.random.default_rng(seed)
-        self._seed_key = _seed_key(seed)
+        self._stream0 = self.rng.bit_generator.state  # (which stream: its state when seeded)
         self._fresh = True  # no refill yet from this random stream
-        # (seed, checker, stream state after it, pool): the first refill of the last stream
-        self._first_refill: tuple[object, CollisionChecker, dict, np.ndarray] | None = None
+        # (stream, checker, stream state after it, pool): the first refill of the last stream
+        self._first_refill: tuple[dict, CollisionChecker, dict, np.ndarray] | None = None
         self.stats = RRTStats()
         n, cap = len(self.goal_q), settings.max_nodes
         self._q = np.zeros((cap, n))
@@ -167,7 +161,7 @@ class DimtRRT:
     def reseed(self, seed: int | Sequence[int]) -> None:
         """A fresh random stream (a round's tree then depends only on its root and seed)."""
         self.rng = np.random.default_rng(seed)
-        self._seed_key = _seed_key(seed)
+        self._stream0 = self.rng.bit_generator.state
         self._fresh = True
         self._pool = []
 
@@ -207,7 +201,7 @@ class DimtRRT:
         """
         first, self._fresh = self._fresh, False
         memo = self._first_refill
-        if first and memo is not None and memo[0] == self._seed_key and memo[1] is self.checker:
+        if first and memo is not None and memo[0] == self._stream0 and memo[1] is self.checker:
             self.rng.bit_generator.state = memo[2]
             self._pool = list(memo[3].copy())
             self.stats.refills_reused += 1
@@ -231,12 +225,12 @@ class DimtRRT:
             pair = pair[ch.collides(q2[pair])] if len(pair) else pair
             pair = pair[~ch.collides(mid[pair])] if len(pair) else pair
             bridges = mid[pair[:want]]
-            order = self.rng.permutation(len(free) - len(bridges) + len(bridges))
+            order = self.rng.permutation(len(free))
             free = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
         pool = free[::-1]
         self._pool = list(pool)
         if first:
-            self._first_refill = (self._seed_key, ch, self.rng.bit_generator.state, pool.copy())
+            self._first_refill = (self._stream0, ch, self.rng.bit_generator.state, pool.copy())
 
     # ---------- line 7: sat ----------
     def steer(self, near: int, q1: np.ndarray, v1: np.ndarray) -> _Path | None:
