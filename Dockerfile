@@ -27,16 +27,19 @@ COPY --from=requirements /tmp/requirements.txt /tmp/
 RUN if ls /wheels/*.whl >/dev/null 2>&1; then set -- --no-index --find-links /wheels; fi \
  && pip install --no-cache-dir "$@" -r /tmp/requirements.txt
 COPY pyproject.toml ./
+COPY core ./core
+COPY runtime ./runtime
 COPY agent ./agent
 COPY world ./world
 COPY viz ./viz
 COPY ringfence ./ringfence
 COPY configs ./configs
 COPY README.md ./
-# importing agent.rrt and world.collision compiles the numba kernels (world/jit.py) into
+# importing core.planner.rrt and core.model.collision compiles the numba kernels
+# (core/model/jit.py) into
 # NUMBA_CACHE_DIR once, here, so that no container compiles them at start
 RUN pip install --no-cache-dir --no-deps --no-build-isolation . \
- && python3 -c "import agent, world, viz, ringfence, zenoh, numpy, scipy, agent.rrt, world.collision" \
+ && python3 -c "import agent, world, viz, ringfence, zenoh, numpy, scipy, core.planner.rrt, core.model.collision" \
  && rm -rf build *.egg-info && mkdir -p /out && chown ringfence /out \
  && chown -R ringfence /opt/numba-cache
 USER ringfence

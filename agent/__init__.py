@@ -1,4 +1,4 @@
-"""Robot decision code: DIMT steering, the modified DIMT-RRT, the ring controller.
-
-May import ``world``; never imported by it.
+"""The robot process: one robot of the team over Zenoh (:mod:`agent.robot` over the ring node
+:mod:`agent.net`), started by :mod:`agent.cli`. Imports :mod:`core`, :mod:`net` and :mod:`viz`;
+never imported by :mod:`world`.
 """

@@ -22,12 +22,12 @@ import zenoh
 
 from agent.net import RingNode, zenoh_config
 from agent.robot import Robot, RobotConfig, write_json
+from core.model.config import ConfigError, load
+from core.model.mission import mission_draws, team_view, with_robots
+from core.wire.messages import PLAN_MAX_BYTES
+from runtime.session import MODES, quiet_gc
 from viz.setup import add_arguments as add_viz_arguments
 from viz.setup import agent_viz
-from world.config import ConfigError, load
-from world.messages import PLAN_MAX_BYTES
-from world.mission import mission_draws, team_view, with_robots
-from world.netconf import MODES, quiet_gc
 
 
 def build_parser() -> argparse.ArgumentParser:

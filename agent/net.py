@@ -19,7 +19,7 @@ is set, drops a neighbour whose token never showed up in that time (cause ``"mis
 Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring: each robot re-publishes
 on its own relay key what it has not seen, de-duplicated by ``(origin, incarnation, seq)``;
 and once more a duplicate that came the short way after a copy that went the long way
-(:class:`agent.ring.RelayFlood`), so that every robot hears a copy within
+(:class:`core.team.ring.RelayFlood`), so that every robot hears a copy within
 ``⌊N/2⌋ <= ⌈N/2⌉`` hops.
 A neighbour that appears after a rewire may have missed relays: ``on_new_neighbour`` is called
 for it (anti-entropy is the owner's business).
@@ -43,11 +43,11 @@ from typing import Any
 
 import zenoh
 
-from agent.ring import RelayFlood, check_roster, neighbours, walk
-from world import wire
-from world.keys import RunKeys
-from world.netconf import zenoh_config as zenoh_config  # re-exported
-from world.wire import DropCounter, DropReason, Message, WireError
+from core.team.ring import RelayFlood, check_roster, neighbours, walk
+from core.wire import codec as wire
+from core.wire.codec import DropCounter, DropReason, Message, WireError
+from core.wire.keys import RunKeys
+from runtime.session import zenoh_config as zenoh_config  # re-exported
 
 RELAY_KIND = "relay"
 STATE_KIND = "state"
@@ -499,7 +499,7 @@ class RingNode:
 
     def _deliver_relay(self, r: RelayMessage) -> None:
         """Deliver and forward a relay the first time it is seen, forward a duplicate that came
-        the short way (:class:`agent.ring.RelayFlood`); one told to a neighbour is delivered by
+        the short way (:class:`core.team.ring.RelayFlood`); one told to a neighbour is delivered by
         that one only, never forwarded."""
         if r.target is not None and r.target != self.me:
             self.traffic["rx relay for another"] += 1  # (my neighbour's other neighbour's)

@@ -1,6 +1,6 @@
 """One robot of the team: Algorithms 2 and 3 over a :class:`~agent.net.RingNode`.
 
-The robot knows the scenario as the team does (:func:`world.mission.team_view`: known obstacles
+The robot knows the scenario as the team does (:func:`core.model.mission.team_view`: known obstacles
 only), its own noisy position (from the world, every tick) and what its two ring neighbours
 publish. Per tick ``k`` at mission time ``t``:
 
@@ -15,15 +15,16 @@ publish. Per tick ``k`` at mission time ``t``:
    (Eq. 8–10) and answer the world with the velocity command ``w_i``;
 5. until the next tick, grow its DIMT-RRT tree: in ``lockstep`` one tick's share of the
    round's iteration budget; in ``realtime`` for ``min(grow_fraction, f · cores / N)`` of the
-   tick (:func:`agent.pacing.grow_share`: the N robots' trees together take at most a share
+   tick (:func:`core.team.pacing.grow_share`: the N robots' trees together take at most a share
    ``f`` of the cores they share with the world), scaled down while robots answer late
-   (:class:`agent.pacing.Yield`), at the end of the tick period, before the next tick is due
-   (:class:`agent.pacing.TickPhase`).
+   (:class:`core.team.pacing.Yield`), at the end of the tick period, before the next tick is due
+   (:class:`core.team.pacing.TickPhase`).
 
 Team-wide messages arrive by relay (Algorithm 3): ``τ_new`` is adopted when its id is newer;
 ``O_new`` extends ``O``; ``failure`` updates the membership view; bids and winners drive the
-token (:class:`agent.protocol.TokenState`). The tree and its rounds are an
-:class:`agent.rounds.RoundPlanner`. A robot that senses an obstacle blocking ``τ`` commits the
+token (:class:`core.team.protocol.TokenState`). The tree and its rounds are an
+:class:`core.planner.rounds.RoundPlanner`. A robot that senses an obstacle blocking ``τ`` commits
+the
 emergency stop (maximum braking from ``τ(t_s)``) itself. Every message is validated; a bad one
 is dropped and counted and never changes the plan.
 
@@ -51,10 +52,17 @@ from typing import Any
 
 import numpy as np
 
-from agent.controller import command
-from agent.knowledge import Knowledge
 from agent.net import NeighbourState, PollResult, RelayMessage, RewireEvent, RingNode
-from agent.pacing import (
+from core.model.config import Scenario
+from core.model.mission import robot_seed, token_holder
+from core.model.perimeter import wrap_pos
+from core.model.trajectory import Plan, emergency_stop
+from core.planner.knowledge import Knowledge
+from core.planner.planning import first_plan
+from core.planner.rounds import Candidate, RoundPlanner, blocked, estop_switch
+from core.ports import AgentViz
+from core.team.controller import command, gains_of
+from core.team.pacing import (
     CPU_SHARE,
     GROW_FRACTION,
     TickPhase,
@@ -62,18 +70,11 @@ from agent.pacing import (
     grow_share,
     usable_cores,
 )
-from agent.planning import first_plan, gains_of
-from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
-from agent.ring import on_way
-from agent.rounds import Candidate, RoundPlanner, blocked, estop_switch
-from viz.hooks import AgentViz
-from world import messages as msg
-from world.config import Scenario
-from world.messages import PlanId, PlanLimits
-from world.mission import robot_seed, token_holder
-from world.perimeter import wrap_pos
-from world.trajectory import Plan, emergency_stop
-from world.wire import DropReason, Message, WireError
+from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from core.team.ring import on_way
+from core.wire import messages as msg
+from core.wire.codec import DropReason, Message, WireError
+from core.wire.messages import PlanId, PlanLimits
 
 EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
 HELLO_PERIOD = 0.2  # s, until the first tick

@@ -1,4 +1,4 @@
-"""Benchmark: vectorized ``agent.dimt.sync_time`` against per-call ruckig (infinite jerk).
+"""Benchmark: vectorized ``core.planner.dimt.sync_time`` against per-call ruckig (infinite jerk).
 
 Run by hand: ``python bench/bench_dimt.py``.  Prints pairs/s for one query state against
 ``N`` tree nodes (n = 4 dimensions), beside ruckig solving the same kind of pairs one call
@@ -12,7 +12,7 @@ import time
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from agent.dimt import sync_time
+from core.planner.dimt import sync_time
 
 N_DIM = 4
 NODE_COUNTS = (1_000, 10_000, 100_000)

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from agent.rrt import DimtRRT
+from core.model.collision import CollisionChecker
+from core.model.config import load
+from core.planner.rrt import DimtRRT
 from ringfence.sim import lower_bound, rrt_settings
-from world.collision import CollisionChecker
-from world.config import load
 
 
 def main() -> None:

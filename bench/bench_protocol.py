@@ -28,8 +28,8 @@ from pathlib import Path
 
 from bench_run import run
 
+from core.model.config import Scenario, load
 from ringfence.sim import Simulation
-from world.config import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 

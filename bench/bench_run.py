@@ -35,8 +35,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from core.model.config import load
 from ringfence.launcher import Launcher, RunOptions
-from world.config import load
 from world.faults import FaultSpec
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from world.config import ConfigError, load
-from world.jit import compile_notice
-from world.netconf import TOPOLOGIES
+from core.model.config import ConfigError, load
+from core.model.jit import compile_notice
+from runtime.session import TOPOLOGIES
 
 
 def _sim(args: argparse.Namespace) -> int:

@@ -1,7 +1,7 @@
 """``ringfence run``: the world and N robots as separate OS processes over Zenoh.
 
 The launcher picks a run id (a uuid) and a run directory, starts ``python -m world``, then one
-``python -m agent`` per robot, wired in one of two topologies (``world.netconf``): ``ring`` (the
+``python -m agent`` per robot, wired in one of two topologies (``runtime.session``): ``ring`` (the
 default: Zenoh routers, each robot linked to the world and its next ``CHORDS`` robots over Unix
 sockets in a fresh directory of its own, removed at the end) or ``mesh`` (peers: the world
 listens on ``tcp/127.0.0.1:<free port>`` or ``--listen``, robots connect to it and listen on
@@ -31,16 +31,17 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any
 
+from core.model.config import load
+from core.model.mission import with_robots
+
 # (importing the planner compiles its numba kernels, or loads them from the cache, here in the
 # launcher, before any robot starts: processes started together never compile in parallel)
-from agent.planning import lower_bound
+from core.planner.planning import lower_bound
 from ringfence.procs import Child, ProcessGroup, free_port
 from ringfence.progress import RunView
+from runtime.session import TOPOLOGIES, Endpoints, ring_endpoints
 from viz import viewer
-from world.config import load
 from world.faults import FaultSpec
-from world.mission import with_robots
-from world.netconf import TOPOLOGIES, Endpoints, ring_endpoints
 from world.output import write_summary
 
 NICE_STEP = 1.25  # Linux: each nice level weighs 1.25 times less (1024 at 0, 335 at 5, 15 at 19)

@@ -4,8 +4,9 @@ It is the fast path for tests and batch runs and the baseline the distributed sy
 to. It knows every obstacle from the start (known and unknown alike: there is no sensing or
 e-stop here; that is the distributed system's job). Planning, two ways:
 
-- ``team=True`` (default): every robot has its own :class:`~agent.rounds.RoundPlanner` (seeded
-  as the robot processes seed theirs) and :class:`~agent.protocol.TokenState`, and the rounds'
+- ``team=True`` (default): every robot has its own :class:`~core.planner.rounds.RoundPlanner`
+  (seeded
+  as the robot processes seed theirs) and :class:`~core.team.protocol.TokenState`, and the rounds'
   bids and winners are delivered at once: the distributed protocol with a perfect network. A
   lockstep ``ringfence run`` of a scenario whose obstacles are all known gives the same plans.
 - ``team=False``: one planner plays the whole team with ``iterations`` per round (default
@@ -25,21 +26,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent.controller import control
-from agent.knowledge import Knowledge
-from agent.planning import first_plan, gains_of, lower_bound, rrt_settings
-from agent.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
-from agent.ring import neighbours, on_way
-from agent.rounds import Candidate, RoundPlanner
-from world.collision import CollisionChecker
-from world.config import Scenario
+from core.model.collision import CollisionChecker
+from core.model.config import Scenario
+from core.model.mission import at_goal, initial_positions, robot_seed, token_holder
+from core.model.referee import Referee
+from core.model.trajectory import Plan
+from core.planner.knowledge import Knowledge
+from core.planner.planning import first_plan, lower_bound, rrt_settings
+from core.planner.rounds import Candidate, RoundPlanner
+from core.team.controller import control, gains_of
+from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from core.team.ring import neighbours, on_way
 from world.ledger import token_summary
-from world.mission import at_goal, initial_positions, robot_seed, token_holder
 from world.motion import step_robots
 from world.noise import LocalizationNoise
-from world.referee import Referee
 from world.runfiles import PlanEntry
-from world.trajectory import Plan
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
            "lower_bound", "rrt_settings"]

@@ -1,4 +1,4 @@
-"""Tests of world.collision and world.geometry against dense brute force.
+"""Tests of core.model.collision and core.model.geometry against dense brute force.
 
 Brute force here means: sample the region densely, evaluate ``Obstacle.distance`` (signed,
 1-Lipschitz) at the samples, and only draw conclusions that the sample spacing makes certain;
@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from world.collision import CLEARANCE_SAMPLES, STAR_SAMPLES, CollisionChecker
-from world.geometry import (
+from core.model.collision import CLEARANCE_SAMPLES, STAR_SAMPLES, CollisionChecker
+from core.model.geometry import (
     Obstacle,
     circle,
     point_ellipse_distance,
@@ -28,8 +28,8 @@ from world.geometry import (
     segment_ellipse_distance,
     segments_intersect,
 )
-from world.shapes import TWO_PI, Ellipse, EllipseFixedArea, FourierStar
-from world.trajectory import Plan
+from core.model.shapes import TWO_PI, Ellipse, EllipseFixedArea, FourierStar
+from core.model.trajectory import Plan
 
 MARGIN = 1.0
 FAR = (-1e4, -1e4, 1e4, 1e4)  # world bounds that never matter

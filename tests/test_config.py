@@ -1,4 +1,4 @@
-"""Tests of world.config: scenario files are loaded, and bad ones rejected naming the file, the
+"""Tests of core.model.config: scenario files are loaded, and bad ones rejected naming the file, the
 field and the reason."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from world.config import ConfigError, Scenario, load, parse
-from world.shapes import EllipseFixedArea, FourierStar
+from core.model.config import ConfigError, Scenario, load, parse
+from core.model.shapes import EllipseFixedArea, FourierStar
 
 ROOT = Path(__file__).resolve().parents[1]
 HALF_PI = math.pi / 2

@@ -31,8 +31,8 @@ from typing import Any
 
 import pytest
 
-from world.config import load
-from world.mission import token_holder
+from core.model.config import load
+from core.model.mission import token_holder
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = "configs/small.toml"  # inside the image (WORKDIR /opt/ringfence)

@@ -8,11 +8,11 @@ import tomllib
 import numpy as np
 import pytest
 
-from agent.controller import Gains, command, control
+from core.model.config import parse
+from core.model.shapes import Ellipse, EllipseFixedArea
+from core.model.trajectory import Plan
+from core.team.controller import Gains, command, control
 from ringfence.sim import Simulation
-from world.config import parse
-from world.shapes import Ellipse, EllipseFixedArea
-from world.trajectory import Plan
 
 GAINS = Gains(omega=0.2, k_rho=1.0, k_phi=1.0, v_max=50.0)
 

@@ -1,4 +1,4 @@
-"""Tests for ``agent.dimt`` (exact double-integrator minimum time) against ruckig.
+"""Tests for ``core.planner.dimt`` (exact double-integrator minimum time) against ruckig.
 
 Ruckig 0.19 accepts ``max_jerk = inf`` (its second-order, acceleration-limited mode), so
 times are compared at 1e-9 relative (+1e-12 absolute), no loosening needed.  Known
@@ -25,7 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
-from agent.dimt import (
+from core.planner.dimt import (
     fixed_time_1d,
     infeasible_interval,
     integrate,

@@ -8,21 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.knowledge import Knowledge
 from agent.robot import neighbour_angles
+from core.model.config import load
+from core.model.geometry import circle, polygon
+from core.model.mission import at_goal, mission_draws, team_view, token_holder, with_robots
+from core.model.perimeter import phi_error
+from core.model.trajectory import Plan
+from core.planner.knowledge import Knowledge
+from core.wire import codec as wire
+from core.wire import messages as msg
+from core.wire.codec import WireError
+from core.wire.messages import PlanId, PlanLimits
 from ringfence.sim import Simulation
-from world import messages as msg
-from world import wire
-from world.config import load
 from world.faults import FaultSpec, scenario_faults
-from world.geometry import circle, polygon
 from world.ledger import Ledger
-from world.messages import PlanId, PlanLimits
-from world.mission import at_goal, mission_draws, team_view, token_holder, with_robots
-from world.perimeter import phi_error
 from world.sensing import Sensor
-from world.trajectory import Plan
-from world.wire import WireError
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = load(ROOT / "configs" / "small.toml")

@@ -32,10 +32,10 @@ import pytest
 import zenoh
 
 from agent.net import zenoh_config
-from world import wire
-from world.keys import RunKeys
-from world.netconf import CHORDS, ring_endpoints
-from world.wire import DropCounter, DropReason, WireError
+from core.wire import codec as wire
+from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.keys import RunKeys
+from runtime.session import CHORDS, ring_endpoints
 
 PEER = Path(__file__).with_name("ring_peer.py")
 LEASE_MS = 1000
@@ -349,7 +349,7 @@ def test_a_relay_reaches_everyone_exactly_once(cluster: Callable[[int], Cluster]
     Flooding delivers the first copy to arrive; under heavy CPU contention the copy going the
     long way round can win (measured: 0/400 deliveries idle, ~2/400 with 4 CPU burners on 2
     cores, ~12/600 with 6). The short way's copy is then forwarded once more
-    (:class:`agent.ring.RelayFlood`), so the bound holds for the fewest-hops copy whatever the
+    (:class:`core.team.ring.RelayFlood`), so the bound holds for the fewest-hops copy whatever the
     load; a one-way relay would fail it.
     """
     c = cluster(5)

@@ -1,4 +1,4 @@
-"""Realtime pacing of a robot's tree (:mod:`agent.pacing`): its share, its yield, its window."""
+"""Realtime pacing of a robot's tree (:mod:`core.team.pacing`): its share, its yield, its window."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from agent.pacing import TickPhase, Yield, grow_share
+from core.team.pacing import TickPhase, Yield, grow_share
 
 
 def test_the_realtime_tree_share_shrinks_with_robots_per_core() -> None:

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 from runs import ROOT, Run, Runner
 
-from agent.protocol import next_epoch
+from core.model.config import load
+from core.team.protocol import next_epoch
 from ringfence.output import read_metrics
-from world.config import load
 
 PAPER = ROOT / "configs" / "paper.toml"
 ESTOP = ROOT / "configs" / "estop.toml"

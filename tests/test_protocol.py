@@ -1,4 +1,4 @@
-"""The token protocol (agent.protocol), pure: bids, winners, passes, re-sends, regeneration.
+"""The token protocol (core.team.protocol), pure: bids, winners, passes, re-sends, regeneration.
 
 A :class:`Team` delivers the relays of N :class:`TokenState` machines in-process (optionally
 dropping deliveries), kills robots and closes the ring as the real one does, and checks the
@@ -14,9 +14,9 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap, next_epoch
-from agent.ring import neighbours
-from world.messages import Bid, PlanId, Winner
+from core.team.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap, next_epoch
+from core.team.ring import neighbours
+from core.wire.messages import Bid, PlanId, Winner
 
 BASE = PlanId(0, 0, 0)
 

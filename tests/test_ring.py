@@ -1,4 +1,4 @@
-"""Unit tests of agent.ring: neighbour walks and relay de-duplication (pure, no Zenoh)."""
+"""Unit tests of core.team.ring: neighbour walks and relay de-duplication (pure, no Zenoh)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,15 @@ import random
 
 import pytest
 
-from agent.ring import RelayDeduper, RelayFlood, check_roster, neighbours, next_alive, on_way, walk
+from core.team.ring import (
+    RelayDeduper,
+    RelayFlood,
+    check_roster,
+    neighbours,
+    next_alive,
+    on_way,
+    walk,
+)
 
 ROSTER = [0, 1, 2, 3, 4]
 

@@ -1,16 +1,17 @@
-"""One robot's planning rounds (agent.rounds), in-process: deterministic trees, e-stop recovery.
+"""One robot's planning rounds (core.planner.rounds), in-process: deterministic trees, e-stop
+recovery.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from agent.planning import first_plan
-from agent.rounds import RoundPlanner
-from world.config import load
-from world.messages import PlanLimits, parse_plan
-from world.mission import team_view
-from world.trajectory import emergency_stop
+from core.model.config import load
+from core.model.mission import team_view
+from core.model.trajectory import emergency_stop
+from core.planner.planning import first_plan
+from core.planner.rounds import RoundPlanner
+from core.wire.messages import PlanLimits, parse_plan
 
 ESTOP = load("configs/estop.toml")
 TEAM = team_view(ESTOP)

@@ -8,12 +8,12 @@ import tomllib
 import numpy as np
 import pytest
 
-from agent import dimt
-from agent.rrt import DimtRRT, RRTSettings
+from core.model.collision import CollisionChecker
+from core.model.config import parse
+from core.model.trajectory import validate
+from core.planner import dimt
+from core.planner.rrt import DimtRRT, RRTSettings
 from ringfence.sim import lower_bound
-from world.collision import CollisionChecker
-from world.config import parse
-from world.trajectory import validate
 
 
 def _paper() -> dict:
@@ -179,7 +179,7 @@ def test_nodes_respect_limits_and_are_not_in_inevitable_collision():
     assert np.all(np.abs(v) <= sc.v_max * (1 + 1e-9))
     assert not np.any(p.checker.collides(q))
     # the maximum-braking continuation of every node stays free (line 8)
-    from world.trajectory import braking
+    from core.model.trajectory import braking
 
     for k in range(0, p.size, max(1, p.size // 40)):
         stop = braking(0.0, q[k], v[k], sc.a_max)

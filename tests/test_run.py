@@ -42,17 +42,17 @@ import zenoh
 from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
-from agent.protocol import next_epoch
+from core.model.config import Fault, load
+from core.model.mission import token_holder
+from core.team.protocol import next_epoch
+from core.wire import codec as wire
+from core.wire.codec import DropReason
+from core.wire.keys import RunKeys
+from core.wire.messages import PLAN_MAX_BYTES
 from ringfence.launcher import agent_nice
 from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
-from world import wire
-from world.config import Fault, load
-from world.keys import RunKeys
-from world.messages import PLAN_MAX_BYTES
-from world.mission import token_holder
-from world.netconf import zenoh_config
-from world.wire import DropReason
+from runtime.session import zenoh_config
 
 SCEN = load(CONFIG)
 N = SCEN.team.robots
@@ -363,7 +363,7 @@ def test_obstacle_refreshes_are_spread_over_the_robots() -> None:
 
 
 def test_world_does_not_import_robot_code() -> None:
-    code = ("import sys, world.cli, world.server, world.messages; "
+    code = ("import sys, world.cli, world.server, core.wire.messages; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('agent', 'ringfence')]; "
             "print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

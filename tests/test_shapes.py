@@ -1,4 +1,4 @@
-"""Tests of world.shapes: the polar radius g, its analytic derivatives, areas and frames."""
+"""Tests of core.model.shapes: the polar radius g, its analytic derivatives, areas and frames."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from world.shapes import (
+from core.model.shapes import (
     TWO_PI,
     Ellipse,
     EllipseFixedArea,

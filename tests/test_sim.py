@@ -10,9 +10,9 @@ import tomllib
 import numpy as np
 import pytest
 
+from core.model.config import parse
 from ringfence.output import read_metrics
 from ringfence.sim import Simulation
-from world.config import parse
 
 
 def _sim_cli(tmp_path, config: str, *extra: str) -> tuple[int, dict, list[dict], str]:

@@ -1,4 +1,4 @@
-"""Tests of world.trajectory: C1 plans τ(t), composition, braking, validation and the wire."""
+"""Tests of core.model.trajectory: C1 plans τ(t), composition, braking, validation and the wire."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from world.trajectory import (
+from core.model.trajectory import (
     MAX_SEGMENTS,
     WIRE_VERSION,
     Plan,

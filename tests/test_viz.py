@@ -18,12 +18,12 @@ import pytest
 from rerun.chunk import RrdReader
 from runs import CONFIG, Runner
 
+from core.model.mission import token_holder
 from ringfence.launcher import Launcher, RunOptions
 from viz import viewer
 from viz.agent_log import ROW_PERIOD
 from viz.recording import reachable
 from viz.style import ERR_KINDS
-from world.mission import token_holder
 
 ROBOTS = 3
 T_LIMIT = 8.0

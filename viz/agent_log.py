@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from core.model.shapes import Shape
+from core.ports import AgentViz, safe
 from viz import style
 from viz.columns import Batch
-from viz.hooks import AgentViz, safe
 from viz.recording import TIMELINE, close_recording
 from viz.world_log import event_text
-from world.shapes import Shape
 
 TREE_PERIOD = 1.0  # s of mission time between two tree logs
 ROW_PERIOD = 0.1  # s of mission time between two rows of pose, links and errors (10 Hz)

@@ -1,6 +1,6 @@
 """Build the world's and a robot's logger from their ``--rrd`` / ``--rerun-url`` options.
 
-Without either, the no-op :mod:`viz.hooks` loggers are returned and ``rerun`` is not even
+Without either, the no-op :mod:`core.ports` loggers are returned and ``rerun`` is not even
 imported (``--viewer none`` costs nothing).
 """
 
@@ -10,8 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from viz.hooks import AgentViz, WorldViz
-from world.config import Scenario
+from core.model.config import Scenario
+from core.ports import AgentViz, WorldViz
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from core.model.config import Scenario
+from core.model.geometry import Obstacle
+from core.model.referee import TickMeasure
+from core.model.trajectory import Plan
+from core.ports import WorldViz, safe
 from viz import style
 from viz.columns import Batch
-from viz.hooks import WorldViz, safe
 from viz.recording import TIMELINE, close_recording
-from world.config import Scenario
-from world.geometry import Obstacle
-from world.referee import TickMeasure
-from world.trajectory import Plan
 
 BOUNDARY_SAMPLES = 96  # points of a shape outline
 TRAIL_EVERY = 10  # ticks between two trail updates

@@ -1,6 +1,4 @@
-"""The world model: shapes, obstacles, collision, plans τ(t), scenarios, noise, referee.
-
-The model is pure and deterministic; the world process of a distributed run (``server``,
-``cli``) and the wire format, keys and messages it shares with the robots live here too.
-Imports nothing from ``agent``, ``viz`` or ``ringfence``.
+"""The world process: the simulator (motion, noise, sensing) and the referee of a distributed
+run, judging from its own truth (:mod:`world.server`, :mod:`world.cli`), and its outputs.
+Imports :mod:`core`, :mod:`net` and :mod:`viz`; never imports :mod:`agent`.
 """

@@ -21,12 +21,12 @@ from typing import Any
 
 import zenoh
 
+from core.model.config import ConfigError, load
+from core.model.mission import with_robots
+from runtime.session import MODES, quiet_gc, zenoh_config
 from viz.setup import add_arguments as add_viz_arguments
 from viz.setup import world_viz
-from world.config import ConfigError, load
 from world.faults import FaultSpec, scenario_faults
-from world.mission import with_robots
-from world.netconf import MODES, quiet_gc, zenoh_config
 from world.server import ServerOptions, World
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import signal
 from dataclasses import dataclass
 
-from world.config import Scenario
+from core.model.config import Scenario
 
 SIGNALS = {"kill": signal.SIGKILL, "freeze": signal.SIGSTOP}
 HOLDER = -1  # the robot id of "holder@T": the token holder at that time

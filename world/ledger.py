@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from world.messages import FAILURE_CAUSES, PlanId, PlanReport
-from world.trajectory import Plan
+from core.model.trajectory import Plan
+from core.wire.messages import FAILURE_CAUSES, PlanId, PlanReport
 
 
 @dataclass

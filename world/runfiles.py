@@ -3,7 +3,7 @@
 Written by the world process (at the end of a distributed run) and by ``ringfence sim
 --run-dir``; read by ``ringfence report``. It holds, per committed plan, its id, switch time,
 cost, the exact plan (breakpoints ``t``, per-segment ``q``, ``v``, ``a`` as float lists, enough
-to rebuild the :class:`~world.trajectory.Plan`) and ``q(t)`` sampled every ``SAMPLE_DT`` s for
+to rebuild the :class:`~core.model.trajectory.Plan`) and ``q(t)`` sampled every ``SAMPLE_DT`` s for
 readers that do not rebuild it. ``scenario`` carries the config file's text (and the team size
 actually run), so the run directory alone is enough to redraw the map.
 """
@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from world.config import Scenario
+from core.model.config import Scenario
+from core.model.trajectory import Plan
 from world.ledger import Ledger
-from world.trajectory import Plan
 
 PLANS_VERSION = 1
 SAMPLE_DT = 0.5  # s between the samples of q(t) in "path"

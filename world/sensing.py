@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from world.geometry import Obstacle
+from core.model.geometry import Obstacle
 
 
 class Sensor:

@@ -7,7 +7,7 @@ the committed plan ``τ``. Per tick ``k`` at ``t = k·dt`` it
 2. sends each live robot its own noisy position (:class:`~world.noise.LocalizationNoise`, drawn
    in ring order as ``ringfence sim`` does) and the true obstacles within ``sensing_range`` of
    its true position;
-3. measures the truth with the :class:`~world.referee.Referee` (``e_ρ, e_δρ, e_φ`` per robot
+3. measures the truth with the :class:`~core.model.referee.Referee` (``e_ρ, e_δρ, e_φ`` per robot
    in the live ring order, clearance of ``τ(t)`` to all true obstacles, collisions);
 4. collects the velocity commands: ``lockstep`` waits until every live robot answered tick
    ``k`` (or ``tick_deadline`` passes, so a dead or frozen robot never stalls it) and, before a
@@ -40,24 +40,24 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from viz.hooks import WorldViz
-from world import messages as msg
-from world import wire
-from world.collision import CollisionChecker
-from world.config import Scenario
+from core.model.collision import CollisionChecker
+from core.model.config import Scenario
+from core.model.geometry import Obstacle
+from core.model.mission import at_goal, mission_draws, token_holder
+from core.model.referee import Referee
+from core.ports import WorldViz
+from core.wire import codec as wire
+from core.wire import messages as msg
+from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.keys import RunKeys
+from core.wire.messages import PlanId, PlanLimits
 from world.faults import HOLDER, SIGNALS, FaultSpec
-from world.geometry import Obstacle
-from world.keys import RunKeys
 from world.ledger import Ledger, token_summary
-from world.messages import PlanId, PlanLimits
-from world.mission import at_goal, mission_draws, token_holder
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.output import write_metrics, write_summary
-from world.referee import Referee
 from world.runfiles import plans_of, write_plans
 from world.sensing import Sensor
-from world.wire import DropCounter, DropReason, WireError
 
 MAX_EVENTS_PER_ROBOT = 5000
 SENSE_REFRESH = 20  # ticks: the obstacles in range are re-sent at least this often

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from world.config import ConfigError, Scenario, parse
-from world.mission import with_robots
+from core.model.config import ConfigError, Scenario, parse
+from core.model.mission import with_robots
+from core.model.trajectory import Plan
 from world.runfiles import PLANS_VERSION, plan_from_json
-from world.trajectory import Plan
 
 METRICS_COLUMNS = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
 SUMMARY_KEYS = ("reached_goal", "mission_time", "collisions", "min_clearance", "plan_cost",
@@ -211,7 +211,7 @@ def load_run(run_dir: str | Path) -> RunData:
     scen, plans, trees = load_plans(d / "plans.json")
     trees.update(agent_trees(d))
     if summary.get("lower_bound") is None:
-        from agent.planning import lower_bound
+        from core.planner.planning import lower_bound
 
         summary = {**summary, "lower_bound": lower_bound(scen)}
     return RunData(d, summary, metrics, scen, plans, trees, name)

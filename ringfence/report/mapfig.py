@@ -14,8 +14,8 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
+from core.model.geometry import Obstacle
 from ringfence.report.data import RunData
-from world.geometry import Obstacle
 
 OUTLINES = 8  # shape outlines drawn along the committed trajectory
 KNOWN, UNKNOWN = "black", "tab:blue"

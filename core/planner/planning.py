@@ -4,7 +4,7 @@
 - :func:`start_round`: re-root the tree at ``τ.next_node()`` ahead of the clock (line 21);
 - :func:`take_improvement`: at the end of a round, ``τ`` spliced with the tree's ``τ*`` if that
   is cheaper (line 10 for the token holder, the bid ``cost(τ) − cost(τ*)`` for the others);
-- :func:`gains_of`, :func:`rrt_settings`, :func:`lower_bound`: scenario to parameters.
+- :func:`rrt_settings`, :func:`lower_bound`: scenario to parameters.
 """
 
 from __future__ import annotations
@@ -14,20 +14,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from agent import dimt
-from agent.controller import Gains
-from agent.rrt import DimtRRT, RRTSettings
-from world.config import Scenario
-from world.trajectory import Plan
+from core.model.config import Scenario
+from core.model.trajectory import Plan
+from core.planner import dimt
+from core.planner.rrt import DimtRRT, RRTSettings
 
 # An improvement must beat cost(τ) by more than this (s) to count.
 MIN_IMPROVEMENT = 1e-9
-
-
-def gains_of(scen: Scenario) -> Gains:
-    """Controller gains ω, K_ρ, K_φ and the robot speed limit of the scenario's team."""
-    t = scen.team
-    return Gains(omega=t.omega, k_rho=t.k_rho, k_phi=t.k_phi, v_max=t.v_max)
 
 
 def rrt_settings(scen: Scenario) -> RRTSettings:

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from world.config import ConfigError, Scenario, ShapeConfig
-from world.trajectory import Plan
+from core.model.config import ConfigError, Scenario, ShapeConfig
+from core.model.trajectory import Plan
 
 
 def initial_positions(scen: Scenario, rng: np.random.Generator) -> np.ndarray:

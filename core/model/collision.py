@@ -32,13 +32,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from world.ellipse_hits import ellipse_hits
-from world.geometry import (
+from core.model.ellipse_hits import ellipse_hits
+from core.model.geometry import (
     Obstacle,
     point_ellipse_distance_outside,
 )
-from world.shapes import Ellipse, Shape
-from world.trajectory import Plan
+from core.model.shapes import Ellipse, Shape
+from core.model.trajectory import Plan
 
 STAR_SAMPLES = 256
 CLEARANCE_SAMPLES = 512
@@ -86,7 +86,7 @@ class CollisionChecker:
                        else np.zeros((0, 2, 2)))
         e0, d = self._edges[:, 0], self._edges[:, 1] - self._edges[:, 0]
         len2 = np.sum(d * d, -1)
-        # the compiled kernel's view of the obstacles (world.ellipse_hits): (x0, y0, dx, dy)
+        # the compiled kernel's view of the obstacles (core.model.ellipse_hits): (x0, y0, dx, dy)
         self._edge_rows = np.ascontiguousarray(np.concatenate([e0, d], 1))
         self._inv_len2 = 1.0 / np.where(len2 > 0, len2, 1.0)
         owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
@@ -147,7 +147,7 @@ class CollisionChecker:
         endpoints and the tangent points parallel to the edge). Circles compare the exact
         point–ellipse distance of their centre with ``m + r`` (bracketed the same way first);
         walls use the exact support ``h_E + m``. Compiled:
-        :func:`world.ellipse_hits.ellipse_hits`.
+        :func:`core.model.ellipse_hits.ellipse_hits`.
         """
         a, b = self.shape.axes(q[:, : self.shape.n_c])
         out = np.empty(len(q), bool)

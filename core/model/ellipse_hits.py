@@ -1,6 +1,6 @@
 """The exact ellipse-vs-obstacles test, compiled: ``dist(E(q), obstacles ∪ walls) < m``.
 
-:meth:`world.collision.CollisionChecker.collides` calls it for ellipses. Per configuration
+:meth:`core.model.collision.CollisionChecker.collides` calls it for ellipses. Per configuration
 (semi-axes ``a, b``, centre ``C``, heading ``θ``), in this order, stopping at the first hit:
 
 * walls: the support function, ``C_x ± h_x`` with ``h_x = √(a²cos²θ + b²sin²θ) + m`` (and
@@ -9,8 +9,8 @@
   ``R(θ)ᵀ(p − C)``: ``E ⊕ disc(m)`` lies between ``E(a+m, b+m)`` and ``E(a+λm, b+λm)``,
   ``λ = (a+b)/(2√(ab))``; each is decided exactly by the affine map onto the unit disc (the
   edge's distance to the origin ``< 1``); an edge meeting only the outer one is within ``m``
-  iff a tangent point parallel to it or an endpoint is (:func:`world.geometry.tangent_gap`,
-  :func:`world.geometry.point_ellipse_distance_outside`);
+  iff a tangent point parallel to it or an endpoint is (:func:`core.model.geometry.tangent_gap`,
+  :func:`core.model.geometry.point_ellipse_distance_outside`);
 * the centre inside a polygon big enough to hold the whole shape (even-odd crossings);
 * circles ``(o, r)``: the same bracket for ``E ⊕ disc(m + r)`` around the centre ``o``, the
   exact point–ellipse distance in between.
@@ -26,8 +26,8 @@ import math
 import numba
 import numpy as np
 
-from world.geometry import point_ellipse_distance_outside, tangent_gap
-from world.jit import R1, R2, helper, njit
+from core.model.geometry import point_ellipse_distance_outside, tangent_gap
+from core.model.jit import R1, R2, helper, njit
 
 
 @helper

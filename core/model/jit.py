@@ -31,22 +31,24 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+#: The modules whose compiled code the cache holds: this one, the modules defining kernels and
+#: the helpers they inline. A kernel module not listed here fails ``tests/test_jit.py``.
+KERNEL_MODULES = ("core/model/jit.py", "core/model/geometry.py", "core/model/ellipse_hits.py",
+                  "core/model/trajectory.py", "core/planner/dimt.py",
+                  "core/planner/rrt_kernels.py")
+
 
 def _cache_dir() -> str:
     """``base/<key>``: ``base`` from ``$NUMBA_CACHE_DIR`` (kept, as given, for child
-    processes in ``$RINGFENCE_NUMBA_BASE``), ``key`` a digest of this file and every
-    ``world/`` and ``agent/`` source that imports it (the modules defining kernels and the
-    helpers they inline)."""
+    processes in ``$RINGFENCE_NUMBA_BASE``), ``key`` a digest of :data:`KERNEL_MODULES`."""
     base = (os.environ.get("RINGFENCE_NUMBA_BASE") or os.environ.get("NUMBA_CACHE_DIR")
             or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
                             "ringfence", "numba"))
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     digest = hashlib.blake2b(digest_size=8)
-    for f in sorted([*root.joinpath("world").glob("*.py"), *root.joinpath("agent").glob("*.py")]):
-        text = f.read_bytes()
-        if f.name == "jit.py" or b"from world.jit import" in text:
-            digest.update(f"{f.parent.name}/{f.name}".encode())
-            digest.update(text)
+    for rel in KERNEL_MODULES:
+        digest.update(rel.encode())
+        digest.update(root.joinpath(rel).read_bytes())
     os.environ["RINGFENCE_NUMBA_BASE"] = base
     return os.path.join(base, digest.hexdigest())
 

@@ -37,14 +37,14 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from agent.ring import walk
-from world.messages import Bid, PlanId, Winner
+from core.team.ring import walk
+from core.wire.messages import Bid, PlanId, Winner
 
 
 @dataclass(frozen=True)
 class SendBid:
     """Relay my bid for ``round`` to the holder I know: only the robots on its way there see
-    it (:func:`agent.ring.on_way`), not the whole ring."""
+    it (:func:`core.team.ring.on_way`), not the whole ring."""
 
     bid: Bid
 

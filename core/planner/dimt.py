@@ -23,7 +23,7 @@ Tie handling: where ``Tmin`` is discontinuous (same-sign velocities at the tie) 
 rounded tie counts as the tie (see :data:`TIE_RTOL`); everything else is computed exactly.
 
 The public functions take numpy arrays and broadcast; the per-element work is compiled
-(:mod:`world.jit`: numba, IEEE arithmetic), since the planner calls them on a few elements
+(:mod:`core.model.jit`: numba, IEEE arithmetic), since the planner calls them on a few elements
 at a time millions of times.  Nothing expensive is validated (only :func:`profile` checks a
 caller-given ``T``, for a single state).
 """
@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from world.jit import R1, R2, helper, njit
+from core.model.jit import R1, R2, helper, njit
 
 __all__ = [
     "evaluate_1d",

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from world.geometry import Obstacle, circle, polygon
-from world.shapes import Shape, make_shape
+from core.model.geometry import Obstacle, circle, polygon
+from core.model.shapes import Shape, make_shape
 
 
 class ConfigError(ValueError):
@@ -363,7 +363,7 @@ def parse(data: dict, path: str = "<memory>") -> Scenario:
 
 def _check_free(scen: Scenario, r: _Reader) -> None:
     """Start and goal must be collision-free (all obstacles, inflated shape, world bounds)."""
-    from world.collision import CollisionChecker
+    from core.model.collision import CollisionChecker
 
     sc = scen.shape
     checker = CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds, sc.margin,

@@ -1,8 +1,9 @@
 """The messages of a distributed run: bodies, builders and strict parsers.
 
-Each message is one :mod:`world.wire` envelope (msgpack, version, kind, sender, seq, body); this
+Each message is one :mod:`core.wire.codec` envelope (msgpack, version, kind, sender, seq, body);
+this
 module fixes the bodies. A parser either returns a typed value or raises
-:class:`~world.wire.WireError`; the receiver then drops the message and counts it, so a bad
+:class:`~core.wire.codec.WireError`; the receiver then drops the message and counts it, so a bad
 message never crashes a process and never changes a plan. The world owns the format (as it owns
 the keys) because it must read it without importing robot code.
 
@@ -66,11 +67,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from world import wire
-from world.config import ShapeConfig
-from world.geometry import Obstacle, circle, polygon
-from world.trajectory import MAX_SEGMENTS, Plan, PlanError, validate
-from world.wire import DropReason, WireError
+from core.model.config import ShapeConfig
+from core.model.geometry import Obstacle, circle, polygon
+from core.model.trajectory import MAX_SEGMENTS, Plan, PlanError, validate
+from core.wire import codec as wire
+from core.wire.codec import DropReason, WireError
 
 WORLD = -1  # the sender id of the world
 MAX_OBSTACLES = 256  # per message
@@ -166,7 +167,7 @@ class PlanLimits:
 
 
 def parse_plan(d: Any, digest: Any, limits: PlanLimits) -> Plan:
-    """``Plan.from_dict`` + :func:`world.trajectory.validate` + the digest must match."""
+    """``Plan.from_dict`` + :func:`core.model.trajectory.validate` + the digest must match."""
     try:
         plan = Plan.from_dict(d)
         validate(plan, n=limits.n, v_max=limits.v_max, a_max=limits.a_max, q_min=limits.q_min,
@@ -253,7 +254,7 @@ def parse_plan_report(body: Any, roster: Sequence[int], limits: PlanLimits,
 
 
 def obstacle_from_wire(d: Any) -> Obstacle:
-    """Inverse of :meth:`world.geometry.Obstacle.to_wire` (the result counts as known)."""
+    """Inverse of :meth:`core.model.geometry.Obstacle.to_wire` (the result counts as known)."""
     if not isinstance(d, Mapping) or len(d) != 2 or "id" not in d:
         raise _bad("obstacle is not {id, circle | polygon}")
     oid = wire.int_field(d["id"], lo=0, hi=2**31, name="obstacle id")
@@ -277,11 +278,6 @@ def obstacles_from_wire(x: Any) -> tuple[Obstacle, ...]:
     if not isinstance(x, list) or len(x) > MAX_OBSTACLES:
         raise _bad("obstacles is not a short list")
     return tuple(obstacle_from_wire(d) for d in x)
-
-
-def same_obstacle(a: Obstacle, b: Obstacle) -> bool:
-    """Same id and the same geometry (an obstacle that moved or changed is new knowledge)."""
-    return a.id == b.id and a.to_wire() == b.to_wire()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -441,7 +437,7 @@ def parse_state(body: Any, roster: Sequence[int]) -> State:
 
 
 # ---------------------------------------------------------------------------------------------
-# relays of the planning loop (agent.protocol)
+# relays of the planning loop (core.team.protocol)
 
 
 @dataclass(frozen=True)

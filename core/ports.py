@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from world.geometry import Obstacle
-    from world.referee import TickMeasure
-    from world.trajectory import Plan
+    from core.model.geometry import Obstacle
+    from core.model.referee import TickMeasure
+    from core.model.trajectory import Plan
 
 
 class WorldViz:

@@ -22,7 +22,7 @@ States are ``x = (q, q̇)``; the goal is ``x_f = (q_f, 0)``.
 
 Lines 5–8 are screened for a batch of samples at once (:meth:`DimtRRT._screen`); an
 extension checks its new nodes in chunks, each in one collision call
-(:mod:`agent.rrt_kernels`).
+(:mod:`core.planner.rrt_kernels`).
 
 The tree is anytime and resumable: every :meth:`grow` call continues it with an iteration
 budget (deterministic for a seed) or a wall-clock deadline, and the bound ``cost(τ)`` tightens
@@ -38,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent import dimt
-from agent.rrt_kernels import chunk_states, first_blocked
-from world.collision import CollisionChecker
-from world.trajectory import Plan
+from core.model.collision import CollisionChecker
+from core.model.trajectory import Plan
+from core.planner import dimt
+from core.planner.rrt_kernels import chunk_states, first_blocked
 
 CHUNK = 8  # nodes checked per vectorized collision call while extending
 POOL = 256  # configurations drawn per vectorized rejection-sampling batch
@@ -52,7 +52,8 @@ BATCH = 16  # samples screened together (lines 5–8 vectorized over the batch)
 class _Path:
     """One extension's DIMT path: from ``node`` (``cost0`` after the root) to ``(q1, v1)``
     in ``T``, per dimension the three pieces ``dur, acc (n, 3)`` of
-    :func:`agent.dimt.fixed_time_1d`; ``dt`` is its sweep step ``δt`` (from its peak speeds)."""
+    :func:`core.planner.dimt.fixed_time_1d`; ``dt`` is its sweep step ``δt`` (from its peak
+    speeds)."""
 
     node: int
     cost0: float
@@ -368,7 +369,7 @@ class DimtRRT:
 
         Each chunk of up to :data:`CHUNK` new nodes ``Δt`` apart (2, then 4, then 8: most
         extensions are blocked early) is checked in one collision call
-        (:func:`agent.rrt_kernels.chunk_states`: the edge sweep and every node's braking
+        (:func:`core.planner.rrt_kernels.chunk_states`: the edge sweep and every node's braking
         continuation), pruned by ``cost(x_new) + DIMT(x_new, x_f) >= cost(τ)`` (line 11) and
         added. Returns ``(τ*, last)``: the solution if ``x_f`` was reached (else None) and the
         last node added (the start node if none).

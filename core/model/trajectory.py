@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from world.jit import R1, R2, helper, njit
+from core.model.jit import R1, R2, helper, njit
 
 WIRE_VERSION = 1
 MAX_SEGMENTS = 4096

@@ -4,7 +4,7 @@ A :class:`RoundPlanner` owns a robot's DIMT-RRT tree and its obstacle knowledge 
 ``r`` starts at the boundary ``t_r``:
 
 - if ``τ`` reaches the goal, the tree is re-rooted at ``τ.next_node(t_r + round + lead)``
-  (:func:`agent.planning.start_round`), so a ``τ*`` found from there can be spliced in at the
+  (:func:`core.planner.planning.start_round`), so a ``τ*`` found from there can be spliced in at the
   root time ``t_root``, after the round's end plus the time a plan needs to reach every robot;
 - if ``τ`` stops short of the goal (an emergency stop), the tree is rooted at its final rest
   state and kept across rounds until a way to the goal is found: a plan from rest can start at
@@ -28,13 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.knowledge import Knowledge
-from agent.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
-from agent.rrt import DimtRRT
-from world.config import Scenario
-from world.geometry import Obstacle
-from world.mission import plan_cost
-from world.trajectory import Plan
+from core.model.config import Scenario
+from core.model.geometry import Obstacle
+from core.model.mission import plan_cost
+from core.model.trajectory import Plan
+from core.planner.knowledge import Knowledge
+from core.planner.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
+from core.planner.rrt import DimtRRT
 
 ITERATION_S = 2e-3  # s: the first guess of an iteration's wall time (then measured)
 MAX_CALL = 16  # realtime: iterations asked of the tree in one call at most (its batch size)
@@ -168,7 +168,8 @@ class RoundPlanner:
         budget), and no later than ``until`` on the ``wall`` clock, whatever the round's
         budget says.
 
-        The tree checks a deadline only between batches of samples (``agent.rrt.BATCH``), so one
+        The tree checks a deadline only between batches of samples (``core.planner.rrt.BATCH``),
+        so one
         call could overrun it by a whole batch (tens of ms on a loaded machine). Each call here
         asks for as many iterations as fit in the time left at the measured time per
         iteration (at least one), so the growth ends within about one iteration of

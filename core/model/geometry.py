@@ -1,8 +1,8 @@
 """Planar primitives: obstacles, segment distances, point-in-polygon, point-to-ellipse distance.
 
 All functions are pure; the array ones are vectorized numpy, the scalar ellipse helpers
-(used per configuration by the compiled collision kernel, :mod:`world.ellipse_hits`) are
-compiled (:mod:`world.jit`).
+(used per configuration by the compiled collision kernel, :mod:`core.model.ellipse_hits`) are
+compiled (:mod:`core.model.jit`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from world.jit import R1, helper, njit
+from core.model.jit import R1, helper, njit
 
 
 @dataclass(frozen=True)
@@ -258,3 +258,8 @@ def tangent_candidate_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray,
     out = np.empty(math.prod(shape))
     _tangent_gaps(*[np.asarray(x, float) for x in args], out)
     return out.reshape(shape)
+
+
+def same_obstacle(a: Obstacle, b: Obstacle) -> bool:
+    """Same id and the same geometry (an obstacle that moved or changed is new knowledge)."""
+    return a.id == b.id and a.to_wire() == b.to_wire()

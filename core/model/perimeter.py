@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from world.shapes import TWO_PI
+from core.model.shapes import TWO_PI
 
 
 def wrap_pos(x: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Compiled inner loops of one DIMT-RRT extension (Algorithm 1, lines 7–8).
 
 An extension follows the DIMT path from ``x_nearest`` toward ``x_rand``: per dimension the
-three-piece profile of :func:`agent.dimt.fixed_time_1d` (accelerate, coast, decelerate) of the
+three-piece profile of :func:`core.planner.dimt.fixed_time_1d` (accelerate, coast, decelerate) of
+the
 synchronized duration ``T``. For a chunk of new nodes (offsets ``s_k`` along it, ``Δt`` apart)
 :func:`chunk_states` gives in one call the nodes' states and every configuration line 8 must
 check: the edge sweep from the previous node, at most ``δt`` apart, and each node's
@@ -16,9 +17,9 @@ import math
 import numba
 import numpy as np
 
-from agent.dimt import profile_state_1d
-from world.jit import R1, R2, njit
-from world.trajectory import brake_position
+from core.model.jit import R1, R2, njit
+from core.model.trajectory import brake_position
+from core.planner.dimt import profile_state_1d
 
 _F2 = numba.float64[:, :]
 

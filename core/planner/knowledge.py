@@ -1,6 +1,6 @@
 """What one robot knows of the world: the obstacles ``O`` (known at start, sensed, or relayed).
 
-It starts from the scenario's ``known = true`` obstacles only (:func:`world.mission.team_view`)
+It starts from the scenario's ``known = true`` obstacles only (:func:`core.model.mission.team_view`)
 and grows with every obstacle sensed in range or received as ``O_new`` (Algorithm 2, line 7;
 Algorithm 3, line 10). Each change rebuilds the collision checker the planner uses.
 """
@@ -9,10 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from world.collision import CollisionChecker
-from world.config import Scenario
-from world.geometry import Obstacle
-from world.messages import same_obstacle
+from core.model.collision import CollisionChecker
+from core.model.config import Scenario
+from core.model.geometry import Obstacle, same_obstacle
 
 
 class Knowledge:

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from world.collision import CollisionChecker
-from world.perimeter import phi_error, radius_errors, winding
-from world.shapes import Shape
+from core.model.collision import CollisionChecker
+from core.model.perimeter import phi_error, radius_errors, winding
+from core.model.shapes import Shape
 
 
 @dataclass

@@ -9,7 +9,7 @@ on a shape in state ``(q, q̇)`` taken from the committed plan ``τ``::
     ρ̇* = ∂g/∂φ · φ̇_i + ∂g/∂q_C · q̇_C
 
 with ``u = [cos φ, sin φ]``, ``u⊥ = [−sin φ, cos φ]``, ``Ṙ(θ) u = θ̇ R(θ) u⊥`` and ``φ̄_i`` the
-mean angle of the two ring neighbours taken on the circle (:func:`world.perimeter.phi_error`).
+mean angle of the two ring neighbours taken on the circle (:func:`core.model.perimeter.phi_error`).
 The command is saturated at the robot's speed limit (direction kept).
 """
 
@@ -21,8 +21,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from world.perimeter import phi_error, radius_errors, ring_slack
-from world.shapes import TWO_PI, Ellipse, EllipseFixedArea, Shape, rotation
+from core.model.config import Scenario
+from core.model.perimeter import phi_error, radius_errors, ring_slack
+from core.model.shapes import TWO_PI, Ellipse, EllipseFixedArea, Shape, rotation
 
 _atan2, _power = np.arctan2, np.power  # numpy's (they differ from libm's in the last bit)
 
@@ -56,7 +57,7 @@ def control(shape: Shape, p, phi_prev, phi_next, q, qd, gains: Gains,
     """Velocity ``w_i`` of Eq. 8 for robots at ``p (..., 2)`` with neighbour angles given.
 
     ``n``: the number of robots on the ring (sets the gap slack of
-    :func:`world.perimeter.phi_error`); None for plain ``wrap₊``.
+    :func:`core.model.perimeter.phi_error`); None for plain ``wrap₊``.
     """
     p = np.asarray(p, float)
     q = np.asarray(q, float)
@@ -120,7 +121,7 @@ def command(shape: Shape, p, phi_prev: float, phi_next: float, q, qd, gains: Gai
     by = -st * dx + ct * dy
     rho = float(np.hypot(bx, by))
     phi = float(_atan2(by, bx)) % TWO_PI
-    # world.perimeter.phi_error
+    # core.model.perimeter.phi_error
     sl = ring_slack(n)
     e_phi = 0.5 * (((float(phi_next) - phi + sl) % TWO_PI - sl)
                    - ((phi - float(phi_prev) + sl) % TWO_PI - sl))
@@ -153,3 +154,9 @@ def command(shape: Shape, p, phi_prev: float, phi_next: float, q, qd, gains: Gai
         wx, wy = wx * k, wy * k
     d_rho = rho - rho_star
     return OneCommand(np.array([wx, wy]), 0.5 * d_rho * d_rho, d_rho / rho_star, e_phi)
+
+
+def gains_of(scen: Scenario) -> Gains:
+    """Controller gains ω, K_ρ, K_φ and the robot speed limit of the scenario's team."""
+    t = scen.team
+    return Gains(omega=t.omega, k_rho=t.k_rho, k_phi=t.k_phi, v_max=t.v_max)
