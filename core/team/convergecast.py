@@ -1,0 +1,103 @@
+"""The bid convergecast, pure: a round's bids travel to the holder as one bundle per robot.
+
+A bid goes to the holder along the shorter way round the ring. When a neighbour's bids come
+through me, one bundle goes on with theirs and mine: I hold mine for theirs (bounded), or
+theirs came first and wait for mine. Every method returns the :class:`TellBids` to send to a
+neighbour; the caller does the I/O. Neighbours are passed in (they change with rewires).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from core.team.ring import on_way
+
+Neighbours = tuple[int | None, int | None]
+Bodies = dict[int, dict[str, Any]]  # robot -> its bid body
+
+
+@dataclass(frozen=True)
+class TellBids:
+    """Tell ``bids`` (for holder ``to``) to my neighbour ``nb``."""
+
+    nb: int
+    to: int
+    bids: Bodies
+
+
+@dataclass
+class _Bundle:
+    """Bids of a round on their way to holder ``to``, held until ``deadline``: mine, waiting
+    for the bundle of the neighbour ``behind`` me, or that bundle, come before my own bid."""
+
+    to: int
+    bids: Bodies
+    behind: int
+    deadline: float
+
+
+class Convergecast:
+    """The bundles robot ``me`` holds, by round."""
+
+    def __init__(self, me: int, roster: Sequence[int]) -> None:
+        self.me = me
+        self.roster = list(roster)
+        self._bundles: dict[int, _Bundle] = {}
+        self.bid_round = -1  # the last round I bid in
+        self.timeouts = 0  # bundles that went on without the bids behind them
+
+    def behind(self, to: int, nbs: Neighbours) -> int | None:
+        """My neighbour whose way to robot ``to`` passes through me, if any."""
+        for nb in nbs:
+            if nb is not None and nb != to and on_way(self.roster, nb, to, self.me):
+                return nb
+        return None
+
+    def _pass(self, to: int, bids: Bodies, nbs: Neighbours) -> list[TellBids]:
+        """To my neighbour toward holder ``to`` (the holder itself, at the end)."""
+        for nb in nbs:
+            if nb is not None and (nb == to or on_way(self.roster, self.me, to, nb)):
+                return [TellBids(nb, to, bids)]
+        return []
+
+    def send(self, rnd: int, to: int, mine: dict[str, Any], nbs: Neighbours,
+             deadline: float) -> list[TellBids]:
+        """My bid of round ``rnd`` for holder ``to``."""
+        self.bid_round = max(self.bid_round, rnd)
+        own = {self.me: mine}
+        behind = self.behind(to, nbs)
+        held = self._bundles.pop(rnd, None)
+        if held is not None and held.to == to and held.behind == behind:
+            return self._pass(to, {**held.bids, **own}, nbs)  # theirs came first
+        out = [] if held is None else self._pass(held.to, held.bids, nbs)
+        if behind is None:  # nobody's bids come through me
+            return out + self._pass(to, own, nbs)
+        self._bundles[rnd] = _Bundle(to, own, behind, deadline)
+        return out
+
+    def on_bundle(self, to: int, bodies: Bodies, rounds: set[int], via: int, nbs: Neighbours,
+                  deadline: float) -> list[TellBids]:
+        """A bundle for holder ``to`` (not me) from neighbour ``via``: on it goes, with my own
+        bids when I was waiting for it, or held for mine when it came first."""
+        rnd = next(iter(rounds)) if len(rounds) == 1 else None
+        held = None if rnd is None else self._bundles.get(rnd)
+        if held is not None and rnd is not None and held.behind == via and held.to == to:
+            del self._bundles[rnd]  # I was waiting for it
+            return self._pass(to, {**bodies, **held.bids}, nbs)
+        if (held is None and rnd is not None and rnd > self.bid_round
+                and via == self.behind(to, nbs)):
+            # here before my own bid of that round (my tick is behind theirs): wait for it
+            self._bundles[rnd] = _Bundle(to, bodies, via, deadline)
+            return []
+        return self._pass(to, bodies, nbs)
+
+    def expire(self, now: float, nbs: Neighbours) -> list[TellBids]:
+        """Bundles whose wait is over go on without the bids behind them (they are late)."""
+        out: list[TellBids] = []
+        for rnd in [r for r, b in self._bundles.items() if now >= b.deadline]:
+            b = self._bundles.pop(rnd)
+            self.timeouts += 1
+            out += self._pass(b.to, b.bids, nbs)
+        return out

@@ -1,0 +1,319 @@
+"""A robot as a member of the planning team (Algorithms 2 and 3), over a transport port.
+
+It ties the pure parts together: the tree and its rounds (:class:`~core.planner.rounds.
+RoundPlanner`), the token (:class:`~core.team.protocol.TokenState`), the bid convergecast
+(:class:`~core.team.convergecast.Convergecast`) and the plan book
+(:class:`~core.team.planbook.PlanBook`), and carries out the actions they return: relay a plan,
+a bid bundle, a winner, an obstacle or a failure; report a plan to the world. Team-wide
+messages arrive by relay: ``τ_new`` is adopted when its id is newer; ``O_new`` extends ``O``;
+``failure`` updates the membership view; bids and winners drive the token. A robot that senses
+an obstacle blocking ``τ`` commits the emergency stop itself. Every message is validated; a bad
+one is dropped and counted by the caller and never changes the plan.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from core.model.config import Scenario
+from core.model.geometry import Obstacle
+from core.model.mission import robot_seed, token_holder
+from core.model.trajectory import Plan
+from core.planner.knowledge import Knowledge
+from core.planner.planning import first_plan
+from core.planner.rounds import RoundPlanner
+from core.team.clock import Lockstep, Realtime
+from core.team.convergecast import Convergecast, TellBids
+from core.team.planbook import PlanBook
+from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from core.team.transport import Transport
+from core.wire import messages as msg
+from core.wire.codec import DropReason, WireError
+from core.wire.messages import PlanId, PlanLimits
+
+
+@dataclass
+class RobotStats:
+    ticks: int = 0
+    skipped_ticks: int = 0
+    nb_timeouts: int = 0
+    plans_adopted: int = 0
+    plans_late: int = 0
+    commits: int = 0
+    estops: int = 0
+    bids: int = 0  # rounds that ended with an improvement of mine
+    rounds: int = 0
+    resends: int = 0
+    obstacles_sensed: int = 0
+    obstacles_learnt: int = 0
+    iterations: int = 0
+    bundle_timeouts: int = 0  # bids that went on without the rest of their round's bundle
+    rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
+
+
+class Member:
+    """Robot ``net.me``'s planning: rounds, token, bids, commits; ``t`` is set per tick."""
+
+    def __init__(self, scen: Scenario, net: Transport, clock: Lockstep | Realtime, *,
+                 seed: int, planner_seed: int, stats: RobotStats,
+                 event: Callable[..., None]) -> None:
+        self.scen, self.net, self.clock, self.stats = scen, net, clock, stats
+        self.event = event
+        self.me = net.me
+        self.roster = list(net.roster)
+        self.holder = token_holder(seed, self.roster)
+        self.limits = PlanLimits.of(scen.shape)
+        self.knowledge = Knowledge(scen)
+        seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
+        self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
+        self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
+        self.book = PlanBook(self.me)
+        self.cast = Convergecast(self.me, self.roster)
+        self.failed: set[int] = set()
+        self.t: float | None = None  # mission time of the last tick
+        self.started = False
+        self.on_announced: Callable[[], None] | None = None  # (fault injection: I won)
+        self.service: Callable[[], None] = lambda: None  # during a long first plan
+        self._next_round = 0.0
+        self._bid_wall: dict[int, float] = {}
+        self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
+        self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
+
+    @property
+    def plan(self) -> Plan | None:
+        return self.book.plan
+
+    @property
+    def lead(self) -> float:
+        """Time (s) from a commit to its switch that lets every robot hold the plan first."""
+        return self.clock.lead(list(self._latency))
+
+    # ------------------------------------------------------------------ first plan, rounds
+
+    def maybe_first_plan(self) -> None:
+        """The token holder plans τ from x_0 and relays it (motion starts once all hold it)."""
+        if not (self.started and self.proto.has_token and self.plan is None):
+            return
+        last = [0.0]
+
+        def progress(done: int) -> None:
+            self.service()  # keep the transport serviced
+            if self.clock.now() - last[0] > 1.0:
+                last[0] = self.clock.now()
+                self.event("planning", iterations=done)
+
+        plan, iters, wall = first_plan(self.rounds.tree, self.scen, 0.0, progress)
+        self.stats.iterations += iters
+        if plan is None:
+            self.event("no_plan", iterations=iters, wall=wall)
+            return
+        self.commit(plan, "first", t_switch=plan.t0, iterations=iters, wall=wall)
+
+    def round(self, t: float) -> None:
+        """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""
+        round_s = self.scen.planner.round
+        if t + 1e-9 < self._next_round:
+            return
+        assert self.plan is not None
+        rnd = int(round(t / round_s))
+        self._next_round = (rnd + 1) * round_s
+        cand = None
+        if self.rounds.rnd >= 0:
+            self.stats.iterations += self.clock.round_end_growth(self.rounds)
+            cand = self.rounds.finish(self.plan, t, self.lead)
+        self.stats.rounds += 1
+        if cand is not None:
+            self.stats.bids += 1
+        self.book.offer(rnd, cand)
+        self.rounds.start(self.plan, self.book.id, t, rnd, self.lead)
+        now = self.clock.now()
+        alive = [r for r in self.roster if r not in self.failed]
+        acts = self.proto.end_round(rnd, self.book.id, None if cand is None else cand.cost,
+                                    self.rounds.cost(self.plan), alive, t=t,
+                                    deadline=now + self.clock.bid_wait())
+        self._bid_wall[rnd] = now
+        self._bid_wall = {r: w for r, w in self._bid_wall.items() if r >= rnd - 4}
+        self.do(acts)
+
+    def do(self, actions: list[Action]) -> None:
+        """Carry out what the token protocol asks."""
+        for a in actions:
+            if isinstance(a, SendBid):
+                if a.to is not None:
+                    self._tell(self.cast.send(a.bid.round, a.to, a.bid.to_body(),
+                                              self.net.neighbours, self._bundle_deadline()))
+            elif isinstance(a, SendWinner):
+                self.net.relay(msg.WINNER, a.winner.to_body())
+                if a.winner.winner != self.me:
+                    self.proto.arm_retry(self.t or 0.0)
+                    self._await = (a.winner.winner, self.book.id,
+                                   self.clock.now() + self.clock.cfg.nb_wait)
+            elif isinstance(a, Commit):
+                self._commit_candidate(a.round)
+                self.maybe_first_plan()  # a regenerated token before the first plan
+            elif isinstance(a, Event):
+                self.event(a.kind, **a.fields)
+
+    def expire(self, now: float) -> None:
+        """Time-outs: bundles that waited long enough go on; the holder decides its round."""
+        waited = self.cast.expire(now, self.net.neighbours)
+        self.stats.bundle_timeouts += len(waited)
+        self._tell(waited)
+        self.do(self.proto.expire(now))
+
+    def protocol_busy(self, now: float) -> bool:
+        """Lockstep: the holder is deciding a round, or waits for its winner's τ_new."""
+        if self.proto.collecting:
+            return True
+        if self._await is not None:
+            winner, base, deadline = self._await
+            if now < deadline and winner not in self.failed and self.book.id == base:
+                return True
+            self._await = None
+        return False
+
+    # ------------------------------------------------------------------ commit, adopt, e-stop
+
+    def _commit_candidate(self, rnd: int) -> None:
+        """Commit my τ* of round ``rnd`` (I won it) if it still applies."""
+        cand, why = self.book.take(rnd, self.t, self.scen.world.dt, self.knowledge.checker)
+        if cand is None:
+            if why != "none":
+                self.event("candidate_dropped", round=rnd, why=why)
+            return
+        self.commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
+
+    def check_blocked(self, why: str, **info: Any) -> None:
+        """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""
+        t = self.t if self.t is not None else 0.0
+        b = self.book.check_blocked(self.knowledge, t, self.lead, self.scen.world.dt,
+                                    self.scen.shape.a_max)
+        if b is None:
+            return
+        if b.stop is None:  # already braking as hard as it can
+            pid = self.book.id
+            self.event("estop_blocked", plan=pid.to_wire() if pid else None,
+                       collision_at=b.t_hit)
+            return
+        self.stats.estops += 1
+        self.event("estop", why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
+        self.commit(b.stop, "estop", t_switch=b.t_switch, why=why)
+
+    def commit(self, plan: Plan, reason: str, *, t_switch: float, **info: Any) -> None:
+        """Relay τ_new around the ring and follow it."""
+        pid = self.book.next_id(self.proto.epoch)
+        body = msg.plan_body(pid, plan, base=self.book.id, t_switch=t_switch, reason=reason)
+        try:  # what the others will check: a plan they would drop is never committed
+            msg.parse_plan_msg(body, self.roster, self.limits)
+        except WireError as err:
+            self.event("plan_invalid", plan=pid.to_wire(), reason=reason, why=str(err)[:120])
+            return
+        old = None if self.plan is None else self.rounds.cost(self.plan)
+        improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
+        self.net.relay(msg.PLAN, body)
+        self.stats.commits += 1
+        self.event("plan_committed", plan=pid.to_wire(), author=self.me, cost=plan.cost(),
+                   reason=reason, improvement=improvement, t_switch=t_switch, **info)
+        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason)
+
+    def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
+               t_switch: float, reason: str) -> None:
+        self.book.adopt(pid, plan, body, reason)
+        self.stats.plans_adopted += 1
+        self.net.send_world(msg.PLAN_REPORT, msg.plan_report_body(
+            pid, plan, t_switch=t_switch, at=self.clock.now(), hops=hops))
+        if self.t is not None and t_switch < self.t - 1e-9:
+            self.stats.plans_late += 1
+            self.event("plan_late", plan=pid.to_wire(), late=self.t - t_switch)
+        if self.rounds.rnd >= 0:  # my tree was rooted on the old τ: restart the round on τ_new
+            self.rounds.start(plan, pid, self.rounds.t_round, self.rounds.rnd, self.lead)
+        if pid.author != self.me and self.t is not None:
+            self.check_blocked("plan_adopted", plan=pid.to_wire())
+
+    def sense(self, obs: tuple[Obstacle, ...] | None) -> None:
+        """The obstacles in range: a new one is learnt, relayed as ``O_new`` and checked."""
+        if obs is None:
+            return
+        fresh = self.rounds.learn(obs)
+        if not fresh:
+            return
+        self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
+        for o in fresh:
+            self.stats.obstacles_sensed += 1
+            self.event("obstacle_sensed", obstacle=o.id, relayed=True)
+        if self.plan is not None:
+            self.check_blocked("obstacle_sensed", obstacles=[o.id for o in fresh])
+
+    def sync(self, states: dict[int, msg.State], my_k: int) -> None:
+        """Anti-entropy: re-relay τ to a neighbour that missed it (:meth:`PlanBook.resends`)."""
+        for _ in range(self.book.resends(states, self.clock.now(), my_k)):
+            self.stats.resends += 1
+            assert self.book.body is not None
+            self.net.relay(msg.PLAN, self.book.body)
+
+    # ------------------------------------------------------------------ relays
+
+    def on_relay(self, r: Any) -> None:
+        if r.kind == msg.PLAN:
+            pm = msg.parse_plan_msg(r.body, self.roster, self.limits)
+            if self.book.newer(pm.id):
+                self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
+                            reason=pm.reason)
+        elif r.kind == msg.OBSTACLES:
+            fresh = self.rounds.learn(msg.parse_obstacles(r.body))
+            if fresh:
+                self.stats.obstacles_learnt += len(fresh)
+                self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
+        elif r.kind == msg.FAILURE:
+            self.failed.add(msg.parse_failure(r.body, self.roster).robot)
+        elif r.kind == msg.BIDS:
+            self._on_bids(r)
+        elif r.kind == msg.WINNER:
+            w = msg.parse_winner(r.body, self.roster)
+            if (self.on_announced is not None and w.winner == self.me
+                    and not self.proto.has_token):
+                self.on_announced()  # before committing: the token dies with me
+            sent = self._bid_wall.pop(w.round, None)
+            if sent is not None and w.epoch == self.proto.epoch:
+                self._latency.append(self.clock.now() - sent)
+            self.do(self.proto.on_winner(w))  # (it re-checks my ring gap for a dead holder)
+        else:
+            raise WireError(DropReason.UNKNOWN_KIND, r.kind)
+
+    def _on_bids(self, r: Any) -> None:
+        """A bundle from the neighbour behind me: every bid in it is for the holder and for
+        the robots on the way (they learn the newest winner from it); then it goes on."""
+        bundle = msg.parse_bids(r.body, self.roster)
+        for sender, bid in bundle.bids:
+            self.do(self.proto.on_bid(bid, sender))
+        if bundle.to == self.me:
+            return
+        bodies = {int(rid): body for rid, body in r.body["bids"]}
+        rounds = {bid.round for _, bid in bundle.bids}
+        self._tell(self.cast.on_bundle(bundle.to, bodies, rounds, r.via, self.net.neighbours,
+                                       self._bundle_deadline()))
+
+    def _bundle_deadline(self) -> float:
+        return self.clock.now() + self.clock.bundle_wait()
+
+    def _tell(self, tells: list[TellBids]) -> None:
+        for tb in tells:
+            with contextlib.suppress(ValueError):  # (a rewire took it away just now)
+                self.net.tell(tb.nb, msg.BIDS, msg.bids_body(tb.to, list(tb.bids.items())))
+
+    def on_failure(self, ev: Any) -> None:
+        """A neighbour is gone (or back): relay ``failure`` for it and any the walk skipped."""
+        if ev.cause in msg.FAILURE_CAUSES:
+            # the robot that went, and any the walk skipped: the ring routes around them all
+            for rid in dict.fromkeys([ev.robot, *self.net.gap()]):
+                if rid not in self.failed:
+                    self.failed.add(rid)
+                    self.net.relay(msg.FAILURE, msg.failure_body(rid, ev.cause))
+        else:
+            self.failed.discard(ev.robot)
+        self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))

@@ -1,0 +1,356 @@
+"""One robot's decision loop, pure of I/O: a loop body over what a poll of its transport brings.
+
+The robot knows the scenario as the team does (known obstacles only), its own noisy position
+(from the world, every tick) and what its two ring neighbours publish. Per tick ``k`` at
+mission time ``t``:
+
+1. take the world's tick: the noisy position ``p̂_i`` and the obstacles in sensing range; an
+   obstacle it did not know is learnt and relayed as ``O_new`` (Algorithm 2, line 7);
+2. at a round boundary, end the round (the token holder commits its ``τ*`` if it is cheaper:
+   line 10) and re-root the tree at ``τ.next_node()`` (line 21);
+3. publish its state ``φ_i`` (its angle around ``τ(t)``) and its plan id to its neighbours;
+4. read its neighbours' ``φ_{i−1}, φ_{i+1}``, run the controller (Eq. 8–10) and answer the
+   world with the velocity command ``w_i``;
+5. until the next tick, grow its DIMT-RRT tree.
+
+When and how long it waits, and when the tree grows, is the clock's
+(:mod:`core.team.clock`); the planning team work is the :class:`~core.team.member.Member`'s.
+Switch times: a plan committed at mission time ``t`` takes effect at ``t_switch >= t + lead``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import traceback
+from typing import Any
+
+import numpy as np
+
+from core.model.config import Scenario
+from core.model.perimeter import wrap_pos
+from core.team.clock import RobotConfig, TimeSource, make_clock
+from core.team.controller import command, gains_of
+from core.team.member import Member, RobotStats
+from core.team.neighbourhood import Neighbourhood, angles
+from core.team.transport import Transport
+from core.wire import messages as msg
+from core.wire.codec import DropReason, Message, WireError
+
+HELLO_PERIOD = 0.2  # s, until the first tick
+REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still waits for it
+HEARTBEAT_PERIOD = 0.1  # s, state published before the first tick (links get confirmed)
+
+
+class RobotCore:
+    """The decision loop of robot ``net.me``: call :meth:`step` with each poll's batch."""
+
+    def __init__(self, scen: Scenario, net: Transport, *, seed: int, planner_seed: int,
+                 cfg: RobotConfig | None = None, time: TimeSource | None = None,
+                 viz: Any = None, pid: int = 0) -> None:
+        self.viz = viz  # Rerun logging of my view (None: off)
+        self.scen, self.net, self.pid = scen, net, pid
+        self.me = net.me
+        self.roster = list(net.roster)
+        self.cfg = cfg or RobotConfig()
+        self.clock = make_clock(scen, self.cfg, time)
+        self.shape = scen.shape.shape
+        self.gains = gains_of(scen)
+        self.stats = RobotStats()
+        self.team = Member(scen, net, self.clock, seed=seed, planner_seed=planner_seed,
+                           stats=self.stats, event=self.event)
+        self.team.service = lambda: self._backlog.append(self.net.poll(0.0))
+        self.nbh = Neighbourhood(self.roster, net.drops)
+        self.stop_reason: str | None = None
+        self.exit = False  # the world said exit
+        self.ticking = False
+        self.last_tick_wall = self.clock.now()
+        self._last_k = -1
+        self._tick: msg.Tick | None = None
+        self._tick_q: np.ndarray | None = None
+        self._tick_qd: np.ndarray | None = None
+        self._phi = 0.0
+        self._state: dict[str, Any] | None = None  # my latest state body
+        self._republish_at = 0.0
+        self._nb_deadline = 0.0
+        self._next_hello = 0.0
+        self._next_heartbeat = 0.0
+        self._backlog: list[Any] = []
+
+    # ------------------------------------------------------------------------------- loop
+
+    def step(self, res: Any) -> None:
+        """One turn of the loop: what the poll brought, then what is due."""
+        while self._backlog:
+            self._handle(self._backlog.pop(0))
+        self.nbh.update(res.states)
+        self._handle(res)
+        if self.nbh.newly_confirmed(self.net.neighbours, self.net.link_confirmed):
+            self._republish()
+        self._housekeeping()
+        now = self.clock.now()
+        self.team.expire(now)
+        if self._tick is not None:
+            self._try_finish_tick()
+        elif self.clock.window_work(now):
+            self._due_round()  # (realtime: the window is open)
+        elif self._can_grow():
+            self.stats.iterations += self.clock.grow(self.team.rounds)
+
+    def poll_timeout(self) -> float:
+        """How long to wait for the next message: a message wakes the loop anyway."""
+        c = self.clock
+        now = c.now()
+        if self._tick is not None:  # waiting for neighbours' states, until the deadline
+            if c.lockstep and self.team.protocol_busy(now):
+                return 0.01
+            return min(0.05, max(0.0, self._nb_deadline - now))
+        if self._can_grow():
+            return 0.0
+        wait = c.grow_start - now  # realtime: until my tree's window opens
+        opens = c.round_at is not None or c.grow_start < c.grow_deadline
+        return min(0.05, wait) if 0 < wait and opens else 0.05
+
+    def _handle(self, res: Any) -> None:
+        """Rewires, then relays and the world's messages (the clock says which first).
+
+        In ``realtime`` a tick's answer cannot wait, the relays that came with it can: the
+        command of tick ``k`` follows ``τ(t_k)``, and a ``τ_new`` switches at ``t_k + dt`` at
+        the earliest. In ``lockstep`` relays come first, so the outcome does not depend on how
+        messages were batched.
+        """
+        for ev in res.rewires:
+            self._on_rewire(ev)
+        if self.clock.relays_first:
+            self._handle_relays(res.relays)
+        self._handle_world(res.world)
+        if not self.clock.relays_first:
+            self._handle_relays(res.relays)
+
+    def _handle_relays(self, relays: list[Any]) -> None:
+        if relays:
+            with self.clock.on_tree_credit():  # planning work too (bids, winner, τ_new)
+                for r in relays:
+                    self._guarded(self.team.on_relay, r)
+
+    def _handle_world(self, world: list[Message]) -> None:
+        ticks: list[msg.Tick] = []
+        for m in world:
+            if m.sender != msg.WORLD:
+                self.net.drops.add(DropReason.WRONG_SENDER)
+                continue
+            self._guarded(self._on_world, m, ticks)
+        if ticks:
+            newest = max(ticks, key=lambda tk: tk.k)
+            self.stats.skipped_ticks += len(ticks) - 1
+            self._guarded(self._on_tick, newest)
+
+    def _guarded(self, fn: Any, *args: Any) -> None:
+        """Run a message handler: a bad message is dropped and counted, never raised."""
+        try:
+            fn(*args)
+        except WireError as err:
+            self.net.drops.add(err.reason)
+            if fn == self.team.on_relay:
+                self.stats.rejected[args[0].kind] += 1
+        except Exception:  # a bug must not take the robot down: count it and say where
+            self.net.drops.add("handler_error")
+            traceback.print_exc(file=sys.stderr)
+
+    def _republish(self) -> None:
+        if self._state is not None:
+            self.net.publish_state(self._state)
+
+    def _publish_state(self, k: int, phi: float | None) -> None:
+        self._state = msg.state_body(k, phi, self.team.book.id)
+        self.net.publish_state(self._state)
+
+    def _housekeeping(self) -> None:
+        now = self.clock.now()
+        if (self.clock.lockstep and self.ticking and self._tick is None
+                and self._state is not None and now >= self._republish_at):
+            # States are sent with Zenoh's DROP policy (the newest supersedes a lost one); one
+            # lost in a burst of relays would leave a neighbour waiting for it until its
+            # --nb-wait: while the world waits for somebody, say it again. (In realtime nobody
+            # waits for a state: the next tick's supersedes it within dt.)
+            self.net.publish_state(self._state)
+            self._republish_at = now + REPUBLISH_PERIOD
+        if self.ticking:
+            return
+        if now >= self._next_hello:
+            self._next_hello = now + HELLO_PERIOD
+            linked = self.net.ready() and self.net.confirmed()
+            self.net.send_world(msg.HELLO, msg.hello_body(
+                self.net.incarnation, self.pid, linked=linked, started=self.team.started))
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + HEARTBEAT_PERIOD
+            self._publish_state(-1, None)
+            self.team.sync(self.nbh.states(self.net.neighbours), self._last_k)
+
+    # ------------------------------------------------------------------------------- world
+
+    def _on_world(self, m: Any, ticks: list[msg.Tick]) -> None:
+        if m.kind == msg.TICK:
+            ticks.append(msg.parse_tick(m.body))
+        elif m.kind == msg.START:
+            start = msg.parse_start(m.body, self.roster)
+            if start.holder != self.team.holder:
+                raise WireError(DropReason.BAD_BODY, "start names another token holder")
+            if not self.team.started:
+                self.team.started = True
+                self.team.maybe_first_plan()
+        elif m.kind == msg.STOP:
+            self.stop_reason = msg.parse_stop(m.body)
+        elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
+            self.stop_reason, self.exit = self.stop_reason or "exit", True
+        else:
+            raise WireError(DropReason.UNKNOWN_KIND, m.kind)
+
+    def _on_tick(self, tick: msg.Tick) -> None:
+        if tick.k <= self._last_k:
+            return
+        if self._tick is not None:
+            self.stats.skipped_ticks += 1
+        self._due_round()  # (realtime: my state of the last tick, if its window did not open)
+        c, team = self.clock, self.team
+        self.ticking = True
+        self._last_k, team.t = tick.k, tick.t
+        self.last_tick_wall = c.now()
+        self.stats.ticks += 1
+        c.observe(tick.k, tick.late, self.last_tick_wall)
+        after = not c.lockstep and team.plan is not None
+        if not after:
+            team.sense(tick.obs)
+        if team.plan is None:  # the world only ticks once every robot holds τ; be safe
+            self.net.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
+            return
+        if c.lockstep:  # (realtime: once the tick is answered, in the tree's window)
+            team.round(tick.t)
+        q, qd, _ = team.plan.state(np.array(tick.t))
+        _, phi = self.shape.to_body(tick.p, q)
+        self._phi = float(phi)
+        if c.lockstep:  # (my neighbours wait for it before they answer; in realtime it
+            self._publish_state(tick.k, self._phi)  # goes out in my tree's window)
+        self._tick, self._tick_q, self._tick_qd = tick, q, qd
+        self._nb_deadline = c.now() + c.nb_wait()
+        self._republish_at = c.now() + REPUBLISH_PERIOD
+        self._try_finish_tick()
+        if after:  # realtime, once the tick is answered (an e-stop switches at t_k + dt at
+            team.sense(tick.obs)  # the earliest)
+
+    def _try_finish_tick(self) -> None:
+        """Answer the pending tick once both neighbours' states of it are in (or time is up)."""
+        tick, team, c = self._tick, self.team, self.clock
+        assert tick is not None and team.plan is not None
+        nbs = [r for r in dict.fromkeys(self.net.neighbours) if r is not None]
+        waiting, latest = self.nbh.waiting(nbs, tick.k)
+        now = c.now()
+        if waiting and now < self._nb_deadline:
+            if now >= self._republish_at:
+                # A neighbour wired in after this tick's state went out (a rewire races the
+                # declaration of its subscriber) would otherwise never get it: say it again.
+                self._republish()
+                self._republish_at = now + REPUBLISH_PERIOD
+            return
+        if c.lockstep and team.protocol_busy(now):
+            return  # the holder decides the round (and sees τ_new out) within the tick
+        self.nbh.timed_out(waiting, latest)
+        self.stats.nb_timeouts += len(waiting)
+        if waiting and c.lockstep:  # (in realtime nobody waits: not worth an event)
+            self.event("nb_timeout", robots=waiting, k=tick.k)
+        angle = angles(latest)
+        prev, nxt = self.net.neighbours
+        a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
+        cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
+                      self.gains, n=len(self.roster) - len(team.failed))
+        self.net.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, team.book.id))
+        if self.viz is not None:
+            self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
+                          (a_prev, a_next), (prev, nxt), team.rounds.tree)
+        self._tick = None
+        # (realtime: the round's end, the next root and the bids wait for the tree's window:
+        # every robot reaches a boundary on the same tick, and that tick's answers share the
+        # cores)
+        c.defer(tick.t, tick.k)
+        team.sync(self.nbh.states(self.net.neighbours), self._last_k)
+        c.answered(tick.k, c.now(), len(self.roster) - len(team.failed))
+
+    def _due_round(self) -> None:
+        """Realtime: what the last answered tick left for the tree's window, if still to do.
+
+        First my state of that tick: my neighbours use it at the next tick, and nobody waits
+        for it. Then the round boundary work, paid from the tree's credit, started only before
+        the window's end (else the next tick's answer would wait for it: the next tick's
+        window ends the same round)."""
+        c = self.clock
+        if c.state_k is not None:
+            k, c.state_k = c.state_k, None
+            self._publish_state(k, self._phi)
+        if c.round_at is not None and c.now() < c.grow_deadline:
+            t, c.round_at = c.round_at, None
+            with c.on_tree_credit():
+                self.team.round(t)
+
+    def _can_grow(self) -> bool:
+        rounds = self.team.rounds
+        if rounds.t_root is None or self.team.plan is None:
+            return False
+        return self.clock.can_grow(self.clock.now())
+
+    def _on_rewire(self, ev: Any) -> None:
+        """A neighbour is gone (or back): report it, relay ``failure``, tell the new one.
+
+        The new neighbour may have missed my state of this tick; publishing it again here,
+        and once more when it shows it is wired to me, gets it there.
+        """
+        self._republish()
+        self.event("rewire", robot=ev.robot, cause=ev.cause, old=list(ev.old),
+                   new=list(ev.new), seen_at=ev.seen_at, done_at=ev.done_at,
+                   latency=ev.latency)
+        self.nbh.forget(ev.robot)
+        self.team.on_failure(ev)
+
+    # ------------------------------------------------------------------------------- output
+
+    def event(self, kind: str, **fields: Any) -> None:
+        t = -1.0 if self.team.t is None else self.team.t
+        self.net.send_world(msg.EVENT, msg.event_body(kind, t, **fields))
+        if self.viz is not None:
+            self.viz.event(kind, t, fields)
+
+    def report(self) -> dict[str, Any]:
+        """The robot's side of its report (the shell adds the process and the network)."""
+        team = self.team
+        proto, book, tree = team.proto, team.book, team.rounds.tree
+        return {
+            "robot": self.me,
+            "initial_holder": team.holder == self.me,
+            "token": {"epoch": proto.epoch, "holder": proto.holder, "stale": proto.stale},
+            "stop_reason": self.stop_reason,
+            "plan": None if book.id is None else book.id.to_wire(),
+            "plan_digest": None if book.plan is None else book.plan.digest(),
+            "failed": sorted(team.failed),
+            "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
+                      "rejected": dict(self.stats.rejected),
+                      "tree_backoffs": self.clock.backoffs,  # (realtime: late ticks)
+                      "tree_refills": tree.stats.refills,
+                      "tree_refills_reused": tree.stats.refills_reused},
+            "tree": tree.edge_sample().round(3).tolist(),  # (x, y) edges, for reports
+        }
+
+
+def neighbour_angles(phi: float, a_prev: float | None,
+                     a_next: float | None) -> tuple[float, float]:
+    """Neighbour angles for Eq. 10; a missing one is mirrored so that it adds no error.
+
+    With one neighbour missing, the other is mirrored through ``φ_i``; with both missing
+    (alone) they sit at ``φ_i ± π``: ``e_φ = 0`` and the robot simply circulates at ω.
+    """
+    if a_prev is None and a_next is None:
+        return phi - math.pi, phi + math.pi
+    if a_prev is None:
+        assert a_next is not None
+        return phi - float(wrap_pos(a_next - phi)), a_next
+    if a_next is None:
+        return a_prev, phi + float(wrap_pos(phi - a_prev))
+    return a_prev, a_next
