@@ -78,7 +78,7 @@ class Member:
         self.t: float | None = None  # mission time of the last tick
         self.started = False
         self.on_announced: Callable[[], None] | None = None  # (fault injection: I won)
-        self.service: Callable[[], None] = lambda: None  # during a long first plan
+        self.service: Callable[[int], None] = lambda _done: None  # during a long first plan
         self._next_round = 0.0
         self._bid_wall: dict[int, float] = {}
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
@@ -102,7 +102,7 @@ class Member:
         last = [0.0]
 
         def progress(done: int) -> None:
-            self.service()  # keep the transport serviced
+            self.service(done)  # keep the transport serviced
             if self.clock.now() - last[0] > 1.0:
                 last[0] = self.clock.now()
                 self.event("planning", iterations=done)

@@ -59,7 +59,7 @@ class RobotCore:
         self.stats = RobotStats()
         self.team = Member(scen, net, self.clock, seed=seed, planner_seed=planner_seed,
                            stats=self.stats, event=self.event)
-        self.team.service = lambda: self._backlog.append(self.net.poll(0.0))
+        self.team.service = lambda _done: self._backlog.append(self.net.poll(0.0))
         self.nbh = Neighbourhood(self.roster, net.drops)
         self.stop_reason: str | None = None
         self.exit = False  # the world said exit
@@ -290,6 +290,11 @@ class RobotCore:
             t, c.round_at = c.round_at, None
             with c.on_tree_credit():
                 self.team.round(t)
+
+    def busy(self) -> bool:
+        """Whether a step would do something without a new message or time passing (a chunk
+        to grow, a batch taken while planning)."""
+        return bool(self._backlog) or (self._tick is None and self._can_grow())
 
     def _can_grow(self) -> bool:
         rounds = self.team.rounds
