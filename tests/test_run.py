@@ -42,7 +42,7 @@ import zenoh
 from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
-from core.model.config import Fault, load
+from core.model.config import Fault, Scenario, load
 from core.model.mission import token_holder
 from core.team.protocol import next_epoch
 from core.wire import codec as wire
@@ -69,19 +69,40 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 # harness
 
 
-def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0) -> tuple[dict, Path]:
-    """``ringfence sim`` of the small scenario (in-process), with these faults."""
-    sim = Simulation(dataclasses.replace(SCEN, faults=faults))
+def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
+           scen: Scenario = SCEN) -> tuple[dict, Path]:
+    """``ringfence sim`` of a scenario (the small one by default, in-process), with these
+    faults."""
+    sim = Simulation(dataclasses.replace(scen, faults=faults or scen.faults))
     summary = sim.run(settle=settle)
     path = tmp / f"sim-{uuid.uuid4().hex[:6]}.csv"
     write_metrics(path, sim.rows)
     return summary, path
 
 
+# Events the robots decide (not the transport's or the world's own), with every field but the
+# wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
+DECIDED = {"plan_committed", "estop", "estop_blocked", "obstacle_sensed", "candidate_dropped",
+           "round", "token_passed", "token_taken", "token_regenerated", "token_yielded"}
+WALL_FIELDS = {"wall", "iterations", "after_end"}
+
+
+def decided(events: list[dict[str, Any]]) -> list[str]:
+    return sorted(json.dumps({k: v for k, v in e.items() if k not in WALL_FIELDS},
+                             sort_keys=True) for e in events if e["kind"] in DECIDED)
+
+
 def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
     s = run.summary
-    for key in ("reached_goal", "collisions", "improvements", "robots_alive"):
+    for key in ("reached_goal", "collisions", "improvements", "estops", "robots_alive",
+                "plan_authors"):
         assert s[key] == sim[key], key
+    # the same committed plans: ids, authors, costs, switch times
+    commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
+                     for e in sim["events"] if e["kind"] == "plan_committed")
+    assert [(p["id"], p["id"][2], p["cost"], p["t_switch"]) for p in s["plans"]] == [
+        c[:4] for c in commits]
+    assert decided(s["events"]) == decided(sim["events"])
     for key in ("mission_time", "plan_cost", "min_clearance"):
         assert s[key] == pytest.approx(sim[key], abs=1e-9), key
     assert s["robots"].keys() == sim["robots"].keys()
@@ -187,6 +208,26 @@ def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
                              "queried": rep["queried_keys"]}, N)
     rewired = assert_rewired(run, victim, by={prev, nxt}, within=0.5)["rewired_by"]
     assert rewired[str(prev)]["new"][1] == nxt and rewired[str(nxt)]["new"][0] == prev
+
+
+@pytest.mark.timeout(400)
+@pytest.mark.parametrize(("config", "limit"), [("estop.toml", None), ("paper.toml", 30.0)])
+def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: str,
+                                       limit: float | None) -> None:
+    """Unknown obstacles sensed, relayed and braked for (an e-stop), then planned around: a
+    lockstep run and the sim decide the same (paper.toml: its first 30 s, the e-stop in)."""
+    path = ROOT / "configs" / config
+    run = runner.run(*(["--time-limit", str(limit)] if limit else []), config=path,
+                     timeout=350)
+    assert run.rc == (0 if limit is None else 1), run.stderr[-3000:]
+    run.no_timeouts()
+    scen = load(path)
+    if limit is not None:
+        scen = dataclasses.replace(scen, time_limit=limit)
+    sim, sim_metrics = sim_of(tmp_path, scen=scen)
+    assert_same_as_sim(run, sim, sim_metrics)
+    assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
+    assert any(e["kind"] == "obstacle_sensed" for e in sim["events"])
 
 
 def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:
