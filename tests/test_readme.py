@@ -41,7 +41,7 @@ PLACEHOLDER = re.compile(r"[<>*{}|]|\.\.\.")
 
 FENCE = re.compile(r"^```.*?^```", re.S | re.M)
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
-CODE = re.compile(r"`([^`\n]+)`")
+CODE = re.compile(r"`([^`\n]+(?:\n[^`\n]+)?)`")  # (a span may wrap once)
 DOTTED = re.compile(rf"^(?:{'|'.join(PACKAGES)})(?:\.[A-Za-z_]\w*)+$")
 
 
@@ -68,12 +68,12 @@ def slugs(text: str) -> set[str]:
 
 def path_tokens(text: str) -> set[str]:
     """Repo paths named in backticks or in code blocks (placeholders such as ``<id>`` skipped)."""
-    spans = CODE.findall(prose(text))
+    spans = [c.replace("\n", " ") for c in CODE.findall(prose(text))]
     spans += [b for block in FENCE.findall(text) for b in block.splitlines()[1:-1]]
     out = set()
     for span in spans:
         for tok in span.split():
-            tok = tok.strip("`'\",:;()").removeprefix("./")
+            tok = tok.strip("`'\",:;()[]").removeprefix("./")
             if not tok or PLACEHOLDER.search(tok) or "://" in tok:
                 continue
             if tok in TOP_FILES or ("/" in tok and tok.split("/")[0] in TOP_DIRS):
@@ -94,7 +94,8 @@ def scenario_fields() -> set[str]:
 def module_tokens(text: str) -> set[str]:
     """Dotted names of our own modules (``core.team.pacing.TickPhase``) named in backticks."""
     fields = scenario_fields()
-    return {s for s in CODE.findall(prose(text)) if DOTTED.match(s) and s not in fields}
+    names = {re.sub(r"\(.*\)$", "", c) for c in CODE.findall(prose(text))}  # (a call's name)
+    return {s for s in names if DOTTED.match(s) and s not in fields}
 
 
 def resolve(dotted: str) -> str | None:
