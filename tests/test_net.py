@@ -675,12 +675,12 @@ def test_a_token_seen_gone_is_not_wired_back_in() -> None:
             assert node.wait_ready(10) and node.neighbours == (2, 1)
             node._on_alive(2, keys.alive(2, "i2"), True, node.clock())  # its DELETE
             assert node.neighbours == (1, 1) and node.rewires[-1].cause == "delete"
-            node._maintain()  # probes the gap: robot 2's "i2" still answers
+            node.membership.maintain()  # probes the gap: robot 2's "i2" still answers
             assert node.neighbours == (1, 1), "wired back to a token it saw go"
             tokens.append(so.liveliness().declare_token(keys.alive(2, "i2-restarted")))
             deadline = time.monotonic() + 10
             while node.neighbours != (2, 1) and time.monotonic() < deadline:
-                node._maintain()
+                node.membership.maintain()
                 node.poll(0.1)
             assert node.neighbours == (2, 1) and node.rewires[-1].cause == "rejoin"
         for tok in tokens:
