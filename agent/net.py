@@ -128,12 +128,13 @@ class RingNode:
         self.me = me
         self.incarnation = incarnation or new_incarnation()
         self.max_bytes = max_bytes
-        self.max_queue = max_queue  # (the settings as given: read them, do not change them)
         self.max_batch = max_batch
+        self.on_new_neighbour = on_new_neighbour
+        # (as given; the inbox, the links and the membership hold the settings they use)
+        self.max_queue = max_queue
         self.probe_timeout_s = probe_timeout_s
         self.maintenance_s = maintenance_s
         self.missing_grace_s = missing_grace_s
-        self.on_new_neighbour = on_new_neighbour
         self.clock = clock
         self.drop_rate = drop_rate
         self._drop_rng = random.Random(drop_seed)
