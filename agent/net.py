@@ -13,16 +13,9 @@ by :meth:`RingNode.poll`. Who the neighbours are, and the rewiring when one fail
 (re)appears in a gap, is :class:`core.team.membership.Membership`'s decision over the links of
 :mod:`agent.links`; the state and relay envelopes are :mod:`core.wire.relay`'s.
 
-Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring: each robot re-publishes
-on its own relay key what it has not seen, de-duplicated by ``(origin, incarnation, seq)``;
-and once more a duplicate that came the short way after a copy that went the long way
-(:class:`core.team.ring.RelayFlood`), so that every robot hears a copy within
-``⌊N/2⌋ <= ⌈N/2⌉`` hops.
-
-Readiness: tokens are declared *after* the subscribers, so seeing a neighbour's token means its
-subscriptions on my keys were declared before (:meth:`RingNode.wait_ready`). Each state message
-lists the sender's current neighbours; :meth:`RingNode.link_confirmed` tells that a neighbour
-hears me too.
+Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring
+(:class:`core.team.ring.RelayFlood`); readiness and link confirmation are as told in
+docs/protocol.md ("Keys", "The relay").
 """
 
 from __future__ import annotations

@@ -65,11 +65,8 @@ def zenoh_config(
     conf.insert_json5("scouting/gossip/enabled", json.dumps(bool(gossip)))
     conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
     conf.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
-    # Zenoh's shared memory is on by default, its pool made lazily: the first put over 3 KB
-    # (a plan; commands and states are far smaller) mapped a 16 MiB pool there and then, and
-    # took ~30 ms of CPU mid-mission, in every robot in turn (N = 30: up to 28 robots late
-    # per tick for the first 2 s after the first improvement; a SIGKILLed robot left its pool
-    # in /dev/shm). Our messages are a few KB: nothing to gain from it.
+    # Zenoh's shared memory makes its pool lazily, at the first large put (a plan): a CPU spike
+    # mid-mission in every robot in turn, for messages of a few KB (docs/measured.md).
     conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
@@ -124,7 +121,7 @@ def ring_endpoints(sock_dir: str, roster: Sequence[int],
 def quiet_gc() -> None:
     """Make Python's cyclic GC rare in a long-running process: the start-up objects are frozen
     out of it and collections of the young generation happen 100x less often (a tick allocates
-    many short-lived, acyclic objects; measured ~3% of a robot's CPU went to the collector)."""
+    many short-lived, acyclic objects)."""
     gc.collect()
     gc.freeze()
     gc.set_threshold(70_000, 20, 100)

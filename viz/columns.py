@@ -1,7 +1,7 @@
 """Per-tick rows buffered and sent as columns: one ``send_columns`` per entity per flush.
 
-A ``log`` call costs ~15–90 µs here; a tick logs a handful of entities per process, 20 ticks a
-second of mission time. Buffering the rows of ``FLUSH_PERIOD`` s of mission time and sending
+A ``log`` call is costly (docs/measured.md) and a tick logs a handful of entities per process,
+every tick. Buffering the rows of ``FLUSH_PERIOD`` s of mission time and sending
 each entity's as one column batch costs about one ``log`` call per entity per flush.
 """
 
