@@ -14,8 +14,8 @@
 Each prints one line per figure; machine load matters (say what else ran). With
 ``--against REV`` the benches run side by side with the code of git revision ``REV`` (a
 worktree of it, removed at the end): ``K`` pairs of runs, each pair baseline then this code,
-each run a process of this script with the side's code first on ``PYTHONPATH`` (the same
-measurement, and by default this code's ``configs/small.toml``, on both sides); then the
+each run a process of the side's own copy of this script with the side's code first on
+``PYTHONPATH`` (by default this code's ``configs/small.toml`` on both sides); then the
 median of each figure on both sides and their ratio. The host is noisy: compare only runs
 taken alternately, like these.
 """
@@ -242,7 +242,10 @@ def side_by_side(args: argparse.Namespace, names: list[str]) -> None:
                           f"({args.against if side == 'base' else 'this code'})", flush=True)
                     path = [str(root), *filter(None, [os.environ.get("PYTHONPATH")])]
                     env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
-                    subprocess.run([sys.executable, __file__, *passed,
+                    # each side measures with its own copy of this script, so that a side
+                    # whose packages moved (the redesign) still imports only its own code
+                    script = root / "bench" / "bench_run.py"
+                    subprocess.run([sys.executable, str(script), *passed,
                                     "--emit", str(emitted[side])],
                                    cwd=root, env=env, check=False)
         finally:
