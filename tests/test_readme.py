@@ -18,11 +18,6 @@ PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 #: modules of docs/architecture.md). Empty it once they are merged: a listed path that exists
 #: fails below, so the list only shrinks.
 PENDING = {
-    "core/team/convergecast.py",
-    "core/team/planbook.py",
-    "core/team/clock.py",
-    "core/team/robot.py",
-    "core/team/memnet.py",
     "core/wire/events.py",
     "runtime/options.py",
     "core/planner/sampler.py",
