@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -10,7 +11,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from core.model.config import parse
+from core.model.config import Fault, load, parse
+from core.model.mission import token_holder
+from core.team.protocol import next_epoch
 from ringfence.output import read_metrics
 from ringfence.sim import Simulation
 
@@ -76,3 +79,32 @@ def test_same_seed_same_outcome():
     assert a["plan_cost"] == b["plan_cost"] and a["mission_time"] == b["mission_time"]
     np.testing.assert_allclose([r["e_phi"] for r in a["robots"].values()],
                                [r["e_phi"] for r in b["robots"].values()])
+
+
+def test_the_sim_senses_unknown_obstacles_and_brakes_for_them():
+    """The sim's robots know only the known obstacles: the unknown wall is sensed, relayed,
+    braked for (an e-stop) and planned around, as in a distributed run."""
+    s = Simulation(load("configs/estop.toml")).run()
+    assert s["reached_goal"] and s["collisions"] == 0
+    assert s["estops"] == 1
+    sensed = [e for e in s["events"] if e["kind"] == "obstacle_sensed"]
+    learnt = [e for e in s["events"] if e["kind"] == "obstacle_learnt"]
+    assert sensed and learnt  # by some robots in range, by the others as O_new
+    estop = next(e for e in s["events"] if e["kind"] == "estop")
+    assert estop["t"] >= min(e["t"] for e in sensed)
+    commits = [e for e in s["events"] if e["kind"] == "plan_committed"]
+    assert [e["plan"][1] for e in commits] == list(range(len(commits)))  # one token epoch
+
+
+def test_the_sim_regenerates_the_token_of_a_killed_holder():
+    scen = load("configs/small.toml")
+    first = Simulation(scen).run()
+    taken = [e for e in first["events"] if e["kind"] == "token_taken" and e["t"] < 7.5]
+    holder = taken[-1]["robot_from"] if taken else token_holder(scen.seed, list(range(5)))
+    s = Simulation(dataclasses.replace(scen, faults=(Fault(7.5, holder),))).run(settle=5.0)
+    assert s["reached_goal"] and s["collisions"] == 0 and s["robots_alive"] == 4
+    regen = [e for e in s["events"] if e["kind"] == "token_regenerated"]
+    successor = (holder + 1) % 5
+    assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [
+        (successor, next_epoch(0, successor, 5), holder)]
+    assert s["token"]["conflicts"] == 0
