@@ -105,6 +105,13 @@ class RobotTeam:
         self.time.advance_to(EPOCH + t)
         for i, r in enumerate(ring):
             self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i], 0), k)
+        if self.net.killed():
+            # as in a run: the world kills, then ticks; the ring learns of the death (the
+            # liveliness token's DELETE) only once the robots took the tick
+            for r in ring:
+                self.cores[r].step(self.net.nodes[r].poll())
+                self._drain()
+            self.net.rewire()
         self._run(self._answered)
 
     def commands(self, ring: list[int]) -> np.ndarray:
@@ -113,7 +120,7 @@ class RobotTeam:
     def kill(self, rid: int) -> None:
         self.views[rid].live = False
         self.views[rid].w = np.zeros(2)
-        self.net.kill(rid)
+        self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)
 
     def stop(self, reason: str) -> None:
         """The mission is over: every robot is told (and takes its final state)."""

@@ -256,6 +256,10 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     for r in survivors:  # sensed it, or got it relayed as O_new
         st = run.summary["agents"][str(r)]["stats"]
         assert st["obstacles_sensed"] + st["obstacles_learnt"] >= 1, (r, st)
+    # and the sim of the same kill decides the same: plans, token, regeneration, outcome
+    sim, sim_metrics = sim_of(tmp_path, (Fault(7.5, holder),), settle=10.0,
+                              scen=load(config))
+    assert_same_as_sim(run, sim, sim_metrics)
 
 
 def test_sigkill_two_adjacent_robots(runner: Runner) -> None:

@@ -10,7 +10,7 @@ exactly what it would read from the network), and is delivered at once:
 - messages to and from the world wait in queues the caller drains, in order.
 
 A scripted :meth:`MemNet.kill` takes a robot out of the ring: its two neighbours get a
-``delete`` rewire at their next poll and become each other's neighbours.
+``delete`` rewire and become each other's neighbours.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from core.team.ring import neighbours, walk
+from core.team.ring import neighbours
 from core.team.transport import NeighbourState, PollResult, RelayMessage, RewireEvent
 from core.wire import codec as wire
 from core.wire.codec import DropCounter, Message
@@ -131,6 +131,8 @@ class MemNet:
         self.to_world: list[tuple[int, Message]] = []  # (robot, message), in order sent
         self.sent = 0  # relays, tells and messages to the world so far (states not counted)
         self.nodes = {r: MemNode(self, r) for r in self.roster}
+        self._old: dict[int, tuple[int | None, int | None]] = {}  # neighbours before kills
+        self._dead: list[int] = []  # killed, their neighbours not rewired yet
 
     def flood(self, origin: int, seq: int, kind: str, body: dict[str, Any]) -> None:
         """A relay of ``origin`` reaches every other live robot, the nearest first."""
@@ -149,21 +151,36 @@ class MemNet:
         if rid in self.alive:
             self.nodes[rid].inbox.world.append(_through_wire(kind, body, WORLD, seq))
 
-    def kill(self, rid: int) -> None:
-        """Robot ``rid`` is gone: its neighbours rewire around it at their next poll."""
+    def kill(self, rid: int, *, rewire: bool = True) -> None:
+        """Robot ``rid`` is gone: nothing reaches it any more, and its neighbours rewire
+        around it at their next poll (``rewire=False``: once :meth:`rewire` is called, as a
+        real ring learns of a death some time after it)."""
         if rid not in self.alive:
             return
-        old = {r: self.nodes[r].neighbours for r in self.alive if r != rid}
+        self._old = self._old or {r: self.nodes[r].neighbours for r in self.alive}
         self.alive.discard(rid)
         self.states.pop(rid, None)
+        self._dead.append(rid)
+        if rewire:
+            self.rewire()
+
+    def killed(self) -> bool:
+        """Whether robots were killed whose neighbours have not rewired yet."""
+        return bool(self._dead)
+
+    def rewire(self) -> None:
+        """The live robots next to the robots killed since the last call rewire around them."""
+        old, dead = self._old, self._dead
+        self._old, self._dead = {}, []
         for node in self.nodes.values():
             node._nbs = None
         t = self.time()
-        for r in walk(self.roster, rid, +1):
+        for r in self.roster:
             if r not in self.alive:
                 continue
             new = self.nodes[r].neighbours
-            if new != old[r]:
+            if new != old.get(r, new):
+                gone = next(x for x in old[r] if x in dead)
                 added = tuple(x for x in new if x is not None and x not in old[r])
                 self.nodes[r].inbox.rewires.append(
-                    RewireEvent("delete", rid, old[r], new, t, t, added))
+                    RewireEvent("delete", gone, old[r], new, t, t, added))
