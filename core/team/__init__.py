@@ -1,3 +1,6 @@
 """A robot's decision parts, each pure and testable without Zenoh: the ring controller
-(Eq. 8–10), the token protocol (extended DMA-RRT), ring membership and relay flooding, and the
-realtime pacing of a tree. Imports :mod:`core.model`, :mod:`core.planner`, :mod:`core.wire`."""
+(Eq. 8–10), the token protocol (extended DMA-RRT), the bid convergecast, the plan book, the two
+clocks, ring membership and relay flooding, the realtime pacing of a tree; and the robot's
+decision loop over them (:mod:`core.team.robot`) behind a transport port, with an in-process
+ring (:mod:`core.team.memnet`) for ``ringfence sim``. Imports :mod:`core.model`,
+:mod:`core.planner`, :mod:`core.wire`."""
