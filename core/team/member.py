@@ -161,9 +161,8 @@ class Member:
 
     def expire(self, now: float) -> None:
         """Time-outs: bundles that waited long enough go on; the holder decides its round."""
-        waited = self.cast.expire(now, self.net.neighbours)
-        self.stats.bundle_timeouts += len(waited)
-        self._tell(waited)
+        self._tell(self.cast.expire(now, self.net.neighbours))
+        self.stats.bundle_timeouts = self.cast.timeouts
         self.do(self.proto.expire(now))
 
     def protocol_busy(self, now: float) -> bool:
