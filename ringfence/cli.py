@@ -92,9 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-noise", action="store_true", help="perfect localization")
     s.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
     s.add_argument("--quiet", action="store_true")
-    s.add_argument("--planner", choices=("single", "team"), default="single",
-                   help="single: one tree plans for the team (fast); team: every robot grows "
-                        "its own tree and the token protocol picks the winner, as in run")
+    s.add_argument("--planner", choices=("single", "team"), default="team",
+                   help="team: the robots' own decision cores over an in-process ring, as a "
+                        "lockstep run (the same plans); single: one tree plans for the team, "
+                        "knowing every obstacle (a fast baseline)")
     s.add_argument("--iterations", type=int, default=None,
                    help="single: iterations per round (default planner.iterations_per_round)")
     s.add_argument("--run-dir", default=None,
