@@ -105,12 +105,13 @@ class RobotTeam:
         self.time.advance_to(EPOCH + t)
         for i, r in enumerate(ring):
             self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i], 0), k)
+        # As in a run, where the world's ticks go out at once: every robot takes its tick
+        # before the relays the others send while taking theirs reach it; and after a kill
+        # (the world kills, then ticks) before the ring learns of the death.
+        for r in ring:
+            self.cores[r].step(self.net.nodes[r].poll_world())
+            self._drain()
         if self.net.killed():
-            # as in a run: the world kills, then ticks; the ring learns of the death (the
-            # liveliness token's DELETE) only once the robots took the tick
-            for r in ring:
-                self.cores[r].step(self.net.nodes[r].poll())
-                self._drain()
             self.net.rewire()
         self._run(self._answered)
 

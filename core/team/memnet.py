@@ -101,6 +101,14 @@ class MemNode:
                       if r is not None and r in self.net.states}
         return out
 
+    def poll_world(self) -> PollResult:
+        """Only the world's messages (and the neighbours' states); relays and rewires wait."""
+        out = PollResult(world=self.inbox.world)
+        self.inbox.world = []
+        out.states = {r: self.net.states[r] for r in self.neighbours
+                      if r is not None and r in self.net.states}
+        return out
+
     def pending(self) -> bool:
         """Whether anything waits in my inbox (or a neighbour's state is new)."""
         box = self.inbox
