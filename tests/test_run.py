@@ -8,10 +8,13 @@ in ``lockstep`` (one in ``realtime``) and check, after each run, that no process
 Agreement with ``ringfence sim``: a lockstep run draws the same start positions and noise, its
 token holder grows the same first tree, robots read their neighbours' states of the same tick,
 and the world holds every tick at or after a new plan's switch time until every robot has it.
-So the outcome does not depend on machine load and equals the in-process simulation's: the test
-asserts the same mission time and plan cost (1e-9) and every metrics row equal, with and without
-SIGKILLs. (Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is
-reported by the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
+So the outcome does not depend on machine load and equals the in-process simulation's (the same
+robot cores over an in-process ring): the tests assert the same mission time and plan cost
+(1e-9), every metrics row, every committed plan (id, author, cost, switch time) and every event
+the robots decide equal, with and without SIGKILLs (a random robot; the token holder) and over
+the shipped configs (unknown obstacles sensed and braked for: ``estop.toml``, ``paper.toml``).
+(Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is reported by
+the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
 
 Spacing after failures: after ``--settle 10`` s past the goal, every survivor's mean ``|e_φ|``
 over the last 2 s is below 0.12 rad and its largest below 0.35 rad (the gap is 2π/(N−k), over
