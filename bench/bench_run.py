@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from core.model.config import load
+from core.wire.events import EventKind
 from ringfence.launcher import Launcher, RunOptions
 from world.faults import FaultSpec
 
@@ -129,7 +130,7 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
     s = run(config, tmp, robots=30, clock="realtime")
     late = sum(s["late_ticks"].values())
     total = s["ticks"] * 30
-    behind = sum(1 for e in s["events"] if e["kind"] == "robot_behind")
+    behind = sum(1 for e in s["events"] if e["kind"] == EventKind.ROBOT_BEHIND)
     agents = [a for a in s["agents"].values() if a]
     tick_robots = [a["mission_cpu_s"] for a in agents if a.get("mission_cpu_s") is not None]
     iters = [a["stats"]["iterations"] for a in agents]
@@ -153,11 +154,11 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
         at[k % per_round] += n
     print(f"  late answers by tick of the round ({per_round} ticks; 0 = boundary): "
           + ", ".join(f"{ph}: {at[ph]}" for ph in sorted(at)))
-    behind_at = [e for e in s["events"] if e["kind"] == "robot_behind"]
+    behind_at = [e for e in s["events"] if e["kind"] == EventKind.ROBOT_BEHIND]
     if behind_at:  # (when, and what the team did around then)
         marks = sorted({round(e["t"], 2) for e in behind_at})
-        near = Counter(e["kind"] for e in s["events"] if e["kind"] not in ("robot_behind",
-                       "robot_caught_up") and any(abs(e["t"] - m) <= 0.3 for m in marks))
+        near = Counter(e["kind"] for e in s["events"] if e["kind"] not in (EventKind.ROBOT_BEHIND,
+                       EventKind.ROBOT_CAUGHT_UP) and any(abs(e["t"] - m) <= 0.3 for m in marks))
         print(f"  robot_behind at t = {', '.join(f'{m:.2f}' for m in marks)} s; events within"
               f" 0.3 s: " + (", ".join(f"{k} {n}" for k, n in near.most_common(6)) or "none"))
     print("  messages per robot per tick: " + ", ".join(

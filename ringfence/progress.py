@@ -11,19 +11,21 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from core.wire.events import EventKind as K
+
 # events worth a line in the terminal (the summary keeps them all)
-SHOWN = {"team_ready", "mission_started", "plan_committed", "plan_everywhere", "rewire",
-         "robot_killed", "robot_frozen", "robot_lost", "robot_missing", "obstacle_sensed",
-         "goal_reached", "collision", "robot_behind", "tick_deadline", "plan_barrier_timeout",
-         "no_plan", "time_limit", "mission_end", "fault_skipped", "estop", "estop_blocked",
-         "token_passed", "token_regenerated", "candidate_dropped", "plan_late"}
+SHOWN = {K.TEAM_READY, K.MISSION_STARTED, K.PLAN_COMMITTED, K.PLAN_EVERYWHERE, K.REWIRE,
+         K.ROBOT_KILLED, K.ROBOT_FROZEN, K.ROBOT_LOST, K.ROBOT_MISSING, K.OBSTACLE_SENSED,
+         K.GOAL_REACHED, K.COLLISION, K.ROBOT_BEHIND, K.TICK_DEADLINE, K.PLAN_BARRIER_TIMEOUT,
+         K.NO_PLAN, K.TIME_LIMIT, K.MISSION_END, K.FAULT_SKIPPED, K.ESTOP, K.ESTOP_BLOCKED,
+         K.TOKEN_PASSED, K.TOKEN_REGENERATED, K.CANDIDATE_DROPPED, K.PLAN_LATE}
 
 
 def shown(ev: dict[str, Any]) -> bool:
     """Whether an event gets a terminal line: the kinds above, and rounds that had bids."""
     if ev.get("after_end"):
         return False
-    return ev.get("kind") in SHOWN or (ev.get("kind") == "round" and bool(ev.get("bids")))
+    return ev.get("kind") in SHOWN or (ev.get("kind") == K.ROUND and bool(ev.get("bids")))
 
 
 def describe(ev: dict[str, Any]) -> str:

@@ -7,10 +7,12 @@ process on one machine); ``t`` is mission time.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
 from core.model.trajectory import Plan
+from core.wire.events import EventKind, declared
 from core.wire.messages import FAILURE_CAUSES, PlanId, PlanReport
 
 
@@ -59,6 +61,25 @@ class FailureRecord:
         return out
 
 
+class EventLog(list):
+    """The run's events in arrival order; each kind not in :class:`EventKind` is counted in
+    ``undeclared`` (kept, not refused: a peer of another version must not crash the world)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.undeclared: Counter[str] = Counter()
+
+    def append(self, ev: dict[str, Any]) -> None:
+        if not declared(ev.get("kind")):
+            self.undeclared[str(ev.get("kind"))] += 1
+        super().append(ev)
+
+
+def undeclared_kinds(events: list[dict[str, Any]]) -> dict[str, int]:
+    """How often each undeclared kind occurs in ``events`` (a summary's, say)."""
+    return dict(Counter(str(e.get("kind")) for e in events if not declared(e.get("kind"))))
+
+
 class Ledger:
     """Plans by id, failures by robot, and the events of the run in arrival order."""
 
@@ -66,7 +87,7 @@ class Ledger:
         self.plans: dict[PlanId, PlanRecord] = {}
         self.newest: PlanId | None = None
         self.failures: dict[int, FailureRecord] = {}
-        self.events: list[dict[str, Any]] = []
+        self.events = EventLog()
         self.conflicts = 0
 
     def plan_report(self, rid: int, rep: PlanReport) -> PlanRecord:
@@ -142,19 +163,19 @@ def token_summary(events: list[dict[str, Any]], holder0: int) -> dict[str, Any]:
     passes: dict[tuple[int, int], int] = {}  # (epoch, round) -> to, as announced by a holder
     for e in events:
         kind, who = e.get("kind"), e.get("robot_from")
-        if kind == "token_regenerated":
+        if kind == EventKind.TOKEN_REGENERATED:
             ep = e.get("epoch")
             if ep in epochs:
                 conflicts += 1
             else:
                 epochs[ep] = {"by": who, "lost": e.get("lost"), "t": e.get("t"),
                               "holders": [who]}
-        elif kind == "token_passed":
+        elif kind == EventKind.TOKEN_PASSED:
             key = (e.get("epoch"), e.get("round"))
             if key in passes and passes[key] != e.get("to"):
                 conflicts += 1
             passes[key] = e.get("to")
-        elif kind == "token_taken":
+        elif kind == EventKind.TOKEN_TAKEN:
             ep = epochs.setdefault(e.get("epoch"), {"by": None, "holders": []})
             if passes.get((e.get("epoch"), e.get("round")), who) != who:
                 conflicts += 1

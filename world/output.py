@@ -7,11 +7,12 @@ live in ``world`` because the world process, which must not import ``ringfence``
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 from collections.abc import Iterable
-from pathlib import Path
+from typing import IO
+
+from runtime.files import write_atomic, write_json
 
 # x, y: the robot's true position (the referee's truth, not the noisy estimate it was sent)
 METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
@@ -30,24 +31,19 @@ def _clean(x):
 
 
 def write_summary(path: str | os.PathLike, summary: dict) -> None:
-    """Write atomically (temp file + rename) so a reader never sees half a summary."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_clean(summary), indent=2, allow_nan=False))
-    tmp.replace(path)
+    """Write atomically so a reader never sees half a summary."""
+    write_json(path, _clean(summary), indent=2)
 
 
 def write_metrics(path: str | os.PathLike, rows: Iterable[tuple]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", newline="") as f:
+    """The per robot per tick CSV, atomically."""
+    def write(f: IO[str]) -> None:
         w = csv.writer(f)
         w.writerow(METRICS_HEADER)
         for r in rows:
             w.writerow([f"{r[0]:.3f}", r[1], *(f"{x:.6g}" for x in r[2:])])
-    tmp.replace(path)
+
+    write_atomic(path, write)
 
 
 def read_metrics(path: str | os.PathLike) -> list[dict]:

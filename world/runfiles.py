@@ -10,7 +10,6 @@ actually run), so the run directory alone is enough to redraw the map.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 
 from core.model.config import Scenario
 from core.model.trajectory import Plan
+from runtime.files import write_json
 from world.ledger import Ledger
 
 PLANS_VERSION = 1
@@ -72,12 +72,8 @@ def scenario_json(scen: Scenario) -> dict[str, Any]:
 def write_plans(path: str | os.PathLike, scen: Scenario, plans: list[PlanEntry],
                 trees: dict[str, np.ndarray] | None = None) -> None:
     """Write ``plans.json`` atomically; ``trees`` maps a label to ``(k, 2, 2)`` edge segments."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     data = {"version": PLANS_VERSION, "scenario": scenario_json(scen),
             "plans": [plan_json(e) for e in plans],
             "trees": {k: np.round(np.asarray(v, float), 3).tolist()
                       for k, v in (trees or {}).items()}}
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, allow_nan=False))
-    tmp.replace(path)
+    write_json(path, data)

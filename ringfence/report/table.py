@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from core.wire.events import EventKind
 from ringfence.report.data import RunData
 
 
@@ -34,7 +35,7 @@ def failure_lines(s: dict[str, Any]) -> list[str]:
                    + ("; ".join(parts) if parts else "no neighbour rewired"))
     if not out:  # the in-process simulation lists failures only as events
         out = [f"- robot {e.get('robot')} failed at t = {fmt(e.get('t'))} s"
-               for e in s.get("events", []) if e.get("kind") == "robot_failed"]
+               for e in s.get("events", []) if e.get("kind") == EventKind.ROBOT_FAILED]
     return out
 
 

@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from core.wire.events import FAILURE_KINDS
+from core.wire.events import EventKind as K
 from ringfence.report.data import RunData
 from ringfence.report.mapfig import robot_colour
 
-FAILURE_KINDS = ("robot_killed", "robot_frozen", "robot_lost", "robot_missing", "robot_failed")
-ESTOP_KINDS = ("emergency_stop",)  # (an "estop" event comes with its commit, drawn once)
 RASTER: tuple[tuple[str, str, str], ...] = (  # row label, marker, colour
     ("plan committed", "o", "tab:red"),
     ("e-stop", "X", "darkred"),
@@ -34,16 +34,14 @@ RASTER: tuple[tuple[str, str, str], ...] = (  # row label, marker, colour
 def event_row(ev: dict[str, Any]) -> str | None:
     """The raster row of an event, or None when it is not drawn."""
     kind = ev.get("kind")
-    if kind == "plan_committed":
+    if kind == K.PLAN_COMMITTED:  # (an e-stop is drawn once, at its commit)
         return "e-stop" if ev.get("reason") == "estop" else "plan committed"
-    if kind in ESTOP_KINDS:
-        return "e-stop"
     if kind in FAILURE_KINDS:
         return "robot failure"
-    if kind == "rewire":
+    if kind == K.REWIRE:
         return None if ev.get("after_end") else "rewire"
-    return {"obstacle_sensed": "obstacle sensed", "collision": "collision",
-            "goal_reached": "goal reached"}.get(str(kind))
+    return {K.OBSTACLE_SENSED: "obstacle sensed", K.COLLISION: "collision",
+            K.GOAL_REACHED: "goal reached"}.get(str(kind))
 
 
 def _t(ev: dict[str, Any]) -> float | None:
@@ -56,7 +54,7 @@ def commits(run: RunData) -> list[tuple[float, float, str]]:
     out = []
     for ev in run.summary["events"]:
         t, cost = _t(ev), ev.get("cost")
-        if ev.get("kind") == "plan_committed" and t is not None and isinstance(cost, (int,
+        if ev.get("kind") == K.PLAN_COMMITTED and t is not None and isinstance(cost, (int,
                                                                                     float)):
             out.append((t, float(cost), str(ev.get("reason") or "?")))
     if not out:
