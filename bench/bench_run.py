@@ -38,7 +38,7 @@ from typing import Any
 from core.model.config import load
 from core.wire.events import EventKind
 from ringfence.launcher import Launcher, RunOptions
-from world.faults import FaultSpec
+from runtime.faults import FaultSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,7 +49,7 @@ Figures = dict[str, float]  # a bench's key figures, for the side-by-side compar
 
 def run(config: str, tmp: Path, **kw: Any) -> dict[str, Any]:
     d = tmp / uuid.uuid4().hex[:8]
-    opts = RunOptions(config=config, headless=True, quiet=True, run_dir=str(d),
+    opts = RunOptions(config=config, headless=True, quiet=True, viewer="none", run_dir=str(d),
                       summary_json=str(d / "summary.json"), **RUN_OPTIONS, **kw)
     t0 = time.perf_counter()
     rc = Launcher(opts).run()
@@ -97,8 +97,8 @@ def _failure_figures(s: dict[str, Any]) -> tuple[list[float], list[float], list[
 
 
 def bench_faults(config: str, tmp: Path, kind: str) -> Figures:
-    faults = [FaultSpec(t, r, kind) for t, r in ((5.0, 1), (10.0, 4), (15.0, 6))]
-    kw = {"kills": faults} if kind == "kill" else {"freezes": faults}
+    faults = [FaultSpec(t, r, kind).arg() for t, r in ((5.0, 1), (10.0, 4), (15.0, 6))]
+    kw = {"kill": faults} if kind == "kill" else {"freeze": faults}
     s = run(config, tmp, robots=8, settle=5.0, **kw)
     detect, rewired, latency = _failure_figures(s)
     name = "SIGKILL" if kind == "kill" else "SIGSTOP"

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
 from core.model.config import ConfigError, load
 from core.model.jit import compile_notice
-from runtime.session import TOPOLOGIES
+from runtime.flags import add_flags, from_args
+from runtime.logs import setup_logging
+from runtime.options import RunOptions
+
+log = logging.getLogger("ringfence")
 
 
 def _sim(args: argparse.Namespace) -> int:
@@ -74,7 +79,7 @@ def _report(args: argparse.Namespace) -> int:
     try:
         files = make_report(args.run_dir, args.out)
     except ReportError as e:
-        print(f"ringfence report: {e}", file=sys.stderr)
+        logging.getLogger("ringfence report").error("%s", e)
         return 2
     for f in files:
         print(f)
@@ -109,61 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="the distributed system: a world process and one process "
                        "per robot over Zenoh")
-    r.add_argument("config")
-    r.add_argument("--robots", type=int, default=None, help="team size (overrides the config)")
-    r.add_argument("--seed", type=int, default=None)
-    r.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
-                   help="lockstep: a tick when every robot answered (repeatable, fast); "
-                        "realtime: a tick every dt of wall time")
-    r.add_argument("--headless", action="store_true", help="no live view, plain log lines")
-    r.add_argument("--kill", action="append", default=[], metavar="ID@T",
-                   help="SIGKILL robot ID at mission time T (repeatable); ID 'holder': the "
-                        "token holder at T")
-    r.add_argument("--freeze", action="append", default=[], metavar="ID@T",
-                   help="SIGSTOP robot ID at mission time T (detected by the Zenoh lease)")
-    r.add_argument("--kill-on-win", action="append", type=int, default=[], metavar="ID",
-                   help="robot ID SIGKILLs itself when it is first announced a round's winner, "
-                        "before it commits (repeatable)")
-    r.add_argument("--summary-json")
-    r.add_argument("--metrics", help="per robot per tick CSV")
-    r.add_argument("--time-limit", type=float, default=None, help="mission time limit (s)")
-    r.add_argument("--wall-limit", type=float, default=None,
-                   help="wall-clock limit (s); default 120 + 3 x the mission time limit")
-    r.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
-    r.add_argument("--zenoh-config", default=None, help="JSON5 Zenoh config for every process")
-    r.add_argument("--connect", action="append", default=[], metavar="EP",
-                   help="extra Zenoh endpoint every process connects to (repeatable)")
-    r.add_argument("--listen", action="append", default=[], metavar="EP",
-                   help="endpoint the world listens on (default tcp/127.0.0.1:<free port>)")
-    r.add_argument("--multicast", action="store_true", help="multicast scouting on")
-    r.add_argument("--agent-nice", type=int, default=None, metavar="N",
-                   help="robots run N nice levels below the world (default: the least N with "
-                        "1.25^N >= robots, so the team weighs no more than the world; 0: equal)")
-    r.add_argument("--topology", choices=TOPOLOGIES, default=None,
-                   help="ring: Zenoh routers, each robot linked to the world and its next "
-                        "robots over Unix sockets (default); mesh: peers over TCP, gossip "
-                        "links all (the default with --connect/--listen/--multicast/"
-                        "--zenoh-config)")
-    r.add_argument("--lease-ms", type=int, default=1000,
-                   help="Zenoh lease of every process: a frozen one is noticed after ~this")
-    r.add_argument("--tick-deadline", type=float, default=1.0,
-                   help="lockstep: longest wait for a tick's answers (wall s)")
-    r.add_argument("--nb-wait", type=float, default=0.5,
-                   help="lockstep: longest wait of a robot for its neighbours' state (wall s)")
-    r.add_argument("--drop-rate", type=float, default=0.0, metavar="P",
-                   help="drop a fraction P of relay messages at the sender (tests the "
-                        "anti-entropy path)")
-    r.add_argument("--run-dir", default=None, help="default runs/<run-id>")
-    r.add_argument("--run-id", default=None, help="default a fresh uuid")
-    r.add_argument("--viewer", choices=("auto", "spawn", "connect", "web", "none"),
-                   default="auto",
-                   help="Rerun: auto = a native viewer if there is a display, else save the "
-                        "recording; spawn = native viewer; connect = stream to --viewer-url; "
-                        "web = serve the web viewer on 127.0.0.1; none = no Rerun (unless --rrd)")
-    r.add_argument("--viewer-url", default=None, metavar="URL",
-                   help="connect: the viewer's proxy (default rerun+http://127.0.0.1:9876/proxy)")
-    r.add_argument("--rrd", default=None, metavar="PATH",
-                   help="where to save the recording (default <run dir>/recording.rrd)")
+    add_flags(r, RunOptions, positional=("config",))
     r.set_defaults(func=_run)
 
     sub.add_parser("agent", add_help=False, help="one robot process (python -m agent --help)")
@@ -173,36 +124,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run(args: argparse.Namespace) -> int:
     with compile_notice():
-        from ringfence.launcher import Launcher, RunOptions
-    from world.faults import FaultSpec
+        from ringfence.launcher import Launcher
 
     try:
-        kills = [FaultSpec.parse(x, "kill") for x in args.kill]
-        freezes = [FaultSpec.parse(x, "freeze") for x in args.freeze]
-    except ValueError as e:
-        print(f"ringfence run: {e}", file=sys.stderr)
-        return 2
-    if not 0.0 <= args.drop_rate < 1.0:
-        print(f"ringfence run: --drop-rate must be in [0, 1), got {args.drop_rate}",
-              file=sys.stderr)
-        return 2
-    opts = RunOptions(
-        config=args.config, robots=args.robots, seed=args.seed, clock=args.clock,
-        headless=args.headless, kills=kills, freezes=freezes, summary_json=args.summary_json,
-        metrics=args.metrics, time_limit=args.time_limit, settle=args.settle,
-        zenoh_config=args.zenoh_config, connect=args.connect, listen=args.listen,
-        multicast=args.multicast, topology=args.topology, lease_ms=args.lease_ms,
-        tick_deadline=args.tick_deadline,
-        nb_wait=args.nb_wait, drop_rate=args.drop_rate, kill_on_win=args.kill_on_win,
-        run_dir=args.run_dir, run_id=args.run_id, wall_limit=args.wall_limit,
-        viewer=args.viewer, viewer_url=args.viewer_url, rrd=args.rrd,
-        **({} if args.agent_nice is None else {"agent_nice": args.agent_nice}))
-    try:
-        launcher = Launcher(opts)
+        launcher = Launcher(from_args(RunOptions, args, positional=("config",)))
     except ConfigError:
         raise
-    except ValueError as e:  # options that do not go together (e.g. --topology)
-        print(f"ringfence run: {e}", file=sys.stderr)
+    except ValueError as e:  # a bad option, or options that do not go together
+        logging.getLogger("ringfence run").error("%s", e)
         return 2
     return launcher.run()
 
@@ -217,14 +146,15 @@ def main(argv: list[str] | None = None) -> int:
         from world.cli import main as world_main
 
         return world_main(argv[1:])
+    setup_logging()
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except ConfigError as e:
-        print(f"ringfence: bad scenario: {e}", file=sys.stderr)
+        log.error("bad scenario: %s", e)
         return 2
     except KeyboardInterrupt:
-        print("ringfence: interrupted", file=sys.stderr)
+        log.error("interrupted")
         return 130
 
 

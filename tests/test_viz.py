@@ -159,12 +159,13 @@ def test_launcher_falls_back_without_a_viewer(tmp_path: Path,
     for mode, url in (("spawn", None), ("connect", f"rerun+http://127.0.0.1:{_closed()}/proxy")):
         la = Launcher(RunOptions(str(CONFIG), viewer=mode, viewer_url=url,
                                  run_dir=str(tmp_path / mode), quiet=True))
-        la._start_viewer()
-        assert la.viewer.mode == "save" and la.rerun_url is None, mode
-        assert la.recording == tmp_path / mode / viewer.RECORDING
-        args = la._viz_args("world")
-        assert args == ["--rrd", str(viewer.part_path(tmp_path / mode, "world"))]
-        assert not la.viewer_procs.children
+        la.viewing.start()
+        assert la.viewing.choice.mode == "save" and la.viewing.rerun_url is None, mode
+        assert la.viewing.recording == tmp_path / mode / viewer.RECORDING
+        told = la.viewing.process_settings("world")  # (what the manifest tells the world)
+        assert told == {"rrd": str(viewer.part_path(tmp_path / mode, "world")),
+                        "rerun_url": None}
+        assert not la.viewing.procs.children
     assert not reachable(f"rerun+http://127.0.0.1:{_closed()}/proxy", timeout=0.5)
     assert viewer.url_address("rerun+http://127.0.0.1:9876/proxy") == ("127.0.0.1", 9876)
     assert viewer.url_address("nonsense") is None

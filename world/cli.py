@@ -1,7 +1,11 @@
 """``python -m world`` (also ``ringfence world``): the simulator and referee of one run.
 
+    python -m world --manifest RUN_DIR/manifest.json               (as ringfence run starts it)
     python -m world --config C --run-id R --listen tcp/127.0.0.1:P [--robots N] [--seed S]
                     [--clock lockstep|realtime] [--out DIR] [--kill ID@T] [--freeze ID@T]
+
+Every setting is a flag (declared in :mod:`runtime.options`); with ``--manifest`` the settings
+come from the run manifest and a flag given as well overrides its value.
 
 Opens one Zenoh peer session listening on ``--listen``, waits for the robots, plays the
 mission, then writes ``DIR/world-summary.json`` and ``DIR/metrics.csv``. On stdout it prints
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import signal
 import sys
 from pathlib import Path
@@ -23,41 +28,34 @@ import zenoh
 
 from core.model.config import ConfigError, load
 from core.model.mission import with_robots
-from runtime.session import MODES, quiet_gc, zenoh_config
-from viz.setup import add_arguments as add_viz_arguments
+from runtime.flags import OptionError, add_flags
+from runtime.logs import setup_logging
+from runtime.manifest import settings_from
+from runtime.options import WorldSettings, parse_faults
+from runtime.session import quiet_gc, zenoh_config
 from viz.setup import world_viz
-from world.faults import FaultSpec, scenario_faults
+from world.faults import scenario_faults
 from world.server import ServerOptions, World
+
+log = logging.getLogger("world")
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m world", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", required=True)
-    p.add_argument("--run-id", required=True)
-    p.add_argument("--robots", type=int, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--out", default=".")
-    p.add_argument("--listen", action="append", default=[], required=True)
-    p.add_argument("--connect", action="append", default=[])
-    p.add_argument("--zenoh-config", default=None)
-    p.add_argument("--multicast", action="store_true")
-    p.add_argument("--zenoh-mode", choices=MODES, default="peer")
-    p.add_argument("--lease-ms", type=int, default=1000)
-    p.add_argument("--kill", action="append", default=[], metavar="ID@T")
-    p.add_argument("--freeze", action="append", default=[], metavar="ID@T")
-    p.add_argument("--no-config-faults", action="store_true",
-                   help="ignore the scenario's [[faults]]")
-    p.add_argument("--pids-file", default=None, help="launcher's {\"robots\": {id: pid}}")
-    p.add_argument("--settle", type=float, default=0.0)
-    p.add_argument("--time-limit", type=float, default=None)
-    p.add_argument("--tick-deadline", type=float, default=1.0)
-    p.add_argument("--startup-timeout", type=float, default=60.0)
-    p.add_argument("--plan-timeout", type=float, default=600.0)
-    p.add_argument("--parent-pid", type=int, default=None)
-    add_viz_arguments(p)
+    p.add_argument("--manifest", metavar="PATH",
+                   help="the run manifest (ringfence run writes it): the world's settings")
+    add_flags(p, WorldSettings)
     return p
+
+
+def server_options(s: Any) -> ServerOptions:
+    """The world loop's view of its settings."""
+    return ServerOptions(clock=s.clock, settle=s.settle, time_limit=s.time_limit,
+                         tick_deadline=s.tick_deadline, startup_timeout=s.startup_timeout,
+                         plan_timeout=s.plan_timeout,
+                         pids_file=Path(s.pids_file) if s.pids_file else None,
+                         parent_pid=s.parent_pid)
 
 
 def _emit(obj: dict[str, Any]) -> None:
@@ -66,37 +64,34 @@ def _emit(obj: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    setup_logging()
     args = build_parser().parse_args(argv)
     try:
-        scen = with_robots(load(args.config), args.robots)
-        faults = [] if args.no_config_faults else scenario_faults(scen)
-        faults += [FaultSpec.parse(x, "kill") for x in args.kill]
-        faults += [FaultSpec.parse(x, "freeze") for x in args.freeze]
+        st = settings_from(WorldSettings, args, lambda m: m.world)
+        if not st.listen:
+            raise OptionError("--listen", "required: the endpoint the robots reach me on")
+        scen = with_robots(load(st.config), st.robots)
+        faults = [] if st.no_config_faults else scenario_faults(scen)
+        faults += parse_faults(st.kill, st.freeze)
     except (ConfigError, ValueError) as e:
-        print(f"world: {e}", file=sys.stderr)
+        log.error("%s", e)
         return 2
-    seed = scen.seed if args.seed is None else args.seed
-    opts = ServerOptions(clock=args.clock, settle=args.settle, time_limit=args.time_limit,
-                         tick_deadline=args.tick_deadline, startup_timeout=args.startup_timeout,
-                         plan_timeout=args.plan_timeout,
-                         pids_file=Path(args.pids_file) if args.pids_file else None,
-                         parent_pid=args.parent_pid)
-    conf = zenoh_config(listen=args.listen, connect=args.connect, multicast=args.multicast,
-                        lease_ms=args.lease_ms, config_file=args.zenoh_config,
-                        mode=args.zenoh_mode)
-    out = Path(args.out)
+    seed = scen.seed if st.seed is None else st.seed
+    conf = zenoh_config(listen=st.listen, connect=st.connect, multicast=st.multicast,
+                        lease_ms=st.lease_ms, config_file=st.zenoh_config, mode=st.zenoh_mode)
+    out = Path(st.out)
     quiet_gc()
-    viz = world_viz(scen, args.run_id, rrd=args.rrd, url=args.rerun_url)
+    viz = world_viz(scen, st.run_id, rrd=st.rrd, url=st.rerun_url)
     with zenoh.open(conf) as session:
-        world = World(scen, session, run_id=args.run_id, seed=seed, faults=faults, opts=opts,
-                      out=out, emit=_emit, viz=viz)
+        world = World(scen, session, run_id=st.run_id, seed=seed, faults=faults,
+                      opts=server_options(st), out=out, emit=_emit, viz=viz)
 
         def on_term(*_: object) -> None:
             world.terminate = True
 
         signal.signal(signal.SIGTERM, on_term)
         signal.signal(signal.SIGINT, on_term)
-        _emit({"listening": args.listen})
+        _emit({"listening": st.listen})
         summary = world.run()
     viz.close()
     _emit({"summary": str(out / "world-summary.json")})
