@@ -86,7 +86,8 @@ class RunOptions(Struct, forbid_unknown_fields=True):
         ge=0, lt=1, description="drop a fraction P of relay messages at the sender (tests the "
                                 "anti-entropy path)", extra={"metavar": "P"})] = 0.0
     run_dir: Annotated[str, Meta(description="default runs/<run-id>")] | None = None
-    run_id: Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$",
+    run_id: Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$", extra={
+                                "expect": "1 to 64 letters, digits, _ or -"},
                                 description="default a fresh uuid")] | None = None
     viewer: Annotated[Literal["auto", "spawn", "connect", "web", "none"], Meta(
         description="Rerun: auto = a native viewer if there is a display, else save the "

@@ -205,9 +205,10 @@ BAD = [
     ("unknown top-level key", mutate("colour", "red"), "colour", "unknown key"),
     ("unknown key in a table", mutate("world.gravity", 9.8), "world.gravity", "unknown key"),
     ("unknown key in shape", mutate("shape.colour", "red"), "shape.colour", "unknown key"),
+    # (the field names the obstacle and the fault: world.obstacles[0], not world.obstacles)
     ("unknown key in an obstacle", mutate("world.obstacles.0.height", 3.0),
-     "world.obstacles.height", "unknown key"),
-    ("unknown key in a fault", mutate("faults.0.why", "x"), "faults.why", "unknown key"),
+     "world.obstacles[0].height", "unknown key"),
+    ("unknown key in a fault", mutate("faults.0.why", "x"), "faults[0].why", "unknown key"),
     # wrong types
     ("string for a number", mutate("world.dt", "fast"), "world.dt", "must be a number"),
     ("bool for a number", mutate("team.robots", True), "team.robots", "must be a number"),
@@ -354,3 +355,46 @@ def test_k_rho_dt_above_one_names_k_rho(tmp_path: Path) -> None:
         load(write(tmp_path, d))
     assert "k_rho" in ei.value.reason
     assert ei.value.field == "team.k_rho"
+
+
+def test_not_utf8_file_and_a_directory(tmp_path: Path) -> None:
+    p = tmp_path / "latin1.toml"
+    p.write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
+    with pytest.raises(ConfigError) as ei:
+        load(p)
+    assert str(ei.value) == f"{p}: <file>: not UTF-8 text (byte 0xe9 at offset 11)"
+    with pytest.raises(ConfigError) as ei:
+        load(tmp_path)
+    assert str(ei.value) == f"{tmp_path}: <file>: is a directory, not a scenario file"
+
+
+def test_infinite_numbers_are_refused_anywhere(tmp_path: Path) -> None:
+    for path, field, reason in (
+            ("mission.time_limit", "mission.time_limit", "must be finite, got inf"),
+            ("world.dt", "world.dt", "must be finite, got inf"),
+            ("world.obstacles.1.circle.2", "world.obstacles[1].circle",
+             "entries must be finite, got entry 2 = inf")):
+        d = copy.deepcopy(BASE)
+        mutate(path, math.inf)(d)
+        with pytest.raises(ConfigError) as ei:
+            load(write(tmp_path, d))
+        assert (ei.value.field, ei.value.reason) == (field, reason)
+
+
+@pytest.mark.parametrize("cmd", ["sim", "run"])
+def test_the_commands_say_a_bad_scenario_in_one_line(tmp_path: Path, cmd: str) -> None:
+    """``ringfence sim/run`` with a bad, missing, non-UTF-8 or directory config: exit 2 and
+    one line naming the file, the field and why; no traceback."""
+    import subprocess
+    import sys
+
+    bad = write(tmp_path, {**copy.deepcopy(BASE), "colour": "red"}, "bad.toml")
+    latin = tmp_path / "latin1.toml"
+    latin.write_bytes(b"name = \"caf\xe9\"\n")
+    for config, says in ((bad, "colour: unknown key"), (tmp_path / "none.toml", "no such file"),
+                         (latin, "not UTF-8 text"), (tmp_path, "is a directory")):
+        p = subprocess.run([sys.executable, "-m", "ringfence.cli", cmd, str(config)],
+                           capture_output=True, text=True, timeout=120, cwd=ROOT)
+        lines = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(lines) == 1, p.stderr
+        assert lines[0].startswith(f"ringfence: bad scenario: {config}: ") and says in lines[0]

@@ -142,6 +142,7 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
+    assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
     assert kinds["plan_committed"] == 1 + s["improvements"]
     assert kinds["plan_everywhere"] == kinds["plan_committed"]
     assert kinds["goal_reached"] == 1
