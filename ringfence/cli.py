@@ -10,12 +10,17 @@ from core.model.config import ConfigError, load
 from core.model.jit import compile_notice
 from runtime.flags import add_flags, from_args
 from runtime.logs import setup_logging
-from runtime.options import RunOptions
+from runtime.options import RunOptions, SimOptions
 
 log = logging.getLogger("ringfence")
 
 
 def _sim(args: argparse.Namespace) -> int:
+    try:
+        o = from_args(SimOptions, args, positional=("config",))
+    except ValueError as e:
+        logging.getLogger("ringfence sim").error("%s", e)
+        return 2
     import numpy as np
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -26,12 +31,12 @@ def _sim(args: argparse.Namespace) -> int:
         from ringfence.sim import Simulation
 
     console = Console(stderr=True)
-    scen = load(args.config)
-    sim = Simulation(scen, seed=args.seed, noise=not args.no_noise,
-                     team=args.planner == "team", iterations=args.iterations)
+    scen = load(o.config)
+    sim = Simulation(scen, seed=o.seed, noise=not o.no_noise,
+                     team=o.planner == "team", iterations=o.iterations)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
-                  console=console, transient=False, disable=args.quiet) as prog:
+                  console=console, transient=False, disable=o.quiet) as prog:
         budget = scen.planner.first_plan_budget
         task = prog.add_task("planning", total=budget, info="first plan")
         ok = sim.plan_first(lambda k: prog.update(task, completed=k))
@@ -54,17 +59,17 @@ def _sim(args: argparse.Namespace) -> int:
                                  f"  robots {len(s.alive)}  min clearance "
                                  f"{s.referee.min_clearance:5.2f} m")
 
-            summary = sim.run(tick, settle=args.settle)
+            summary = sim.run(tick, settle=o.settle)
     if not ok:
         summary = sim.summary(False)
-    if args.summary_json:
-        write_summary(args.summary_json, summary)
-    if args.metrics:
-        write_metrics(args.metrics, sim.rows)
-    if args.run_dir:
+    if o.summary_json:
+        write_summary(o.summary_json, summary)
+    if o.metrics:
+        write_metrics(o.metrics, sim.rows)
+    if o.run_dir:
         from ringfence.simdir import write_sim_dir
 
-        write_sim_dir(args.run_dir, sim, summary)
+        write_sim_dir(o.run_dir, sim, summary)
     status = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
     console.print(f"[bold]{scen.name}[/]: {status} at t={summary['mission_time']:.1f} s, "
                   f"plan cost {summary['plan_cost'] or float('nan'):.1f} s "
@@ -90,21 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ringfence", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("sim", help="in-process simulation of a scenario (the baseline)")
-    s.add_argument("config")
-    s.add_argument("--seed", type=int, default=None)
-    s.add_argument("--summary-json")
-    s.add_argument("--metrics", help="per robot per tick CSV")
-    s.add_argument("--no-noise", action="store_true", help="perfect localization")
-    s.add_argument("--settle", type=float, default=0.0, help="keep running after the goal (s)")
-    s.add_argument("--quiet", action="store_true")
-    s.add_argument("--planner", choices=("single", "team"), default="single",
-                   help="single: one tree plans for the team (fast); team: every robot grows "
-                        "its own tree and the token protocol picks the winner, as in run")
-    s.add_argument("--iterations", type=int, default=None,
-                   help="single: iterations per round (default planner.iterations_per_round)")
-    s.add_argument("--run-dir", default=None,
-                   help="also write summary.json, metrics.csv and plans.json here "
-                        "(for `ringfence report`)")
+    add_flags(s, SimOptions, positional=("config",))
     s.set_defaults(func=_sim)
 
     rp = sub.add_parser("report", help="figures (PNG) and a markdown table of a finished run")

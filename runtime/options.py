@@ -218,3 +218,23 @@ AgentSettings = _combine("AgentSettings", (RunOptions, AGENT_TAKES), (ProcessSet
 #: The world process: :class:`ProcessSettings`, ``WORLD_TAKES`` and the world's own.
 WorldSettings = _combine("WorldSettings", (RunOptions, WORLD_TAKES), (ProcessSettings, None),
                          (_WorldOwn, None))
+
+
+class _SimOwn(Struct, kw_only=True):
+    no_noise: Annotated[bool, Meta(description="perfect localization")] = False
+    quiet: Annotated[bool, Meta(description="no progress bars")] = False
+    planner: Annotated[Literal["single", "team"], Meta(
+        description="single: one tree plans for the team (fast); team: every robot grows its "
+                    "own tree and the token protocol picks the winner, as in run")] = "single"
+    iterations: Annotated[int, Meta(
+        gt=0, description="single: iterations per round (default "
+                          "planner.iterations_per_round)")] | None = None
+    run_dir: Annotated[str, Meta(
+        description="also write summary.json, metrics.csv and plans.json here (for `ringfence "
+                    "report`)")] | None = None
+
+
+#: ``ringfence sim``: the run options that mean the same in process, and the sim's own.
+SimOptions = _combine("SimOptions",
+                      (RunOptions, ("config", "seed", "summary_json", "metrics", "settle")),
+                      (_SimOwn, None))

@@ -31,9 +31,12 @@ RERUN_URL = f"rerun+http://viewer:{VIEWER_GRPC}/proxy"
 
 
 def rerun_flags_exist(root: Path = ROOT) -> bool:
-    """Whether ``python -m world`` / ``python -m agent`` take ``--rerun-url`` in this checkout."""
+    """Whether ``python -m world`` / ``python -m agent`` take ``--rerun-url`` in this checkout
+    (their flags are the fields of :mod:`runtime.options`: ``rerun_url`` is ``--rerun-url``)."""
     sources = [root / "world" / "cli.py", root / "agent" / "cli.py", root / "viz" / "setup.py"]
-    return any("--rerun-url" in p.read_text() for p in sources if p.is_file())
+    options = root / "runtime" / "options.py"
+    return (any("--rerun-url" in p.read_text() for p in sources if p.is_file())
+            or (options.is_file() and "rerun_url:" in options.read_text()))
 
 
 def _q(x: object) -> str:

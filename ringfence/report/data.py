@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
+import logging
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +29,7 @@ from world.runfiles import PLANS_VERSION, plan_from_json
 METRICS_COLUMNS = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
 SUMMARY_KEYS = ("reached_goal", "mission_time", "collisions", "min_clearance", "plan_cost",
                 "events")
+log = logging.getLogger("ringfence report")
 HINT = ("`ringfence run CONFIG --run-dir DIR` or `ringfence sim CONFIG --run-dir DIR` "
         "writes a complete one")
 
@@ -193,7 +194,7 @@ def agent_trees(run_dir: Path) -> dict[str, np.ndarray]:
         try:
             rep = json.loads(path.read_text())
         except (OSError, ValueError) as e:
-            print(f"ringfence report: skipping {path} ({e})", file=sys.stderr)
+            log.warning("skipping %s (%s)", path, e)
             continue
         t = _edges(rep.get("tree")) if isinstance(rep, dict) else None
         if t is not None:
