@@ -44,32 +44,31 @@ def _help(metas: list[msgspec.Meta], default: Any) -> str:
 
 
 def add_flags(parser: argparse.ArgumentParser, struct: type[msgspec.Struct], *,
-              positional: Iterable[str] = (), skip: Iterable[str] = ()) -> None:
+              positional: Iterable[str] = ()) -> None:
     """One flag per field of ``struct`` (``positional``: fields taken as positional
     arguments). Every flag defaults to "not given": :func:`from_args` fills in the struct's
     own defaults, so a default is written in one place only."""
-    positional, skip = set(positional), set(skip)
+    positional = set(positional)
     hints = typing.get_type_hints(struct, include_extras=True)
     for f in msgspec.structs.fields(struct):
         tp, metas = unwrap(hints[f.name])
         extra = extra_of(metas)
-        if f.name in skip or not extra.get("cli", True):
+        if not extra.get("cli", True):
             continue
         default = [] if f.default_factory is list else f.default
         kw: dict[str, Any] = {"help": _help(metas, default), "default": argparse.SUPPRESS}
         if "metavar" in extra:
             kw["metavar"] = extra["metavar"]
-        base = tp
-        if base is bool:
+        if tp is bool:
             kw["action"] = "store_true"
-        elif typing.get_origin(base) is list:
-            (item,) = typing.get_args(base)
+        elif typing.get_origin(tp) is list:
+            (item,) = typing.get_args(tp)
             kw["action"] = "append"
             kw["type"] = unwrap(item)[0]
-        elif typing.get_origin(base) is Literal:
-            kw["choices"] = typing.get_args(base)
+        elif typing.get_origin(tp) is Literal:
+            kw["choices"] = typing.get_args(tp)
         else:
-            kw["type"] = base
+            kw["type"] = tp
         if f.name in positional:
             kw.pop("default")
             parser.add_argument(f.name, **kw)

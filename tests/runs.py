@@ -15,6 +15,8 @@ from typing import Any
 
 import psutil
 
+from core.wire.events import EventKind
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "small.toml"
 # bounded waits, generous for a loaded machine; a run that hit one shows it in its counters
@@ -42,8 +44,8 @@ class Run:
 
     def no_timeouts(self) -> None:
         kinds = {e["kind"] for e in self.summary["events"]}
-        assert not kinds & {"tick_deadline", "plan_barrier_timeout"}, kinds
-        slow = [e for e in self.summary["events"] if e["kind"] == "nb_timeout"]
+        assert not kinds & {EventKind.TICK_DEADLINE, EventKind.PLAN_BARRIER_TIMEOUT}, kinds
+        slow = [e for e in self.summary["events"] if e["kind"] == EventKind.NB_TIMEOUT]
         assert all(a is None or a["stats"]["nb_timeouts"] == 0
                    for a in self.summary["agents"].values()), slow[:10]
 
