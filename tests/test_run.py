@@ -352,7 +352,7 @@ def test_ring_topology_with_a_mesh_option_is_refused() -> None:
 
 
 def test_obstacle_refreshes_are_spread_over_the_robots() -> None:
-    from world.server import SENSE_REFRESH, refresh_due
+    from world.sensing import SENSE_REFRESH, refresh_due
 
     for n in (5, SENSE_REFRESH, 30, 61):
         per_tick = [sum(refresh_due(k, r) for r in range(n)) for k in range(3 * SENSE_REFRESH)]

@@ -1,4 +1,6 @@
-"""Sensing: which true obstacles a robot sees (within ``world.sensing_range`` of its position)."""
+"""Sensing: which true obstacles a robot sees (within ``world.sensing_range`` of its position),
+and which of them a tick carries to it (:class:`SenseFeed`).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +9,31 @@ import math
 import numpy as np
 
 from core.model.geometry import Obstacle
+
+SENSE_REFRESH = 20  # ticks: the obstacles in range are re-sent at least this often
+
+
+def refresh_due(k: int, rid: int, period: int = SENSE_REFRESH) -> bool:
+    """Tick ``k`` re-sends robot ``rid`` its obstacle field: once every ``period`` ticks, at the
+    robot's own phase, so at most ``⌈N / period⌉`` of ``N`` robots get it on any one tick."""
+    return (k + rid) % period == 0
+
+
+class SenseFeed:
+    """The obstacle field each tick carries: the sensed set when it changed, and again every
+    ``SENSE_REFRESH`` ticks (at robot ``i``'s own phase ``k ≡ −i``: the robots' refreshes are
+    spread over the period, not all encoded, sent and parsed on one tick), else None."""
+
+    def __init__(self) -> None:
+        self._sent: dict[int, tuple[int, ...]] = {}  # robot -> obstacle ids last sent
+
+    def field(self, k: int, rid: int, seen: list[Obstacle]) -> list[Obstacle] | None:
+        """What tick ``k`` tells robot ``rid`` that senses ``seen``."""
+        ids = tuple(o.id for o in seen)
+        if ids != self._sent.get(rid) or refresh_due(k, rid):
+            self._sent[rid] = ids
+            return seen
+        return None
 
 
 class Sensor:

@@ -1,0 +1,125 @@
+"""What the world learns from the robots: their decoded messages and liveliness, applied to the
+membership, the answers and the ledger.
+
+Pure: the world process decodes a sample, checks its sender and hands it here with the
+current tick; what comes back are the events to record (the world's own, and the robots'
+events as received). A robot's death arrives as the fault the world applied, or as its last
+liveliness token vanishing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from core.model.config import Scenario
+from core.wire import codec as wire
+from core.wire import messages as msg
+from core.wire.codec import DropReason, WireError
+from core.wire.messages import PlanLimits
+from world.answers import Answers
+from world.ledger import Ledger
+from world.membership import Membership
+
+MAX_EVENTS_PER_ROBOT = 5000
+FAILED = {"kill": "robot_killed", "freeze": "robot_frozen", "lost": "robot_lost",
+          "missing": "robot_missing"}
+
+
+@dataclass(frozen=True)
+class Note:
+    """An event to record; ``own``: the world's (shown with the truth), else a robot's."""
+
+    ev: dict[str, Any]
+    own: bool = True
+
+
+class Intake:
+    """The team as the robots' messages tell it (plans from reports only, never guessed)."""
+
+    def __init__(self, scen: Scenario, roster: list[int], holder: int) -> None:
+        self.roster = list(roster)
+        self.limits = PlanLimits.of(scen.shape)
+        self.members = Membership(roster)
+        self.answers = Answers(roster)
+        self.ledger = Ledger()
+        self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
+        self.events_of = {r: 0 for r in roster}
+        self.ending = False  # robots leaving from now on are not failures
+
+    def ring(self) -> list[int]:
+        return self.members.ring()
+
+    def handle(self, rid: int, m: wire.Message, *, k: int, t: float, now: float) -> list[Note]:
+        """Apply robot ``rid``'s message at tick ``k`` (mission time ``t``, wall ``now``).
+        Raises :class:`WireError` for a body that does not parse or a robot that talks too
+        much."""
+        if m.kind == msg.CMD:
+            cmd = msg.parse_cmd(m.body, self.roster)
+            if self.members[rid].live:
+                self.answers.command(rid, cmd, k)
+        elif m.kind == msg.PLAN_REPORT:
+            return self._report(rid, m.body, t, now)
+        elif m.kind == msg.EVENT:
+            return self._robot_event(rid, m.body, t)
+        elif m.kind == msg.HELLO:
+            self.members.hello(rid, msg.parse_hello(m.body))
+        elif m.kind == msg.BYE:
+            self.members.bye(rid)
+        else:
+            raise WireError(DropReason.UNKNOWN_KIND, m.kind)
+        return []
+
+    def alive(self, rid: int, token: str, gone: bool, t: float) -> list[Note]:
+        """A liveliness token of ``rid`` appeared or vanished."""
+        if self.members.token(rid, token, gone, ending=self.ending):
+            return self.fail(rid, "lost", t, None)
+        return []
+
+    def fail(self, rid: int, kind: str, t: float, at: float | None) -> list[Note]:
+        """Robot ``rid`` leaves the ring (``kind`` as in :data:`FAILED`; ``at``: wall time of
+        the world's signal): no more ticks, its true position stays put."""
+        if not self.members.leave(rid):
+            return []
+        self.answers.stop(rid)
+        self.ledger.failure(rid, kind, t, at)
+        return [Note({"t": t, "kind": FAILED[kind], "robot": rid})]
+
+    def _report(self, rid: int, body: Any, t: float, now: float) -> list[Note]:
+        rep = msg.parse_plan_report(body, self.roster, self.limits, self.ledger.known)
+        rec = self.ledger.plan_report(rid, rep)
+        self.answers.holds(rid, rep.id)
+        if not self.ledger.check_everywhere(rec, self.ring(), now):
+            return []
+        hops = max(h for _, h in rec.adopted.values())
+        return [Note({"t": t, "kind": "plan_everywhere", "plan": rep.id.to_wire(),
+                      "latency": rec.spread(), "hops": hops})]
+
+    def _robot_event(self, rid: int, body: Any, t: float) -> list[Note]:
+        ev = msg.parse_event(body)
+        self.events_of[rid] += 1
+        if self.events_of[rid] > MAX_EVENTS_PER_ROBOT:
+            raise WireError(DropReason.QUEUE_FULL, "too many events")
+        if ev["t"] < 0:
+            ev["t"] = t
+        ev = {**ev, "robot_from": rid}
+        if self.ending:
+            ev["after_end"] = True  # e.g. rewires around robots that already left
+        if ev["kind"] == "rewire" and not self.ending:  # (not robots leaving at the end)
+            self.ledger.rewire(rid, msg.check_rewire(ev, self.roster))
+        self._track_token(ev)
+        return [Note(ev, own=False)]
+
+    def _track_token(self, ev: dict[str, Any]) -> None:
+        """Follow the token through the robots' events (for ``--kill holder@T``)."""
+        epoch = ev.get("epoch")
+        if not isinstance(epoch, int):
+            return
+        if ev["kind"] in ("token_taken", "token_regenerated"):
+            who = ev["robot_from"]
+        elif ev["kind"] == "token_passed" and ev.get("to") in self.members:
+            who = ev["to"]
+        else:
+            return
+        if epoch >= self.token[0]:
+            self.token = (epoch, who)
