@@ -371,3 +371,20 @@ def test_the_pure_parts_import_no_zenoh() -> None:
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_intake_receives_only_a_robots_own_well_formed_samples() -> None:
+    it = Intake(SMALL, ROSTER, holder=0)
+    good = wire.encode(msg.CMD, msg.cmd_body(0, np.array([1.0, 0.0]), None), sender=2, seq=0)
+    assert it.receive(None, good, k=0, t=0.0, now=0.0) == []
+    assert it.receive(7, good, k=0, t=0.0, now=0.0) == []
+    assert it.drops["unknown_robot"] == 2 and it.answers.of[2].k == -1
+    with pytest.raises(WireError) as err:
+        it.receive(3, good, k=0, t=0.0, now=0.0)  # robot 2's message on robot 3's key
+    it.dropped(3, err.value.reason.value)
+    with pytest.raises(WireError):
+        it.receive(2, b"\xc1garbage", k=0, t=0.0, now=0.0)
+    it.receive(2, good, k=0, t=0.0, now=0.0)
+    assert it.answers.of[2].k == 0
+    assert it.drops.as_dict() == {"unknown_robot": 2, "wrong_sender": 1}
+    assert {r: dict(c) for r, c in it.robot_drops.items() if c} == {3: {"wrong_sender": 1}}

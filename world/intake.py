@@ -1,21 +1,23 @@
-"""What the world learns from the robots: their decoded messages and liveliness, applied to the
+"""What the world learns from the robots: their messages and liveliness, applied to the
 membership, the answers and the ledger.
 
-Pure: the world process decodes a sample, checks its sender and hands it here with the
-current tick; what comes back are the events to record (the world's own, and the robots'
-events as received). A robot's death arrives as the fault the world applied, or as its last
-liveliness token vanishing.
+Pure: the world process hands each sample here with the current tick; it is decoded, its
+sender checked and applied, and what comes back are the events to record (the world's own, and
+the robots' events as received). What does not pass is counted by reason and by robot. A
+robot's death arrives as the fault the world applied, or as its last liveliness token
+vanishing.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
 from core.model.config import Scenario
 from core.wire import codec as wire
 from core.wire import messages as msg
-from core.wire.codec import DropReason, WireError
+from core.wire.codec import DropCounter, DropReason, WireError
 from core.wire.messages import PlanLimits
 from world.answers import Answers
 from world.ledger import Ledger
@@ -46,9 +48,29 @@ class Intake:
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
         self.ending = False  # robots leaving from now on are not failures
+        self.drops = DropCounter()
+        self.robot_drops: dict[int, Counter[str]] = {r: Counter() for r in roster}
 
     def ring(self) -> list[int]:
         return self.members.ring()
+
+    def receive(self, rid: int | None, payload: bytes, *, k: int, t: float,
+                now: float) -> list[Note]:
+        """A sample on robot ``rid``'s key (None: a key of no robot), decoded and applied as
+        :meth:`handle` does. Raises :class:`WireError` as it does (count it with
+        :meth:`dropped`)."""
+        if rid is None or rid not in self.members:
+            self.drops.add("unknown_robot")
+            return []
+        m = wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES)
+        if m.sender != rid:
+            raise WireError(DropReason.WRONG_SENDER, f"{m.sender} on robot {rid}'s key")
+        return self.handle(rid, m, k=k, t=t, now=now)
+
+    def dropped(self, rid: int, reason: str) -> None:
+        """A sample of robot ``rid`` was dropped for ``reason``."""
+        self.drops.add(reason)
+        self.robot_drops[rid][reason] += 1
 
     def handle(self, rid: int, m: wire.Message, *, k: int, t: float, now: float) -> list[Note]:
         """Apply robot ``rid``'s message at tick ``k`` (mission time ``t``, wall ``now``).

@@ -26,13 +26,11 @@ import queue
 import sys
 import time
 import traceback
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from core.model.config import Scenario
@@ -40,7 +38,7 @@ from core.model.mission import at_goal, token_holder
 from core.ports import WorldViz
 from core.wire import codec as wire
 from core.wire import messages as msg
-from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.codec import WireError
 from core.wire.keys import RunKeys
 from world.answers import Divergence
 from world.clock import clock_of
@@ -50,7 +48,7 @@ from world.ledger import Ledger
 from world.output import write_metrics, write_summary
 from world.runfiles import plans_of, write_plans
 from world.sensing import SenseFeed
-from world.summary import RunFacts, finite, world_summary
+from world.summary import RunFacts, progress, world_summary
 from world.truth import WorldSim
 
 _BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK, "express": True}
@@ -91,11 +89,10 @@ class World:
         self.truth = WorldSim.of(scen, seed, [f for f in faults
                                               if f.robot in self.roster or f.robot == HOLDER])
         self.intake = Intake(scen, self.roster, self.holder)
+        self.ledger: Ledger = self.intake.ledger  # plans, failures and events, as reported
         self.clock = clock_of(opts.clock, self.roster, scen.world.dt, opts.tick_deadline)
         self.feed = SenseFeed()
         self.divergence = Divergence()
-        self.drops = DropCounter()
-        self.robot_drops: dict[int, Counter[str]] = {r: Counter() for r in self.roster}
         self.rows: list[tuple] = []
         self.terminate = False
         self.reached_at: float | None = None
@@ -124,11 +121,6 @@ class World:
     @property
     def k(self) -> int:
         return self.truth.k
-
-    @property
-    def ledger(self) -> Ledger:
-        """The intake's record of plans, failures and events."""
-        return self.intake.ledger
 
     def ring(self) -> list[int]:
         """Live robots in ring (roster) order."""
@@ -292,20 +284,13 @@ class World:
 
     def _on_data(self, key: str, payload: bytes) -> None:
         rid = self.keys.parse_world_from(key)
-        if rid is None or rid not in self.intake.members:
-            self.drops.add("unknown_robot")
-            return
         try:
-            m = wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES)
-            if m.sender != rid:
-                raise WireError(DropReason.WRONG_SENDER, f"{m.sender} on robot {rid}'s key")
-            self._notes(self.intake.handle(rid, m, k=self.k, t=self.t, now=time.monotonic()))
+            self._notes(self.intake.receive(rid, payload, k=self.k, t=self.t,
+                                            now=time.monotonic()))
         except WireError as err:
-            self.drops.add(err.reason)
-            self.robot_drops[rid][err.reason.value] += 1
+            self.intake.dropped(rid, err.reason.value)
         except Exception:  # a bug must not take the referee down: count it and say where
-            self.drops.add("handler_error")
-            self.robot_drops[rid]["handler_error"] += 1
+            self.intake.dropped(rid, "handler_error")
             traceback.print_exc(file=sys.stderr)
 
     # ------------------------------------------------------------------------------- faults
@@ -365,17 +350,9 @@ class World:
         if now < self._next_progress:
             return
         self._next_progress = now + self.opts.progress_period
-        plan = self.ledger.plan
-        dist = cost = None
-        if plan is not None:
-            nc = self.scen.shape.shape.n_c
-            q = plan.state(np.array(self.t))[0]
-            dist = float(np.hypot(*(q - self.scen.shape.goal)[nc:nc + 2]))
-            cost = plan.cost()
-        self.emit({"progress": {"phase": phase, "t": self.t, "dist": dist, "cost": cost,
-                                "alive": len(self.ring()), "robots": len(self.roster),
-                                "min_clearance": finite(self.truth.referee.min_clearance),
-                                "wall": now - self._wall0}})
+        self.emit({"progress": progress(phase, self.scen, self.ledger.plan, self.t,
+                                        self.truth.referee, alive=len(self.ring()),
+                                        wall=now - self._wall0)})
 
     def _watchdog(self) -> None:
         now = time.monotonic()
@@ -395,4 +372,4 @@ class World:
             mission_cpu_s=(time.process_time() - self._mission_cpu0
                            if self._mission_cpu0 is not None else None))
         return world_summary(self.scen, reason, facts, self.truth.referee, self.intake,
-                             self.clock, self.divergence, self.drops, self.robot_drops)
+                             self.clock, self.divergence)

@@ -4,13 +4,14 @@ distributed run has (the token, plan spread and agreement, late answers, failure
 from __future__ import annotations
 
 import math
-from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from core.model.config import Scenario
 from core.model.referee import Referee
-from core.wire.codec import DropCounter
+from core.model.trajectory import Plan
 from world.answers import Divergence
 from world.clock import Clock
 from world.intake import Intake
@@ -38,9 +39,22 @@ def finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def progress(phase: str, scen: Scenario, plan: Plan | None, t: float, referee: Referee, *,
+             alive: int, wall: float) -> dict[str, Any]:
+    """A progress line: the shape's distance to the goal, the plan's cost, who is alive."""
+    dist = cost = None
+    if plan is not None:
+        nc = scen.shape.shape.n_c
+        q = plan.state(np.array(t))[0]
+        dist = float(np.hypot(*(q - scen.shape.goal)[nc:nc + 2]))
+        cost = plan.cost()
+    return {"phase": phase, "t": t, "dist": dist, "cost": cost, "alive": alive,
+            "robots": scen.team.robots, "min_clearance": finite(referee.min_clearance),
+            "wall": wall}
+
+
 def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee,
-                  intake: Intake, clock: Clock, divergence: Divergence, drops: DropCounter,
-                  robot_drops: dict[int, Counter[str]]) -> dict[str, Any]:
+                  intake: Intake, clock: Clock, divergence: Divergence) -> dict[str, Any]:
     """The summary written to ``world-summary.json``."""
     ledger = intake.ledger
     evs = ledger.events
@@ -86,7 +100,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "failures": [f.summary() for f in ledger.failures.values()],
         "plans": ledger.plans_summary(),
         "plan_conflicts": ledger.conflicts,
-        "world_drops": drops.as_dict(),
-        "world_drops_by_robot": {str(r): dict(c) for r, c in robot_drops.items() if c},
+        "world_drops": intake.drops.as_dict(),
+        "world_drops_by_robot": {str(r): dict(c) for r, c in intake.robot_drops.items() if c},
         "events": evs + referee.events,
     }
