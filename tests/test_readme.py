@@ -23,8 +23,6 @@ PENDING = {
     "core/team/clock.py",
     "core/team/robot.py",
     "core/team/memnet.py",
-    "core/wire/events.py",
-    "runtime/options.py",
     "core/planner/sampler.py",
     "core/planner/nearest.py",
     "core/planner/extender.py",

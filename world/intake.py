@@ -18,6 +18,7 @@ from core.model.config import Scenario
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.events import EventKind
 from core.wire.messages import PlanLimits
 from world.answers import Answers
 from world.ledger import Ledger
@@ -127,7 +128,7 @@ class Intake:
         ev = {**ev, "robot_from": rid}
         if self.ending:
             ev["after_end"] = True  # e.g. rewires around robots that already left
-        if ev["kind"] == "rewire" and not self.ending:  # (not robots leaving at the end)
+        if ev["kind"] == EventKind.REWIRE and not self.ending:  # (not robots leaving at the end)
             self.ledger.rewire(rid, msg.check_rewire(ev, self.roster))
         self._track_token(ev)
         return [Note(ev, own=False)]
@@ -137,9 +138,9 @@ class Intake:
         epoch = ev.get("epoch")
         if not isinstance(epoch, int):
             return
-        if ev["kind"] in ("token_taken", "token_regenerated"):
+        if ev["kind"] in (EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED):
             who = ev["robot_from"]
-        elif ev["kind"] == "token_passed" and ev.get("to") in self.members:
+        elif ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") in self.members:
             who = ev["to"]
         else:
             return

@@ -12,6 +12,7 @@ import numpy as np
 from core.model.config import Scenario
 from core.model.referee import Referee
 from core.model.trajectory import Plan
+from core.wire.events import EventKind
 from world.answers import Divergence
 from world.clock import Clock
 from world.intake import Intake
@@ -58,7 +59,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
     """The summary written to ``world-summary.json``."""
     ledger = intake.ledger
     evs = ledger.events
-    commits = [e for e in evs if e["kind"] == "plan_committed"]
+    commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
     first = next((e for e in commits if e.get("reason") == "first"), {})
     plan = ledger.plan
     wall = facts.mission_wall
@@ -83,7 +84,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "estops": sum(1 for e in commits if e.get("reason") == "estop"),
         "plan_authors": sorted({e["robot_from"] for e in commits
                                 if e.get("reason") == "improve" and "robot_from" in e}),
-        "rounds": sum(1 for e in evs if e["kind"] == "round"),
+        "rounds": sum(1 for e in evs if e["kind"] == EventKind.ROUND),
         "token": token_summary(evs, facts.holder),
         "divergence": divergence.summary(scen.world.dt),
         "robots_alive": len(intake.ring()),
