@@ -1,15 +1,18 @@
 """``ringfence run``: the world and N robots as separate OS processes over Zenoh.
 
-The launcher picks a run id (a uuid) and a run directory, starts ``python -m world``, then one
-``python -m agent`` per robot, wired in one of two topologies (``runtime.session``): ``ring`` (the
-default: Zenoh routers, each robot linked to the world and its next ``CHORDS`` robots over Unix
-sockets in a fresh directory of its own, removed at the end) or ``mesh`` (peers: the world
-listens on ``tcp/127.0.0.1:<free port>`` or ``--listen``, robots connect to it and listen on
-``tcp/127.0.0.1:0``, gossip meshes them; chosen by ``--connect``, ``--listen``,
-``--multicast`` or ``--zenoh-config``, which span hosts and containers), writes their pids
-for the world (which applies the faults at exact mission times), shows the world's progress,
-and at the end merges the world's summary with the robots' reports. Whatever happens (goal,
-failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
+The launcher checks the options (:mod:`runtime.options`) and the scenario, picks a run id (a
+uuid) and a run directory, writes the run manifest there (each process's settings,
+:mod:`ringfence.manifest`), starts ``python -m world``, then one ``python -m agent`` per robot
+(each reads its part of the manifest), wired in one of two topologies (``runtime.session``):
+``ring`` (the default: Zenoh routers, each robot linked to the world and its next ``CHORDS``
+robots over Unix sockets in a fresh directory of its own, removed at the end) or ``mesh``
+(peers: the world listens on ``tcp/127.0.0.1:<free port>`` or ``--listen``, robots connect to
+it and listen on ``tcp/127.0.0.1:0``, gossip meshes them; chosen by ``--connect``,
+``--listen``, ``--multicast`` or ``--zenoh-config``, which span hosts and containers), writes
+their pids for the world (which applies the faults at exact mission times), shows the world's
+progress, and at the end merges the world's summary with the robots' reports. Whatever happens
+(goal, failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
+The viewer is :mod:`ringfence.viewing`, the merged outputs :mod:`ringfence.results`.
 """
 
 from __future__ import annotations
