@@ -9,6 +9,7 @@ taken more than a second.
 
 from __future__ import annotations
 
+import io
 import sys
 import threading
 import time
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from ringfence.report.data import ReportError, RunData, load_run
+from runtime.files import write_atomic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -66,7 +68,9 @@ class Progress:
 
 
 def _save(fig_fn: Callable[[RunData], Figure], run: RunData, path: Path) -> None:
-    fig_fn(run).savefig(path)  # a bare Figure renders with Agg: no pyplot, no display
+    buf = io.BytesIO()
+    fig_fn(run).savefig(buf, format="png")  # a bare Figure renders with Agg: no pyplot
+    write_atomic(path, buf.getvalue())
 
 
 def make_report(run_dir: str | Path, out: str | Path | None = None,
@@ -100,7 +104,7 @@ def make_report(run_dir: str | Path, out: str | Path | None = None,
             written.append(out_dir / name)
         md = out_dir / "report.md"
         try:
-            md.write_text(render(run, [p.name for p in written]))
+            write_atomic(md, render(run, [p.name for p in written]))
         except OSError as e:
             raise ReportError(f"{md}: cannot write it ({e})") from None
         written.append(md)
