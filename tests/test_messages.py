@@ -216,12 +216,13 @@ def test_sensor_matches_exact_distances() -> None:
 def test_ledger_spread_and_failures() -> None:
     led = Ledger()
     plan = a_plan()
-    rep = msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.0, 0)
+    rep = msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.0, 0, plan.digest())
     rec = led.plan_report(2, rep)
     assert led.newest == PlanId(0, 0, 2) and led.plan is plan
-    led.plan_report(1, msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.004, 1))
+    led.plan_report(1, msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.004, 1, plan.digest()))
     assert not led.check_everywhere(rec, [0, 1, 2], 10.01)
-    led.plan_report(0, msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.006, 2))
+    led.plan_report(0, msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 10.006, 2,
+                                      plan.digest()))
     assert led.check_everywhere(rec, [0, 1, 2], 10.01)
     assert rec.spread() == pytest.approx(0.006)
     led.failure(3, "kill", 5.0, 100.0)

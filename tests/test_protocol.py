@@ -117,8 +117,8 @@ def test_no_bids_means_no_commit_but_a_heartbeat() -> None:
 def test_bids_grown_on_another_plan_do_not_count() -> None:
     t = TokenState(0, [0, 1, 2], holder=0)
     t.end_round(1, BASE, None, 50.0, [0, 1, 2], t=1.0, deadline=math.inf)
-    t.on_bid(Bid(0, 1, PlanId(0, 7, 1), 3.0, 47.0), 1)  # grown on an old plan
-    acts = t.on_bid(Bid(0, 1, BASE, None, None), 2)
+    t.on_bid(Bid(0, 1, PlanId(0, 7, 1), 3.0, 47.0, None), 1)  # grown on an old plan
+    acts = t.on_bid(Bid(0, 1, BASE, None, None, None), 2)
     winner = [a.winner for a in acts if isinstance(a, SendWinner)]
     assert winner == [Winner(0, 1, 0)] and not any(isinstance(a, Commit) for a in acts)
 
@@ -127,7 +127,7 @@ def test_holder_waits_for_every_bid_then_the_deadline_decides() -> None:
     t = TokenState(0, [0, 1, 2], holder=0)
     assert t.end_round(1, BASE, None, 50.0, [0, 1, 2], t=1.0, deadline=5.0) == []
     assert t.collecting
-    assert t.on_bid(Bid(0, 1, BASE, 2.0, 48.0), 1) == []  # robot 2 not heard yet
+    assert t.on_bid(Bid(0, 1, BASE, 2.0, 48.0, None), 1) == []  # robot 2 not heard yet
     assert t.expire(4.9) == []
     acts = t.expire(5.0)
     assert Winner(0, 1, 1) in [a.winner for a in acts if isinstance(a, SendWinner)]
@@ -136,7 +136,7 @@ def test_holder_waits_for_every_bid_then_the_deadline_decides() -> None:
 
 def test_a_bid_that_arrives_before_my_round_end_is_kept() -> None:
     t = TokenState(0, [0, 1], holder=0)
-    t.on_bid(Bid(0, 1, BASE, 5.0, 45.0), 1)
+    t.on_bid(Bid(0, 1, BASE, 5.0, 45.0, None), 1)
     acts = t.end_round(1, BASE, None, 50.0, [0, 1], t=1.0, deadline=math.inf)
     assert Winner(0, 1, 1) in [a.winner for a in acts if isinstance(a, SendWinner)]
 
@@ -144,8 +144,8 @@ def test_a_bid_that_arrives_before_my_round_end_is_kept() -> None:
 def test_a_lost_winner_is_resent_until_the_token_moves_on() -> None:
     h = TokenState(0, [0, 1, 2], holder=0, retry=2.0)
     h.end_round(1, BASE, None, 50.0, [0, 1, 2], t=1.0, deadline=math.inf)
-    h.on_bid(Bid(0, 1, BASE, None, None), 2)
-    acts = h.on_bid(Bid(0, 1, BASE, 4.0, 46.0), 1)
+    h.on_bid(Bid(0, 1, BASE, None, None, None), 2)
+    acts = h.on_bid(Bid(0, 1, BASE, 4.0, 46.0, None), 1)
     assert Winner(0, 1, 1) in [a.winner for a in acts if isinstance(a, SendWinner)]
     h.arm_retry(1.0)
     # the winner message was lost: robot 1 never took the token
@@ -211,7 +211,7 @@ def test_old_epoch_messages_are_ignored() -> None:
     t2 = TokenState(2, [0, 1, 2], holder=2)
     t2.epoch = 1
     t2.end_round(6, BASE, None, 50.0, [0, 1, 2], t=6.0, deadline=math.inf)
-    assert t2.on_bid(Bid(0, 6, BASE, 9.0, 41.0), 0) == []  # an epoch-0 bid
+    assert t2.on_bid(Bid(0, 6, BASE, 9.0, 41.0, None), 0) == []  # an epoch-0 bid
     assert t2.stale == 1
 
 

@@ -11,7 +11,7 @@ from core.model.mission import team_view
 from core.model.trajectory import emergency_stop
 from core.planner.planning import first_plan
 from core.planner.rounds import RoundPlanner
-from core.wire.messages import PlanLimits, parse_plan
+from core.wire.fields import Ctx, PlanLimits, PlanWire, decode_body
 
 ESTOP = load("configs/estop.toml")
 TEAM = team_view(ESTOP)
@@ -73,7 +73,8 @@ def test_after_an_estop_the_braked_team_finds_a_valid_way_to_the_goal() -> None:
     else:
         raise AssertionError("no way to the goal from the braked state in 70 rounds")
     assert cand.t_switch >= rnd + 1 + 0.1 - 1e-9 and cand.cost < float("inf")
-    parse_plan(cand.plan.to_dict(), cand.plan.digest(), lim)  # what every receiver checks
+    got = decode_body(PlanWire, cand.plan.to_dict()).plan()
+    Ctx((), lim).plan(got, cand.plan.digest())  # what every receiver checks
     assert rp.knowledge.checker.plan_free(cand.plan, t_from=cand.t_switch)
     q, v, _ = cand.plan.state(np.array(cand.t_switch - 1e-6))
     np.testing.assert_allclose(v, 0.0, atol=1e-9)  # held at rest until the switch

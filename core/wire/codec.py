@@ -12,8 +12,10 @@ Numpy float arrays travel as a msgpack extension (type ``EXT_F64``): one byte ``
 little-endian uint32 dims, then the raw little-endian float64 data. ``encode`` converts any
 ``np.ndarray`` in the body; ``decode`` gives it back as a float64 ``np.ndarray``.
 
-Bad input never raises past :func:`try_decode`: it is dropped and counted by reason in a
-:class:`DropCounter`.
+The envelope is read first with its body left raw (:func:`open_envelope`): :func:`decode` then
+reads the body as plain msgpack, a typed reader (:func:`core.wire.messages.decode`) as its
+message struct. Bad input never raises past :func:`try_decode`: it is dropped and counted by
+reason in a :class:`DropCounter`.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from enum import StrEnum
 from itertools import repeat
 from typing import Any
 
-import msgpack
+import msgspec
 import numpy as np
 
 WIRE_VERSION = 1
@@ -37,8 +39,6 @@ EXT_F64 = 1
 MAX_KIND_LEN = 64
 MAX_DEPTH = 16
 MAX_NDIM = 8
-
-_ENVELOPE_KEYS = frozenset({"v", "k", "s", "n", "b"})
 
 
 class DropReason(StrEnum):
@@ -74,7 +74,7 @@ class Message:
     kind: str
     sender: int
     seq: int
-    body: dict[str, Any]
+    body: Any  # a dict (:func:`decode`) or the kind's message struct (a typed reader)
 
 
 class DropCounter:
@@ -109,7 +109,7 @@ class DropCounter:
 # arrays
 
 
-def pack_array(a: np.ndarray) -> msgpack.ExtType:
+def pack_array(a: np.ndarray) -> msgspec.msgpack.Ext:
     """The compact wire form of a real array: ``EXT_F64`` with shape header + LE float64 data."""
     arr = np.asarray(a)
     if arr.dtype.kind not in "fiu":
@@ -120,10 +120,10 @@ def pack_array(a: np.ndarray) -> msgpack.ExtType:
     if not np.isfinite(arr).all():
         raise ValueError("array holds non-finite values")
     head = struct.pack(f"<B{arr.ndim}I", arr.ndim, *arr.shape)
-    return msgpack.ExtType(EXT_F64, head + arr.tobytes())
+    return msgspec.msgpack.Ext(EXT_F64, head + arr.tobytes())
 
 
-def unpack_array(data: bytes) -> np.ndarray:
+def unpack_array(data: bytes | memoryview) -> np.ndarray:
     """Inverse of :func:`pack_array`'s payload; raises :class:`WireError` (``BAD_ARRAY``)."""
     if len(data) < 1:
         raise WireError(DropReason.BAD_ARRAY, "empty array header")
@@ -141,14 +141,15 @@ def unpack_array(data: bytes) -> np.ndarray:
     return arr.astype(np.float64, copy=True)
 
 
-def _ext_hook(code: int, data: bytes) -> Any:
+def ext_hook(code: int, data: memoryview) -> Any:
+    """Decoders' hook for msgpack extensions: ``EXT_F64`` arrays, nothing else."""
     if code != EXT_F64:
         raise WireError(DropReason.BAD_ARRAY, f"unknown ext type {code}")
     return unpack_array(data)
 
 
 def _default(obj: Any) -> Any:
-    """msgpack fallback for numpy values."""
+    """The encoder's fallback for numpy values."""
     if isinstance(obj, np.ndarray):
         return pack_array(obj)
     if isinstance(obj, np.bool_):
@@ -292,6 +293,21 @@ def _has_bool(obj: Any) -> bool:
 # envelope
 
 
+class _Envelope(msgspec.Struct, forbid_unknown_fields=True):
+    """The envelope as read: its fields checked by :func:`open_envelope`, the body left raw."""
+
+    v: Any
+    k: Any
+    s: Any
+    n: Any
+    b: msgspec.Raw
+
+
+_ENCODER = msgspec.msgpack.Encoder(enc_hook=_default)
+_ENVELOPE = msgspec.msgpack.Decoder(_Envelope, ext_hook=ext_hook)
+_PLAIN_BODY = msgspec.msgpack.Decoder(ext_hook=ext_hook)
+
+
 def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> bytes:
     """Pack one envelope. Raises ValueError/TypeError on input that ``decode`` would drop."""
     str_field(kind, max_len=MAX_KIND_LEN, name="kind")
@@ -301,32 +317,41 @@ def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> byte
         raise TypeError("body must be a mapping")
     body = dict(body)
     _check_tree(body)
-    env = {"v": WIRE_VERSION, "k": kind, "s": sender, "n": seq, "b": body}
-    return msgpack.packb(env, default=_default, use_bin_type=True)
+    return _ENCODER.encode({"v": WIRE_VERSION, "k": kind, "s": sender, "n": seq, "b": body})
 
 
-def decode(payload: Any, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Message:
-    """Parse and validate one envelope; raises :class:`WireError` with a :class:`DropReason`."""
+def _malformed(exc: Exception) -> WireError:
+    return WireError(DropReason.MALFORMED, f"{type(exc).__name__}: {exc}")
+
+
+def open_envelope(payload: Any, *,
+                  max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[str, int, int, msgspec.Raw]:
+    """``(kind, sender, seq, raw body)`` of one envelope; raises :class:`WireError`."""
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise WireError(DropReason.NOT_BYTES, type(payload).__name__)
     if len(payload) > max_bytes:
         raise WireError(DropReason.TOO_LARGE, f"{len(payload)} > {max_bytes} bytes")
     try:
-        env = msgpack.unpackb(
-            payload, raw=False, strict_map_key=True, ext_hook=_ext_hook, use_list=True
-        )
-    except WireError:
-        raise
-    except Exception as exc:  # msgpack raises many types (ExtraData, ValueError, ...)
-        raise WireError(DropReason.MALFORMED, type(exc).__name__) from None
-    if not isinstance(env, dict) or env.keys() != _ENVELOPE_KEYS:
-        raise WireError(DropReason.NOT_ENVELOPE)
-    if not is_int(env["v"]) or env["v"] != WIRE_VERSION:
-        raise WireError(DropReason.BAD_VERSION, repr(env["v"]))
-    kind = str_field(env["k"], max_len=MAX_KIND_LEN, name="kind")
-    sender = int_field(env["s"], name="sender")
-    seq = int_field(env["n"], lo=0, name="seq")
-    body = env["b"]
+        env = _ENVELOPE.decode(payload)
+    except msgspec.ValidationError as exc:  # not a map, or not exactly the envelope keys
+        raise WireError(DropReason.NOT_ENVELOPE, str(exc)) from None
+    except (msgspec.DecodeError, RecursionError) as exc:
+        raise _malformed(exc) from None
+    if not is_int(env.v) or env.v != WIRE_VERSION:
+        raise WireError(DropReason.BAD_VERSION, repr(env.v))
+    kind = str_field(env.k, max_len=MAX_KIND_LEN, name="kind")
+    sender = int_field(env.s, name="sender")
+    seq = int_field(env.n, lo=0, name="seq")
+    return kind, sender, seq, env.b
+
+
+def decode(payload: Any, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Message:
+    """Parse and validate one envelope, its body as a plain dict; raises :class:`WireError`."""
+    kind, sender, seq, raw = open_envelope(payload, max_bytes=max_bytes)
+    try:
+        body = _PLAIN_BODY.decode(raw)
+    except (msgspec.DecodeError, RecursionError, TypeError) as exc:  # (TypeError: unhashable key)
+        raise _malformed(exc) from None
     if not isinstance(body, dict):
         raise WireError(DropReason.BAD_FIELD, "body is not a map")
     _check_tree(body)
