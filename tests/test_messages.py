@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -17,8 +19,8 @@ from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
 from core.wire import codec as wire
 from core.wire import messages as msg
-from core.wire.codec import WireError
-from core.wire.messages import PlanId, PlanLimits
+from core.wire.codec import DropReason, WireError
+from core.wire.messages import Ctx, PlanId, PlanLimits
 from ringfence.sim import Simulation
 from world.faults import FaultSpec, scenario_faults
 from world.ledger import Ledger
@@ -38,18 +40,29 @@ def a_plan() -> Plan:
     return Plan.from_controls(0.0, sc.start, np.zeros(4), [2.0, 3.0, 2.0], acc)
 
 
-def through_wire(kind: str, body: dict) -> dict:
-    """Encode and decode like a real message (numpy arrays and bytes included)."""
-    return wire.decode(wire.encode(kind, body, sender=1, seq=0),
-                       max_bytes=msg.PLAN_MAX_BYTES).body
+CTX = Ctx(ROSTER, LIMITS)
+
+
+def through_wire(body: msg.Body, table: dict[str, type[msg.Body]] = msg.RELAYS,
+                 ctx: Ctx = CTX) -> msg.Body:
+    """Encode and read back like a real message: the typed reader, both passes."""
+    m = msg.decode(msg.encode(body, sender=1, seq=0), table, ctx, max_bytes=msg.PLAN_MAX_BYTES)
+    assert (m.kind, m.sender, m.seq) == (body.KIND, 1, 0)
+    return m.body
+
+
+def read_plain(tp: type[msg.Body], body: dict, table: dict | None = None) -> msg.Body:
+    """A plain (possibly bad) body put in an envelope of ``tp``'s kind and read as ``tp``."""
+    payload = wire.encode(tp.KIND, body, sender=1, seq=0)
+    if table is None:
+        return msg.read(tp, wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES).body, CTX)
+    return msg.decode(payload, table, CTX, max_bytes=msg.PLAN_MAX_BYTES).body
 
 
 def test_plan_relay_roundtrip_and_identity() -> None:
     plan = a_plan()
     pid, base = PlanId(0, 3, 2), PlanId(0, 2, 2)
-    body = through_wire("relay", msg.plan_body(pid, plan, base=base, t_switch=1.5,
-                                               reason="improve"))
-    got = msg.parse_plan_msg(body, ROSTER, LIMITS)
+    got = through_wire(msg.PlanMsg(pid, plan.digest(), base, 1.5, plan.cost(), "improve", plan))
     assert (got.id, got.base, got.t_switch, got.reason) == (pid, base, 1.5, "improve")
     assert got.plan.digest() == plan.digest() == got.digest
     assert PlanId(1, 0, 0) > PlanId(0, 9, 4) > PlanId(0, 9, 3)  # epoch, then seq, then author
@@ -57,7 +70,8 @@ def test_plan_relay_roundtrip_and_identity() -> None:
 
 def _bad_plan_bodies() -> list[tuple[str, dict]]:
     plan = a_plan()
-    good = msg.plan_body(PlanId(0, 1, 2), plan, base=None, t_switch=0.0, reason="first")
+    good = msg.PlanMsg(PlanId(0, 1, 2), plan.digest(), None, 0.0, plan.cost(), "first",
+                       plan).to_body()
     fast = Plan.from_controls(0.0, SMALL.shape.start, [0.0, 50.0, 0.0, 0.0], [1.0],
                               np.zeros((1, 4)))
     out = [
@@ -68,8 +82,8 @@ def _bad_plan_bodies() -> list[tuple[str, dict]]:
         ("id", {**good, "id": [0, -1, 2]}),
         ("extra", {**good, "x": 1}),
         ("missing", {k: v for k, v in good.items() if k != "t_switch"}),
-        ("v_max", msg.plan_body(PlanId(0, 1, 2), fast, base=None, t_switch=0.0,
-                                reason="first")),
+        ("v_max", msg.PlanMsg(PlanId(0, 1, 2), fast.digest(), None, 0.0, fast.cost(), "first",
+                              fast).to_body()),
         ("truncated", {**good, "plan": {**good["plan"], "q": good["plan"]["q"][:-8]}}),
         ("dimension", {**good, "plan": {**good["plan"], "n": 3}}),
     ]
@@ -79,80 +93,184 @@ def _bad_plan_bodies() -> list[tuple[str, dict]]:
 @pytest.mark.parametrize(("name", "body"), _bad_plan_bodies(), ids=lambda x: x
                          if isinstance(x, str) else "")
 def test_bad_plans_are_refused(name: str, body: dict) -> None:
-    with pytest.raises(WireError):
-        msg.parse_plan_msg(through_wire("relay", body), ROSTER, LIMITS)
+    for table in (None, msg.RELAYS):  # from a plain body and straight from the bytes
+        with pytest.raises(WireError) as err:
+            read_plain(msg.PlanMsg, body, table)
+        assert err.value.reason in (DropReason.BAD_BODY, DropReason.BAD_FIELD), name
 
 
 def test_world_and_robot_messages_roundtrip() -> None:
-    obs = [circle(3, 1.0, 2.0, 3.0), polygon(4, [[0, 0], [1, 0], [0, 1]])]
-    tick = msg.parse_tick(through_wire("tick", msg.tick_body(7, 0.35, np.array([1.0, 2.0]), obs)))
+    obs = (circle(3, 1.0, 2.0, 3.0), polygon(4, [[0, 0], [1, 0], [0, 1]]))
+    tick = through_wire(msg.Tick(7, 0.35, np.array([1.0, 2.0]), obs, 0), msg.TO_ROBOT)
     assert (tick.k, tick.t, tick.p.tolist()) == (7, 0.35, [1.0, 2.0])
     assert [o.to_wire() for o in tick.obs] == [o.to_wire() for o in obs]
-    assert msg.parse_tick(through_wire("tick", msg.tick_body(8, 0.4, np.zeros(2), None))).obs \
-        is None
-    cmd = msg.parse_cmd(through_wire("cmd", msg.cmd_body(7, np.array([0.5, -1.0]),
-                                                         PlanId(0, 0, 2))), ROSTER)
+    assert through_wire(msg.Tick(8, 0.4, np.zeros(2), None, 0), msg.TO_ROBOT).obs is None
+    cmd = through_wire(msg.Cmd(7, np.array([0.5, -1.0]), PlanId(0, 0, 2)), msg.TO_WORLD)
     assert cmd.w.tolist() == [0.5, -1.0] and cmd.plan == PlanId(0, 0, 2)
-    st = msg.parse_state(through_wire("state", msg.state_body(-1, None, None)), ROSTER)
+    st = msg.read(msg.State, wire.decode(wire.encode("state", msg.State(-1, None, None).to_body(),
+                                                     sender=1, seq=0)).body, CTX)
     assert (st.k, st.phi, st.plan) == (-1, None, None)
-    h = msg.parse_hello(through_wire("hello", msg.hello_body("abc", 42, linked=True,
-                                                             started=False)))
+    h = through_wire(msg.Hello("abc", 42, True, False), msg.TO_WORLD)
     assert (h.inc, h.pid, h.linked, h.started) == ("abc", 42, True, False)
-    start = msg.parse_start(msg.start_body(2, ROSTER), ROSTER)
+    start = through_wire(msg.Start(2, tuple(ROSTER)), msg.TO_ROBOT)
     assert start.holder == 2
-    rep = msg.parse_plan_report(through_wire("plan", msg.plan_report_body(
-        PlanId(0, 0, 2), a_plan(), t_switch=0.0, at=12.5, hops=2)), ROSTER, LIMITS)
+    rep = through_wire(msg.PlanReport(PlanId(0, 0, 2), a_plan(), 0.0, 12.5, 2,
+                                      a_plan().digest()), msg.TO_WORLD)
     assert (rep.id, rep.hops, rep.at) == (PlanId(0, 0, 2), 2, 12.5)
-    ev = msg.parse_event(through_wire("event", msg.event_body("rewire", 1.0, robot=2,
-                                                              new=[1, None], latency=0.01)))
-    assert ev == {"kind": "rewire", "t": 1.0, "robot": 2, "new": [1, None], "latency": 0.01}
+    ev = through_wire(msg.Event("rewire", 1.0, {"robot": 2, "new": [1, None], "latency": 0.01}),
+                      msg.TO_WORLD)
+    assert ev.flat() == {"kind": "rewire", "t": 1.0, "robot": 2, "new": [1, None],
+                         "latency": 0.01}
+    assert through_wire(msg.Stop("goal"), msg.TO_ROBOT).reason == "goal"
+    assert isinstance(through_wire(msg.Exit(), msg.TO_ROBOT), msg.Exit)
+    assert isinstance(through_wire(msg.Bye(), msg.TO_WORLD), msg.Bye)
+
+
+def test_a_report_of_a_known_plan_keeps_the_known_one() -> None:
+    plan = a_plan()
+    body = msg.PlanReport(PlanId(0, 0, 2), plan, 0.0, 12.5, 2, plan.digest())
+    known = Ctx(ROSTER, LIMITS, known=lambda pid: plan if pid == PlanId(0, 0, 2) else None)
+    assert through_wire(body, msg.TO_WORLD, known).plan is plan
+    assert through_wire(body, msg.TO_WORLD).plan is not plan
 
 
 def test_issue4_relays_roundtrip() -> None:
-    body = msg.bid_body(1, 4, PlanId(1, 3, 0), 2.5, 40.0)
-    bid = msg.parse_bid(through_wire("relay", body), ROSTER)
-    assert (bid.epoch, bid.round, bid.base, bid.bid, bid.cost) == (1, 4, PlanId(1, 3, 0), 2.5,
+    bid = through_wire(msg.BidBundle(0, ((1, msg.Bid(1, 4, PlanId(1, 3, 0), 2.5, 40.0, None)),)))
+    got = bid.bids[0][1]
+    assert (got.epoch, got.round, got.base, got.bid, got.cost) == (1, 4, PlanId(1, 3, 0), 2.5,
                                                                    40.0)
-    assert msg.parse_bid(msg.bid_body(1, 4, PlanId(1, 3, 0), None), ROSTER).bid is None
+    assert msg.read(msg.Bid, msg.Bid(1, 4, PlanId(1, 3, 0), None, None, None).to_body(),
+                    CTX).bid is None
     # after an e-stop cost(τ) is infinite: a plan to the goal is offered by its cost alone
-    assert msg.parse_bid(msg.bid_body(1, 4, PlanId(1, 3, 0), None, 60.0), ROSTER).cost == 60.0
+    assert msg.read(msg.Bid, msg.Bid(1, 4, PlanId(1, 3, 0), None, 60.0, None).to_body(),
+                    CTX).cost == 60.0
     with pytest.raises(ValueError):
-        msg.bid_body(1, 4, PlanId(1, 3, 0), 2.5)  # a bid needs its plan's cost
-    win = msg.parse_winner(msg.winner_body(1, 4, 3), ROSTER)
+        msg.Bid(1, 4, PlanId(1, 3, 0), 2.5, None, None)  # a bid needs its plan's cost
+    win = through_wire(msg.Winner(1, 4, 3))
     assert (win.epoch, win.round, win.winner) == (1, 4, 3)
-    obs = msg.parse_obstacles(through_wire("relay", msg.obstacles_body(PAPER.world.obstacles)))
+    obs = through_wire(msg.ObstaclesMsg(tuple(PAPER.world.obstacles))).obs
     assert [o.to_wire() for o in obs] == [o.to_wire() for o in PAPER.world.obstacles]
-    assert msg.parse_failure(msg.failure_body(3, "delete"), ROSTER).robot == 3
+    assert through_wire(msg.Failure(3, "delete")).robot == 3
 
 
-@pytest.mark.parametrize("parse, body", [
-    (lambda b: msg.parse_tick(b), {"k": 1, "t": 0.0, "p": [1.0], "obs": None}),
-    (lambda b: msg.parse_tick(b), {"k": -1, "t": 0.0, "p": [1.0, 2.0], "obs": None}),
-    (lambda b: msg.parse_tick(b), {"k": 1, "t": 0.0, "p": [1.0, 2.0], "obs": [{"id": 1}]}),
-    (lambda b: msg.parse_tick(b), {"k": 1, "t": 0.0, "p": [1.0, 2.0],
-                                   "obs": [{"id": 1, "circle": [0.0, 0.0, -1.0]}]}),
-    (lambda b: msg.parse_tick(b), {"k": 1, "t": 0.0, "p": [1.0, 2.0],
-                                   "obs": [{"id": 1, "polygon": [[0, 0], [1, 1], [2, 2]]}]}),
-    (lambda b: msg.parse_cmd(b, ROSTER), {"k": 1, "w": [True, 0.0], "plan": None}),
-    (lambda b: msg.parse_state(b, ROSTER), {"k": 1, "phi": "x", "plan": None}),
-    (lambda b: msg.parse_state(b, ROSTER), {"k": 1, "phi": 1e9, "plan": None}),
-    (lambda b: msg.parse_hello(b), {"inc": "a", "pid": 0, "linked": True, "started": True}),
-    (lambda b: msg.parse_start(b, ROSTER), {"holder": 2, "roster": [0, 1, 2]}),
-    (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
-                                          "bid": -1.0, "cost": 3.0}),
-    (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
-                                          "bid": 1.0, "cost": None}),
-    (lambda b: msg.parse_bid(b, ROSTER), {"epoch": 0, "round": 0, "base": [0, 0, 0],
-                                          "bid": None, "cost": float("nan")}),
-    (lambda b: msg.parse_winner(b, ROSTER), {"epoch": 0, "round": 0, "winner": 9}),
-    (lambda b: msg.parse_failure(b, ROSTER), {"robot": 1, "cause": "boredom"}),
-    (lambda b: msg.parse_event(b), {"kind": "x", "t": 0.0, "deep": [[1]]}),
-    (lambda b: msg.parse_event(b), {"kind": "x"}),
-    (lambda b: msg.parse_event(b), [1, 2]),
+@pytest.mark.parametrize("tp, body, reason", [
+    (msg.Tick, {"k": 1, "t": 0.0, "p": [1.0], "obs": None}, "bad_array"),
+    (msg.Tick, {"k": -1, "t": 0.0, "p": [1.0, 2.0], "obs": None}, "bad_field"),
+    (msg.Tick, {"k": 1, "t": 0.0, "p": [1.0, 2.0], "obs": [{"id": 1}]}, "bad_body"),
+    (msg.Tick, {"k": 1, "t": 0.0, "p": [1.0, 2.0],
+                "obs": [{"id": 1, "circle": [0.0, 0.0, -1.0]}]}, "bad_body"),
+    (msg.Tick, {"k": 1, "t": 0.0, "p": [1.0, 2.0],
+                "obs": [{"id": 1, "polygon": [[0, 0], [1, 1], [2, 2]]}]}, "bad_body"),
+    (msg.Tick, {"k": 1, "t": 0.0, "p": [1.0, 2.0], "obs": None, "late": -1}, "bad_field"),
+    (msg.Cmd, {"k": 1, "w": [True, 0.0], "plan": None}, "bad_array"),
+    (msg.Cmd, {"k": 0, "w": [1.0], "plan": None}, "bad_array"),
+    (msg.State, {"k": 1, "phi": "x", "plan": None}, "bad_field"),
+    (msg.State, {"k": 1, "phi": 1e9, "plan": None}, "bad_body"),
+    (msg.State, {"k": 1, "phi": None, "plan": [0, 0, 9]}, "bad_body"),
+    (msg.Hello, {"inc": "a", "pid": 0, "linked": True, "started": True}, "bad_field"),
+    (msg.Start, {"holder": 2, "roster": [0, 1, 2]}, "bad_body"),
+    (msg.Bid, {"epoch": 0, "round": 0, "base": [0, 0, 0], "bid": -1.0, "cost": 3.0,
+               "holder": None}, "bad_body"),
+    (msg.Bid, {"epoch": 0, "round": 0, "base": [0, 0, 0], "bid": 1.0, "cost": None,
+               "holder": None}, "bad_body"),
+    (msg.Bid, {"epoch": 0, "round": 0, "base": [0, 0, 0], "bid": None, "cost": 3.0},
+     "bad_body"),
+    (msg.Winner, {"epoch": 0, "round": 0, "winner": 9}, "bad_body"),
+    (msg.Winner, {"epoch": 0, "round": -1, "winner": 1}, "bad_body"),
+    (msg.Failure, {"robot": 1, "cause": "boredom"}, "bad_body"),
+    (msg.Event, {"kind": "x", "t": 0.0, "f": {"deep": [[1]]}}, "bad_body"),
+    (msg.Event, {"kind": "x", "f": {}}, "bad_body"),
+    (msg.Stop, {"reason": ""}, "bad_field"),
 ])
-def test_bad_bodies_raise_wire_errors(parse, body) -> None:
+def test_bad_bodies_raise_wire_errors(tp: type[msg.Body], body: dict, reason: str) -> None:
+    with pytest.raises(WireError) as err:
+        msg.read(tp, body, CTX)
+    assert err.value.reason == reason, err.value
+    with pytest.raises(WireError) as err:  # the same from the bytes
+        msg.read(tp, msgpack.packb(body), CTX)
+    assert err.value.reason == reason, err.value
+
+
+def test_a_non_finite_value_is_dropped_as_such() -> None:
+    for tp, body in ((msg.Bid, {"epoch": 0, "round": 0, "base": [0, 0, 0], "bid": None,
+                                "cost": float("nan"), "holder": None}),
+                     (msg.Tick, {"k": 1, "t": float("inf"), "p": [0.0, 0.0], "obs": None})):
+        with pytest.raises(WireError) as err:
+            msg.read(tp, msgpack.packb(body), CTX)
+        assert err.value.reason in ("nonfinite", "bad_body")
+        with pytest.raises(WireError) as err:  # the plain reader drops it first
+            wire.decode(wire.encode("k", {}, sender=0, seq=0)[:-1] + msgpack.packb(body))
+        assert err.value.reason == "nonfinite"
+
+
+def test_kinds_are_read_by_their_channel() -> None:
+    payload = msg.encode(msg.Winner(0, 1, 2), sender=1, seq=3)
+    with pytest.raises(WireError) as err:
+        msg.decode(payload, msg.TO_WORLD, CTX)
+    assert err.value.reason == DropReason.UNKNOWN_KIND
+    assert msg.decode(payload, msg.RELAYS, CTX).body == msg.Winner(0, 1, 2)
+    assert msg.TO_WORLD[msg.PLAN_REPORT] is msg.PlanReport and msg.RELAYS[msg.PLAN] is msg.PlanMsg
+    with pytest.raises(WireError) as err:  # a relay body of the wrong kind's shape
+        msg.decode(wire.encode(msg.WINNER, {"robot": 1, "cause": "delete"}, sender=1, seq=0),
+                   msg.RELAYS, CTX)
+    assert err.value.reason == DropReason.BAD_BODY
+
+
+def test_transitional_names_read_and_build_like_the_structs() -> None:
+    """Today's builders give the structs' plain bodies and its parsers the structs."""
+    plan, pid = a_plan(), PlanId(0, 3, 2)
+    obs = [circle(3, 1.0, 2.0, 3.0)]
+    pairs = [
+        (msg.plan_body(pid, plan, base=None, t_switch=0.0, reason="first"),
+         lambda b: msg.parse_plan_msg(b, ROSTER, LIMITS),
+         msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)),
+        (msg.plan_report_body(pid, plan, t_switch=0.0, at=1.0, hops=1),
+         lambda b: msg.parse_plan_report(b, ROSTER, LIMITS),
+         msg.PlanReport(pid, plan, 0.0, 1.0, 1, plan.digest())),
+        (msg.tick_body(7, 0.35, np.array([1.0, 2.0]), obs, late=3), msg.parse_tick,
+         msg.Tick(7, 0.35, np.array([1.0, 2.0]), tuple(obs), 3)),
+        (msg.start_body(2, ROSTER), lambda b: msg.parse_start(b, ROSTER),
+         msg.Start(2, tuple(ROSTER))),
+        (msg.hello_body("abc", 42, linked=True, started=False), msg.parse_hello,
+         msg.Hello("abc", 42, True, False)),
+        (msg.cmd_body(7, np.array([0.5, -1.0]), pid), lambda b: msg.parse_cmd(b, ROSTER),
+         msg.Cmd(7, np.array([0.5, -1.0]), pid)),
+        (msg.state_body(5, 1.25, pid), lambda b: msg.parse_state(b, ROSTER),
+         msg.State(5, 1.25, pid)),
+        (msg.bid_body(1, 4, pid, 2.5, 40.0, msg.Winner(1, 3, 2)),
+         lambda b: msg.parse_bid(b, ROSTER), msg.Bid(1, 4, pid, 2.5, 40.0, msg.Winner(1, 3, 2))),
+        (msg.winner_body(1, 4, 3), lambda b: msg.parse_winner(b, ROSTER), msg.Winner(1, 4, 3)),
+        (msg.obstacles_body(obs), msg.parse_obstacles, msg.ObstaclesMsg(tuple(obs))),
+        (msg.failure_body(3, "delete"), lambda b: msg.parse_failure(b, ROSTER),
+         msg.Failure(3, "delete")),
+    ]
+    for built, parse, struct in pairs:
+        plain = wire.decode(wire.encode("k", built, sender=1, seq=0),
+                            max_bytes=msg.PLAN_MAX_BYTES).body
+        assert msgpack.packb(plain) == msgpack.packb(
+            wire.decode(wire.encode("k", struct.to_body(), sender=1, seq=0),
+                        max_bytes=msg.PLAN_MAX_BYTES).body)
+        got = parse(plain)
+        assert msgpack.packb(_wire_form(got)) == msgpack.packb(_wire_form(struct)), struct
+    assert msg.parse_stop({"reason": "goal"}) == "goal"
+    assert msg.parse_event(msg.event_body("x", 1.0, robot=2)) == {"kind": "x", "t": 1.0,
+                                                                  "robot": 2}
+    assert msg.check_rewire({"robot": 3, "cause": "delete", "seen_at": 1.0, "done_at": 1.1,
+                             "latency": 0.1, "new": [1, 4]}, ROSTER)
     with pytest.raises(WireError):
-        parse(body)
+        msg.check_rewire({"robot": 3, "cause": "delete", "seen_at": 1.0, "done_at": 1.1,
+                          "latency": 0.1, "new": [1, 9]}, ROSTER)
+    with pytest.raises(ValueError):
+        msg.bid_body(1, 4, pid, 2.5)  # a bid needs its plan's cost
+    got = msg.parse_bids(wire.decode(wire.encode("bids", msg.bids_body(
+        2, [(1, msg.Bid(0, 5, pid, 1.5, 30.0, None).to_body())]), sender=1, seq=0)).body, ROSTER)
+    assert got.bids == ((1, msg.Bid(0, 5, pid, 1.5, 30.0, None)),)
+
+
+def _wire_form(b: msg.Body) -> Any:
+    if isinstance(b, tuple):  # (parse_obstacles gives the obstacles alone)
+        return [o.to_wire() for o in b]
+    return b.to_body() if not isinstance(b, msg.ObstaclesMsg) else _wire_form(b.obs)
 
 
 def test_mission_draws_are_those_of_the_simulation() -> None:
@@ -244,11 +362,11 @@ def test_at_goal() -> None:
 
 def test_bids_bundles_roundtrip_and_reject_what_they_must() -> None:
     roster = [0, 1, 2, 3]
+    ctx = Ctx(roster, LIMITS)
     base = PlanId(0, 2, 1)
     b1 = msg.Bid(0, 5, base, 1.5, 30.0, msg.Winner(0, 4, 2))
     b3 = msg.Bid(0, 5, base, None, None, msg.Winner(0, 4, 2))
-    got = msg.parse_bids(through_wire("relay", msg.bids_body(2, [(1, b1.to_body()),
-                                                                (3, b3.to_body())])), roster)
+    got = through_wire(msg.BidBundle(2, ((1, b1), (3, b3))), ctx=ctx)
     assert got.to == 2 and got.bids == ((1, b1), (3, b3))
     good = b1.to_body()
     for bad in (
@@ -258,17 +376,21 @@ def test_bids_bundles_roundtrip_and_reject_what_they_must() -> None:
         {"to": 9, "bids": [[1, good]]},  # holder not on the roster
         {"to": 2, "bids": [[7, good]]},  # bidder not on the roster
         {"to": 2, "bids": [[1, {**good, "bid": -1.0}]]},  # a bad bid inside
+        {"to": 2, "bids": [[1, {**good, "holder": {"epoch": 0, "round": 4, "winner": 8}}]]},
         {"to": 2, "bids": [1, good]},  # entries not [robot, bid]
         {"to": 2},  # field missing
     ):
         with pytest.raises(WireError):
-            msg.parse_bids(bad, roster)
+            msg.read(msg.BidBundle, bad, ctx)
+        with pytest.raises(WireError):
+            msg.read(msg.BidBundle, msgpack.packb(bad), ctx)
 
 
 def test_tick_says_how_many_answered_late() -> None:
-    body = through_wire("tick", msg.tick_body(9, 0.45, np.zeros(2), None, late=3))
-    assert msg.parse_tick(body).late == 3
+    tick = through_wire(msg.Tick(9, 0.45, np.zeros(2), None, 3), msg.TO_ROBOT)
+    assert tick.late == 3
+    body = tick.to_body()
     del body["late"]  # optional
-    assert msg.parse_tick(body).late == 0
+    assert msg.read(msg.Tick, body, CTX).late == 0
     with pytest.raises(WireError):
-        msg.parse_tick({**body, "late": -1})
+        msg.read(msg.Tick, {**body, "late": -1}, CTX)

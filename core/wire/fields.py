@@ -108,6 +108,9 @@ class Ctx:
         return plan
 
 
+_AS_IS = frozenset({int, float, str, bool, type(None), PlanId})  # (the codec's own wire forms)
+
+
 class Body(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """A message body: a map with exactly its fields. ``KIND`` names it in the envelope."""
 
@@ -119,7 +122,11 @@ class Body(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     def to_body(self) -> dict[str, Any]:
         """The body as a plain dict of wire forms (what the codec encodes)."""
-        return {f: _plain(getattr(self, f)) for f in self.__struct_fields__}
+        d = msgspec.structs.asdict(self)
+        for k, v in d.items():
+            if type(v) not in _AS_IS:
+                d[k] = _plain(v)
+        return d
 
 
 def _plain(x: Any) -> Any:
@@ -228,7 +235,8 @@ def decoder(tp: type[B]) -> msgspec.msgpack.Decoder[B]:
 
 
 ARRAY_FIELDS = frozenset({"p", "w", "circle", "polygon"})  # the vectors and point lists
-_CHECK = re.compile(r"Expected `(int|str|float|bool|bytes)( \| null)?`(, got| ([<>]=?) (\S+))")
+_CHECK = re.compile(
+    r"Expected `(int|str|float|bool|bytes)( \| null)?`(, got| of length| ([<>]=?) (\S+))")
 
 
 def reason_of(detail: str) -> DropReason:

@@ -121,7 +121,7 @@ def decode(payload: Any, table: Mapping[str, type[Body]], ctx: Ctx, *,
 
 def encode(body: Body, *, sender: int, seq: int) -> bytes:
     """One envelope of ``body`` under its kind."""
-    return codec.encode(body.KIND, body, sender=sender, seq=seq)
+    return codec.encode(body.KIND, body.to_body(), sender=sender, seq=seq)
 
 
 # ---------------------------------------------------------------------------------------------
