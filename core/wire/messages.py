@@ -12,8 +12,8 @@ neighbours inside the ring's state header. The structs are declared in
 Reading a body is two passes: the struct's types and ranges (msgspec), then ``validate(ctx)``
 against the run (roster, plan limits, digests). Either raises
 :class:`~core.wire.codec.WireError`; the receiver then drops the message and counts it, so a bad
-message never crashes a process and never changes a plan. The world owns the format (as it owns
-the keys) because it must read it without importing robot code.
+message never crashes a process and never changes a plan. The format lives in the core, below
+both processes, so the world reads it without importing robot code.
 
 ``PlanId = [epoch, seq, author]``, ordered lexicographically: the epoch rises when the token is
 regenerated, ``seq`` with every commit in an epoch, and the author breaks ties. An obstacle is
@@ -78,7 +78,8 @@ PLAN_MAX_BYTES = 2 * 1024 * 1024
 
 def _table(*types: type[Body]) -> dict[str, type[Body]]:
     table = {tp.KIND: tp for tp in types}
-    assert len(table) == len(types), "two messages of one kind on one channel"
+    if len(table) != len(types):
+        raise ValueError("two messages of one kind on one channel")
     return table
 
 
@@ -132,21 +133,19 @@ def encode(body: Body, *, sender: int, seq: int) -> bytes:
 # (``Message.body`` of :func:`core.wire.codec.decode`) into the structs above.
 
 
-def _ctx(roster: Sequence[int], limits: PlanLimits | None = None,
-         known: Callable[[PlanId], Plan | None] | None = None) -> Ctx:
-    return Ctx(roster, limits, known)
+_ANY_RUN = Ctx(())  # (for the messages whose checks need no roster)
 
 
 def plan_body(pid: PlanId, plan: Plan, *, base: PlanId | None, t_switch: float,
               reason: str) -> dict[str, Any]:
     if reason not in PLAN_REASONS:
         raise ValueError(f"reason {reason!r}")
-    return PlanMsg(pid, plan.digest(), base, float(t_switch), plan.cost(), reason,  # type: ignore[arg-type]
+    return PlanMsg(pid, plan.digest(), base, float(t_switch), plan.cost(), reason,
                    plan).to_body()
 
 
 def parse_plan_msg(body: Any, roster: Sequence[int], limits: PlanLimits) -> PlanMsg:
-    return read(PlanMsg, body, _ctx(roster, limits))
+    return read(PlanMsg, body, Ctx(roster, limits))
 
 
 def plan_report_body(pid: PlanId, plan: Plan, *, t_switch: float, at: float,
@@ -156,7 +155,7 @@ def plan_report_body(pid: PlanId, plan: Plan, *, t_switch: float, at: float,
 
 def parse_plan_report(body: Any, roster: Sequence[int], limits: PlanLimits,
                       known: Callable[[PlanId], Plan | None] | None = None) -> PlanReport:
-    return read(PlanReport, body, _ctx(roster, limits, known))
+    return read(PlanReport, body, Ctx(roster, limits, known))
 
 
 def tick_body(k: int, t: float, p: np.ndarray, obs: Sequence[Obstacle] | None,
@@ -166,7 +165,7 @@ def tick_body(k: int, t: float, p: np.ndarray, obs: Sequence[Obstacle] | None,
 
 
 def parse_tick(body: Any) -> Tick:
-    return read(Tick, body, _ctx(()))
+    return read(Tick, body, _ANY_RUN)
 
 
 def start_body(holder: int, roster: Sequence[int]) -> dict[str, Any]:
@@ -174,11 +173,11 @@ def start_body(holder: int, roster: Sequence[int]) -> dict[str, Any]:
 
 
 def parse_start(body: Any, roster: Sequence[int]) -> Start:
-    return read(Start, body, _ctx(roster))
+    return read(Start, body, Ctx(roster))
 
 
 def parse_stop(body: Any) -> str:
-    return read(Stop, body, _ctx(())).reason
+    return read(Stop, body, _ANY_RUN).reason
 
 
 def hello_body(inc: str, pid: int, *, linked: bool, started: bool) -> dict[str, Any]:
@@ -186,7 +185,7 @@ def hello_body(inc: str, pid: int, *, linked: bool, started: bool) -> dict[str, 
 
 
 def parse_hello(body: Any) -> Hello:
-    return read(Hello, body, _ctx(()))
+    return read(Hello, body, _ANY_RUN)
 
 
 def cmd_body(k: int, w: np.ndarray, pid: PlanId | None) -> dict[str, Any]:
@@ -194,7 +193,7 @@ def cmd_body(k: int, w: np.ndarray, pid: PlanId | None) -> dict[str, Any]:
 
 
 def parse_cmd(body: Any, roster: Sequence[int]) -> Cmd:
-    return read(Cmd, body, _ctx(roster))
+    return read(Cmd, body, Ctx(roster))
 
 
 def event_body(kind: str, t: float, **fields: Any) -> dict[str, Any]:
@@ -202,11 +201,11 @@ def event_body(kind: str, t: float, **fields: Any) -> dict[str, Any]:
 
 
 def parse_event(body: Any) -> dict[str, Any]:
-    return read(Event, body, _ctx(())).flat()
+    return read(Event, body, _ANY_RUN).flat()
 
 
 def check_rewire(ev: dict[str, Any], roster: Sequence[int]) -> dict[str, Any]:
-    decode_body(Rewire, ev).validate(_ctx(roster))
+    decode_body(Rewire, ev).validate(Ctx(roster))
     return ev
 
 
@@ -215,7 +214,7 @@ def state_body(k: int, phi: float | None, pid: PlanId | None) -> dict[str, Any]:
 
 
 def parse_state(body: Any, roster: Sequence[int]) -> State:
-    return read(State, body, _ctx(roster))
+    return read(State, body, Ctx(roster))
 
 
 def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None,
@@ -224,7 +223,7 @@ def bid_body(epoch: int, rnd: int, base: PlanId, bid: float | None,
 
 
 def parse_bid(body: Any, roster: Sequence[int]) -> Bid:
-    return read(Bid, body, _ctx(roster))
+    return read(Bid, body, Ctx(roster))
 
 
 def bids_body(to: int, bids: Sequence[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
@@ -232,7 +231,7 @@ def bids_body(to: int, bids: Sequence[tuple[int, dict[str, Any]]]) -> dict[str, 
 
 
 def parse_bids(body: Any, roster: Sequence[int]) -> BidBundle:
-    return read(BidBundle, body, _ctx(roster))
+    return read(BidBundle, body, Ctx(roster))
 
 
 def winner_body(epoch: int, rnd: int, winner: int) -> dict[str, Any]:
@@ -240,7 +239,7 @@ def winner_body(epoch: int, rnd: int, winner: int) -> dict[str, Any]:
 
 
 def parse_winner(body: Any, roster: Sequence[int]) -> Winner:
-    return read(Winner, body, _ctx(roster))
+    return read(Winner, body, Ctx(roster))
 
 
 def obstacles_body(obs: Sequence[Obstacle]) -> dict[str, Any]:
@@ -248,12 +247,12 @@ def obstacles_body(obs: Sequence[Obstacle]) -> dict[str, Any]:
 
 
 def parse_obstacles(body: Any) -> tuple[Obstacle, ...]:
-    return read(ObstaclesMsg, body, _ctx(())).obs
+    return read(ObstaclesMsg, body, _ANY_RUN).obs
 
 
 def failure_body(robot: int, cause: str) -> dict[str, Any]:
-    return Failure(int(robot), cause).to_body()  # type: ignore[arg-type]
+    return Failure(int(robot), cause).to_body()
 
 
 def parse_failure(body: Any, roster: Sequence[int]) -> Failure:
-    return read(Failure, body, _ctx(roster))
+    return read(Failure, body, Ctx(roster))

@@ -1,0 +1,71 @@
+"""Round trip of a plan relay and a neighbour state through the wire: build, encode, decode, read.
+
+    PYTHONPATH=. python bench/bench_wire.py
+
+``plain``: today's builders and parsers over the plain codec (what the processes call, and
+what a revision before the message structs has too, so the two can be run side by side);
+``typed``: the message structs read straight from the bytes (when this revision has them).
+"""
+
+from __future__ import annotations
+
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+from core.model.config import load
+from core.model.trajectory import Plan
+from core.wire import codec as wire
+from core.wire import messages as msg
+
+ROOT = Path(__file__).resolve().parents[1]
+ROSTER = list(range(8))
+SEGMENTS = 40
+
+
+def a_plan() -> Plan:
+    sc = load(ROOT / "configs" / "small.toml").shape
+    acc = np.zeros((SEGMENTS, 4))
+    acc[::2, 1], acc[1::2, 1] = 0.2, -0.2
+    return Plan.from_controls(0.0, sc.start, np.zeros(4), np.full(SEGMENTS, 0.5), acc)
+
+
+def main() -> None:
+    plan = a_plan()
+    limits = msg.PlanLimits.of(load(ROOT / "configs" / "small.toml").shape)
+    pid = msg.PlanId(0, 3, 2)
+
+    def plan_plain() -> object:
+        body = msg.plan_body(pid, plan, base=None, t_switch=0.0, reason="first")
+        head = {"o": 2, "i": "abc", "q": 5, "h": 0, "k": msg.PLAN, "b": body}
+        m = wire.decode(wire.encode("relay", head, sender=2, seq=9), max_bytes=msg.PLAN_MAX_BYTES)
+        return msg.parse_plan_msg(m.body["b"], ROSTER, limits)
+
+    def state_plain() -> object:
+        head = {"nb": [1, 3], "i": "abc", "b": msg.state_body(17, 1.25, pid)}
+        return msg.parse_state(wire.decode(wire.encode("state", head, sender=2, seq=9)).body["b"],
+                               ROSTER)
+
+    cases = [("plain plan", plan_plain, 2000), ("plain state", state_plain, 20000)]
+    if hasattr(msg, "Ctx"):
+        ctx = msg.Ctx(ROSTER, limits)
+        states = {"state": msg.State}
+
+        def plan_typed() -> object:
+            pm = msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)
+            return msg.decode(msg.encode(pm, sender=2, seq=9), msg.RELAYS, ctx,
+                              max_bytes=msg.PLAN_MAX_BYTES).body
+
+        def state_typed() -> object:
+            return msg.decode(msg.encode(msg.State(17, 1.25, pid), sender=2, seq=9), states,
+                              ctx).body
+
+        cases += [("typed plan", plan_typed, 2000), ("typed state", state_typed, 20000)]
+    for name, f, n in cases:
+        best = min(timeit.repeat(f, number=n, repeat=7)) / n
+        print(f"{name:12s} round trip: {best * 1e6:7.1f} us")
+
+
+if __name__ == "__main__":
+    main()
