@@ -1,10 +1,11 @@
 """The field types of the wire messages, declared once with their ranges, and the typed reader.
 
 Every int on the wire has one declared range (:data:`Count` for ids, epochs, seqs and tick
-counters, :data:`RobotId` for robots), every float is finite (:data:`Finite`), every list is
-capped. A message is a :class:`Body` struct read by :func:`decode_body`, which turns msgspec's
-errors into :class:`~core.wire.codec.WireError`; the checks that need the run (roster, plan
-limits, digests) are a second pass, ``Body.validate(ctx)``.
+counters, :data:`CountOrUnset` where -1 says "none yet", :data:`RobotId` for robots), every
+float is finite (:data:`Finite`), every list is capped. A message is a :class:`Body` struct read
+by :func:`decode_body`, which turns msgspec's errors into :class:`~core.wire.codec.WireError`;
+the checks that need the run (roster, plan limits, digests) are a second pass,
+``Body.validate(ctx)``.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ MAX_VERTICES = 256  # per polygon
 _BIG = sys.float_info.max
 
 Count = Annotated[int, Meta(ge=0, le=MAX_COUNT)]
+CountOrUnset = Annotated[int, Meta(ge=-1, le=MAX_COUNT)]  # -1: none yet
 RobotId = Annotated[int, Meta(ge=0, le=MAX_ID)]
 Finite = Annotated[float, Meta(ge=-_BIG, le=_BIG)]  # (NaN fails both bounds)
 Positive = Annotated[float, Meta(gt=0.0, le=_BIG)]

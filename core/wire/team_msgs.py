@@ -16,6 +16,7 @@ from core.wire.fields import (
     MAX_ROBOTS,
     Body,
     Count,
+    CountOrUnset,
     Ctx,
     Finite,
     Obstacles,
@@ -39,7 +40,7 @@ class State(Body, frozen=True):
     and its plan."""
 
     KIND = "state"
-    k: Annotated[int, Meta(ge=-1, le=2**53)]
+    k: CountOrUnset
     phi: Annotated[float, Meta(ge=-8 * math.pi, le=8 * math.pi)] | None
     plan: PlanId | None
 
@@ -79,7 +80,7 @@ class Winner(Body, frozen=True):
 
     KIND = "winner"
     epoch: Count
-    round: Annotated[int, Meta(ge=-1, le=2**53)]
+    round: CountOrUnset
     winner: RobotId
 
     def validate(self, ctx: Ctx) -> Self:

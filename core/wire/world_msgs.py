@@ -12,6 +12,7 @@ from typing import Annotated, Any, Self
 import msgspec
 from msgspec import Meta
 
+from core.wire.codec import DropReason, WireError
 from core.wire.fields import (
     MAX_ROBOTS,
     Body,
@@ -125,7 +126,7 @@ class PlanReport(Body, frozen=True):
         is kept."""
         ctx.plan_id(self.id)
         if self.hops > len(ctx.roster):
-            raise bad(f"hops={self.hops} out of range")
+            raise WireError(DropReason.BAD_FIELD, f"hops={self.hops} out of range")
         seen = None if ctx.known is None else ctx.known(self.id)
         if seen is not None and self.digest == seen.digest():
             return msgspec.structs.replace(self, plan=seen)
