@@ -5,10 +5,12 @@
 ``plain``: today's builders and parsers over the plain codec (what the processes call, and
 what a revision before the message structs has too, so the two can be run side by side);
 ``typed``: the message structs read straight from the bytes (when this revision has them).
+Times are this process's CPU time (the best of 7), so other programs on the machine matter less.
 """
 
 from __future__ import annotations
 
+import time
 import timeit
 from pathlib import Path
 
@@ -63,8 +65,8 @@ def main() -> None:
 
         cases += [("typed plan", plan_typed, 2000), ("typed state", state_typed, 20000)]
     for name, f, n in cases:
-        best = min(timeit.repeat(f, number=n, repeat=7)) / n
-        print(f"{name:12s} round trip: {best * 1e6:7.1f} us")
+        best = min(timeit.Timer(f, timer=time.process_time).repeat(number=n, repeat=7)) / n
+        print(f"{name:12s} round trip: {best * 1e6:7.1f} us (CPU)")
 
 
 if __name__ == "__main__":

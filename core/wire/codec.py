@@ -305,7 +305,8 @@ class _Envelope(msgspec.Struct, forbid_unknown_fields=True):
 
 _ENCODER = msgspec.msgpack.Encoder(enc_hook=_default)
 _ENVELOPE = msgspec.msgpack.Decoder(_Envelope, ext_hook=ext_hook)
-_PLAIN_BODY = msgspec.msgpack.Decoder(ext_hook=ext_hook)
+_ENVELOPE_KEYS = frozenset(_Envelope.__struct_fields__)
+_ANY = msgspec.msgpack.Decoder(ext_hook=ext_hook)  # (a plain body: maps, lists, arrays)
 
 
 def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> bytes:
@@ -324,34 +325,45 @@ def _malformed(exc: Exception) -> WireError:
     return WireError(DropReason.MALFORMED, f"{type(exc).__name__}: {exc}")
 
 
-def open_envelope(payload: Any, *,
-                  max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[str, int, int, msgspec.Raw]:
-    """``(kind, sender, seq, raw body)`` of one envelope; raises :class:`WireError`."""
+def _sized(payload: Any, max_bytes: int) -> None:
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise WireError(DropReason.NOT_BYTES, type(payload).__name__)
     if len(payload) > max_bytes:
         raise WireError(DropReason.TOO_LARGE, f"{len(payload)} > {max_bytes} bytes")
+
+
+def _header(v: Any, k: Any, s: Any, n: Any) -> tuple[str, int, int]:
+    if not is_int(v) or v != WIRE_VERSION:
+        raise WireError(DropReason.BAD_VERSION, repr(v))
+    return (str_field(k, max_len=MAX_KIND_LEN, name="kind"), int_field(s, name="sender"),
+            int_field(n, lo=0, name="seq"))
+
+
+def open_envelope(payload: Any, *,
+                  max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[str, int, int, msgspec.Raw]:
+    """``(kind, sender, seq, raw body)`` of one envelope, for a typed reader of the body;
+    raises :class:`WireError` like :func:`decode`."""
+    _sized(payload, max_bytes)
     try:
         env = _ENVELOPE.decode(payload)
     except msgspec.ValidationError as exc:  # not a map, or not exactly the envelope keys
         raise WireError(DropReason.NOT_ENVELOPE, str(exc)) from None
     except (msgspec.DecodeError, RecursionError) as exc:
         raise _malformed(exc) from None
-    if not is_int(env.v) or env.v != WIRE_VERSION:
-        raise WireError(DropReason.BAD_VERSION, repr(env.v))
-    kind = str_field(env.k, max_len=MAX_KIND_LEN, name="kind")
-    sender = int_field(env.s, name="sender")
-    seq = int_field(env.n, lo=0, name="seq")
-    return kind, sender, seq, env.b
+    return (*_header(env.v, env.k, env.s, env.n), env.b)
 
 
 def decode(payload: Any, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Message:
     """Parse and validate one envelope, its body as a plain dict; raises :class:`WireError`."""
-    kind, sender, seq, raw = open_envelope(payload, max_bytes=max_bytes)
+    _sized(payload, max_bytes)
     try:
-        body = _PLAIN_BODY.decode(raw)
+        env = _ANY.decode(payload)
     except (msgspec.DecodeError, RecursionError, TypeError) as exc:  # (TypeError: unhashable key)
         raise _malformed(exc) from None
+    if not isinstance(env, dict) or env.keys() != _ENVELOPE_KEYS:
+        raise WireError(DropReason.NOT_ENVELOPE)
+    kind, sender, seq = _header(env["v"], env["k"], env["s"], env["n"])
+    body = env["b"]
     if not isinstance(body, dict):
         raise WireError(DropReason.BAD_FIELD, "body is not a map")
     _check_tree(body)
