@@ -40,6 +40,7 @@ RobotId = Annotated[int, Meta(ge=0, le=MAX_ID)]
 Finite = Annotated[float, Meta(ge=-_BIG, le=_BIG)]  # (NaN fails both bounds)
 Positive = Annotated[float, Meta(gt=0.0, le=_BIG)]
 Name = Annotated[str, Meta(min_length=1, max_length=64)]
+Digest = Annotated[str, Meta(max_length=64)]  # a plan's content hash (checked against the plan)
 
 
 def bad(detail: str) -> WireError:

@@ -18,6 +18,7 @@ from core.wire.fields import (
     Count,
     CountOrUnset,
     Ctx,
+    Digest,
     Finite,
     Obstacles,
     PlanField,
@@ -55,7 +56,7 @@ class PlanMsg(Body, frozen=True):
 
     KIND = "plan"
     id: PlanId
-    digest: Annotated[str, Meta(max_length=64)]
+    digest: Digest
     base: PlanId | None
     t_switch: Finite
     cost: Finite

@@ -18,6 +18,7 @@ from core.wire.fields import (
     Body,
     Count,
     Ctx,
+    Digest,
     Finite,
     Name,
     Obstacles,
@@ -115,7 +116,7 @@ class PlanReport(Body, frozen=True):
     t_switch: Finite
     at: Finite
     hops: Count
-    digest: Annotated[str, Meta(max_length=64)]
+    digest: Digest
 
     def __post_init__(self) -> None:
         set_plan(self, "plan")
