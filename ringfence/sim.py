@@ -29,8 +29,7 @@ from world.ledger import token_summary
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.runfiles import PlanEntry
-from world.sensing import Sensor
-from world.server import refresh_due
+from world.sensing import Sensor, refresh_due
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
            "lower_bound", "rrt_settings"]

@@ -18,8 +18,6 @@ PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 #: modules of docs/architecture.md). Empty it once they are merged: a listed path that exists
 #: fails below, so the list only shrinks.
 PENDING = {
-    "core/wire/events.py",
-    "runtime/options.py",
     "core/planner/sampler.py",
     "core/planner/nearest.py",
     "core/planner/extender.py",

@@ -166,6 +166,7 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
+    assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
     assert kinds["plan_committed"] == 1 + s["improvements"]
     assert kinds["plan_everywhere"] == kinds["plan_committed"]
     assert kinds["goal_reached"] == 1
@@ -400,7 +401,7 @@ def test_ring_topology_with_a_mesh_option_is_refused() -> None:
 
 
 def test_obstacle_refreshes_are_spread_over_the_robots() -> None:
-    from world.server import SENSE_REFRESH, refresh_due
+    from world.sensing import SENSE_REFRESH, refresh_due
 
     for n in (5, SENSE_REFRESH, 30, 61):
         per_tick = [sum(refresh_due(k, r) for r in range(n)) for k in range(3 * SENSE_REFRESH)]
