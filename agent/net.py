@@ -25,7 +25,6 @@ import time
 import uuid
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
@@ -34,9 +33,10 @@ from agent.inbox import Inbox, Item
 from agent.links import Declarations, Declared, KeyDeclaration, ZenohLinks
 from core.team.membership import VERIFY_AFTER_S, Membership, RewireEvent
 from core.team.ring import RelayFlood, check_roster
+from core.team.transport import PollResult  # (what a poll hands back: the robot's port)
 from core.wire import codec as wire
 from core.wire import relay as ring_wire
-from core.wire.codec import DropCounter, Message, WireError
+from core.wire.codec import DropCounter, WireError
 from core.wire.keys import RunKeys
 from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
 from runtime.session import zenoh_config as zenoh_config  # re-exported
@@ -60,16 +60,6 @@ _PUB_OPTIONS: dict[str, dict[str, Any]] = {
 def new_incarnation() -> str:
     """A fresh incarnation id (a restart under the same robot id gets a new one)."""
     return uuid.uuid4().hex[:12]
-
-
-@dataclass(slots=True)
-class PollResult:
-    """What :meth:`RingNode.poll` hands back."""
-
-    relays: list[RelayMessage] = field(default_factory=list)
-    states: dict[int, NeighbourState] = field(default_factory=dict)
-    world: list[Message] = field(default_factory=list)
-    rewires: list[RewireEvent] = field(default_factory=list)
 
 
 class RingNode:
