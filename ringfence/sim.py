@@ -1,9 +1,9 @@
 """In-process simulation: the world of a lockstep ``ringfence run`` and its team in one loop.
 
-It is the fast path for tests and batch runs. The world part is the world process's: the same
-draws (start positions, noise, planner seed: :func:`core.model.mission.mission_draws`), the
-noisy positions drawn in ring order, the obstacles in sensing range, the referee, RK4
-integration of the held commands at ``world.dt``, scripted kills. The team is one of
+It is the fast path for tests and batch runs. The world part is the world process's own pure
+parts: the truth (:class:`world.truth.WorldSim`: the same draws, noise in ring order, sensing,
+referee, RK4 integration of the held commands), the obstacle field each tick carries
+(:class:`world.sensing.SenseFeed`), scripted kills. The team is one of
 :mod:`ringfence.simteam`'s: by default the robots' own decision cores over an in-process ring
 (so sensing, unknown obstacles, e-stops and the convergecast are theirs, and a lockstep run of
 one seed commits the same plans), or ``team=False``: one tree for the whole team.
@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 
-from core.model.collision import CollisionChecker
 from core.model.config import Scenario
 from core.model.mission import at_goal, initial_positions, mission_draws, token_holder
 from core.model.referee import Referee
@@ -26,10 +25,9 @@ from core.planner.planning import first_plan, lower_bound, rrt_settings
 from core.team.controller import gains_of
 from ringfence.simteam import RobotTeam, SingleTree
 from world.ledger import token_summary
-from world.motion import step_robots
-from world.noise import LocalizationNoise
 from world.runfiles import PlanEntry
-from world.sensing import Sensor, refresh_due
+from world.sensing import SenseFeed
+from world.truth import WorldSim
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
            "lower_bound", "rrt_settings"]
@@ -55,34 +53,40 @@ class Simulation:
         self.seed = scen.seed if seed is None else seed
         draws = mission_draws(scen, self.seed)
         self.rng_noise = np.random.default_rng(draws.noise_seed)
-        sc = scen.shape
-        self.shape = sc.shape
-        truth = CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds,
-                                 sc.margin, sc.q_min, sc.q_max)
-        self.referee = Referee(sc.shape, truth)
-        self.sensor = Sensor(scen.world.obstacles, scen.world.sensing_range)
+        self.truth = WorldSim(scen, draws.positions.copy(), self.rng_noise, noise=noise)
+        self.feed = SenseFeed()
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(self.seed, self.roster)
-        self.p = draws.positions.copy()
         self.alive = list(self.roster)
-        nz = scen.noise
-        self.noise = LocalizationNoise(nz.mean_error if noise else 0.0, nz.max_error,
-                                       self.rng_noise)
-        self.t = 0.0
-        self.k = 0
         self.events: list[dict] = []
         self.rows: list[tuple] = []
         self.record = record
         self.faults = sorted(scen.faults, key=lambda f: f.at)
-        self._seen: dict[int, tuple[int, ...] | None] = dict.fromkeys(self.roster)
         self.team: RobotTeam | SingleTree
         if team and plan is None:
-            self.team = RobotTeam(scen, self.seed, draws.planner_seed, self._event,
-                                  lambda: self.t)
+            self.team = RobotTeam(scen, self.seed, draws.planner_seed, self.holder,
+                                  self._event, lambda: self.t)
         else:
             self.team = SingleTree(scen, self.holder, draws.planner_seed, self._event,
                                    iterations, plan)
         self.planner = self.team.planner
+
+    @property
+    def t(self) -> float:
+        return self.truth.t
+
+    @property
+    def k(self) -> int:
+        return self.truth.k
+
+    @property
+    def p(self) -> np.ndarray:
+        """The true positions (robot id = row)."""
+        return self.truth.p
+
+    @property
+    def referee(self) -> Referee:
+        return self.truth.referee
 
     def _event(self, ev: dict[str, Any]) -> None:
         self.events.append({"t": self.t, **ev})
@@ -111,38 +115,23 @@ class Simulation:
 
     def step(self) -> None:
         """Tick ``k`` as the lockstep world plays it (see ``world.server``)."""
-        scen, dt = self.scen, self.scen.world.dt
         while self.faults and self.faults[0].at <= self.t + 1e-9:
             f = self.faults.pop(0)
             if f.kill in self.alive and len(self.alive) > 1:
                 self.alive.remove(f.kill)
                 self.team.kill(f.kill)
                 self._event({"kind": "robot_failed", "robot": f.kill})
-        ring = self.alive
-        idx = np.asarray(ring)
-        est = self.p[idx] + self.noise.sample(len(idx))
-        seen = self.sensor.in_range(self.p[idx])
-        obs = [self._sensed(r, seen[i]) for i, r in enumerate(ring)]
+        ring = list(self.alive)
+        sensed = self.truth.sense(ring)
+        obs = [self.feed.field(self.k, r, sensed.seen[i]) for i, r in enumerate(ring)]
         plan = self.plan
         assert plan is not None
-        q, _, _ = plan.state(np.array(self.t))
-        m = self.referee.measure(self.t, q, self.p, ring)
+        _, m = self.truth.judge(ring, plan)
         if self.record:
             self.rows.extend(m.rows())
-        self.team.tick(self.k, self.t, ring, est, obs)
-        ring = self.alive
-        idx = np.asarray(ring)
-        self.p[idx] = step_robots(self.p[idx], self.team.commands(ring), dt, scen.team.v_max)
-        self.t = round(self.t + dt, 9)
-        self.k += 1
-
-    def _sensed(self, rid: int, seen: list[Any]) -> list[Any] | None:
-        """The obstacle field when it changed or is due again (as the world sends it)."""
-        ids = tuple(o.id for o in seen)
-        if ids != self._seen[rid] or refresh_due(self.k, rid):
-            self._seen[rid] = ids
-            return seen
-        return None
+        self.team.tick(self.k, self.t, ring, sensed.est, obs)
+        ring = list(self.alive)
+        self.truth.advance(ring, self.team.commands(ring))
 
     def at_goal(self) -> bool:
         return at_goal(self.plan, self.t, self.scen.shape)

@@ -2,10 +2,11 @@
 
 - :class:`RobotTeam` (``--planner team``, the default): the robots' own decision cores
   (:class:`core.team.robot.RobotCore`, as in ``ringfence run``) over the in-process ring
-  :class:`core.team.memnet.MemNet`, on a virtual clock, scheduled like a lockstep world: each
-  tick goes out, then the robots run until every live one answered it, holds the plans that
-  switch before the next tick and has nothing left to do. Sensing, unknown obstacles, e-stops,
-  the token and the convergecast are the robots'.
+  :class:`core.team.memnet.MemNet`, on a virtual clock; the world's intake
+  (:class:`world.intake.Intake`) takes their messages and its lockstep clock
+  (:class:`world.clock.Lockstep`) says when a tick is complete: the robots run until every live
+  one answered it, holds the plans that switch before the next tick and has nothing left to do.
+  Sensing, unknown obstacles, e-stops, the token and the convergecast are the robots'.
 - :class:`SingleTree` (``--planner single``): the fast baseline, one tree planning for the
   whole team over a perfect network (it knows every obstacle), the controller run for all
   robots at once.
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,45 +31,37 @@ from core.team.controller import control, gains_of
 from core.team.memnet import MemNet
 from core.team.robot import RobotCore
 from core.wire import messages as msg
-from core.wire.messages import PlanId, PlanLimits
-from world.ledger import Ledger
-from world.runfiles import PlanEntry
+from core.wire.codec import WireError
+from core.wire.messages import PlanId
+from world.clock import Lockstep
+from world.intake import Intake
+from world.runfiles import PlanEntry, plans_of
 
 STALL_STEP = 0.01  # s of virtual time the clock moves on when every robot waits
 STALL_LIMIT = 5.0  # s of virtual time a tick may stall before the world goes on (a deadline)
 EPOCH = 100.0  # virtual clock at mission time 0 (the start-up happens before it)
 
 
-@dataclass
-class View:
-    """What the world knows of one robot (the fields of ``world.server.RobotView`` it uses)."""
-
-    live: bool = True
-    w: np.ndarray = field(default_factory=lambda: np.zeros(2))  # held command
-    cmd_k: int = -1
-    cmd_plan: PlanId | None = None
-    plan: PlanId | None = None
-
-
 class RobotTeam:
-    """Every robot's decision core over one :class:`MemNet`; see the module docstring."""
+    """Every robot's decision core over one :class:`MemNet`, the world's intake and lockstep
+    clock taking their answers; see the module docstring."""
 
-    def __init__(self, scen: Scenario, seed: int, planner_seed: int,
+    def __init__(self, scen: Scenario, seed: int, planner_seed: int, holder: int,
                  event: Callable[[dict[str, Any]], None], now: Callable[[], float],
                  cfg: RobotConfig | None = None) -> None:
         self.scen, self.record, self.mission_t = scen, event, now
         self.roster = list(range(scen.team.robots))
-        self.limits = PlanLimits.of(scen.shape)
         self.time = VirtualTime()
         self.net = MemNet(self.roster, time=self.time.monotonic)
         view = team_view(scen)
         self.cores = {r: RobotCore(view, self.net.nodes[r], seed=seed, planner_seed=planner_seed,
                                    cfg=cfg or RobotConfig(), time=self.time)
                       for r in self.roster}
-        self.views = {r: View() for r in self.roster}
-        self.ledger = Ledger()
+        self.intake = Intake(scen, self.roster, holder)
+        self.clock = Lockstep(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
         self.k = -1
         self.no_plan = False  # the holder found no first plan
+        self._reasons: dict[tuple[int, ...], str | None] = {}  # plan id -> why committed
 
     @property
     def planner(self) -> Any:
@@ -79,10 +71,10 @@ class RobotTeam:
 
     @property
     def plan(self) -> Plan | None:
-        return self.ledger.plan
+        return self.intake.ledger.plan
 
     def live(self) -> list[int]:
-        return [r for r in self.roster if self.views[r].live]
+        return self.intake.ring()
 
     def start(self, progress: Callable[[int], None] | None) -> bool:
         """Send ``start``; run until every robot holds the first plan (False: none found)."""
@@ -92,19 +84,23 @@ class RobotTeam:
                 core.team.service = lambda done, s=serve: (s(done), progress(done))
             self.net.to_robot(core.me, msg.START, msg.start_body(core.team.holder,
                                                                 self.roster), 0)
-        self._run(lambda: self._all_hold(self.ledger.newest) or self._no_plan())
-        return self.ledger.newest is not None and self._all_hold(self.ledger.newest)
+        self._run(lambda: self._first_plan_everywhere() or self.no_plan)
+        return self._first_plan_everywhere()
 
-    def _no_plan(self) -> bool:
-        return self.no_plan
+    def _first_plan_everywhere(self) -> bool:
+        newest = self.intake.ledger.newest
+        return newest is not None and not self.intake.answers.behind(self.live(), newest)
 
     def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
              obs: list[Any]) -> None:
-        """Tick ``k``: every live robot gets its position and obstacles; run to quiescence."""
+        """Tick ``k``: every live robot gets its position and obstacles; run until the world's
+        lockstep clock has all it waits for and nothing is left to do."""
         self.k = k
         self.time.advance_to(EPOCH + t)
+        self.clock.begin(k, t, self.time.now)
         for i, r in enumerate(ring):
-            self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i], 0), k)
+            self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i],
+                                                         self.clock.late_prev), k)
         # As in a run, where the world's ticks go out at once: every robot takes its tick
         # before the relays the others send while taking theirs reach it; and after a kill
         # (the world kills, then ticks) before the ring learns of the death.
@@ -116,47 +112,38 @@ class RobotTeam:
         self._run(self._answered)
 
     def commands(self, ring: list[int]) -> np.ndarray:
-        return np.array([self.views[r].w for r in ring]).reshape(-1, 2)
+        return self.intake.answers.commands(ring)
 
     def kill(self, rid: int) -> None:
-        self.views[rid].live = False
-        self.views[rid].w = np.zeros(2)
+        self.intake.fail(rid, "kill", self.mission_t(), None)
         self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)
 
     def stop(self, reason: str) -> None:
         """The mission is over: every robot is told (and takes its final state)."""
+        self.intake.ending = True
         for r in self.live():
             self.net.to_robot(r, msg.STOP, {"reason": reason}, self.k + 1)
             self.cores[r].step(self.net.nodes[r].poll())
+        self._drain()
 
     # ------------------------------------------------------------------ scheduling
 
     def _answered(self) -> bool:
-        """Tick k is answered by every live robot, and the plan barrier of the world holds:
-        no tick at or after τ_new's switch time until every live robot holds it."""
-        live = self.live()
-        if any(self.views[r].cmd_k < self.k for r in live):
-            return False
-        named = [self.views[r].cmd_plan for r in live if self.views[r].cmd_plan is not None]
-        newest = max([*named, *([self.ledger.newest] if self.ledger.newest else [])],
-                     default=None)
-        if newest is None:
-            return True
-        rec = self.ledger.plans.get(newest)
-        if rec is None:
-            return False
-        if rec.t_switch > self.mission_t() + self.scen.world.dt + 1e-9:
-            return True
-        return self._all_hold(newest)
+        """The world's lockstep clock: every live robot answered tick k, and no tick at or
+        after τ_new's switch time until every live robot holds it."""
+        ledger = self.intake.ledger
+        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False)
+        for kind, fields in self.clock.take_events():
+            self.record({"kind": kind, **fields})
+        return wait is None
 
-    def _all_hold(self, pid: PlanId | None) -> bool:
-        return pid is not None and all(
-            self.views[r].plan is not None and self.views[r].plan >= pid for r in self.live())
+    def _pending(self) -> bool:
+        return any(self.net.nodes[r].pending() for r in self.live())
 
     def _run(self, done: Callable[[], bool]) -> None:
         """Step the live robots in ring order until ``done`` and nothing is left to do;
         when every robot waits, the virtual clock moves on (its time-outs are real)."""
-        stalled = 0.0
+        start = self.time.now
         while True:
             sent = self.net.sent
             busy = False
@@ -166,58 +153,39 @@ class RobotTeam:
                     busy = True
                     core.step(node.poll())
                 self._drain()
-            quiet = not busy and not any(self.net.nodes[r].pending() for r in self.live())
-            if quiet and done():
+            if not busy and not self._pending() and done():
                 return
-            if self.net.sent == sent and not any(n.pending() for n in self.net.nodes.values()
-                                                 if n.me in self.net.alive):
+            if self.net.sent == sent and not self._pending():
                 for r in self.live():  # nothing moves: let the clock run (the time-outs)
                     self.cores[r].step(self.net.nodes[r].poll())
                 self._drain()
-                if done() and not any(self.net.nodes[r].pending() for r in self.live()):
+                if not self._pending() and done():
                     return
-                stalled += STALL_STEP
+                if self.time.now - start > STALL_LIMIT:
+                    return  # (the clock said why: tick_deadline, plan_barrier_timeout)
                 self.time.advance_to(self.time.now + STALL_STEP)
-                if stalled > STALL_LIMIT:
-                    self.record({"kind": "tick_deadline", "robots": self.live()})
-                    return
 
     def _drain(self) -> None:
-        """The robots' messages to the world, as ``world.server.World`` takes them."""
+        """The robots' messages to the world, taken by the world's intake."""
         out, self.net.to_world = self.net.to_world, []
         for rid, m in out:
-            v = self.views[rid]
-            if m.kind == msg.CMD:
-                cmd = msg.parse_cmd(m.body, self.roster)
-                if v.live and self.k >= cmd.k >= v.cmd_k:
-                    v.w, v.cmd_k, v.cmd_plan = cmd.w, cmd.k, cmd.plan
-                    if cmd.plan is not None and (v.plan is None or cmd.plan > v.plan):
-                        v.plan = cmd.plan
-            elif m.kind == msg.PLAN_REPORT:
-                rep = msg.parse_plan_report(m.body, self.roster, self.limits,
-                                            self.ledger.known)
-                rec = self.ledger.plan_report(rid, rep)
-                if v.plan is None or rep.id > v.plan:
-                    v.plan = rep.id
-                if self.ledger.check_everywhere(rec, self.live(), self.time.now):
-                    self.record({"kind": "plan_everywhere", "plan": rep.id.to_wire()})
-            elif m.kind == msg.EVENT:
-                ev = msg.parse_event(m.body)
-                if ev["t"] < 0:
-                    ev["t"] = self.mission_t()
-                self.no_plan = self.no_plan or ev["kind"] == "no_plan"
-                self.record({**ev, "robot_from": rid})
+            try:
+                notes = self.intake.handle(rid, m, k=self.k, t=self.mission_t(),
+                                           now=self.time.now)
+            except WireError as err:
+                self.intake.dropped(rid, err.reason.value)
+                continue
+            for n in notes:
+                kind = n.ev["kind"]
+                self.no_plan = self.no_plan or kind == "no_plan"
+                if kind == "plan_committed":
+                    self._reasons[tuple(n.ev["plan"])] = n.ev.get("reason")
+                self.record(n.ev)
 
     def plan_entries(self) -> list[PlanEntry]:
         """Every committed plan, oldest first (plans.json)."""
-        events = {tuple(e["plan"]): e for e in self.ledger.events
-                  if e["kind"] == "plan_committed"}
-        out = []
-        for pid in sorted(self.ledger.plans):
-            rec = self.ledger.plans[pid]
-            reason = events.get(tuple(pid.to_wire()), {}).get("reason", "improve")
-            out.append(PlanEntry(pid.to_wire(), rec.t_switch, rec.plan, reason))
-        return out
+        return [dataclasses.replace(e, reason=self._reasons.get(tuple(e.id)))
+                for e in plans_of(self.intake.ledger)]
 
 
 class SingleTree:
