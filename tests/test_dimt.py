@@ -1,4 +1,5 @@
-"""Tests for ``core.planner.dimt`` (exact double-integrator minimum time) against ruckig.
+"""Tests for ``core.planner.dimt`` and ``core.planner.dimt_1d`` (exact double-integrator minimum
+time) against ruckig.
 
 Ruckig 0.19 accepts ``max_jerk = inf`` (its second-order, acceleration-limited mode), so
 times are compared at 1e-9 relative (+1e-12 absolute), no loosening needed.  Known
@@ -25,16 +26,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
-from core.planner.dimt import (
-    fixed_time_1d,
-    infeasible_interval,
-    integrate,
-    min_time,
-    nearest,
-    profile,
-    sync_time,
-    truncate,
-)
+from core.planner.dimt import integrate, profile, sync_time, truncate
+from core.planner.dimt_1d import fixed_time_1d, infeasible_interval, min_time
+from core.planner.nearest import nearest
 
 RTOL = 1e-9
 ATOL = 1e-12

@@ -100,14 +100,14 @@ def test_refill_is_the_bridge_test(seed):
     p, _ = _planner(_paper(), seed)
     ch, st = p.checker, p.settings
     p.reseed([seed, 9])
-    p._refill()
-    got = np.array(p._pool[::-1])
+    p.sampler.refill()
+    got = np.array(p.sampler.pool[::-1])
     rng = np.random.default_rng([seed, 9])
     lo, hi = ch.q_min, ch.q_max
-    qs = rng.uniform(lo, hi, size=(256, len(lo)))
+    qs = rng.uniform(lo, hi, size=(st.pool, len(lo)))
     free = qs[~ch.collides(qs)]
     want = int(round(st.bridge_bias * len(free)))
-    q1 = rng.uniform(lo, hi, size=(4 * 256, len(lo)))
+    q1 = rng.uniform(lo, hi, size=(st.bridge_draws * st.pool, len(lo)))
     spread = st.bridge_spread * (hi - lo)
     q2 = q1 + rng.normal(0.0, 1.0, q1.shape) * spread
     mid = 0.5 * (q1 + q2)
@@ -175,7 +175,7 @@ def test_nodes_respect_limits_and_are_not_in_inevitable_collision():
     p, scen = _planner(_paper(), 3)
     p.grow(400)
     sc = scen.shape
-    q, v = p._q[: p.size], p._v[: p.size]
+    q, v = p.tree.q[: p.size], p.tree.v[: p.size]
     assert np.all(np.abs(v) <= sc.v_max * (1 + 1e-9))
     assert not np.any(p.checker.collides(q))
     # the maximum-braking continuation of every node stays free (line 8)
@@ -204,8 +204,8 @@ def test_nearest_uses_one_vectorized_dimt_call():
     n = p.size
     sc = scen.shape
     goal = sc.goal
-    times = dimt.sync_time(p._q[:n], p._v[:n], goal, np.zeros(4), sc.v_max, sc.a_max)
-    loop = [float(dimt.sync_time(p._q[i], p._v[i], goal, np.zeros(4), sc.v_max, sc.a_max))
+    times = dimt.sync_time(p.tree.q[:n], p.tree.v[:n], goal, np.zeros(4), sc.v_max, sc.a_max)
+    loop = [float(dimt.sync_time(p.tree.q[i], p.tree.v[i], goal, np.zeros(4), sc.v_max, sc.a_max))
             for i in range(n)]
     np.testing.assert_allclose(times, loop, rtol=1e-12)
 
@@ -215,11 +215,11 @@ def test_nearest_respects_dynamic_domains():
     p, scen = _planner(_paper(), 2)
     p.grow(300)
     n = p.size
-    assert np.any(np.isfinite(p._domain[:n])) and np.any(np.isinf(p._domain[:n]))
+    assert np.any(np.isfinite(p.tree.domain[:n])) and np.any(np.isinf(p.tree.domain[:n]))
     sc = scen.shape
     for _ in range(20):
         q, v, _ = p.sample()
-        t = dimt.sync_time(p._q[:n], p._v[:n], q, v, sc.v_max, sc.a_max)
-        t = np.where(t <= p._domain[:n], t, np.inf)
+        t = dimt.sync_time(p.tree.q[:n], p.tree.v[:n], q, v, sc.v_max, sc.a_max)
+        t = np.where(t <= p.tree.domain[:n], t, np.inf)
         want = int(np.argmin(t)) if np.isfinite(t.min()) else -1
-        assert p._nearest(q, v, None) == want
+        assert p.nearest.node(q, v) == want

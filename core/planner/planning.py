@@ -17,7 +17,8 @@ import numpy as np
 from core.model.config import Scenario
 from core.model.trajectory import Plan
 from core.planner import dimt
-from core.planner.rrt import DimtRRT, RRTSettings
+from core.planner.rrt import DimtRRT
+from core.planner.rrt_settings import RRTSettings
 
 # An improvement must beat cost(τ) by more than this (s) to count.
 MIN_IMPROVEMENT = 1e-9

@@ -168,7 +168,7 @@ class RoundPlanner:
         budget), and no later than ``until`` on the ``wall`` clock, whatever the round's
         budget says.
 
-        The tree checks a deadline only between batches of samples (``core.planner.rrt.BATCH``),
+        The tree checks a deadline only between batches of samples (``RRTSettings.batch``),
         so one
         call could overrun it by a whole batch (tens of ms on a loaded machine). Each call here
         asks for as many iterations as fit in the time left at the measured time per

@@ -1,13 +1,13 @@
 """Compiled inner loops of one DIMT-RRT extension (Algorithm 1, lines 7–8).
 
 An extension follows the DIMT path from ``x_nearest`` toward ``x_rand``: per dimension the
-three-piece profile of :func:`core.planner.dimt.fixed_time_1d` (accelerate, coast, decelerate) of
-the
-synchronized duration ``T``. For a chunk of new nodes (offsets ``s_k`` along it, ``Δt`` apart)
-:func:`chunk_states` gives in one call the nodes' states and every configuration line 8 must
-check: the edge sweep from the previous node, at most ``δt`` apart, and each node's
-maximum-braking continuation ``β(x_new)`` to rest, ``δt`` apart; :func:`first_blocked` reads
-the collision flags of those back as the first node in inevitable collision.
+three-piece profile of :func:`core.planner.dimt_1d.fixed_time_1d` (accelerate, coast,
+decelerate) of the synchronized duration ``T``. For a chunk of new nodes (offsets ``s_k`` along
+it, ``Δt`` apart) :func:`chunk_states` gives in one call the nodes' states and every
+configuration line 8 must check: the edge sweep from the previous node, at most ``δt`` apart,
+and each node's maximum-braking continuation ``β(x_new)`` to rest, ``δt`` apart;
+:func:`first_blocked` reads the collision flags of those back as the first node in inevitable
+collision.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 
 from core.model.jit import R1, R2, njit
 from core.model.trajectory import brake_position
-from core.planner.dimt import profile_state_1d
+from core.planner.dimt_1d import profile_state_1d
 
 _F2 = numba.float64[:, :]
 
