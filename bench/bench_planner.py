@@ -17,8 +17,8 @@ import numpy as np
 
 from core.model.collision import CollisionChecker
 from core.model.config import load
+from core.planner.planning import lower_bound, rrt_settings
 from core.planner.rrt import DimtRRT
-from ringfence.sim import lower_bound, rrt_settings
 
 
 def main() -> None:

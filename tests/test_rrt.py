@@ -171,6 +171,19 @@ def test_anytime_solutions_only_improve_and_respect_the_bound():
     assert q.size == 1 and q.stats.pruned > 0
 
 
+def test_growth_stops_at_its_budget_or_its_deadline():
+    """Termination: exactly the iteration budget; with a deadline, batches are drawn while the
+    clock is before it (a fake clock that ticks once per batch), none once it is past."""
+    p, _ = _planner(_open_field(), 2)
+    p.grow(37)
+    assert p.stats.iterations == 37
+    p.grow(deadline=0.0, clock=lambda: 1.0)
+    assert p.stats.iterations == 37
+    ticks = iter(range(100))
+    p.grow(deadline=3.0, clock=lambda: float(next(ticks)))
+    assert p.stats.iterations == 37 + 3 * p.settings.batch
+
+
 def test_nodes_respect_limits_and_are_not_in_inevitable_collision():
     p, scen = _planner(_paper(), 3)
     p.grow(400)
