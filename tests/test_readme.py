@@ -23,10 +23,6 @@ PENDING = {
     "core/team/clock.py",
     "core/team/robot.py",
     "core/team/memnet.py",
-    "core/planner/sampler.py",
-    "core/planner/nearest.py",
-    "core/planner/extender.py",
-    "core/planner/tree.py",
 }
 
 #: Top-level names a repo path starts with (a token starting elsewhere is no repo path: a key
