@@ -17,12 +17,7 @@ PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 #: Paths the pages name that other branches of issue 15 are creating right now (the planned
 #: modules of docs/architecture.md). Empty it once they are merged: a listed path that exists
 #: fails below, so the list only shrinks.
-PENDING = {
-    "core/planner/sampler.py",
-    "core/planner/nearest.py",
-    "core/planner/extender.py",
-    "core/planner/tree.py",
-}
+PENDING: set[str] = set()
 
 #: Top-level names a repo path starts with (a token starting elsewhere is no repo path: a key
 #: expression, a run directory, a system file).
