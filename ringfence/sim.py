@@ -181,6 +181,7 @@ class Simulation:
             "token": token_summary(evs, self.holder),
             "robots_alive": len(self.alive),
             "robots": self.referee.final_errors(),
+            **self.referee.safety(evs),
             "events": evs + self.referee.events,
         }
 

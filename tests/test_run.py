@@ -85,7 +85,8 @@ def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
 
 # Events the robots decide (not the transport's or the world's own), with every field but the
 # wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
-DECIDED = {"plan_committed", "estop", "estop_blocked", "obstacle_sensed", "candidate_dropped",
+DECIDED = {"plan_committed", "estop", "collision_unavoidable", "obstacle_sensed",
+           "candidate_dropped",
            "round", "token_passed", "token_taken", "token_regenerated", "token_yielded"}
 WALL_FIELDS = {"wall", "iterations", "after_end"}
 

@@ -103,5 +103,6 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "plan_conflicts": ledger.conflicts,
         "world_drops": intake.drops.as_dict(),
         "world_drops_by_robot": {str(r): dict(c) for r, c in intake.robot_drops.items() if c},
+        **referee.safety(evs),
         "events": evs + referee.events,
     }

@@ -58,7 +58,7 @@ class WorldSim:
         self.noise = LocalizationNoise(nz.mean_error if noise else 0.0, nz.max_error, noise_rng)
         self.checker = CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds,
                                         sc.margin, sc.q_min, sc.q_max)
-        self.referee = Referee(sc.shape, self.checker)
+        self.referee = Referee(sc.shape, self.checker, robot_radius=scen.robot_radius)
         self.sensor = Sensor(scen.world.obstacles, scen.world.sensing_range)
         self.faults = sorted(faults)
         self.t = 0.0

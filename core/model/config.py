@@ -15,7 +15,7 @@ Schema (extend it, do not rename)::
     [[world.obstacles]]  polygon = [[x, y], ...] | circle = [x, y, r], known = true|false
     [shape]   kind, area (fixed-area kinds), fourier + vary (star), start, goal, q_min, q_max,
               v_max, a_max (per dimension of q), margin, goal_tolerance
-    [team]    robots, v_max, omega, k_rho, k_phi
+    [team]    robots, v_max, omega, k_rho, k_phi, robot_radius
     [planner] step (Δt), round, goal_bias, iterations_per_round, first_plan_budget, max_nodes
     [noise]   mean_error, max_error
     [mission] time_limit
@@ -65,6 +65,7 @@ class TeamConfig:
     omega: float
     k_rho: Positive
     k_phi: Positive
+    robot_radius: NonNegative | None = None  # m, for the referee's contacts (None: derived)
 
 
 @dataclass(frozen=True)
@@ -202,6 +203,21 @@ class Scenario:
     @property
     def known_obstacles(self) -> tuple[Obstacle, ...]:
         return tuple(o for o in self.world.obstacles if o.known)
+
+    @property
+    def robot_radius(self) -> float:
+        """A robot's radius (m), for the referee's contacts: ``team.robot_radius``, else a
+        tenth of the team's spacing round the smallest shape it may escort,
+        ``0.1 · 2π ρ_min / N`` (``ρ_min`` the shape's least radius over its ``q_C`` box)."""
+        if self.team.robot_radius is not None:
+            return float(self.team.robot_radius)
+        sc = self.shape
+        n_c = sc.shape.n_c
+        rho_min = float(sc.shape.radius_lower_bound(sc.q_min[:n_c], sc.q_max[:n_c]))
+        return ROBOT_SPACING_FRACTION * 2.0 * math.pi * rho_min / self.team.robots
+
+
+ROBOT_SPACING_FRACTION = 0.1  # a robot's default radius, of the spacing at the least radius
 
 
 # -------------------------------------------------------------------------- load and check

@@ -1,13 +1,17 @@
 """Ground truth: the referee measures what really happened (true positions, true obstacles).
 
 Per tick it computes, for the live robots in ring order, the errors of Eq. 11 from true
-positions and the true shape ``τ(t)``, and the clearance of the true shape to every true
-obstacle and wall (negative = collision). It accumulates the summary the CLI writes.
+positions and the true shape ``τ(t)``, the clearance of the true shape to every true
+obstacle and wall (negative = collision), and the contacts of the true robots (discs of the
+scenario's robot radius) with a true obstacle or with each other. It accumulates the summary
+the CLI writes.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +51,11 @@ class Referee:
     _in_collision: bool = False
     last: TickMeasure | None = None
     events: list[dict] = field(default_factory=list)
+    robot_radius: float = 0.0  # m: a robot is a disc, for its contacts
+    obstacle_contacts: int = 0  # separate episodes of a robot touching an obstacle
+    robot_contacts: int = 0  # separate episodes of two robots touching
+    contact_ticks: int = 0  # ticks with any contact
+    _touching: frozenset = frozenset()  # (robot, "o", obstacle id) / (robot, "r", robot)
 
     def measure(self, t: float, q: np.ndarray, p_true: np.ndarray, ring: list[int]) -> TickMeasure:
         """``p_true (N_all, 2)`` indexed by robot id; ``ring`` = live ids in ring order."""
@@ -68,9 +77,46 @@ class Referee:
         w = winding(phi)
         if w != 1:
             self.winding_ticks += 1
+        self._contacts(t, ring, p_true[idx])
         self.last = TickMeasure(t, list(ring), e_rho, e_drho, e_phi, clearance, w,
                                 p_true[idx].copy())
         return self.last
+
+    def _contacts(self, t: float, ring: list[int], xy: np.ndarray) -> None:
+        """Robot–obstacle (distance < r) and robot–robot (< 2r) contacts; a pair that starts
+        touching is an episode (event ``contact``), counted once until it parts."""
+        r = self.robot_radius
+        now: dict[tuple, float] = {}
+        for o in self.truth.obstacles:
+            d = o.distance(xy) - r
+            for k in np.flatnonzero(d < 0):
+                now[(ring[k], "o", o.id)] = float(d[k])
+        if len(ring) > 1:
+            gap = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1) - 2 * r
+            for i, j in zip(*np.nonzero(np.triu(gap < 0, 1)), strict=True):
+                now[(min(ring[i], ring[j]), "r", max(ring[i], ring[j]))] = float(gap[i, j])
+        if now:
+            self.contact_ticks += 1
+        for key in now.keys() - self._touching:
+            robot, what, other = key
+            if what == "o":
+                self.obstacle_contacts += 1
+                self.events.append({"t": t, "kind": "contact", "robot": robot,
+                                    "obstacle": other, "depth": -now[key]})
+            else:
+                self.robot_contacts += 1
+                self.events.append({"t": t, "kind": "contact", "robot": robot,
+                                    "other": other, "depth": -now[key]})
+        self._touching = frozenset(now)
+
+    def safety(self, events: Iterable[dict]) -> dict[str, Any]:
+        """The summary's contacts and the team's unavoidable stops (from its events)."""
+        unavoidable = [e.get("t") for e in events if e.get("kind") == "collision_unavoidable"]
+        return {"robot_radius": self.robot_radius,
+                "contacts": {"obstacle": self.obstacle_contacts, "robot": self.robot_contacts,
+                             "ticks": self.contact_ticks},
+                "collisions_unavoidable": len(unavoidable),
+                "collisions_unavoidable_at": unavoidable}
 
     def final_errors(self) -> dict[str, dict[str, float]]:
         """Per robot (id as a string) the last measured ``e_rho``, ``e_drho``, ``e_phi``."""

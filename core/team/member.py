@@ -83,6 +83,8 @@ class Member:
         self._bid_wall: dict[int, float] = {}
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
         self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
+        self._recheck: tuple[str, dict[str, Any]] | None = None  # τ or O changed by relay
+        self._unavoidable: PlanId | None = None  # the plan collision_unavoidable was told for
 
     @property
     def plan(self) -> Plan | None:
@@ -188,16 +190,20 @@ class Member:
         self.commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
 
     def check_blocked(self, why: str, **info: Any) -> None:
-        """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""
+        """The e-stop rule (Section III-C; docs/protocol.md): if τ now hits a known obstacle,
+        whoever committed it, brake from τ(t_s) and announce it (a newer plan id, so every
+        robot ends on it); a stop that still hits is ``collision_unavoidable``."""
         t = self.t if self.t is not None else 0.0
         b = self.book.check_blocked(self.knowledge, t, self.lead, self.scen.world.dt,
                                     self.scen.shape.a_max)
         if b is None:
             return
+        pid = self.book.id
+        if b.unavoidable is not None and pid != self._unavoidable:
+            self._unavoidable = pid
+            self.event("collision_unavoidable", plan=pid.to_wire() if pid else None,
+                       collision_at=b.unavoidable, why=why)
         if b.stop is None:  # already braking as hard as it can
-            pid = self.book.id
-            self.event("estop_blocked", plan=pid.to_wire() if pid else None,
-                       collision_at=b.t_hit)
             return
         self.stats.estops += 1
         self.event("estop", why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
@@ -218,11 +224,12 @@ class Member:
         self.stats.commits += 1
         self.event("plan_committed", plan=pid.to_wire(), author=self.me, cost=plan.cost(),
                    reason=reason, improvement=improvement, t_switch=t_switch, **info)
-        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason)
+        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason,
+                    base=self.book.id)
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
-               t_switch: float, reason: str) -> None:
-        self.book.adopt(pid, plan, body, reason)
+               t_switch: float, reason: str, base: PlanId | None) -> None:
+        self.book.adopt(pid, plan, body, reason, t_switch, base)
         self.stats.plans_adopted += 1
         self.net.send_world(msg.PLAN_REPORT, msg.plan_report_body(
             pid, plan, t_switch=t_switch, at=self.clock.now(), hops=hops))
@@ -231,22 +238,24 @@ class Member:
             self.event("plan_late", plan=pid.to_wire(), late=self.t - t_switch)
         if self.rounds.rnd >= 0:  # my tree was rooted on the old τ: restart the round on τ_new
             self.rounds.start(plan, pid, self.rounds.t_round, self.rounds.rnd, self.lead)
-        if pid.author != self.me and self.t is not None:
-            self.check_blocked("plan_adopted", plan=pid.to_wire())
+        if pid.author != self.me:  # checked at my next tick, once the batch is in
+            why = "earlier_estop" if math.isfinite(self.book.brake_by) else "plan_adopted"
+            self._recheck = (why, {"plan": pid.to_wire()})
 
     def sense(self, obs: tuple[Obstacle, ...] | None) -> None:
-        """The obstacles in range: a new one is learnt, relayed as ``O_new`` and checked."""
-        if obs is None:
-            return
-        fresh = self.rounds.learn(obs)
-        if not fresh:
-            return
-        self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
+        """The obstacles in range: a new one is learnt and relayed as ``O_new``; then τ is
+        checked if an obstacle was sensed, or τ or ``O`` changed by relay since the last tick."""
+        fresh = [] if obs is None else self.rounds.learn(obs)
+        if fresh:
+            self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
         for o in fresh:
             self.stats.obstacles_sensed += 1
             self.event("obstacle_sensed", obstacle=o.id, relayed=True)
-        if self.plan is not None:
-            self.check_blocked("obstacle_sensed", obstacles=[o.id for o in fresh])
+        recheck, self._recheck = self._recheck, None
+        if fresh:
+            recheck = ("obstacle_sensed", {"obstacles": [o.id for o in fresh]})
+        if recheck is not None and self.plan is not None and self.t is not None:
+            self.check_blocked(recheck[0], **recheck[1])
 
     def sync(self, states: dict[int, msg.State], my_k: int) -> None:
         """Anti-entropy: re-relay τ to a neighbour that missed it (:meth:`PlanBook.resends`)."""
@@ -262,12 +271,14 @@ class Member:
             pm = msg.parse_plan_msg(r.body, self.roster, self.limits)
             if self.book.newer(pm.id):
                 self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
-                            reason=pm.reason)
+                            reason=pm.reason, base=pm.base)
         elif r.kind == msg.OBSTACLES:
             fresh = self.rounds.learn(msg.parse_obstacles(r.body))
             if fresh:
                 self.stats.obstacles_learnt += len(fresh)
                 self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
+                self._recheck = self._recheck or ("obstacle_learnt",
+                                                  {"obstacles": [o.id for o in fresh]})
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.parse_failure(r.body, self.roster).robot)
         elif r.kind == msg.BIDS:

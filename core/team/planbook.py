@@ -30,11 +30,13 @@ KEEP_ROUNDS = 4  # candidates of this many rounds back are kept (a late winner)
 @dataclass(frozen=True)
 class Blocked:
     """``τ`` hits a known obstacle at ``t_hit``: brake with ``stop`` from ``t_switch`` (None:
-    ``τ`` is an e-stop already, braking as hard as it can)."""
+    no stop brakes earlier than ``τ`` already does). ``unavoidable``: the time the best stop
+    there is still hits a known obstacle (None: ``stop`` is free), ``collision_unavoidable``."""
 
     t_hit: float
     stop: Plan | None
     t_switch: float
+    unavoidable: float | None = None
 
 
 class PlanBook:
@@ -46,6 +48,9 @@ class PlanBook:
         self.id: PlanId | None = None
         self.body: dict[str, Any] | None = None  # the relayed message of τ (re-relayed as is)
         self.reason: str | None = None
+        self.t_switch = math.inf  # when τ took over from its base (an e-stop: it brakes then)
+        self.base: PlanId | None = None  # the plan τ equals before t_switch
+        self.brake_by = math.inf  # a sibling e-stop I held braked then: brake by then too
         self._candidates: dict[int, Candidate] = {}
         self._behind_since: dict[int, tuple[int, float]] = {}  # nb -> (its k, wall) lag began
         self._last_resend = -math.inf
@@ -64,22 +69,47 @@ class PlanBook:
         """Whether a relayed plan ``pid`` replaces mine (newer id wins)."""
         return self.id is None or pid > self.id
 
-    def adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], reason: str) -> None:
+    def adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], reason: str,
+              t_switch: float = math.inf, base: PlanId | None = None) -> None:
+        """Follow ``pid``. If it replaces a sibling e-stop (one on the same base) that brakes
+        earlier than ``pid`` leaves the base, remember when: :meth:`check_blocked` brakes by
+        then (an e-stop that brakes earlier supersedes a later one)."""
+        sibling = (self.reason == "estop" and self.base == base and self.plan is not None
+                   and self.t_switch < t_switch)
+        self.brake_by = self.t_switch if sibling else math.inf
         self.plan, self.id, self.body, self.reason = plan, pid, body, reason
+        self.t_switch, self.base = t_switch, base
 
     # ------------------------------------------------------------------ e-stop
 
     def check_blocked(self, knowledge: Knowledge, t: float, lead: float, dt: float,
                       a_max: Any) -> Blocked | None:
-        """An e-stop if τ now hits a known obstacle: brake from ``τ(t_s)``."""
+        """The e-stop rule (docs/protocol.md, "Emergency stops and O_new"): if ``τ`` now hits
+        an obstacle of ``knowledge`` (whoever committed ``τ``, whatever it was), brake from
+        ``τ(t_s)``, ``t_s = estop_switch`` or, if braking from there still hits, from the
+        next tick: the stop that stays free, else the one that hits latest (its braking path
+        is checked, not only ``τ``). A held e-stop already braking by then cannot brake
+        earlier: no stop, the contact is unavoidable."""
         assert self.plan is not None
         t_hit = blocked(knowledge, self.plan, t)
+        if math.isfinite(self.brake_by):  # a sibling e-stop braked earlier: brake as it did
+            t_s, self.brake_by = self.brake_by, math.inf
+            stop = emergency_stop(self.plan, t_s, a_max)
+            return Blocked(t_s if t_hit is None else t_hit, stop, t_s, blocked(knowledge, stop, t))
         if t_hit is None:
             return None
-        if self.reason == "estop":
-            return Blocked(t_hit, None, t_hit)
-        t_s = estop_switch(t, t_hit, lead, dt)
-        return Blocked(t_hit, emergency_stop(self.plan, t_s, a_max), t_s)
+        braking_from = self.t_switch if self.reason == "estop" else math.inf
+        best: Blocked | None = None
+        for t_s in dict.fromkeys((estop_switch(t, t_hit, lead, dt), t + dt)):
+            if t_s >= braking_from - 1e-9:
+                continue  # τ brakes at the maximum by then already
+            stop = emergency_stop(self.plan, t_s, a_max)
+            hit = blocked(knowledge, stop, t)
+            if hit is None:
+                return Blocked(t_hit, stop, t_s)
+            if best is None or hit > (best.unavoidable or -math.inf) + 1e-9:
+                best = Blocked(t_hit, stop, t_s, hit)
+        return best or Blocked(t_hit, None, braking_from, t_hit)
 
     # ------------------------------------------------------------------ candidates
 

@@ -33,6 +33,7 @@ class EventKind(StrEnum):
     ROBOT_LOST = "robot_lost"  # a robot's liveliness token vanished
     ROBOT_MISSING = "robot_missing"  # a robot's token never appeared
     COLLISION = "collision"  # the referee: the true shape touches an obstacle or the bounds
+    CONTACT = "contact"  # the referee: a true robot touches an obstacle or another robot
     # --- the in-process sim
     ROBOT_FAILED = "robot_failed"  # the sim removed a robot (a scenario fault)
     # --- a robot: planning and plans
@@ -43,7 +44,7 @@ class EventKind(StrEnum):
     PLAN_LATE = "plan_late"  # a plan arrived after its switch time
     CANDIDATE_DROPPED = "candidate_dropped"  # a round's won candidate was not committed (why)
     ESTOP = "estop"  # a robot committed an emergency stop (the plan is blocked)
-    ESTOP_BLOCKED = "estop_blocked"  # the e-stop a robot follows is itself blocked
+    COLLISION_UNAVOIDABLE = "collision_unavoidable"  # no stop from τ stays clear (its time)
     OBSTACLE_SENSED = "obstacle_sensed"  # a robot sensed an unknown obstacle
     OBSTACLE_LEARNT = "obstacle_learnt"  # a robot learnt obstacles by relay
     # --- a robot: the ring and the token
