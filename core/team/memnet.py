@@ -10,12 +10,14 @@ exactly what it would read from the network), and is delivered at once:
 - messages to and from the world wait in queues the caller drains, in order.
 
 A scripted :meth:`MemNet.kill` takes a robot out of the ring: its two neighbours get a
-``delete`` rewire and become each other's neighbours.
+``delete`` rewire and become each other's neighbours. ``MemNet.delay`` (tests) holds a relay
+back for a receiver: ``delay(origin, receiver, kind, seq)`` s of the net's clock, so relays may
+arrive in any order a test draws (a real ring's timing, injected).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from core.team.ring import neighbours
@@ -95,6 +97,7 @@ class MemNode:
 
     def poll(self, timeout: float = 0.0) -> PollResult:
         """What arrived since the last poll (the caller schedules: nothing is waited for)."""
+        self.net.release()
         out, self.inbox = self.inbox, PollResult()
         self.woken = False
         out.states = {r: self.net.states[r] for r in self.neighbours
@@ -111,6 +114,7 @@ class MemNode:
 
     def pending(self) -> bool:
         """Whether anything waits in my inbox (or a neighbour's state is new)."""
+        self.net.release()
         box = self.inbox
         return self.woken or bool(box.relays or box.world or box.rewires)
 
@@ -141,6 +145,23 @@ class MemNet:
         self.nodes = {r: MemNode(self, r) for r in self.roster}
         self._old: dict[int, tuple[int | None, int | None]] = {}  # neighbours before kills
         self._dead: list[int] = []  # killed, their neighbours not rewired yet
+        self.delay: Callable[[int, int, str, int], float] | None = None  # (tests) see above
+        self._held: list[tuple[float, int, RelayMessage]] = []  # (due, receiver, relay)
+
+    def release(self) -> None:
+        """The held relays that are due reach their receivers (in the order they fall due)."""
+        if not self._held:
+            return
+        now = self.time()
+        due = sorted((h for h in self._held if h[0] <= now + 1e-12), key=lambda h: h[0])
+        self._held = [h for h in self._held if h[0] > now + 1e-12]
+        for _, r, m in due:
+            if r in self.alive:
+                self.nodes[r].inbox.relays.append(m)
+
+    def held(self) -> bool:
+        """Whether relays are still held back (:attr:`delay`)."""
+        return bool(self._held)
 
     def flood(self, origin: int, seq: int, kind: str, body: dict[str, Any]) -> None:
         """A relay of ``origin`` reaches every other live robot, the nearest first."""
@@ -151,8 +172,12 @@ class MemNet:
         for hops, r in order:
             ahead = (ring.index(r) - i) % n
             via = ring[(ring.index(r) + (-1 if ahead <= n - ahead else 1)) % n]
-            self.nodes[r].inbox.relays.append(
-                RelayMessage(origin, INCARNATION, seq, hops, kind, body, via))
+            m = RelayMessage(origin, INCARNATION, seq, hops, kind, body, via)
+            wait = 0.0 if self.delay is None else self.delay(origin, r, kind, seq)
+            if wait > 0:
+                self._held.append((self.time() + wait, r, m))
+            else:
+                self.nodes[r].inbox.relays.append(m)
 
     def to_robot(self, rid: int, kind: str, body: dict[str, Any], seq: int) -> None:
         """A message of the world for a live robot."""

@@ -87,15 +87,19 @@ class PlanBook:
         """The e-stop rule (docs/protocol.md, "Emergency stops and O_new"): if ``τ`` now hits
         an obstacle of ``knowledge`` (whoever committed ``τ``, whatever it was), brake from
         ``τ(t_s)``, ``t_s = estop_switch`` or, if braking from there still hits, from the
-        next tick: the stop that stays free, else the one that hits latest (its braking path
-        is checked, not only ``τ``). A held e-stop already braking by then cannot brake
-        earlier: no stop, the contact is unavoidable."""
+        next tick (its braking path is checked, not only ``τ``): the first stop that stays
+        free, else the one from the next tick, unavoidable. A held e-stop already braking by
+        then cannot brake earlier: no stop, the contact is unavoidable. First, if ``τ``
+        replaced a sibling e-stop that braked earlier, brake as it did (unless only that
+        stop hits)."""
         assert self.plan is not None
         t_hit = blocked(knowledge, self.plan, t)
         if math.isfinite(self.brake_by):  # a sibling e-stop braked earlier: brake as it did
             t_s, self.brake_by = self.brake_by, math.inf
             stop = emergency_stop(self.plan, t_s, a_max)
-            return Blocked(t_s if t_hit is None else t_hit, stop, t_s, blocked(knowledge, stop, t))
+            hit = blocked(knowledge, stop, t)
+            if hit is None or t_hit is not None:
+                return Blocked(t_s if t_hit is None else t_hit, stop, t_s, hit)
         if t_hit is None:
             return None
         braking_from = self.t_switch if self.reason == "estop" else math.inf
@@ -107,8 +111,7 @@ class PlanBook:
             hit = blocked(knowledge, stop, t)
             if hit is None:
                 return Blocked(t_hit, stop, t_s)
-            if best is None or hit > (best.unavoidable or -math.inf) + 1e-9:
-                best = Blocked(t_hit, stop, t_s, hit)
+            best = Blocked(t_hit, stop, t_s, hit)  # (the earliest braking sheds the most speed)
         return best or Blocked(t_hit, None, braking_from, t_hit)
 
     # ------------------------------------------------------------------ candidates
