@@ -97,16 +97,18 @@ class Referee:
                 now[(min(ring[i], ring[j]), "r", max(ring[i], ring[j]))] = float(gap[i, j])
         if now:
             self.contact_ticks += 1
-        for key in now.keys() - self._touching:
+        at = dict(zip(ring, xy.tolist(), strict=True))
+        for key in sorted(now.keys() - self._touching):
             robot, what, other = key
+            ev = {"t": t, "kind": "contact", "robot": robot, "xy": at[robot],
+                  "depth": -now[key]}
             if what == "o":
                 self.obstacle_contacts += 1
-                self.events.append({"t": t, "kind": "contact", "robot": robot,
-                                    "obstacle": other, "depth": -now[key]})
+                ev["obstacle"] = other
             else:
                 self.robot_contacts += 1
-                self.events.append({"t": t, "kind": "contact", "robot": robot,
-                                    "other": other, "depth": -now[key]})
+                ev["other"] = other
+            self.events.append(ev)
         self._touching = frozenset(now)
 
     def safety(self, events: Iterable[dict]) -> dict[str, Any]:

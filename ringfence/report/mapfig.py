@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
 from core.model.geometry import Obstacle
+from core.wire.events import EventKind
 from ringfence.report.data import RunData
 
 OUTLINES = 8  # shape outlines drawn along the committed trajectory
@@ -84,6 +85,11 @@ def _robots(ax: Axes, run: RunData) -> None:
     ax.plot([], [], "o", color="0.6", mec="k", mew=0.5, label="robots at the end")
     if any(m["t"][np.flatnonzero(m["robot"] == r)[-1]] < t_end for r in robots):
         ax.plot([], [], "X", color="0.6", mec="k", mew=0.5, label="failed robot (last seen)")
+    hits = [e["xy"] for e in run.summary.get("events", [])
+            if e.get("kind") == EventKind.CONTACT and isinstance(e.get("xy"), list)]
+    if hits:  # the referee's robot contacts, where they began
+        ax.plot(*np.array(hits, float).T, "x", color="tab:pink", ms=8, mew=2, zorder=9,
+                label=f"robot contact ({len(hits)})")
     plan = run.plans[-1].plan if run.plans else None
     if plan is not None:
         _outline(ax, run, plan.state(np.array(t_end))[0], color="darkred", lw=1.4, zorder=7,

@@ -11,6 +11,7 @@ from typing import Any
 
 from core.wire.events import EventKind
 from ringfence.report.data import RunData
+from ringfence.report.recovery import recoveries
 
 
 def fmt(x: Any, digits: int = 2, unit: str = "") -> str:
@@ -57,6 +58,33 @@ def divergence_line(s: dict) -> str:
             f"after a switch (longest {fmt(d.get('longest_s'), unit='s')})")
 
 
+def contact_line(s: dict) -> str:
+    """The referee's robot contacts (robot radius) and the team's unavoidable stops."""
+    c = s.get("contacts")
+    if not isinstance(c, dict):
+        return "—"
+    return (f"{c.get('obstacle', 0)} robot–obstacle, {c.get('robot', 0)} robot–robot "
+            f"({c.get('ticks', 0)} ticks; robot radius {fmt(s.get('robot_radius'), unit='m')})")
+
+
+def unavoidable_line(s: dict) -> str:
+    n = s.get("collisions_unavoidable")
+    if n is None:
+        return "—"
+    at = ", ".join(fmt(t) for t in s.get("collisions_unavoidable_at") or [])
+    return f"{n}" + (f" (at t = {at} s)" if at else "")
+
+
+def recovery_lines(run: RunData) -> list[str]:
+    """Per failure: the rewiring and re-spread, measured as the spacing error's return to
+    its noise floor (:mod:`ringfence.report.recovery`)."""
+    return [f"- robot {r.robot} failed at t = {fmt(r.t_fail)} s: max |e_φ| rose to "
+            f"{fmt(r.peak, 3)} rad (floor {fmt(r.floor, 3)} rad before it), "
+            + (f"back at the floor {fmt(r.seconds)} s later (t = {fmt(r.t_back)} s)"
+               if r.t_back is not None else "not back at the floor by the end of the run")
+            for r in recoveries(run.summary, run.metrics)]
+
+
 def rows(run: RunData) -> list[tuple[str, str]]:
     """``(quantity, value)`` rows of the table."""
     s = run.summary
@@ -75,6 +103,8 @@ def rows(run: RunData) -> list[tuple[str, str]]:
         ("plan cost vs lower bound", f"{fmt(cost, unit='s')} vs {fmt(lb, unit='s')}{ratio}"),
         ("min clearance", fmt(s.get("min_clearance"), unit="m")),
         ("collisions", f"{s.get('collisions', 0)} ({s.get('collision_ticks', 0)} ticks)"),
+        ("contacts", contact_line(s)),
+        ("unavoidable collisions (stops)", unavoidable_line(s)),
         ("robots alive", f"{alive if alive is not None else '—'} of {team}"),
         ("improvements", str(s.get("improvements", "—"))
          + (f" (won by robots {s['plan_authors']})" if s.get("plan_authors") else "")),
@@ -99,6 +129,9 @@ def render(run: RunData, figures: list[str]) -> str:
     fails = failure_lines(run.summary)
     lines += ["", "## Failures and rewire latencies", ""]
     lines += fails or ["none"]
+    rec = recovery_lines(run)
+    if rec:
+        lines += ["", "## Re-spread after a failure", ""] + rec
     plans = run.summary.get("plans") or []
     if plans:
         lines += ["", "## Committed plans", "", "| id | cost | switch at | spread to all |",

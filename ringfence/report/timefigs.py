@@ -19,6 +19,7 @@ from core.wire.events import FAILURE_KINDS
 from core.wire.events import EventKind as K
 from ringfence.report.data import RunData
 from ringfence.report.mapfig import robot_colour
+from ringfence.report.recovery import recoveries
 
 RASTER: tuple[tuple[str, str, str], ...] = (  # row label, marker, colour
     ("plan committed", "o", "tab:red"),
@@ -27,6 +28,8 @@ RASTER: tuple[tuple[str, str, str], ...] = (  # row label, marker, colour
     ("rewire", "|", "tab:orange"),
     ("obstacle sensed", "D", "tab:blue"),
     ("collision", "*", "magenta"),
+    ("contact", "x", "tab:pink"),
+    ("collision unavoidable", "s", "purple"),
     ("goal reached", "P", "tab:green"),
 )
 
@@ -41,6 +44,7 @@ def event_row(ev: dict[str, Any]) -> str | None:
     if kind == K.REWIRE:
         return None if ev.get("after_end") else "rewire"
     return {K.OBSTACLE_SENSED: "obstacle sensed", K.COLLISION: "collision",
+            K.CONTACT: "contact", K.COLLISION_UNAVOIDABLE: "collision unavoidable",
             K.GOAL_REACHED: "goal reached"}.get(str(kind))
 
 
@@ -157,6 +161,13 @@ def draw_errors(run: RunData) -> Figure:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.axhline(0, color="k", lw=0.5)
+    for r in recoveries(run.summary, run.metrics):  # Fig. 4(b): the rewiring and re-spread
+        axes[2].axvline(r.t_fail, color="k", lw=1, ls=":")
+        axes[2].axhline(r.floor, color="0.3", ls="--", lw=0.8)
+        if r.t_back is not None:
+            axes[2].axvspan(r.t_fail, r.t_back, color="tab:orange", alpha=0.15,
+                            label=f"robot {r.robot} fails: re-spread in {r.seconds:.1f} s")
+            axes[2].legend(loc="upper right", fontsize=7)
     if len(m["t"]) == 0:
         axes[1].text(0.5, 0.5, "no metrics rows (the mission never started)",
                      transform=axes[1].transAxes, ha="center")
