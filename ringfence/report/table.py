@@ -78,7 +78,7 @@ def unavoidable_line(s: dict) -> str:
 def recovery_lines(run: RunData) -> list[str]:
     """Per failure: the rewiring and re-spread, measured as the spacing error's return to
     its noise floor (:mod:`ringfence.report.recovery`)."""
-    return [f"- robot {r.robot} failed at t = {fmt(r.t_fail)} s: max |e_φ| rose to "
+    return [f"- robot {r.robot} failed at t = {fmt(r.t_fail)} s: max |e_φ| (1 s mean) rose to "
             f"{fmt(r.peak, 3)} rad (floor {fmt(r.floor, 3)} rad before it), "
             + (f"back at the floor {fmt(r.seconds)} s later (t = {fmt(r.t_back)} s)"
                if r.t_back is not None else "not back at the floor by the end of the run")
