@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.model.collision import CLEARANCE_SAMPLES, STAR_SAMPLES, CollisionChecker
+from core.model.collision import CLEARANCE_SAMPLES, CollisionChecker
 from core.model.geometry import (
     Obstacle,
     circle,
@@ -401,19 +401,6 @@ def test_star_never_false_negative_and_bounded_over_inflation(seed: int) -> None
             assert hit, ("false negative", q.tolist(), o.to_wire(), d)
         elif d > MARGIN + h2 + spacing:
             assert not hit, ("over-inflated beyond h/2", q.tolist(), o.to_wire(), d, h2)
-
-
-def test_star_tolerance_is_half_the_largest_sample_gap() -> None:
-    ch = CollisionChecker(STAR, [], FAR, MARGIN, S_QMIN, S_QMAX)
-    q = np.array([10.0, 1.0, -1.0, 3.0, 4.0, 0.3])
-    pts = STAR.boundary(q, STAR_SAMPLES)
-    gaps = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
-    assert float(ch.star_tolerance(q)) == pytest.approx(0.5 * gaps.max(), rel=1e-12)
-    # a circle of radius 10 sampled 256 times: h = 2·10·sin(π/256)
-    ch = CollisionChecker(FourierStar(coeffs=(10.0,), vary=(0,)), [], FAR, MARGIN,
-                          [5.0, -9, -9, -9], [15.0, 9, 9, 9])
-    assert float(ch.star_tolerance(np.array([10.0, 0, 0, 0]))) == pytest.approx(
-        10.0 * math.sin(math.pi / STAR_SAMPLES), rel=1e-9)
 
 
 def test_star_containment_and_walls() -> None:

@@ -9,10 +9,12 @@ Inflation by the safety margin ``m``:
   ``< 1``; an edge between the two is decided by its exact distance to ``E`` (closed form:
   least at an endpoint or at the foot of a tangent point parallel to the edge). A circle
   obstacle collides iff the exact point–ellipse distance of its centre is ``< m + r``.
-* star shapes: ``K`` boundary samples; the shape collides iff a sample lies within
-  ``m + h/2`` of an obstacle (``h`` the largest gap between consecutive samples) or an obstacle
-  vertex lies inside the shape. This never misses a point within ``m``; it over-inflates by at
-  most ``h/2`` (the stated tolerance, reported by :meth:`CollisionChecker.star_tolerance`).
+* Fourier stars: *certified*. The boundary is the ``K``-gon of its samples, which strays from
+  it by at most a certified ``ε`` (the error of linear interpolation, from the coefficients'
+  amplitudes); the polygon is tested with the margin ``m + ε``
+  (:mod:`core.model.star_hits`, compiled). This never misses a point within ``m``; it
+  over-inflates by at most ``2ε`` (:meth:`CollisionChecker.star_tolerance`), and ``K`` is
+  chosen from the ``q_C`` box so that ``ε <= m/10`` (:func:`star_samples`).
 
 The configuration bounds ``[q_min, q_max]`` are part of the free space. ``clearance`` is the
 signed distance from the (un-inflated) shape to the nearest obstacle or world wall (negative
@@ -37,11 +39,23 @@ from core.model.geometry import (
     Obstacle,
     point_ellipse_distance_outside,
 )
-from core.model.shapes import Ellipse, Shape
+from core.model.shapes import TWO_PI, Ellipse, FourierStar, Shape
+from core.model.star_hits import chord_errors, star_hits
 from core.model.trajectory import Plan
 
-STAR_SAMPLES = 256
 CLEARANCE_SAMPLES = 512
+#: the certified chord error ``ε`` of a star's polygon as a fraction of the margin
+CHORD_ERROR = 0.1
+
+
+def star_samples(shape: FourierStar, qc_lo, qc_hi, margin: float) -> int:
+    """``K``, the fewest boundary samples whose chords stay within ``CHORD_ERROR · m`` of the
+    star anywhere in the ``q_C`` box (``ε = h²/8 · sup|p''|``, ``h = 2π/K``; at least 8; a
+    thousandth of ``ρ_max`` stands in for a zero margin)."""
+    rho_max, _ = shape.radius_bounds(qc_lo, qc_hi)
+    eps = CHORD_ERROR * (margin if margin > 0 else 1e-2 * rho_max)
+    h = math.sqrt(8.0 * eps / max(shape.acceleration_bound(qc_lo, qc_hi), 1e-300))
+    return max(8, math.ceil(TWO_PI / h))
 
 
 def _bounding_disc(o: Obstacle) -> tuple[np.ndarray, float]:
@@ -91,8 +105,6 @@ class CollisionChecker:
         self._inv_len2 = 1.0 / np.where(len2 > 0, len2, 1.0)
         owner = (np.concatenate([np.full(len(o.vertices), i) for i, o in enumerate(polys)])
                  if polys else np.zeros(0, np.int64))
-        self._vertices = (np.concatenate([o.vertices for o in polys]) if polys
-                          else np.zeros((0, 2)))
         self._circles = (np.array([[*o.center, o.radius] for o in circles]) if circles
                          else np.zeros((0, 3)))
         if radius is None:
@@ -111,6 +123,25 @@ class CollisionChecker:
         self._n_big = len(big)
         self._bounds_t = tuple(float(v) for v in self.bounds)
         self._prepared = _prepare(self.obstacles)
+        if isinstance(shape, FourierStar):
+            self._star_setup(polys, circles)
+
+    def _star_setup(self, polys: list[Obstacle], circles: list[Obstacle]) -> None:
+        """The compiled star test's view: the sample directions and Fourier basis at them,
+        ``h²/8``, one probe point per obstacle (a vertex, a centre)."""
+        shape = self.shape
+        qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
+        k = star_samples(shape, qc_lo, qc_hi, self.margin)
+        phi = np.arange(k) * (TWO_PI / k)
+        self.star_k = k
+        self._star_hfac = (TWO_PI / k) ** 2 / 8.0
+        self._star_base = np.asarray(shape.coeffs, float)
+        self._star_vary = np.asarray(shape.vary, np.int64)
+        self._star_cs = (np.cos(phi), np.sin(phi))
+        self._star_basis = np.ascontiguousarray(shape._basis(phi)[0])
+        self._star_valid = bool(self._rho_min > 0.0)
+        self._probes = np.array([o.vertices[0] for o in polys] + [o.center for o in circles],
+                                float).reshape(-1, 2)
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> CollisionChecker:
         """The same shape, bounds and margin against ``obstacles`` (a robot's ``O`` grew): the
@@ -127,13 +158,10 @@ class CollisionChecker:
     def collides(self, q: np.ndarray) -> np.ndarray:
         """True where the inflated shape at ``q`` hits an obstacle, a wall, or leaves the bounds."""
         q = np.atleast_1d(np.asarray(q, float))
+        flat = q.reshape(-1, q.shape[-1])
         if isinstance(self.shape, Ellipse):
-            return self._ellipse_hits(q.reshape(-1, q.shape[-1])).reshape(q.shape[:-1])
-        ok = self.in_bounds(q)
-        hit = np.zeros(q.shape[:-1], bool)
-        if np.any(ok):
-            hit[ok] = self._star_hits(q[ok])
-        return hit | ~ok
+            return self._ellipse_hits(flat).reshape(q.shape[:-1])
+        return self._star_hits(flat).reshape(q.shape[:-1])
 
     def _ellipse_hits(self, q: np.ndarray) -> np.ndarray:
         """Exact test of ``dist(E, obstacle) < m`` for the ellipse ``E`` of semi-axes (a, b)
@@ -157,30 +185,24 @@ class CollisionChecker:
                      self._circles, out)
         return out
 
-    def star_tolerance(self, q: np.ndarray, k: int = STAR_SAMPLES) -> np.ndarray:
-        """``h/2``: half the largest gap between consecutive boundary samples (over-inflation)."""
-        pts = self.shape.boundary(q, k)
-        gaps = np.linalg.norm(np.diff(pts, axis=-2, append=pts[..., :1, :]), axis=-1)
-        return 0.5 * gaps.max(-1)
+    def star_tolerance(self, q: np.ndarray) -> np.ndarray:
+        """``2ε``: the most the certified star test over-inflates at ``q (..., n)`` (the
+        polygon's chords are within ``ε`` of the boundary and it is tested at ``m + ε``)."""
+        q = np.atleast_1d(np.asarray(q, float))
+        flat = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
+        out = np.empty(len(flat))
+        chord_errors(flat, self._star_base, self._star_vary, self._star_hfac, out)
+        return 2.0 * out.reshape(q.shape[:-1])
 
     def _star_hits(self, q: np.ndarray) -> np.ndarray:
-        pts = self.shape.boundary(q, STAR_SAMPLES)  # (Q, K, 2)
-        tol = self.margin + self.star_tolerance(q)
-        dist = self._distance_to_obstacles(pts).min(-1)
-        hit = np.any(dist < tol[:, None], axis=-1)
-        probes = np.concatenate([self._vertices, self._circles[:, :2]])
-        if len(probes):  # an obstacle wholly inside the shape
-            hit |= np.any(self.shape.contains(probes[None], q[:, None, :]), axis=-1)
-        xmin, ymin, xmax, ymax = self.bounds
-        wall = np.minimum.reduce([pts[..., 0] - xmin, xmax - pts[..., 0], pts[..., 1] - ymin,
-                                  ymax - pts[..., 1]]).min(-1)
-        return hit | (wall < tol)
-
-    def _distance_to_obstacles(self, pts: np.ndarray) -> np.ndarray:
-        """Signed distance of points ``(..., 2)`` to every obstacle, ``(..., n_obstacles)``."""
-        if not self.obstacles:
-            return np.full(pts.shape[:-1] + (1,), np.inf)
-        return np.stack([o.distance(pts) for o in self.obstacles], -1)
+        """The certified test of ``dist(S, obstacle) < m`` for Fourier stars at ``q (k, n)``
+        (and of the bounds): :func:`core.model.star_hits.star_hits`."""
+        out = np.empty(len(q), bool)
+        star_hits(q, self.q_min, self.q_max, self._star_base, self._star_vary, self.margin,
+                  self._star_hfac, self._star_valid, *self._star_cs, self._star_basis,
+                  self.bounds, self._edge_rows, self._probes, self._big_rows, self._big_owner,
+                  self._n_big, self._circles, out)
+        return out
 
     # ---------- clearance (referee) ----------
     def clearance(self, q: np.ndarray, k: int = CLEARANCE_SAMPLES,

@@ -24,9 +24,8 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
-from core.model.geometry import point_ellipse_distance_outside, tangent_gap
+from core.model.geometry import in_some_polygon, point_ellipse_distance_outside, tangent_gap
 from core.model.jit import R1, R2, helper, njit
 
 
@@ -87,17 +86,8 @@ def _hits_one(a, b, cx, cy, th, m, bounds, edges, inv_len2, big, big_owner, n_bi
         vx, vy = ct * dx + st * dy, ct * dy - st * dx
         if _edge_hits(ux, uy, vx, vy, a, b, m, mo):
             return True
-    if n_big:  # the whole shape inside a (big) polygon: its centre is
-        odd = np.zeros(n_big, np.bool_)
-        for e in range(big.shape[0]):
-            x0, y0, x1, y1 = big[e, 0], big[e, 1], big[e, 0] + big[e, 2], big[e, 1] + big[e, 3]
-            if (y0 > cy) != (y1 > cy):
-                dy = y1 - y0
-                if cx < x0 + (cy - y0) * (x1 - x0) / (dy if dy != 0 else 1.0):
-                    odd[big_owner[e]] = not odd[big_owner[e]]
-        for k in range(n_big):
-            if odd[k]:
-                return True
+    if n_big and in_some_polygon(cx, cy, big, big_owner, n_big):
+        return True  # the whole shape inside a (big) polygon: its centre is
     for k in range(circles.shape[0]):
         ox, oy, r = circles[k, 0] - cx, circles[k, 1] - cy, circles[k, 2]
         if math.hypot(ox, oy) >= reach + r:

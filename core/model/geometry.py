@@ -108,6 +108,24 @@ def points_in_polygons(p: np.ndarray, edges: np.ndarray, owner: np.ndarray,
     return (np.rint(cross @ onehot).astype(np.int64) % 2) == 1
 
 
+@helper
+def in_some_polygon(cx: float, cy: float, edges, owner, count: int) -> bool:
+    """Even-odd test of one point against ``count`` polygons, compiled: ``edges (E, 4)`` as
+    ``(x0, y0, dx, dy)``, ``owner (E,)`` the polygon of each edge."""
+    odd = np.zeros(count, np.bool_)
+    for e in range(edges.shape[0]):
+        x0, y0 = edges[e, 0], edges[e, 1]
+        x1, y1 = edges[e, 0] + edges[e, 2], edges[e, 1] + edges[e, 3]
+        if (y0 > cy) != (y1 > cy):
+            dy = y1 - y0
+            if cx < x0 + (cy - y0) * (x1 - x0) / (dy if dy != 0 else 1.0):
+                odd[owner[e]] = not odd[owner[e]]
+    for k in range(count):
+        if odd[k]:
+            return True
+    return False
+
+
 def points_in_polygon(p: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """Even-odd crossing test of points ``p (..., 2)`` against one simple polygon."""
     crossings = _crossings(p, vertices, np.roll(vertices, -1, axis=0))

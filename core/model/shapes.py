@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+#: φ samples of the certified radius envelope of a Fourier star (:meth:`FourierStar._envelope`)
+ENVELOPE_SAMPLES = 4096
 
 
 def rotation(theta: np.ndarray) -> np.ndarray:
@@ -238,6 +240,54 @@ class FourierStar(Shape):
     def area(self, qc):
         c = self._coeffs(qc)
         return math.pi * c[..., 0] ** 2 + 0.5 * math.pi * np.sum(c[..., 1:] ** 2, -1)
+
+    # --- certified bounds over a box of q_C (analytic: no grid of q_C) ---
+    def _box(self, qc_lo, qc_hi) -> tuple[np.ndarray, np.ndarray]:
+        """The coefficients' midpoints and half-widths over the box ``[qc_lo, qc_hi]``."""
+        lo, hi = self._coeffs(np.asarray(qc_lo, float)), self._coeffs(np.asarray(qc_hi, float))
+        return 0.5 * (lo + hi), 0.5 * np.abs(hi - lo)
+
+    def _envelope(self, qc_lo, qc_hi, sign: float) -> float:
+        """``max`` (``sign = 1``) or ``min`` (``-1``) of ``g`` over φ and the box, certified.
+
+        ``g`` is affine in the coefficients, so at each φ its extreme over the box is
+        ``Σ_j mid_j b_j(φ) ± rad_j |b_j(φ)|``, exactly; that envelope is Lipschitz in φ with
+        ``L = Σ_j k_j (|mid_j| + rad_j)``, so its extreme over φ is within ``L h/2`` of the one
+        on a grid of spacing ``h``.
+        """
+        mid, rad = self._box(qc_lo, qc_hi)
+        phi = np.linspace(0.0, TWO_PI, ENVELOPE_SAMPLES, endpoint=False)
+        basis, _ = self._basis(phi)
+        env = basis @ mid + sign * (np.abs(basis) @ rad)
+        lip = float(np.sum(self.harmonic_order() * (np.abs(mid) + rad)))
+        slack = lip * 0.5 * TWO_PI / ENVELOPE_SAMPLES
+        return float(env.max() + slack) if sign > 0 else float(env.min() - slack)
+
+    def harmonic_order(self) -> np.ndarray:
+        """``k`` of each coefficient ``[c₀, α₁, β₁, α₂, ...]``: ``[0, 1, 1, 2, ...]``."""
+        return (np.arange(len(self.coeffs)) + 1) // 2
+
+    def radius_bounds(self, qc_lo, qc_hi):
+        """``(ρ_max, max|∂g/∂q_C|)`` over the box, certified (:meth:`_envelope`; ``∂g/∂q_Cj``
+        is a basis function, ``|cos kφ|, |sin kφ| <= 1`` with equality somewhere)."""
+        return self._envelope(qc_lo, qc_hi, 1.0), np.ones(self.n_c)
+
+    def radius_lower_bound(self, qc_lo, qc_hi) -> float:
+        """``ρ_min``: a certified lower bound of ``g`` over the box (:meth:`_envelope`)."""
+        return self._envelope(qc_lo, qc_hi, -1.0)
+
+    def acceleration_bound(self, qc_lo, qc_hi) -> float:
+        """An upper bound of ``|d²p/dφ²|`` over the box, ``p(φ) = g(φ) [cos φ, sin φ]``:
+        ``|(g'' − g) u + 2 g' u⊥| <= √((|c₀| + Σ (k²+1) A_k)² + 4 (Σ k A_k)²)`` with ``A_k`` the
+        largest amplitude ``√(α_k² + β_k²)`` of harmonic ``k`` over the box (the bound the
+        compiled test evaluates per configuration, :mod:`core.model.star_hits`)."""
+        mid, rad = self._box(qc_lo, qc_hi)
+        top = np.abs(mid) + rad
+        k = self.harmonic_order()
+        amp = np.sqrt(np.bincount(k, top * top))
+        kk = np.arange(len(amp))
+        first = top[0] + float(np.sum((kk[1:] ** 2 + 1) * amp[1:]))
+        return float(math.hypot(first, 2.0 * float(np.sum(kk * amp))))
 
 
 def make_shape(kind: str, *, area: float | None = None, coeffs=None, vary=None) -> Shape:
