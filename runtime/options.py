@@ -224,8 +224,9 @@ class _SimOwn(Struct, kw_only=True):
     no_noise: Annotated[bool, Meta(description="perfect localization")] = False
     quiet: Annotated[bool, Meta(description="no progress bars")] = False
     planner: Annotated[Literal["single", "team"], Meta(
-        description="single: one tree plans for the team (fast); team: every robot grows its "
-                    "own tree and the token protocol picks the winner, as in run")] = "single"
+        description="team: the robots' own decision cores over an in-process ring, as a "
+                    "lockstep run (the same plans); single: one tree plans for the team, "
+                    "knowing every obstacle (a fast baseline)")] = "team"
     iterations: Annotated[int, Meta(
         gt=0, description="single: iterations per round (default "
                           "planner.iterations_per_round)")] | None = None

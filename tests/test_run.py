@@ -8,10 +8,13 @@ in ``lockstep`` (one in ``realtime``) and check, after each run, that no process
 Agreement with ``ringfence sim``: a lockstep run draws the same start positions and noise, its
 token holder grows the same first tree, robots read their neighbours' states of the same tick,
 and the world holds every tick at or after a new plan's switch time until every robot has it.
-So the outcome does not depend on machine load and equals the in-process simulation's: the test
-asserts the same mission time and plan cost (1e-9) and every metrics row equal, with and without
-SIGKILLs. (Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is
-reported by the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
+So the outcome does not depend on machine load and equals the in-process simulation's (the same
+robot cores over an in-process ring): the tests assert the same mission time and plan cost
+(1e-9), every metrics row, every committed plan (id, author, cost, switch time) and every event
+the robots decide equal, with and without SIGKILLs (a random robot; the token holder) and over
+the shipped configs (unknown obstacles sensed and braked for: ``estop.toml``, ``paper.toml``).
+(Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is reported by
+the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
 
 Spacing after failures: after ``--settle 10`` s past the goal, every survivor's mean ``|e_φ|``
 over the last 2 s is below 0.12 rad and its largest below 0.35 rad (the gap is 2π/(N−k), over
@@ -42,7 +45,7 @@ import zenoh
 from runs import CONFIG, ROOT, Run, Runner
 from test_net import BAD_PAYLOADS, check_keys, free_port
 
-from core.model.config import Fault, load
+from core.model.config import Fault, Scenario, load
 from core.model.mission import token_holder
 from core.team.protocol import next_epoch
 from core.wire import codec as wire
@@ -69,19 +72,40 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 # harness
 
 
-def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0) -> tuple[dict, Path]:
-    """``ringfence sim`` of the small scenario (in-process), with these faults."""
-    sim = Simulation(dataclasses.replace(SCEN, faults=faults))
+def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
+           scen: Scenario = SCEN) -> tuple[dict, Path]:
+    """``ringfence sim`` of a scenario (the small one by default, in-process), with these
+    faults."""
+    sim = Simulation(dataclasses.replace(scen, faults=faults or scen.faults))
     summary = sim.run(settle=settle)
     path = tmp / f"sim-{uuid.uuid4().hex[:6]}.csv"
     write_metrics(path, sim.rows)
     return summary, path
 
 
+# Events the robots decide (not the transport's or the world's own), with every field but the
+# wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
+DECIDED = {"plan_committed", "estop", "estop_blocked", "obstacle_sensed", "candidate_dropped",
+           "round", "token_passed", "token_taken", "token_regenerated", "token_yielded"}
+WALL_FIELDS = {"wall", "iterations", "after_end"}
+
+
+def decided(events: list[dict[str, Any]]) -> list[str]:
+    return sorted(json.dumps({k: v for k, v in e.items() if k not in WALL_FIELDS},
+                             sort_keys=True) for e in events if e["kind"] in DECIDED)
+
+
 def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
     s = run.summary
-    for key in ("reached_goal", "collisions", "improvements", "robots_alive"):
+    for key in ("reached_goal", "collisions", "improvements", "estops", "robots_alive",
+                "plan_authors"):
         assert s[key] == sim[key], key
+    # the same committed plans: ids, authors, costs, switch times
+    commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
+                     for e in sim["events"] if e["kind"] == "plan_committed")
+    assert [(p["id"], p["id"][2], p["cost"], p["t_switch"]) for p in s["plans"]] == [
+        c[:4] for c in commits]
+    assert decided(s["events"]) == decided(sim["events"])
     for key in ("mission_time", "plan_cost", "min_clearance"):
         assert s[key] == pytest.approx(sim[key], abs=1e-9), key
     assert s["robots"].keys() == sim["robots"].keys()
@@ -190,6 +214,26 @@ def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
     assert rewired[str(prev)]["new"][1] == nxt and rewired[str(nxt)]["new"][0] == prev
 
 
+@pytest.mark.timeout(400)
+@pytest.mark.parametrize(("config", "limit"), [("estop.toml", None), ("paper.toml", 30.0)])
+def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: str,
+                                       limit: float | None) -> None:
+    """Unknown obstacles sensed, relayed and braked for (an e-stop), then planned around: a
+    lockstep run and the sim decide the same (paper.toml: its first 30 s, the e-stop in)."""
+    path = ROOT / "configs" / config
+    run = runner.run(*(["--time-limit", str(limit)] if limit else []), config=path,
+                     timeout=350)
+    assert run.rc == (0 if limit is None else 1), run.stderr[-3000:]
+    run.no_timeouts()
+    scen = load(path)
+    if limit is not None:
+        scen = dataclasses.replace(scen, time_limit=limit)
+    sim, sim_metrics = sim_of(tmp_path, scen=scen)
+    assert_same_as_sim(run, sim, sim_metrics)
+    assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
+    assert any(e["kind"] == "obstacle_sensed" for e in sim["events"])
+
+
 def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:
     """The holder dies; an unknown obstacle ~10 m off the route is sensed and relayed."""
     config = tmp_path / "small_unknown.toml"
@@ -216,6 +260,10 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     for r in survivors:  # sensed it, or got it relayed as O_new
         st = run.summary["agents"][str(r)]["stats"]
         assert st["obstacles_sensed"] + st["obstacles_learnt"] >= 1, (r, st)
+    # and the sim of the same kill decides the same: plans, token, regeneration, outcome
+    sim, sim_metrics = sim_of(tmp_path, (Fault(7.5, holder),), settle=10.0,
+                              scen=load(config))
+    assert_same_as_sim(run, sim, sim_metrics)
 
 
 def test_sigkill_two_adjacent_robots(runner: Runner) -> None:
