@@ -24,8 +24,8 @@ import numpy as np
 from core.model.collision import CollisionChecker
 from core.model.config import Scenario, load
 from core.model.shapes import Ellipse, FourierStar, Shape
+from core.planner.planning import rrt_settings
 from core.planner.rrt import DimtRRT
-from ringfence.sim import rrt_settings
 
 
 def ellipse_twin(scen: Scenario) -> Scenario:

@@ -215,14 +215,14 @@ def test_star_mission_deforms_through_the_gap_in_process() -> None:
     # the start shape does not fit through the gap (x = 50, y = 40) at any heading ...
     nc = sc.shape.n_c
     at_gap = np.array([[*sc.start[:nc], 50.0, 40.0, th] for th in np.linspace(-1.5, 1.5, 13)])
-    assert np.all(sim.checker.collides(at_gap))
+    assert np.all(sim.truth.checker.collides(at_gap))
     # ... the flown one did: its q_C when the centre crossed the wall is another shape
     t = np.linspace(sim.plan.t0, sim.plan.tf, 4001)
     q = sim.plan.state(t)[0]
     crossing = q[np.argmin(np.abs(q[:, nc] - 50.0))]
     assert abs(crossing[nc + 1] - 40.0) < 7.5
     assert np.linalg.norm(crossing[:nc] - sc.start[:nc]) > 0.5
-    assert not bool(sim.checker.collides(crossing))
+    assert not bool(sim.truth.checker.collides(crossing))
 
 
 @pytest.mark.slow
