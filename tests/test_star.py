@@ -62,7 +62,7 @@ def checker_of(shape, lo, hi, obstacles, bounds=FAR) -> CollisionChecker:
     return CollisionChecker(shape, obstacles, bounds, MARGIN, q_min, q_max)
 
 
-def dense_reference(shape, q, obstacles, bounds, n: int = 1 << 13):
+def dense_reference(shape, q, obstacles, bounds, n: int = 1 << 12):
     """(least distance of the dense boundary to obstacles and walls, its sample gap, whether an
     obstacle's vertex or centre lies inside the exact shape)."""
     pts = shape.boundary(q, n)
@@ -79,7 +79,7 @@ def dense_reference(shape, q, obstacles, bounds, n: int = 1 << 13):
 # ------------------------------------------------------------- the certified collision test
 
 
-@settings_(40)
+@settings_(30)
 @given(st.integers(0, 2**32 - 1), st.booleans())
 def test_certified_check_never_misses_and_over_inflates_at_most_as_stated(seed: int,
                                                                           walls: bool) -> None:

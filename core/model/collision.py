@@ -48,11 +48,10 @@ CLEARANCE_SAMPLES = 512
 CHORD_ERROR = 0.1
 
 
-def star_samples(shape: FourierStar, qc_lo, qc_hi, margin: float) -> int:
+def star_samples(shape: FourierStar, qc_lo, qc_hi, margin: float, rho_max: float) -> int:
     """``K``, the fewest boundary samples whose chords stay within ``CHORD_ERROR · m`` of the
     star anywhere in the ``q_C`` box (``ε = h²/8 · sup|p''|``, ``h = 2π/K``; at least 8; a
-    thousandth of ``ρ_max`` stands in for a zero margin)."""
-    rho_max, _ = shape.radius_bounds(qc_lo, qc_hi)
+    hundredth of ``ρ_max`` stands in for a zero margin)."""
     eps = CHORD_ERROR * (margin if margin > 0 else 1e-2 * rho_max)
     h = math.sqrt(8.0 * eps / max(shape.acceleration_bound(qc_lo, qc_hi), 1e-300))
     return max(8, math.ceil(TWO_PI / h))
@@ -131,7 +130,7 @@ class CollisionChecker:
         ``h²/8``, one probe point per obstacle (a vertex, a centre)."""
         shape = self.shape
         qc_lo, qc_hi = self.q_min[: shape.n_c], self.q_max[: shape.n_c]
-        k = star_samples(shape, qc_lo, qc_hi, self.margin)
+        k = star_samples(shape, qc_lo, qc_hi, self.margin, self.rho_max)
         phi = np.arange(k) * (TWO_PI / k)
         self.star_k = k
         self._star_hfac = (TWO_PI / k) ** 2 / 8.0
