@@ -1,6 +1,7 @@
 """Fourier stars at scale: the certified polygon test (:mod:`core.model.star_hits`) against a
 dense exact reference, the analytic radius bounds against sampling, and the star mission
-(``configs/star.toml``) flown in process and as a distributed run.
+(``configs/star.toml``) flown in process and as a distributed run; and the exact ellipse test
+unchanged, bit for bit.
 
 The reference: the star's boundary sampled densely (its points lie on the true boundary, so
 their distance to an obstacle is never below the true one) and the exact polar containment of
@@ -11,6 +12,7 @@ be reported as colliding; one the reference shows clear by more than the stated 
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 
@@ -25,7 +27,7 @@ from core.model.collision import CHORD_ERROR, CollisionChecker
 from core.model.config import load
 from core.model.geometry import circle, polygon
 from core.model.mission import with_robots
-from core.model.shapes import TWO_PI, FourierStar
+from core.model.shapes import TWO_PI, Ellipse, EllipseFixedArea, FourierStar
 from ringfence.sim import Simulation
 
 MARGIN = 1.0
@@ -163,6 +165,29 @@ def test_no_certified_star_shape_collides() -> None:
     np.testing.assert_array_equal(
         ch.collides(np.array([[0.5, 0, 0, 0], [1.2, 0, 0, 0], [-1.2, 0, 0, 0]])),
         [False, True, True])
+
+
+def test_the_ellipse_path_is_unchanged_bit_for_bit() -> None:
+    """The exact ellipse test gives, on the paper's known obstacles and 20,000 configurations
+    (5% beyond the bounds too), the very bits it gave before the star test was added
+    (digests recorded at commit 9b11ec4)."""
+    obstacles = [polygon(0, [[0, 60], [62, 60], [62, 62], [0, 62]]),
+                 polygon(1, [[60, 0], [62, 0], [62, 18.5], [60, 18.5]]),
+                 polygon(2, [[95, 125], [125, 95], [129, 99], [99, 129]]),
+                 polygon(3, [[40, 110], [70, 110], [70, 140], [40, 140]]),
+                 circle(4, 100.0, 40.0, 10.0), circle(5, 150.0, 125.0, 9.0)]
+    cases = ((EllipseFixedArea(area_value=math.pi * 196.0), [7.0, 0, 0, -1.6],
+              [28.0, 200, 200, 1.6], 14549, "bfc348a9f749a797"),
+             (Ellipse(), [3.0, 3.0, 0, 0, -1.6], [20.0, 20.0, 200, 200, 1.6], 13502,
+              "09c5f4be9656e8ce"))
+    for shape, lo, hi, count, digest in cases:
+        ch = CollisionChecker(shape, obstacles, (0.0, 0.0, 200.0, 200.0), 1.0, lo, hi)
+        lo, hi = np.array(lo), np.array(hi)
+        qs = np.random.default_rng(0).uniform(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo),
+                                              (20000, len(lo)))
+        hit = ch.collides(qs)
+        assert int(hit.sum()) == count
+        assert hashlib.sha256(np.packbits(hit).tobytes()).hexdigest()[:16] == digest
 
 
 # ------------------------------------------------------------------- the radius bounds
