@@ -42,7 +42,8 @@ def cmd(k: int, pid: PlanId | None = A, w: tuple[float, float] = (1.0, 0.0)) -> 
 
 
 def report(ledger: Ledger, rid: int, pid: PlanId, t_switch: float) -> None:
-    ledger.plan_report(rid, msg.PlanReport(pid, rest(), t_switch, 0.0, 0))
+    plan = rest()
+    ledger.plan_report(rid, msg.PlanReport(pid, plan, t_switch, 0.0, 0, plan.digest()))
 
 
 def message(kind: str, body: dict, sender: int) -> wire.Message:
