@@ -36,11 +36,12 @@ def test_paper_mission_reaches_goal_without_collision(tmp_path):
     assert s["collisions"] == 0 and s["min_clearance"] > 0
     assert s["plan_cost"] >= s["lower_bound"] > 0
     assert s["improvements"] >= 1  # the anytime rounds shortened the committed plan
-    assert set(s["robots"]) == {str(i) for i in range(5)}
+    assert set(s["robots"]) == {"0", "1", "3", "4"}  # robot 2 fails at 40 s (Fig. 4(b))
     for r in s["robots"].values():
         assert abs(r["e_drho"]) < 0.5 and abs(r["e_phi"]) < 1.0  # noisy, but on the boundary
-    # metrics: one row per robot per tick, clearance column equals the referee's minimum
-    assert len(rows) == 5 * round(s["mission_time"] / 0.05)  # ticks 0 .. mission_time − dt
+    # metrics: one row per live robot per tick, clearance column equals the referee's minimum
+    ticks, fail = round(s["mission_time"] / 0.05), round(40.0 / 0.05)  # ticks 0 .. t − dt
+    assert len(rows) == 5 * fail + 4 * (ticks - fail)
     assert min(r["clearance"] for r in rows) == pytest.approx(s["min_clearance"], rel=1e-4)
 
 
