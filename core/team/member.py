@@ -83,7 +83,8 @@ class Member:
         self._bid_wall: dict[int, float] = {}
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
         self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
-        self._recheck: tuple[str, dict[str, Any]] | None = None  # τ or O changed by relay
+        self._recheck: tuple[str, dict[str, Any]] | None = None  # τ changed by relay
+        self._learnt: tuple[float, list[int]] | None = None  # O_new by relay: (check at, ids)
         self._unavoidable: PlanId | None = None  # the plan collision_unavoidable was told for
 
     @property
@@ -244,7 +245,8 @@ class Member:
 
     def sense(self, obs: tuple[Obstacle, ...] | None) -> None:
         """The obstacles in range: a new one is learnt and relayed as ``O_new``; then τ is
-        checked if an obstacle was sensed, or τ or ``O`` changed by relay since the last tick."""
+        checked if an obstacle was sensed, τ changed by relay since the last tick, or ``O``
+        did by relay one lead ago (by then the sensing robot's e-stop is everywhere)."""
         fresh = [] if obs is None else self.rounds.learn(obs)
         if fresh:
             self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
@@ -252,6 +254,9 @@ class Member:
             self.stats.obstacles_sensed += 1
             self.event("obstacle_sensed", obstacle=o.id, relayed=True)
         recheck, self._recheck = self._recheck, None
+        if self._learnt is not None and self.t is not None and self.t >= self._learnt[0] - 1e-9:
+            recheck = recheck or ("obstacle_learnt", {"obstacles": self._learnt[1]})
+            self._learnt = None
         if fresh:
             recheck = ("obstacle_sensed", {"obstacles": [o.id for o in fresh]})
         if recheck is not None and self.plan is not None and self.t is not None:
@@ -277,8 +282,9 @@ class Member:
             if fresh:
                 self.stats.obstacles_learnt += len(fresh)
                 self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
-                self._recheck = self._recheck or ("obstacle_learnt",
-                                                  {"obstacles": [o.id for o in fresh]})
+                # checked once the sensing robot's own e-stop is everywhere: one lead on
+                due, ids = self._learnt or ((self.t or 0.0) + self.lead, [])
+                self._learnt = (due, ids + [o.id for o in fresh])
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.parse_failure(r.body, self.roster).robot)
         elif r.kind == msg.BIDS:
