@@ -56,6 +56,7 @@ class Referee:
     robot_contacts: int = 0  # separate episodes of two robots touching
     contact_ticks: int = 0  # ticks with any contact
     _touching: frozenset = frozenset()  # (robot, "o", obstacle id) / (robot, "r", robot)
+    _bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def measure(self, t: float, q: np.ndarray, p_true: np.ndarray, ring: list[int]) -> TickMeasure:
         """``p_true (N_all, 2)`` indexed by robot id; ``ring`` = live ids in ring order."""
@@ -87,7 +88,17 @@ class Referee:
         touching is an episode (event ``contact``), counted once until it parts."""
         r = self.robot_radius
         now: dict[tuple, float] = {}
-        for o in self.truth.obstacles:
+        if self._bounds is None:  # each obstacle's bounding disc (centre, radius), once
+            obs = self.truth.obstacles
+            centres = [o.center if o.kind == "circle" else o.vertices.mean(0) for o in obs]
+            radii = [o.radius if o.kind == "circle"
+                     else float(np.max(np.linalg.norm(o.vertices - c, axis=1)))
+                     for o, c in zip(obs, centres, strict=True)]
+            self._bounds = (np.array(centres, float).reshape(-1, 2), np.array(radii, float))
+        centres, radii = self._bounds
+        near = (np.linalg.norm(xy[:, None, :] - centres[None], axis=-1) - radii < r).any(0)
+        for m in np.flatnonzero(near):  # (exact distances only near an obstacle)
+            o = self.truth.obstacles[m]
             d = o.distance(xy) - r
             for k in np.flatnonzero(d < 0):
                 now[(ring[k], "o", o.id)] = float(d[k])
