@@ -2,9 +2,9 @@
 
     PYTHONPATH=. python bench/bench_wire.py
 
-``plain``: today's builders and parsers over the plain codec (what the processes call, and
-what a revision before the message structs has too, so the two can be run side by side);
-``typed``: the message structs read straight from the bytes (when this revision has them).
+``plain``: a struct's plain body over the plain codec, then read (what the processes call: the
+ring's envelope is decoded plainly, its body read by ``msg.read``); ``typed``: the message
+structs read straight from the bytes. (A revision before the structs: run its own copy.)
 Times are this process's CPU time (the best of 7), so other programs on the machine matter less.
 """
 
@@ -38,32 +38,31 @@ def main() -> None:
     limits = msg.PlanLimits.of(load(ROOT / "configs" / "small.toml").shape)
     pid = msg.PlanId(0, 3, 2)
 
+    ctx = msg.Ctx(ROSTER, limits)
+    pm = msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)
+
     def plan_plain() -> object:
-        body = msg.plan_body(pid, plan, base=None, t_switch=0.0, reason="first")
-        head = {"o": 2, "i": "abc", "q": 5, "h": 0, "k": msg.PLAN, "b": body}
+        head = {"o": 2, "i": "abc", "q": 5, "h": 0, "k": msg.PLAN, "b": pm.to_body()}
         m = wire.decode(wire.encode("relay", head, sender=2, seq=9), max_bytes=msg.PLAN_MAX_BYTES)
-        return msg.parse_plan_msg(m.body["b"], ROSTER, limits)
+        return msg.read(msg.PlanMsg, m.body["b"], ctx)
 
     def state_plain() -> object:
-        head = {"nb": [1, 3], "i": "abc", "b": msg.state_body(17, 1.25, pid)}
-        return msg.parse_state(wire.decode(wire.encode("state", head, sender=2, seq=9)).body["b"],
-                               ROSTER)
+        head = {"nb": [1, 3], "i": "abc", "b": msg.State(17, 1.25, pid).to_body()}
+        return msg.read(msg.State, wire.decode(wire.encode("state", head, sender=2, seq=9))
+                        .body["b"], ctx)
 
-    cases = [("plain plan", plan_plain, 2000), ("plain state", state_plain, 20000)]
-    if hasattr(msg, "Ctx"):
-        ctx = msg.Ctx(ROSTER, limits)
-        states = {"state": msg.State}
+    states = {"state": msg.State}
 
-        def plan_typed() -> object:
-            pm = msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)
-            return msg.decode(msg.encode(pm, sender=2, seq=9), msg.RELAYS, ctx,
-                              max_bytes=msg.PLAN_MAX_BYTES).body
+    def plan_typed() -> object:
+        return msg.decode(msg.encode(pm, sender=2, seq=9), msg.RELAYS, ctx,
+                          max_bytes=msg.PLAN_MAX_BYTES).body
 
-        def state_typed() -> object:
-            return msg.decode(msg.encode(msg.State(17, 1.25, pid), sender=2, seq=9), states,
-                              ctx).body
+    def state_typed() -> object:
+        return msg.decode(msg.encode(msg.State(17, 1.25, pid), sender=2, seq=9), states,
+                          ctx).body
 
-        cases += [("typed plan", plan_typed, 2000), ("typed state", state_typed, 20000)]
+    cases = [("plain plan", plan_plain, 2000), ("plain state", state_plain, 20000),
+             ("typed plan", plan_typed, 2000), ("typed state", state_typed, 20000)]
     for name, f, n in cases:
         best = min(timeit.Timer(f, timer=time.process_time).repeat(number=n, repeat=7)) / n
         print(f"{name:12s} round trip: {best * 1e6:7.1f} us (CPU)")

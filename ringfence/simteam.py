@@ -82,8 +82,8 @@ class RobotTeam:
             if progress is not None:
                 serve = core.team.service
                 core.team.service = lambda done, s=serve: (s(done), progress(done))
-            self.net.to_robot(core.me, msg.START, msg.start_body(core.team.holder,
-                                                                self.roster), 0)
+            self.net.to_robot(core.me, msg.START, msg.Start(core.team.holder,
+                                                             tuple(self.roster)).to_body(), 0)
         self._run(lambda: self._first_plan_everywhere() or self.no_plan)
         return self._first_plan_everywhere()
 
@@ -99,8 +99,8 @@ class RobotTeam:
         self.time.advance_to(EPOCH + t)
         self.clock.begin(k, t, self.time.now)
         for i, r in enumerate(ring):
-            self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i],
-                                                         self.clock.late_prev), k)
+            self.net.to_robot(r, msg.TICK, msg.Tick(k, t, est[i], obs[i],
+                                                    self.clock.late_prev).to_body(), k)
         # As in a run, where the world's ticks go out at once: every robot takes its tick
         # before the relays the others send while taking theirs reach it; and after a kill
         # (the world kills, then ticks) before the ring learns of the death.

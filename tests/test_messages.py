@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
 
 import msgpack
 import numpy as np
@@ -216,61 +215,40 @@ def test_kinds_are_read_by_their_channel() -> None:
     assert err.value.reason == DropReason.BAD_BODY
 
 
-def test_transitional_names_read_and_build_like_the_structs() -> None:
-    """Today's builders give the structs' plain bodies and its parsers the structs."""
+def test_every_struct_reads_back_from_its_plain_body() -> None:
+    """A struct's plain body, through the codec, reads back as the same struct (what the
+    robots and the world send and read)."""
     plan, pid = a_plan(), PlanId(0, 3, 2)
-    obs = [circle(3, 1.0, 2.0, 3.0)]
-    pairs = [
-        (msg.plan_body(pid, plan, base=None, t_switch=0.0, reason="first"),
-         lambda b: msg.parse_plan_msg(b, ROSTER, LIMITS),
-         msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)),
-        (msg.plan_report_body(pid, plan, t_switch=0.0, at=1.0, hops=1),
-         lambda b: msg.parse_plan_report(b, ROSTER, LIMITS),
-         msg.PlanReport(pid, plan, 0.0, 1.0, 1, plan.digest())),
-        (msg.tick_body(7, 0.35, np.array([1.0, 2.0]), obs, late=3), msg.parse_tick,
-         msg.Tick(7, 0.35, np.array([1.0, 2.0]), tuple(obs), 3)),
-        (msg.start_body(2, ROSTER), lambda b: msg.parse_start(b, ROSTER),
-         msg.Start(2, tuple(ROSTER))),
-        (msg.hello_body("abc", 42, linked=True, started=False), msg.parse_hello,
-         msg.Hello("abc", 42, True, False)),
-        (msg.cmd_body(7, np.array([0.5, -1.0]), pid), lambda b: msg.parse_cmd(b, ROSTER),
-         msg.Cmd(7, np.array([0.5, -1.0]), pid)),
-        (msg.state_body(5, 1.25, pid), lambda b: msg.parse_state(b, ROSTER),
-         msg.State(5, 1.25, pid)),
-        (msg.bid_body(1, 4, pid, 2.5, 40.0, msg.Winner(1, 3, 2)),
-         lambda b: msg.parse_bid(b, ROSTER), msg.Bid(1, 4, pid, 2.5, 40.0, msg.Winner(1, 3, 2))),
-        (msg.winner_body(1, 4, 3), lambda b: msg.parse_winner(b, ROSTER), msg.Winner(1, 4, 3)),
-        (msg.obstacles_body(obs), msg.parse_obstacles, msg.ObstaclesMsg(tuple(obs))),
-        (msg.failure_body(3, "delete"), lambda b: msg.parse_failure(b, ROSTER),
-         msg.Failure(3, "delete")),
+    obs = (circle(3, 1.0, 2.0, 3.0),)
+    structs = [
+        msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan),
+        msg.PlanReport(pid, plan, 0.0, 1.0, 1, plan.digest()),
+        msg.Tick(7, 0.35, np.array([1.0, 2.0]), obs, 3),
+        msg.Start(2, tuple(ROSTER)),
+        msg.Hello("abc", 42, True, False),
+        msg.Cmd(7, np.array([0.5, -1.0]), pid),
+        msg.State(5, 1.25, pid),
+        msg.Bid(1, 4, pid, 2.5, 40.0, msg.Winner(1, 3, 2)),
+        msg.Winner(1, 4, 3),
+        msg.ObstaclesMsg(obs),
+        msg.Failure(3, "delete"),
+        msg.Stop("goal"),
+        msg.BidBundle(2, ((1, msg.Bid(0, 5, pid, 1.5, 30.0, None)),)),
     ]
-    for built, parse, struct in pairs:
-        plain = wire.decode(wire.encode("k", built, sender=1, seq=0),
+    for struct in structs:
+        plain = wire.decode(wire.encode("k", struct.to_body(), sender=1, seq=0),
                             max_bytes=msg.PLAN_MAX_BYTES).body
-        assert msgpack.packb(plain) == msgpack.packb(
-            wire.decode(wire.encode("k", struct.to_body(), sender=1, seq=0),
-                        max_bytes=msg.PLAN_MAX_BYTES).body)
-        got = parse(plain)
-        assert msgpack.packb(_wire_form(got)) == msgpack.packb(_wire_form(struct)), struct
-    assert msg.parse_stop({"reason": "goal"}) == "goal"
-    assert msg.parse_event(msg.event_body("x", 1.0, robot=2)) == {"kind": "x", "t": 1.0,
-                                                                  "robot": 2}
-    assert msg.check_rewire({"robot": 3, "cause": "delete", "seen_at": 1.0, "done_at": 1.1,
-                             "latency": 0.1, "new": [1, 4]}, ROSTER)
+        got = msg.read(type(struct), plain, CTX)
+        assert msgpack.packb(got.to_body()) == msgpack.packb(struct.to_body()), struct
+    ev = msg.Event("x", 1.0, {"robot": 2}).to_body()
+    assert msg.read(msg.Event, ev, CTX).flat() == {"kind": "x", "t": 1.0, "robot": 2}
+    rewire = {"robot": 3, "cause": "delete", "seen_at": 1.0, "done_at": 1.1, "latency": 0.1,
+              "new": [1, 4]}
+    assert msg.read(msg.Rewire, rewire, CTX).new == (1, 4)
     with pytest.raises(WireError):
-        msg.check_rewire({"robot": 3, "cause": "delete", "seen_at": 1.0, "done_at": 1.1,
-                          "latency": 0.1, "new": [1, 9]}, ROSTER)
+        msg.read(msg.Rewire, {**rewire, "new": [1, 9]}, CTX)
     with pytest.raises(ValueError):
-        msg.bid_body(1, 4, pid, 2.5)  # a bid needs its plan's cost
-    got = msg.parse_bids(wire.decode(wire.encode("bids", msg.bids_body(
-        2, [(1, msg.Bid(0, 5, pid, 1.5, 30.0, None).to_body())]), sender=1, seq=0)).body, ROSTER)
-    assert got.bids == ((1, msg.Bid(0, 5, pid, 1.5, 30.0, None)),)
-
-
-def _wire_form(b: msg.Body) -> Any:
-    if isinstance(b, tuple):  # (parse_obstacles gives the obstacles alone)
-        return [o.to_wire() for o in b]
-    return b.to_body() if not isinstance(b, msg.ObstaclesMsg) else _wire_form(b.obs)
+        msg.Bid(1, 4, pid, 2.5, None, None)  # a bid needs its plan's cost
 
 
 def test_mission_draws_are_those_of_the_simulation() -> None:

@@ -16,6 +16,7 @@ from core.team.controller import control, gains_of
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.messages import Cmd, Hello, PlanId
 from ringfence.sim import Simulation
 from world.answers import Answers, Divergence
@@ -42,7 +43,12 @@ def cmd(k: int, pid: PlanId | None = A, w: tuple[float, float] = (1.0, 0.0)) -> 
 
 
 def report(ledger: Ledger, rid: int, pid: PlanId, t_switch: float) -> None:
-    ledger.plan_report(rid, msg.PlanReport(pid, rest(), t_switch, 0.0, 0))
+    plan = rest()
+    ledger.plan_report(rid, msg.PlanReport(pid, plan, t_switch, 0.0, 0, plan.digest()))
+
+
+def event(kind: str, t: float, **fields: object) -> dict:
+    return msg.Event(kind, t, fields).to_body()
 
 
 def message(kind: str, body: dict, sender: int) -> wire.Message:
@@ -313,31 +319,31 @@ def test_intake_reports_events_hellos_and_failures() -> None:
     it = Intake(SMALL, ROSTER, holder=2)
     now = dict(k=3, t=0.15, now=50.0)
     for r in ROSTER:
-        it.handle(r, message(msg.HELLO, msg.hello_body(f"i{r}", 10 + r, linked=True,
-                                                       started=False), r), **now)
+        it.handle(r, message(msg.HELLO, msg.Hello(f"i{r}", 10 + r, True,
+                                                   False).to_body(), r), **now)
     assert it.members.ready()
     plan = rest()
     notes = []
     for r in ROSTER:
-        body = msg.plan_report_body(A, plan, t_switch=0.0, at=50.0 + r, hops=r)
+        body = msg.PlanReport(A, plan, 0.0, 50.0 + r, r, plan.digest()).to_body()
         notes += it.handle(r, message(msg.PLAN_REPORT, body, r), **now)
     assert [n.ev["kind"] for n in notes] == ["plan_everywhere"]
     assert notes[0].own and notes[0].ev["hops"] == 4 and notes[0].ev["latency"] == 2.0
     assert all(it.answers.of[r].held == A for r in ROSTER)
-    it.handle(1, message(msg.CMD, msg.cmd_body(3, np.array([1.0, 2.0]), A), 1), **now)
+    it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([1.0, 2.0]), A).to_body(), 1), **now)
     assert it.answers.of[1].k == 3
-    [n] = it.handle(4, message(msg.EVENT, msg.event_body("token_taken", -1.0, epoch=2), 4),
+    [n] = it.handle(4, message(msg.EVENT, event(EventKind.TOKEN_TAKEN, -1.0, epoch=2), 4),
                     **now)
     assert not n.own and n.ev["t"] == 0.15 and n.ev["robot_from"] == 4
     assert it.token == (2, 4)
-    it.handle(0, message(msg.EVENT, msg.event_body("token_passed", 0.1, epoch=1, to=3), 0),
+    it.handle(0, message(msg.EVENT, event(EventKind.TOKEN_PASSED, 0.1, epoch=1, to=3), 0),
               **now)
     assert it.token == (2, 4)  # an older epoch
     [n] = it.fail(1, "kill", 0.15, 49.0)
     assert n.ev == {"t": 0.15, "kind": "robot_killed", "robot": 1}
     assert it.fail(1, "kill", 0.2, 49.5) == [] and it.ring() == [0, 2, 3, 4]
     assert it.ledger.failures[1].at == 49.0
-    it.handle(1, message(msg.CMD, msg.cmd_body(3, np.array([5.0, 5.0]), A), 1), **now)
+    it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([5.0, 5.0]), A).to_body(), 1), **now)
     assert it.answers.commands([1]).tolist() == [[0.0, 0.0]]  # a dead robot's command
     it.alive(3, "z", False, 0.2)
     assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == ["robot_lost"]
@@ -350,14 +356,14 @@ def test_intake_reports_events_hellos_and_failures() -> None:
 def test_intake_marks_events_after_the_end_and_caps_them() -> None:
     it = Intake(SMALL, ROSTER, holder=0)
     it.ending = True
-    body = msg.event_body("rewire", 1.0, robot=2, cause="delete", seen_at=1.0, done_at=1.0,
-                          latency=0.0, new=[1, 3])
+    body = event(EventKind.REWIRE, 1.0, robot=2, cause="delete", seen_at=1.0, done_at=1.0,
+                 latency=0.0, new=[1, 3])
     [n] = it.handle(0, message(msg.EVENT, body, 0), k=0, t=0.0, now=0.0)
     assert n.ev["after_end"] and it.ledger.failures == {}  # leaving at the end: no rewire
     for _ in range(MAX_EVENTS_PER_ROBOT - 1):
-        it.handle(0, message(msg.EVENT, msg.event_body("x", 0.0), 0), k=0, t=0.0, now=0.0)
+        it.handle(0, message(msg.EVENT, event("x", 0.0), 0), k=0, t=0.0, now=0.0)
     with pytest.raises(WireError):
-        it.handle(0, message(msg.EVENT, msg.event_body("x", 0.0), 0), k=0, t=0.0, now=0.0)
+        it.handle(0, message(msg.EVENT, event("x", 0.0), 0), k=0, t=0.0, now=0.0)
 
 
 def test_the_pure_parts_import_no_zenoh() -> None:
@@ -375,7 +381,7 @@ def test_the_pure_parts_import_no_zenoh() -> None:
 
 def test_intake_receives_only_a_robots_own_well_formed_samples() -> None:
     it = Intake(SMALL, ROSTER, holder=0)
-    good = wire.encode(msg.CMD, msg.cmd_body(0, np.array([1.0, 0.0]), None), sender=2, seq=0)
+    good = wire.encode(msg.CMD, msg.Cmd(0, np.array([1.0, 0.0]), None).to_body(), sender=2, seq=0)
     assert it.receive(None, good, k=0, t=0.0, now=0.0) == []
     assert it.receive(7, good, k=0, t=0.0, now=0.0) == []
     assert it.drops["unknown_robot"] == 2 and it.answers.of[2].k == -1

@@ -78,7 +78,7 @@ class Intake:
         Raises :class:`WireError` for a body that does not parse or a robot that talks too
         much."""
         if m.kind == msg.CMD:
-            cmd = msg.parse_cmd(m.body, self.roster)
+            cmd = msg.read(msg.Cmd, m.body, msg.Ctx(self.roster))
             if self.members[rid].live:
                 self.answers.command(rid, cmd, k)
         elif m.kind == msg.PLAN_REPORT:
@@ -86,7 +86,7 @@ class Intake:
         elif m.kind == msg.EVENT:
             return self._robot_event(rid, m.body, t)
         elif m.kind == msg.HELLO:
-            self.members.hello(rid, msg.parse_hello(m.body))
+            self.members.hello(rid, msg.read(msg.Hello, m.body, msg.Ctx(self.roster)))
         elif m.kind == msg.BYE:
             self.members.bye(rid)
         else:
@@ -109,7 +109,7 @@ class Intake:
         return [Note({"t": t, "kind": FAILED[kind], "robot": rid})]
 
     def _report(self, rid: int, body: Any, t: float, now: float) -> list[Note]:
-        rep = msg.parse_plan_report(body, self.roster, self.limits, self.ledger.known)
+        rep = msg.read(msg.PlanReport, body, msg.Ctx(self.roster, self.limits, self.ledger.known))
         rec = self.ledger.plan_report(rid, rep)
         self.answers.holds(rid, rep.id)
         if not self.ledger.check_everywhere(rec, self.ring(), now):
@@ -119,7 +119,7 @@ class Intake:
                       "latency": rec.spread(), "hops": hops})]
 
     def _robot_event(self, rid: int, body: Any, t: float) -> list[Note]:
-        ev = msg.parse_event(body)
+        ev = msg.read(msg.Event, body, msg.Ctx(self.roster)).flat()
         self.events_of[rid] += 1
         if self.events_of[rid] > MAX_EVENTS_PER_ROBOT:
             raise WireError(DropReason.QUEUE_FULL, "too many events")
@@ -129,7 +129,8 @@ class Intake:
         if self.ending:
             ev["after_end"] = True  # e.g. rewires around robots that already left
         if ev["kind"] == EventKind.REWIRE and not self.ending:  # (not robots leaving at the end)
-            self.ledger.rewire(rid, msg.check_rewire(ev, self.roster))
+            msg.read(msg.Rewire, ev, msg.Ctx(self.roster))
+            self.ledger.rewire(rid, ev)
         self._track_token(ev)
         return [Note(ev, own=False)]
 

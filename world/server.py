@@ -168,7 +168,7 @@ class World:
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
                 for r in members.unstarted():
-                    self._send(r, msg.START, msg.start_body(self.holder, self.roster))
+                    self._send(r, msg.START, msg.Start(self.holder, tuple(self.roster)).to_body())
             self._pump(0.02)
             self._progress(phase="planning")
         self._settle()
@@ -200,8 +200,8 @@ class World:
             sensed = truth.sense(ring)
             for i, r in enumerate(ring):
                 obs = self.feed.field(self.k, r, sensed.seen[i])
-                self._send(r, msg.TICK, msg.tick_body(self.k, self.t, sensed.est[i], obs,
-                                                      self.clock.late_prev))
+                self._send(r, msg.TICK, msg.Tick(self.k, self.t, sensed.est[i], obs,
+                                                 self.clock.late_prev).to_body())
             q, m = truth.judge(ring, plan)
             self.rows.extend(m.rows())
             self.viz.tick(self.t, q, truth.p, ring, m, plan, sensed.seen)

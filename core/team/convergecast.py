@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from core.team.ring import on_way
+from core.wire.team_msgs import Bid
 
 Neighbours = tuple[int | None, int | None]
-Bodies = dict[int, dict[str, Any]]  # robot -> its bid body
+Bodies = dict[int, Bid]  # robot -> its bid
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class Convergecast:
                 return [TellBids(nb, to, bids)]
         return []
 
-    def send(self, rnd: int, to: int, mine: dict[str, Any], nbs: Neighbours,
+    def send(self, rnd: int, to: int, mine: Bid, nbs: Neighbours,
              deadline: float) -> list[TellBids]:
         """My bid of round ``rnd`` for holder ``to``."""
         self.bid_round = max(self.bid_round, rnd)

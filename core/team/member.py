@@ -68,6 +68,7 @@ class Member:
         self.roster = list(net.roster)
         self.holder = token_holder(seed, self.roster)
         self.limits = PlanLimits.of(scen.shape)
+        self.ctx = msg.Ctx(self.roster, self.limits)
         self.knowledge = Knowledge(scen)
         seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
@@ -145,7 +146,7 @@ class Member:
         for a in actions:
             if isinstance(a, SendBid):
                 if a.to is not None:
-                    self._tell(self.cast.send(a.bid.round, a.to, a.bid.to_body(),
+                    self._tell(self.cast.send(a.bid.round, a.to, a.bid,
                                               self.net.neighbours, self._bundle_deadline()))
             elif isinstance(a, SendWinner):
                 self.net.relay(msg.WINNER, a.winner.to_body())
@@ -206,9 +207,12 @@ class Member:
     def commit(self, plan: Plan, reason: str, *, t_switch: float, **info: Any) -> None:
         """Relay τ_new around the ring and follow it."""
         pid = self.book.next_id(self.proto.epoch)
-        body = msg.plan_body(pid, plan, base=self.book.id, t_switch=t_switch, reason=reason)
+        if reason not in msg.PLAN_REASONS:
+            raise ValueError(f"reason {reason!r}")
+        body = msg.PlanMsg(pid, plan.digest(), self.book.id, float(t_switch), plan.cost(),
+                           reason, plan).to_body()
         try:  # what the others will check: a plan they would drop is never committed
-            msg.parse_plan_msg(body, self.roster, self.limits)
+            msg.read(msg.PlanMsg, body, self.ctx)
         except WireError as err:
             self.event("plan_invalid", plan=pid.to_wire(), reason=reason, why=str(err)[:120])
             return
@@ -224,8 +228,9 @@ class Member:
                t_switch: float, reason: str) -> None:
         self.book.adopt(pid, plan, body, reason)
         self.stats.plans_adopted += 1
-        self.net.send_world(msg.PLAN_REPORT, msg.plan_report_body(
-            pid, plan, t_switch=t_switch, at=self.clock.now(), hops=hops))
+        report = msg.PlanReport(pid, plan, float(t_switch), float(self.clock.now()), int(hops),
+                                plan.digest())
+        self.net.send_world(msg.PLAN_REPORT, report.to_body())
         if self.t is not None and t_switch < self.t - 1e-9:
             self.stats.plans_late += 1
             self.event("plan_late", plan=pid.to_wire(), late=self.t - t_switch)
@@ -241,7 +246,7 @@ class Member:
         fresh = self.rounds.learn(obs)
         if not fresh:
             return
-        self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
+        self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh)).to_body())
         for o in fresh:
             self.stats.obstacles_sensed += 1
             self.event("obstacle_sensed", obstacle=o.id, relayed=True)
@@ -259,21 +264,21 @@ class Member:
 
     def on_relay(self, r: Any) -> None:
         if r.kind == msg.PLAN:
-            pm = msg.parse_plan_msg(r.body, self.roster, self.limits)
+            pm = msg.read(msg.PlanMsg, r.body, self.ctx)
             if self.book.newer(pm.id):
                 self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
                             reason=pm.reason)
         elif r.kind == msg.OBSTACLES:
-            fresh = self.rounds.learn(msg.parse_obstacles(r.body))
+            fresh = self.rounds.learn(msg.read(msg.ObstaclesMsg, r.body, self.ctx).obs)
             if fresh:
                 self.stats.obstacles_learnt += len(fresh)
                 self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
         elif r.kind == msg.FAILURE:
-            self.failed.add(msg.parse_failure(r.body, self.roster).robot)
+            self.failed.add(msg.read(msg.Failure, r.body, self.ctx).robot)
         elif r.kind == msg.BIDS:
             self._on_bids(r)
         elif r.kind == msg.WINNER:
-            w = msg.parse_winner(r.body, self.roster)
+            w = msg.read(msg.Winner, r.body, self.ctx)
             if (self.on_announced is not None and w.winner == self.me
                     and not self.proto.has_token):
                 self.on_announced()  # before committing: the token dies with me
@@ -287,15 +292,14 @@ class Member:
     def _on_bids(self, r: Any) -> None:
         """A bundle from the neighbour behind me: every bid in it is for the holder and for
         the robots on the way (they learn the newest winner from it); then it goes on."""
-        bundle = msg.parse_bids(r.body, self.roster)
+        bundle = msg.read(msg.BidBundle, r.body, self.ctx)
         for sender, bid in bundle.bids:
             self.do(self.proto.on_bid(bid, sender))
         if bundle.to == self.me:
             return
-        bodies = {int(rid): body for rid, body in r.body["bids"]}
         rounds = {bid.round for _, bid in bundle.bids}
-        self._tell(self.cast.on_bundle(bundle.to, bodies, rounds, r.via, self.net.neighbours,
-                                       self._bundle_deadline()))
+        self._tell(self.cast.on_bundle(bundle.to, dict(bundle.bids), rounds, r.via,
+                                       self.net.neighbours, self._bundle_deadline()))
 
     def _bundle_deadline(self) -> float:
         return self.clock.now() + self.clock.bundle_wait()
@@ -303,7 +307,8 @@ class Member:
     def _tell(self, tells: list[TellBids]) -> None:
         for tb in tells:
             with contextlib.suppress(ValueError):  # (a rewire took it away just now)
-                self.net.tell(tb.nb, msg.BIDS, msg.bids_body(tb.to, list(tb.bids.items())))
+                bundle = msg.BidBundle(tb.to, tuple(tb.bids.items()))
+                self.net.tell(tb.nb, msg.BIDS, bundle.to_body())
 
     def on_failure(self, ev: Any) -> None:
         """A neighbour is gone (or back): relay ``failure`` for it and any the walk skipped."""
@@ -312,7 +317,7 @@ class Member:
             for rid in dict.fromkeys([ev.robot, *self.net.gap()]):
                 if rid not in self.failed:
                     self.failed.add(rid)
-                    self.net.relay(msg.FAILURE, msg.failure_body(rid, ev.cause))
+                    self.net.relay(msg.FAILURE, msg.Failure(rid, ev.cause).to_body())
         else:
             self.failed.discard(ev.robot)
         self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))

@@ -22,6 +22,7 @@ class Neighbourhood:
 
     def __init__(self, roster: Sequence[int], drops: DropCounter) -> None:
         self.roster = list(roster)
+        self._ctx = msg.Ctx(self.roster)
         self.drops = drops
         self._last: dict[int, Any] = {}  # neighbour -> its latest NeighbourState
         self._parsed: dict[int, tuple[int, str, msg.State | None]] = {}
@@ -41,7 +42,7 @@ class Neighbourhood:
         if cached is not None and cached[0] == ns.seq and cached[1] == ns.incarnation:
             return ns.seq, cached[2]
         try:
-            st: msg.State | None = msg.parse_state(ns.body, self.roster)
+            st: msg.State | None = msg.read(msg.State, ns.body, self._ctx)
         except WireError as err:
             self.drops.add(err.reason)
             st = None

@@ -162,7 +162,7 @@ class RobotCore:
             self.net.publish_state(self._state)
 
     def _publish_state(self, k: int, phi: float | None) -> None:
-        self._state = msg.state_body(k, phi, self.team.book.id)
+        self._state = msg.State(k, None if phi is None else float(phi), self.team.book.id).to_body()
         self.net.publish_state(self._state)
 
     def _housekeeping(self) -> None:
@@ -180,8 +180,8 @@ class RobotCore:
         if now >= self._next_hello:
             self._next_hello = now + HELLO_PERIOD
             linked = self.net.ready() and self.net.confirmed()
-            self.net.send_world(msg.HELLO, msg.hello_body(
-                self.net.incarnation, self.pid, linked=linked, started=self.team.started))
+            self.net.send_world(msg.HELLO, msg.Hello(
+                self.net.incarnation, self.pid, linked, self.team.started).to_body())
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD
             self._publish_state(-1, None)
@@ -191,16 +191,16 @@ class RobotCore:
 
     def _on_world(self, m: Any, ticks: list[msg.Tick]) -> None:
         if m.kind == msg.TICK:
-            ticks.append(msg.parse_tick(m.body))
+            ticks.append(msg.read(msg.Tick, m.body, self.team.ctx))
         elif m.kind == msg.START:
-            start = msg.parse_start(m.body, self.roster)
+            start = msg.read(msg.Start, m.body, self.team.ctx)
             if start.holder != self.team.holder:
                 raise WireError(DropReason.BAD_BODY, "start names another token holder")
             if not self.team.started:
                 self.team.started = True
                 self.team.maybe_first_plan()
         elif m.kind == msg.STOP:
-            self.stop_reason = msg.parse_stop(m.body)
+            self.stop_reason = msg.read(msg.Stop, m.body, self.team.ctx).reason
         elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
             self.stop_reason, self.exit = self.stop_reason or "exit", True
         else:
@@ -222,7 +222,7 @@ class RobotCore:
         if not after:
             team.sense(tick.obs)
         if team.plan is None:  # the world only ticks once every robot holds τ; be safe
-            self.net.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
+            self.net.send_world(msg.CMD, msg.Cmd(tick.k, np.zeros(2), None).to_body())
             return
         if c.lockstep:  # (realtime: once the tick is answered, in the tree's window)
             team.round(tick.t)
@@ -263,7 +263,7 @@ class RobotCore:
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
         cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
                       self.gains, n=len(self.roster) - len(team.failed))
-        self.net.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, team.book.id))
+        self.net.send_world(msg.CMD, msg.Cmd(tick.k, cmd.w, team.book.id).to_body())
         if self.viz is not None:
             self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
                           (a_prev, a_next), (prev, nxt), team.rounds.tree)
@@ -319,7 +319,7 @@ class RobotCore:
 
     def event(self, kind: str, **fields: Any) -> None:
         t = -1.0 if self.team.t is None else self.team.t
-        self.net.send_world(msg.EVENT, msg.event_body(kind, t, **fields))
+        self.net.send_world(msg.EVENT, msg.Event(kind, float(t), fields).to_body())
         if self.viz is not None:
             self.viz.event(kind, t, fields)
 
