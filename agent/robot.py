@@ -1,15 +1,13 @@
 """The robot process's shell: the decision core (:class:`core.team.robot.RobotCore`) over the
-Zenoh :class:`~agent.net.RingNode`, with what only a process has: its signals, its parent's
-watchdog, the world's silence, the goodbye, and its report (``agent-<id>.json``).
+Zenoh :class:`~agent.net.RingNode`, with what only a process has (signals, the parent's
+watchdog, the world's silence, the goodbye, ``agent-<id>.json``); see docs/protocol.md.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import time
-from pathlib import Path
 from typing import Any
 
 from agent.net import RingNode
@@ -20,7 +18,7 @@ from core.team.clock import RobotConfig, SystemTime
 from core.team.robot import RobotCore, neighbour_angles
 from core.wire import messages as msg
 
-__all__ = ["Robot", "RobotConfig", "neighbour_angles", "write_json"]
+__all__ = ["Robot", "RobotConfig", "neighbour_angles"]
 
 EXIT_WAIT = 5.0  # s to wait, after bye, for the world's exit (every robot has stopped)
 WATCHDOG_PERIOD = 0.5  # s between two looks at the parent and the world
@@ -99,10 +97,3 @@ class Robot:
             "queried_keys": [k for _, k in n.queried_keys],
         }
 
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Write atomically (temp file + rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, allow_nan=True))
-    tmp.replace(path)

@@ -7,9 +7,12 @@ loggers (:class:`viz.world_log.WorldLog`, :class:`viz.agent_log.AgentLog`) overr
 
 from __future__ import annotations
 
+import logging
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from core.model.geometry import Obstacle
@@ -56,8 +59,6 @@ def safe(fn: Any) -> Any:
     A run must never fail for its visualization.
     """
     import functools
-    import sys
-    import traceback
 
     @functools.wraps(fn)
     def wrapper(self: Any, *args: Any, **kwargs: Any) -> None:
@@ -67,8 +68,6 @@ def safe(fn: Any) -> Any:
             fn(self, *args, **kwargs)
         except Exception:
             self._viz_off = True
-            print(f"viz: {type(self).__name__}.{fn.__name__} failed; logging off",
-                  file=sys.stderr)
-            traceback.print_exc(file=sys.stderr)
+            log.exception("%s.%s failed; logging off", type(self).__name__, fn.__name__)
 
     return wrapper

@@ -61,11 +61,10 @@ def agent_nice(robots: int) -> int:
     no more than the world, ``1.25^n >= N`` (at most 19).
 
     The world simulates physics and keeps the clock. On a machine it shares with ``N`` busy
-    robots at equal priority it gets ``1/(N+1)`` of the CPU, less than its own tick needs at
-    N = 30 on 2 cores (~6 ms of each 50 ms): every robot then waits for it at once. With the
-    team's weight no more than its own, it gets at least half of the machine whenever it
-    wants it, and it wants ~6% of it. (Each process is its own autogroup: see
-    :func:`agent.cli.lower_priority`.)
+    robots at equal priority it gets ``1/(N+1)`` of the CPU, which can be less than its own
+    tick needs, and then every robot waits for it at once; with the team's weight no more than
+    its own it gets at least half of the machine whenever it wants it (docs/measured.md,
+    "CPU per tick"). (Each process is its own autogroup: see :func:`agent.cli.lower_priority`.)
     """
     return min(19, math.ceil(math.log(max(1, robots)) / math.log(NICE_STEP) - 1e-9))
 

@@ -23,6 +23,7 @@ from core.model.referee import Referee
 from core.model.trajectory import Plan
 from core.planner.planning import first_plan, lower_bound, rrt_settings
 from core.team.controller import gains_of
+from core.wire.events import EventKind
 from ringfence.simteam import RobotTeam, SingleTree
 from world.ledger import token_summary
 from world.runfiles import PlanEntry
@@ -120,7 +121,7 @@ class Simulation:
             if f.kill in self.alive and len(self.alive) > 1:
                 self.alive.remove(f.kill)
                 self.team.kill(f.kill)
-                self._event({"kind": "robot_failed", "robot": f.kill})
+                self._event({"kind": EventKind.ROBOT_FAILED, "robot": f.kill})
         ring = list(self.alive)
         sensed = self.truth.sense(ring)
         obs = [self.feed.field(self.k, r, sensed.seen[i]) for i, r in enumerate(ring)]
@@ -148,7 +149,7 @@ class Simulation:
                 progress(self.t, self)
             if reached_at is None and self.at_goal():
                 reached_at = self.t
-                self._event({"kind": "goal_reached"})
+                self._event({"kind": EventKind.GOAL_REACHED})
             if reached_at is not None and self.t >= reached_at + settle - 1e-9:
                 break
         self.team.stop("goal" if reached_at is not None else "time_limit")
@@ -156,7 +157,7 @@ class Simulation:
 
     def summary(self, reached: bool, reached_at: float | None = None) -> dict:
         evs = self.events
-        commits = [e for e in evs if e["kind"] == "plan_committed"]
+        commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
         first = next((e for e in commits if e.get("reason") == "first"), {})
         plan = self.plan
         return {
@@ -187,9 +188,9 @@ class Simulation:
     @property
     def first_plan_wall(self) -> float:
         return next((e.get("wall", np.nan) for e in self.events
-                     if e["kind"] == "plan_committed"), np.nan)
+                     if e["kind"] == EventKind.PLAN_COMMITTED), np.nan)
 
     @property
     def first_plan_iterations(self) -> int:
         return next((e.get("iterations", 0) for e in self.events
-                     if e["kind"] == "plan_committed"), 0)
+                     if e["kind"] == EventKind.PLAN_COMMITTED), 0)

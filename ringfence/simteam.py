@@ -32,6 +32,7 @@ from core.team.memnet import MemNet
 from core.team.robot import RobotCore
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.messages import PlanId
 from world.clock import Lockstep
 from world.intake import Intake
@@ -177,8 +178,8 @@ class RobotTeam:
                 continue
             for n in notes:
                 kind = n.ev["kind"]
-                self.no_plan = self.no_plan or kind == "no_plan"
-                if kind == "plan_committed":
+                self.no_plan = self.no_plan or kind == EventKind.NO_PLAN
+                if kind == EventKind.PLAN_COMMITTED:
                     self._reasons[tuple(n.ev["plan"])] = n.ev.get("reason")
                 self.record(n.ev)
 
@@ -212,11 +213,11 @@ class SingleTree:
     def start(self, progress: Callable[[int], None] | None) -> bool:
         plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
         if plan is None:
-            self.record({"t": 0.0, "kind": "no_plan", "iterations": iters})
+            self.record({"t": 0.0, "kind": EventKind.NO_PLAN, "iterations": iters})
             return False
         self.plan = plan
         self.entries.append(PlanEntry([0, 0, self.holder], 0.0, plan, "first"))
-        self.record({"t": 0.0, "kind": "plan_committed", "cost": plan.cost(),
+        self.record({"t": 0.0, "kind": EventKind.PLAN_COMMITTED, "cost": plan.cost(),
                      "author": self.holder, "reason": "first", "iterations": iters,
                      "wall": wall})
         return True
@@ -248,7 +249,7 @@ class SingleTree:
                 self.plan_id = PlanId(0, self.plan_id.seq + 1, self.holder)
                 self.entries.append(PlanEntry(self.plan_id.to_wire(), cand.t_switch,
                                               cand.plan, "improve"))
-                self.record({"t": t, "kind": "plan_committed", "author": self.holder,
+                self.record({"t": t, "kind": EventKind.PLAN_COMMITTED, "author": self.holder,
                              "reason": "improve", "round": rnd, "cost": self.plan.tf,
                              "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
         rp.start(self.plan, self.plan_id, t, rnd, self.lead)

@@ -19,6 +19,7 @@ from core.planner.knowledge import Knowledge
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
+from core.wire.events import EventKind
 from core.wire.messages import Ctx, PlanId, PlanLimits
 from ringfence.sim import Simulation
 from world.faults import FaultSpec, scenario_faults
@@ -116,9 +117,9 @@ def test_world_and_robot_messages_roundtrip() -> None:
     rep = through_wire(msg.PlanReport(PlanId(0, 0, 2), a_plan(), 0.0, 12.5, 2,
                                       a_plan().digest()), msg.TO_WORLD)
     assert (rep.id, rep.hops, rep.at) == (PlanId(0, 0, 2), 2, 12.5)
-    ev = through_wire(msg.Event("rewire", 1.0, {"robot": 2, "new": [1, None], "latency": 0.01}),
-                      msg.TO_WORLD)
-    assert ev.flat() == {"kind": "rewire", "t": 1.0, "robot": 2, "new": [1, None],
+    ev = through_wire(msg.Event(EventKind.REWIRE, 1.0,
+                                {"robot": 2, "new": [1, None], "latency": 0.01}), msg.TO_WORLD)
+    assert ev.flat() == {"kind": EventKind.REWIRE, "t": 1.0, "robot": 2, "new": [1, None],
                          "latency": 0.01}
     assert through_wire(msg.Stop("goal"), msg.TO_ROBOT).reason == "goal"
     assert isinstance(through_wire(msg.Exit(), msg.TO_ROBOT), msg.Exit)
@@ -322,9 +323,9 @@ def test_ledger_spread_and_failures() -> None:
     assert led.check_everywhere(rec, [0, 1, 2], 10.01)
     assert rec.spread() == pytest.approx(0.006)
     led.failure(3, "kill", 5.0, 100.0)
-    led.rewire(2, {"kind": "rewire", "robot": 3, "cause": "delete", "seen_at": 100.003,
+    led.rewire(2, {"kind": EventKind.REWIRE, "robot": 3, "cause": "delete", "seen_at": 100.003,
                    "done_at": 100.004, "latency": 0.001, "new": [1, 4], "t": 5.0})
-    led.rewire(4, {"kind": "rewire", "robot": 9, "cause": "delete", "seen_at": 1.0,
+    led.rewire(4, {"kind": EventKind.REWIRE, "robot": 9, "cause": "delete", "seen_at": 1.0,
                    "done_at": 1.1, "latency": 0.1, "new": [2, 0], "t": 5.0})
     s = led.failures[3].summary()
     assert s["rewired_by"]["2"]["rewired"] == pytest.approx(0.004)

@@ -34,6 +34,7 @@ import zenoh
 from agent.net import zenoh_config
 from core.wire import codec as wire
 from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from runtime.session import CHORDS, ring_endpoints
 
@@ -332,7 +333,7 @@ def wait_drops(peer: Peer, want: dict[str, int], timeout: float) -> dict[str, in
 
 def rewire_of(peer: Peer, failed: int, timeout: float) -> dict[str, Any]:
     """The rewire event of ``peer`` for the failed robot."""
-    return peer.wait(lambda e: e["ev"] == "rewire" and e["robot"] == failed, timeout,
+    return peer.wait(lambda e: e["ev"] == EventKind.REWIRE and e["robot"] == failed, timeout,
                      f"rewire around {failed}")
 
 
@@ -427,13 +428,13 @@ def test_c_sigkill_two_adjacent(cluster: Callable[[int], Cluster]) -> None:
     c.peers[0].linked([4, 3], 3)
     c.peers[3].linked([0, 4], 3)
     for r in (0, 3):
-        evs = c.peers[r].of("rewire")
+        evs = c.peers[r].of(EventKind.REWIRE)
         assert evs and evs[-1]["new"] == ([4, 3] if r == 0 else [0, 4])
         assert all(e["latency"] < 0.5 for e in evs)
         print(f"\ndouble SIGKILL robot {r}: "
               + ", ".join(f"{e['robot']} seen +{e['seen_at'] - t_kill:.4f}s"
                           f" lat {e['latency'] * 1e3:.2f}ms" for e in evs))
-    assert c.peers[4].of("rewire") == []  # robot 4's neighbours (3, 0) did not change
+    assert c.peers[4].of(EventKind.REWIRE) == []  # robot 4's neighbours (3, 0) did not change
     survivors = [0, 3, 4]
     for origin in survivors:
         c.relay_once(origin, [r for r in survivors if r != origin], f"c{origin}")
@@ -457,8 +458,8 @@ def test_d_sigstop_detected_by_lease(cluster: Callable[[int], Cluster]) -> None:
         c.peers[3].linked([1, 4], 3)
         c.relay_once(4, [0, 1, 3], "d4")
         time.sleep(1.3)  # > maintenance period: the frozen robot must not be wired back in
-        assert [e["cause"] for e in c.peers[1].of("rewire") + c.peers[3].of("rewire")] == [
-            "delete", "delete"]
+        rewires = c.peers[1].of(EventKind.REWIRE) + c.peers[3].of(EventKind.REWIRE)
+        assert [e["cause"] for e in rewires] == ["delete", "delete"]
     finally:
         c.kill(2, signal.SIGKILL)
 
@@ -597,7 +598,7 @@ def test_g_restarted_robot_is_wired_back_in(cluster: Callable[[int], Cluster]) -
     c.peers[2].linked([1, 3], 10)
     for r, nb in ((1, [0, 2]), (3, [2, 4])):
         c.peers[r].linked(nb, 3)  # found by the periodic gap probe (maintenance_s = 1)
-        ev = c.peers[r].of("rewire")[-1]
+        ev = c.peers[r].of(EventKind.REWIRE)[-1]
         assert (ev["cause"], ev["robot"], ev["added"]) == ("rejoin", 2, [2])
         hook = c.peers[r].wait(lambda e: e["ev"] == "new_neighbour" and e["robot"] == 2, 1,
                                "new_neighbour hook")

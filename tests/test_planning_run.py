@@ -22,6 +22,7 @@ from runs import ROOT, Run, Runner
 
 from core.model.config import load
 from core.team.protocol import next_epoch
+from core.wire.events import EventKind
 from ringfence.output import read_metrics
 
 PAPER = ROOT / "configs" / "paper.toml"
@@ -42,17 +43,17 @@ def unknown_ids(config) -> set[int]:
 def assert_one_token_per_epoch(run: Run) -> None:
     tok = run.summary["token"]
     assert tok["conflicts"] == 0, tok
-    regen = [e["epoch"] for e in events(run, "token_regenerated")]
+    regen = [e["epoch"] for e in events(run, EventKind.TOKEN_REGENERATED)]
     assert len(regen) == len(set(regen)), regen
 
 
 def assert_estop_then_new_plan(run: Run, config) -> dict[str, Any]:
     """An e-stop for a sensed unknown obstacle was committed, then a plan to the goal."""
-    stops = events(run, "estop")
+    stops = events(run, EventKind.ESTOP)
     assert stops, "no emergency stop"
     first = stops[0]
     assert first["why"] == "obstacle_sensed" and set(first["obstacles"]) <= unknown_ids(config)
-    commits = events(run, "plan_committed")
+    commits = events(run, EventKind.PLAN_COMMITTED)
     estop_commits = [e for e in commits if e["reason"] == "estop"]
     assert estop_commits and estop_commits[0]["t"] == first["t"]
     after = [e for e in commits if e["reason"] == "improve" and e["t"] > first["t"]]
@@ -89,7 +90,7 @@ def test_estop_and_kill_during_the_stop(runner: Runner) -> None:
     run = runner.run("--kill", f"{victim}@{t_kill}", config=ESTOP, timeout=600)
     run.ok()
     first = assert_estop_then_new_plan(run, ESTOP)
-    after = [e for e in events(run, "plan_committed") if e["t"] > first["t"]]
+    after = [e for e in events(run, EventKind.PLAN_COMMITTED) if e["t"] > first["t"]]
     assert first["t"] < t_kill < after[0]["t"], (first["t"], after[0]["t"])
     assert run.summary["robots_alive"] == 4
     assert_one_token_per_epoch(run)
@@ -99,12 +100,12 @@ def test_kill_the_token_holder_mid_mission(runner: Runner) -> None:
     run = runner.run("--kill", "holder@12", config=ESTOP, timeout=600)
     run.ok()
     (killed,) = [f for f in run.summary["failures"] if f["kind"] == "kill"]
-    regen = events(run, "token_regenerated")
+    regen = events(run, EventKind.TOKEN_REGENERATED)
     assert [e["lost"] for e in regen] == [killed["robot"]]
     epoch = regen[0]["epoch"]
     assert epoch == next_epoch(0, regen[0]["robot_from"], 5)
     # planning went on in the new epoch, and nothing of epoch 0 was committed after it
-    later = [e for e in events(run, "plan_committed") if e["t"] > regen[0]["t"]]
+    later = [e for e in events(run, EventKind.PLAN_COMMITTED) if e["t"] > regen[0]["t"]]
     assert later and all(e["plan"][0] == epoch for e in later)
     assert_one_token_per_epoch(run)
 
@@ -114,13 +115,13 @@ def test_kill_the_winner_when_it_is_announced(runner: Runner) -> None:
     victim = 3
     run = runner.run("--kill-on-win", str(victim), config=ESTOP, timeout=600)
     run.ok()
-    passes = [e for e in events(run, "token_passed") if e["to"] == victim]
+    passes = [e for e in events(run, EventKind.TOKEN_PASSED) if e["to"] == victim]
     assert passes, "robot 3 never won a round"
     lost = [f for f in run.summary["failures"] if f["robot"] == victim]
     assert lost, "the winner did not die"
     authors = {tuple(p["id"])[2] for p in run.summary["plans"]}
     assert victim not in authors  # it died before committing anything
-    regen = events(run, "token_regenerated")
+    regen = events(run, EventKind.TOKEN_REGENERATED)
     assert [e["lost"] for e in regen] == [victim]
     assert regen[0]["epoch"] == next_epoch(0, regen[0]["robot_from"], 5)
     assert run.summary["robots_alive"] == 4
@@ -147,10 +148,10 @@ def test_frozen_holder_is_replaced_and_its_old_epoch_ignored(runner: Runner) -> 
     run = runner.run("--freeze", "holder@12", config=ESTOP, timeout=600)
     run.ok()
     (frozen,) = [f for f in run.summary["failures"] if f["kind"] == "freeze"]
-    regen = events(run, "token_regenerated")
+    regen = events(run, EventKind.TOKEN_REGENERATED)
     assert [e["lost"] for e in regen] == [frozen["robot"]]
     assert regen[0]["t"] >= 12.0
-    later = [e for e in events(run, "plan_committed") if e["t"] > regen[0]["t"]]
+    later = [e for e in events(run, EventKind.PLAN_COMMITTED) if e["t"] > regen[0]["t"]]
     assert all(e["plan"][0] == regen[0]["epoch"] for e in later)
     assert run.summary["robots_alive"] == 4
     assert_one_token_per_epoch(run)

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from core.team.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap, next_epoch
 from core.team.ring import neighbours
+from core.wire.events import EventKind
 from core.wire.messages import Bid, PlanId, Winner
 
 BASE = PlanId(0, 0, 0)
@@ -97,7 +98,7 @@ def test_cheapest_bid_wins_and_takes_the_token() -> None:
     assert team.commits == [(3, 0, 1)]  # 38 ties between 3 and 4: the lower id
     assert team.holders() == [3]
     assert all(team.tok[r].holder == 3 for r in team.alive)
-    rounds = team.kinds("round")
+    rounds = team.kinds(EventKind.ROUND)
     assert rounds[0][1]["bids"] == 3 and rounds[0][1]["winner"] == 3
 
 
@@ -111,7 +112,7 @@ def test_no_bids_means_no_commit_but_a_heartbeat() -> None:
     team = Team(4, holder=1)
     team.round()
     assert team.commits == [] and team.holders() == [1]
-    assert team.kinds("round")[0][1]["bids"] == 0
+    assert team.kinds(EventKind.ROUND)[0][1]["bids"] == 0
 
 
 def test_bids_grown_on_another_plan_do_not_count() -> None:
@@ -179,7 +180,7 @@ def test_dead_holder_regenerated_once_by_its_successor() -> None:
     team = Team(5, holder=2)
     team.kill(2)
     assert team.holders() == [3]
-    regen = team.kinds("token_regenerated")
+    regen = team.kinds(EventKind.TOKEN_REGENERATED)
     assert [(r, f["epoch"], f["lost"]) for r, f in regen] == [(3, 8, 2)]  # (0 // 5 + 1)·5 + 3
     assert all(team.tok[r].epoch == 8 and team.tok[r].holder == 3 for r in team.alive)
     team.round({0: 40.0})
@@ -190,7 +191,7 @@ def test_two_adjacent_failures_with_the_holder() -> None:
     team = Team(6, holder=2)
     team.kill(2, 3)
     assert team.holders() == [4]
-    assert len(team.kinds("token_regenerated")) == 1
+    assert len(team.kinds(EventKind.TOKEN_REGENERATED)) == 1
 
 
 def test_winner_dies_before_committing() -> None:
@@ -219,7 +220,7 @@ def test_a_newer_epoch_takes_the_token_from_a_stale_holder() -> None:
     t = TokenState(0, [0, 1, 2], holder=0)
     acts = t.on_winner(Winner(1, 3, 2))
     assert not t.has_token and t.epoch == 1
-    assert any(isinstance(a, Event) and a.kind == "token_yielded" for a in acts)
+    assert any(isinstance(a, Event) and a.kind == EventKind.TOKEN_YIELDED for a in acts)
 
 
 @settings(max_examples=80, deadline=None)
@@ -242,9 +243,9 @@ def test_random_failures_never_two_tokens_per_epoch_and_no_deadlock(
     assert len(team.holders()) == 1
     h = team.holders()[0]
     assert all(team.tok[r].holder == h for r in team.alive)
-    before = len(team.kinds("round"))
+    before = len(team.kinds(EventKind.ROUND))
     team.round({min(team.alive): 5.0})
-    assert len(team.kinds("round")) == before + 1  # rounds are still decided
+    assert len(team.kinds(EventKind.ROUND)) == before + 1  # rounds are still decided
     assert team.commits[-1][0] == min(team.alive)
-    regen_epochs = [f["epoch"] for _, f in team.kinds("token_regenerated")]
+    regen_epochs = [f["epoch"] for _, f in team.kinds(EventKind.TOKEN_REGENERATED)]
     assert len(regen_epochs) == len(set(regen_epochs))

@@ -50,6 +50,7 @@ from core.model.mission import token_holder
 from core.team.protocol import next_epoch
 from core.wire import codec as wire
 from core.wire.codec import DropReason
+from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from core.wire.messages import PLAN_MAX_BYTES
 from ringfence.launcher import agent_nice
@@ -85,8 +86,10 @@ def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
 
 # Events the robots decide (not the transport's or the world's own), with every field but the
 # wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
-DECIDED = {"plan_committed", "estop", "estop_blocked", "obstacle_sensed", "candidate_dropped",
-           "round", "token_passed", "token_taken", "token_regenerated", "token_yielded"}
+DECIDED = {EventKind.PLAN_COMMITTED, EventKind.ESTOP, EventKind.ESTOP_BLOCKED,
+           EventKind.OBSTACLE_SENSED, EventKind.CANDIDATE_DROPPED, EventKind.ROUND,
+           EventKind.TOKEN_PASSED, EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED,
+           EventKind.TOKEN_YIELDED}
 WALL_FIELDS = {"wall", "iterations", "after_end"}
 
 
@@ -102,7 +105,7 @@ def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
         assert s[key] == sim[key], key
     # the same committed plans: ids, authors, costs, switch times
     commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
-                     for e in sim["events"] if e["kind"] == "plan_committed")
+                     for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED)
     assert [(p["id"], p["id"][2], p["cost"], p["t_switch"]) for p in s["plans"]] == [
         c[:4] for c in commits]
     assert decided(s["events"]) == decided(sim["events"])
@@ -167,14 +170,14 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
     assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
-    assert kinds["plan_committed"] == 1 + s["improvements"]
-    assert kinds["plan_everywhere"] == kinds["plan_committed"]
-    assert kinds["goal_reached"] == 1
+    assert kinds[EventKind.PLAN_COMMITTED] == 1 + s["improvements"]
+    assert kinds[EventKind.PLAN_EVERYWHERE] == kinds[EventKind.PLAN_COMMITTED]
+    assert kinds[EventKind.GOAL_REACHED] == 1
     holder = token_holder(SCEN.seed, ROSTER)
     assert s["token_holder"] == holder
     # anytime improvement by the team: the same commits, by the same robots, as the sim's
     authors = [p["id"][2] for p in s["plans"]]
-    assert authors == [e["author"] for e in sim["events"] if e["kind"] == "plan_committed"]
+    assert authors == [e["author"] for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
     assert authors[0] == holder and s["improvements"] >= 2 and len(set(authors[1:])) >= 2
     costs = [p["cost"] for p in s["plans"]]
     assert costs == sorted(costs, reverse=True)  # the committed cost only falls
@@ -231,7 +234,7 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     sim, sim_metrics = sim_of(tmp_path, scen=scen)
     assert_same_as_sim(run, sim, sim_metrics)
     assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
-    assert any(e["kind"] == "obstacle_sensed" for e in sim["events"])
+    assert any(e["kind"] == EventKind.OBSTACLE_SENSED for e in sim["events"])
 
 
 def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:
@@ -242,20 +245,21 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     run.ok()
     (killed,) = [f for f in run.summary["failures"] if f["kind"] == "kill"]
     holder = killed["robot"]
-    passes = [e for e in run.summary["events"] if e["kind"] == "token_taken" and e["t"] < 7.5]
+    passes = [e for e in run.summary["events"]
+              if e["kind"] == EventKind.TOKEN_TAKEN and e["t"] < 7.5]
     assert holder == (passes[-1]["robot_from"] if passes else token_holder(SCEN.seed, ROSTER))
     survivors = [r for r in ROSTER if r != holder]
     assert_rewired(run, holder, by=set(ring_neighbours(ROSTER, holder)), within=0.5)
     assert_uniform(run, survivors)
     # its successor on the ring regenerates the token, once, in a new epoch of its own
-    regen = [e for e in run.summary["events"] if e["kind"] == "token_regenerated"]
+    regen = [e for e in run.summary["events"] if e["kind"] == EventKind.TOKEN_REGENERATED]
     successor = ring_neighbours(ROSTER, holder)[1]
     epoch = next_epoch(0, successor, N)
     assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [
         (successor, epoch, holder)]
     assert run.summary["token"]["conflicts"] == 0
     assert all(run.report(r)["token"]["epoch"] == epoch for r in survivors)
-    sensed = [e for e in run.summary["events"] if e["kind"] == "obstacle_sensed"]
+    sensed = [e for e in run.summary["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
     assert sensed and all(e["obstacle"] == 2 for e in sensed)
     for r in survivors:  # sensed it, or got it relayed as O_new
         st = run.summary["agents"][str(r)]["stats"]

@@ -14,6 +14,7 @@ import pytest
 from core.model.config import Fault, load, parse
 from core.model.mission import token_holder
 from core.team.protocol import next_epoch
+from core.wire.events import EventKind
 from ringfence.output import read_metrics
 from ringfence.sim import Simulation
 
@@ -54,7 +55,7 @@ def test_mission_with_a_robot_failure_still_reaches_goal(tmp_path):
     s = sim.run(settle=30.0)
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["robots_alive"] == 4 and "2" not in s["robots"]
-    assert any(e["kind"] == "robot_failed" and e["robot"] == 2 for e in s["events"])
+    assert any(e["kind"] == EventKind.ROBOT_FAILED and e["robot"] == 2 for e in s["events"])
     # the survivors re-spread uniformly: 2π/4 gaps, |e_φ| small after settling
     assert max(abs(r["e_phi"]) for r in s["robots"].values()) < 0.02
     assert max(abs(r["e_drho"]) for r in s["robots"].values()) < 0.02
@@ -87,23 +88,23 @@ def test_the_sim_senses_unknown_obstacles_and_brakes_for_them():
     s = Simulation(load("configs/estop.toml")).run()
     assert s["reached_goal"] and s["collisions"] == 0
     assert s["estops"] == 1
-    sensed = [e for e in s["events"] if e["kind"] == "obstacle_sensed"]
-    learnt = [e for e in s["events"] if e["kind"] == "obstacle_learnt"]
+    sensed = [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
+    learnt = [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_LEARNT]
     assert sensed and learnt  # by some robots in range, by the others as O_new
-    estop = next(e for e in s["events"] if e["kind"] == "estop")
+    estop = next(e for e in s["events"] if e["kind"] == EventKind.ESTOP)
     assert estop["t"] >= min(e["t"] for e in sensed)
-    commits = [e for e in s["events"] if e["kind"] == "plan_committed"]
+    commits = [e for e in s["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
     assert [e["plan"][1] for e in commits] == list(range(len(commits)))  # one token epoch
 
 
 def test_the_sim_regenerates_the_token_of_a_killed_holder():
     scen = load("configs/small.toml")
     first = Simulation(scen).run()
-    taken = [e for e in first["events"] if e["kind"] == "token_taken" and e["t"] < 7.5]
+    taken = [e for e in first["events"] if e["kind"] == EventKind.TOKEN_TAKEN and e["t"] < 7.5]
     holder = taken[-1]["robot_from"] if taken else token_holder(scen.seed, list(range(5)))
     s = Simulation(dataclasses.replace(scen, faults=(Fault(7.5, holder),))).run(settle=5.0)
     assert s["reached_goal"] and s["collisions"] == 0 and s["robots_alive"] == 4
-    regen = [e for e in s["events"] if e["kind"] == "token_regenerated"]
+    regen = [e for e in s["events"] if e["kind"] == EventKind.TOKEN_REGENERATED]
     successor = (holder + 1) % 5
     assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [
         (successor, next_epoch(0, successor, 5), holder)]

@@ -19,6 +19,7 @@ from core.model.trajectory import Plan
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.fields import MAX_COUNT, MAX_ID, Ctx, PlanId, PlanLimits
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,7 +172,8 @@ def _baselines() -> dict[type[msg.Body], dict[str, Any]]:
         msg.Stop("goal"), msg.Exit(), msg.Hello("abc", 42, True, False),
         msg.Cmd(7, np.array([0.5, -1.0]), pid),
         msg.PlanReport(pid, plan, 0.0, 12.5, 2, plan.digest()),
-        msg.Event("rewire", 1.0, {"robot": 2, "new": [1, None], "latency": 0.01}), msg.Bye(),
+        msg.Event(EventKind.REWIRE, 1.0, {"robot": 2, "new": [1, None], "latency": 0.01}),
+        msg.Bye(),
         msg.PlanMsg(pid, plan.digest(), PlanId(0, 2, 2), 1.5, plan.cost(), "improve", plan),
         msg.BidBundle(2, ((1, bid), (3, msg.Bid(1, 4, pid, None, None, None)))),
         msg.Winner(1, 4, 3), msg.ObstaclesMsg(obs), msg.Failure(3, "delete"),

@@ -222,7 +222,7 @@ def test_lockstep_waits_for_every_answer_until_the_deadline() -> None:
     assert clock.take_events() == []
     answer_all(a, 4, None, [3])
     assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None  # the deadline
-    assert clock.take_events() == [("tick_deadline", {"robots": [4]})]
+    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": [4]})]
     assert clock.late[4] == 1 and clock.late_prev == 1 and clock.late_by_tick == [(4, 1)]
     clock.begin(5, 0.25, now=102.0)
     answer_all(a, 5, None)
@@ -233,7 +233,7 @@ def test_lockstep_waits_for_every_answer_until_the_deadline() -> None:
 def test_lockstep_stop_ends_the_wait_for_answers() -> None:
     clock, a, led = lockstep()
     assert clock.next(ROSTER, a, led, now=100.0, stopped=True) is None
-    assert clock.take_events() == [("tick_deadline", {"robots": ROSTER})]
+    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": ROSTER})]
 
 
 def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
@@ -242,7 +242,7 @@ def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
     answer_all(a, 4, B)  # every robot follows B, nobody reported it yet
     assert clock.next(ROSTER, a, led, now=100.5, stopped=True) == Wait(0.05)  # (no stop here)
     assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None
-    assert clock.take_events() == [("plan_unreported", {"plan": B.to_wire()})]
+    assert clock.take_events() == [(EventKind.PLAN_UNREPORTED, {"plan": B.to_wire()})]
     assert B in a.unreported and a.newest_named(ROSTER, led.newest) == A
 
 
@@ -261,7 +261,7 @@ def test_plan_gate_holds_the_tick_at_the_switch_until_every_robot_holds_it() -> 
             a.holds(r, B)
         assert clock.next(ROSTER, a, led, now=100.2, stopped=False) == Wait(0.05)
         assert clock.next(ROSTER, a, led, now=101.5, stopped=False) is None
-        assert clock.take_events() == [("plan_barrier_timeout",
+        assert clock.take_events() == [(EventKind.PLAN_BARRIER_TIMEOUT,
                                         {"plan": B.to_wire(), "robots": [4]})]
     clock, a, led = lockstep(t=t)
     answer_all(a, 4, A)
@@ -291,8 +291,9 @@ def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
         while (w := clock.next(ROSTER, a, led, now=late_start, stopped=False)):
             assert w.seconds == 0.0
     assert clock.overruns == BEHIND_STREAK + 1
-    assert clock.take_events() == [("robot_behind", {"robot": 0, "ticks": BEHIND_STREAK}),
-                                   ("robot_caught_up", {"robot": 0, "ticks": BEHIND_STREAK})]
+    streak = {"robot": 0, "ticks": BEHIND_STREAK}
+    assert clock.take_events() == [(EventKind.ROBOT_BEHIND, streak),
+                                   (EventKind.ROBOT_CAUGHT_UP, streak)]
     assert clock.late[0] == BEHIND_STREAK and clock.streak[0] == 0
 
 
@@ -327,7 +328,7 @@ def test_intake_reports_events_hellos_and_failures() -> None:
     for r in ROSTER:
         body = msg.PlanReport(A, plan, 0.0, 50.0 + r, r, plan.digest()).to_body()
         notes += it.handle(r, message(msg.PLAN_REPORT, body, r), **now)
-    assert [n.ev["kind"] for n in notes] == ["plan_everywhere"]
+    assert [n.ev["kind"] for n in notes] == [EventKind.PLAN_EVERYWHERE]
     assert notes[0].own and notes[0].ev["hops"] == 4 and notes[0].ev["latency"] == 2.0
     assert all(it.answers.of[r].held == A for r in ROSTER)
     it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([1.0, 2.0]), A).to_body(), 1), **now)
@@ -340,13 +341,13 @@ def test_intake_reports_events_hellos_and_failures() -> None:
               **now)
     assert it.token == (2, 4)  # an older epoch
     [n] = it.fail(1, "kill", 0.15, 49.0)
-    assert n.ev == {"t": 0.15, "kind": "robot_killed", "robot": 1}
+    assert n.ev == {"t": 0.15, "kind": EventKind.ROBOT_KILLED, "robot": 1}
     assert it.fail(1, "kill", 0.2, 49.5) == [] and it.ring() == [0, 2, 3, 4]
     assert it.ledger.failures[1].at == 49.0
     it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([5.0, 5.0]), A).to_body(), 1), **now)
     assert it.answers.commands([1]).tolist() == [[0.0, 0.0]]  # a dead robot's command
     it.alive(3, "z", False, 0.2)
-    assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == ["robot_lost"]
+    assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == [EventKind.ROBOT_LOST]
     it.handle(0, message(msg.BYE, {}, 0), **now)
     assert it.members[0].bye
     with pytest.raises(WireError):

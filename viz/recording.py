@@ -10,13 +10,15 @@ world's mission clock ``t`` (robots get it in every tick).
 
 from __future__ import annotations
 
+import logging
 import socket
-import sys
 from pathlib import Path
 
 import rerun as rr
 
 from viz.viewer import url_address
+
+log = logging.getLogger(__name__)
 
 APP_ID = "ringfence"
 TIMELINE = "sim_time"
@@ -50,7 +52,7 @@ def open_recording(run_id: str, *, rrd: str | Path | None = None, url: str | Non
         if reachable(url):
             sinks.append(rr.GrpcSink(url))
         else:
-            print(f"viz: no Rerun viewer at {url}; not streaming live", file=sys.stderr)
+            log.warning("no Rerun viewer at %s; not streaming live", url)
     if not sinks:
         return None
     rec = rr.RecordingStream(APP_ID, recording_id=run_id, send_properties=properties)
@@ -63,7 +65,7 @@ def close_recording(rec: rr.RecordingStream) -> None:
     try:
         rec.flush(timeout_sec=5.0)
     except Exception as err:  # a viewer gone mid-run must not fail the process
-        print(f"viz: flushing the recording: {err}", file=sys.stderr)
+        log.warning("flushing the recording: %s", err)
     try:
         rec.disconnect()
     except Exception:

@@ -6,21 +6,13 @@ imported (``--viewer none`` costs nothing).
 
 from __future__ import annotations
 
-import argparse
-import sys
+import logging
 from pathlib import Path
 
 from core.model.config import Scenario
 from core.ports import AgentViz, WorldViz
 
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """``--rrd PATH`` and ``--rerun-url URL`` of ``python -m world`` / ``python -m agent``."""
-    p.add_argument("--rrd", default=None,
-                   help="save this process's part of the Rerun recording to PATH")
-    p.add_argument("--rerun-url", default=None, metavar="URL",
-                   help="stream this process's part live to a Rerun gRPC proxy "
-                        "(rerun+http://127.0.0.1:PORT/proxy)")
+log = logging.getLogger(__name__)
 
 
 def world_viz(scen: Scenario, run_id: str, *, rrd: str | Path | None,
@@ -39,7 +31,7 @@ def world_viz(scen: Scenario, run_id: str, *, rrd: str | Path | None,
         send_default_blueprint(rec)
         return WorldLog(rec, scen)
     except Exception as err:  # a run never fails for its visualization
-        print(f"world: Rerun logging off: {err}", file=sys.stderr)
+        log.warning("world: Rerun logging off: %s", err)
         return WorldViz()
 
 
@@ -57,5 +49,5 @@ def agent_viz(scen: Scenario, run_id: str, rid: int, *, rrd: str | Path | None,
             return AgentViz()
         return AgentLog(rec, rid, scen.shape.shape, scen.team.robots)
     except Exception as err:
-        print(f"agent {rid}: Rerun logging off: {err}", file=sys.stderr)
+        log.warning("agent %s: Rerun logging off: %s", rid, err)
         return AgentViz()

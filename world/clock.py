@@ -17,6 +17,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
+from core.wire.events import EventKind
 from core.wire.messages import PlanId
 from world.answers import Answers
 from world.ledger import Ledger, PlanRecord
@@ -109,7 +110,7 @@ class Lockstep(Clock):
                 return wait
             self._note_late(waiting)
             if waiting:
-                self._event("tick_deadline", robots=waiting)
+                self._event(EventKind.TICK_DEADLINE, robots=waiting)
             self._phase = "reported"
         if self._phase == "reported":
             return self._reported(ring, answers, ledger, over, stopped, wait)
@@ -127,7 +128,7 @@ class Lockstep(Clock):
             if not over:
                 return wait
             answers.unreported.add(newest)  # never reported (dropped as invalid?): once
-            self._event("plan_unreported", plan=newest.to_wire())
+            self._event(EventKind.PLAN_UNREPORTED, plan=newest.to_wire())
             return None
         if rec.t_switch > self.t + self.dt + 1e-9:
             return None
@@ -142,7 +143,7 @@ class Lockstep(Clock):
             return None
         if not over:
             return wait
-        self._event("plan_barrier_timeout", plan=self._newest.to_wire(), robots=behind)
+        self._event(EventKind.PLAN_BARRIER_TIMEOUT, plan=self._newest.to_wire(), robots=behind)
         return None
 
 
@@ -176,10 +177,10 @@ class Realtime(Clock):
             if r in late:
                 self.streak[r] += 1
                 if self.streak[r] == BEHIND_STREAK:
-                    self._event("robot_behind", robot=r, ticks=self.streak[r])
+                    self._event(EventKind.ROBOT_BEHIND, robot=r, ticks=self.streak[r])
             else:
                 if self.streak[r] >= BEHIND_STREAK:
-                    self._event("robot_caught_up", robot=r, ticks=self.streak[r])
+                    self._event(EventKind.ROBOT_CAUGHT_UP, robot=r, ticks=self.streak[r])
                 self.streak[r] = 0
         self._note_late(late)
         return None

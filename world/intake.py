@@ -25,8 +25,8 @@ from world.ledger import Ledger
 from world.membership import Membership
 
 MAX_EVENTS_PER_ROBOT = 5000
-FAILED = {"kill": "robot_killed", "freeze": "robot_frozen", "lost": "robot_lost",
-          "missing": "robot_missing"}
+FAILED = {"kill": EventKind.ROBOT_KILLED, "freeze": EventKind.ROBOT_FROZEN,
+          "lost": EventKind.ROBOT_LOST, "missing": EventKind.ROBOT_MISSING}
 
 
 @dataclass(frozen=True)
@@ -115,7 +115,7 @@ class Intake:
         if not self.ledger.check_everywhere(rec, self.ring(), now):
             return []
         hops = max(h for _, h in rec.adopted.values())
-        return [Note({"t": t, "kind": "plan_everywhere", "plan": rep.id.to_wire(),
+        return [Note({"t": t, "kind": EventKind.PLAN_EVERYWHERE, "plan": rep.id.to_wire(),
                       "latency": rec.spread(), "hops": hops})]
 
     def _robot_event(self, rid: int, body: Any, t: float) -> list[Note]:

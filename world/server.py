@@ -1,31 +1,18 @@
 """The world process of a distributed run: simulator and referee (``python -m world``).
 
-It owns the mission clock and the truth: true robot positions, every obstacle (known or not),
-the committed plan ``τ``. It is a loop over pure parts:
-
-- :class:`~world.truth.WorldSim`: per tick ``k`` at ``t = k·dt``, the scripted faults due
-  (SIGKILL / SIGSTOP of a robot's process, applied here), each live robot's noisy position and
-  the true obstacles it senses (sent here, :class:`~world.sensing.SenseFeed` says which), the
-  referee's measures, then RK4 motion under the held commands;
-- :mod:`world.clock`: how a tick's answers are gathered (``lockstep``: every answer, then the
-  plan gate; ``realtime``: every ``dt`` of wall time, the late ones counted);
-- :class:`~world.intake.Intake`: what the robots' messages and liveliness tokens tell
-  (membership, answers, the ledger of plans, failures and events).
-
-Before tick 0 it waits for every robot's ``hello`` (both ring links confirmed), sends
-``start``, and waits until every live robot holds the first plan. It learns plans only from
-the robots (``plan`` reports, validated), and a robot's death from its liveliness token or
-from the fault it applied itself. It never imports robot code.
+A loop over pure parts: :class:`~world.truth.WorldSim` (the truth and the referee),
+:mod:`world.clock` (how a tick's answers are gathered) and :class:`~world.intake.Intake` (what
+the robots tell); this shell holds the Zenoh session, the faults' signals and the output. It
+never imports robot code. The protocol is told in docs/protocol.md.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
-import sys
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +26,7 @@ from core.ports import WorldViz
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from world.answers import Divergence
 from world.clock import clock_of
@@ -50,6 +38,8 @@ from world.runfiles import plans_of, write_plans
 from world.sensing import SenseFeed
 from world.summary import RunFacts, progress, world_summary
 from world.truth import WorldSim
+
+log = logging.getLogger(__name__)
 
 _BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK, "express": True}
 
@@ -149,7 +139,7 @@ class World:
             self._fail(r, "missing", None)
         if not self.ring():
             return "no_robots"
-        self._event("team_ready", robots=self.ring())
+        self._event(EventKind.TEAM_READY, robots=self.ring())
         deadline = time.monotonic() + opts.plan_timeout
         next_start = 0.0
         while True:
@@ -163,7 +153,7 @@ class World:
                 return "no_robots"
             if time.monotonic() > deadline:
                 return "no_first_plan"
-            if any(e["kind"] == "no_plan" for e in self.ledger.events):
+            if any(e["kind"] == EventKind.NO_PLAN for e in self.ledger.events):
                 return "no_plan"
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
@@ -172,8 +162,8 @@ class World:
             self._pump(0.02)
             self._progress(phase="planning")
         self._settle()
-        self._event("mission_started", plan=self.ledger.newest.to_wire() if self.ledger.newest
-                    else None)
+        newest = self.ledger.newest
+        self._event(EventKind.MISSION_STARTED, plan=newest.to_wire() if newest else None)
         return None
 
     def _settle(self) -> None:
@@ -216,12 +206,12 @@ class World:
             assert plan is not None
             if self.reached_at is None and at_goal(plan, self.t, self.scen.shape):
                 self.reached_at = self.t
-                self._event("goal_reached")
+                self._event(EventKind.GOAL_REACHED)
             self._progress(phase="mission")
             if self.reached_at is not None and self.t >= self.reached_at + self.opts.settle - 1e-9:
                 return "goal"
             if self.t >= limit:
-                self._event("time_limit")
+                self._event(EventKind.TIME_LIMIT)
                 return "time_limit"
 
     def _collect(self) -> None:
@@ -239,7 +229,7 @@ class World:
 
     def _finish(self, reason: str) -> dict[str, Any]:
         """Tell every robot to stop, wait briefly for their byes, write the outputs."""
-        self._event("mission_end", reason=reason)
+        self._event(EventKind.MISSION_END, reason=reason)
         self.intake.ending = True
         for r in self.roster:
             self._send(r, msg.STOP, {"reason": reason})
@@ -291,18 +281,18 @@ class World:
             self.intake.dropped(rid, err.reason.value)
         except Exception:  # a bug must not take the referee down: count it and say where
             self.intake.dropped(rid, "handler_error")
-            traceback.print_exc(file=sys.stderr)
+            log.exception("a message of robot %s", rid)
 
     # ------------------------------------------------------------------------------- faults
 
     def _apply_faults(self) -> None:
         for f in self.truth.due_faults(self.intake.token[1]):
             if not self.intake.members[f.robot].live or len(self.ring()) <= 1:
-                self._event("fault_skipped", robot=f.robot, fault=f.kind, why="not live")
+                self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why="not live")
                 continue
             pid = self._pid_of(f.robot)
             if pid is None:
-                self._event("fault_skipped", robot=f.robot, fault=f.kind, why="pid unknown")
+                self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why="pid unknown")
                 continue
             at = time.monotonic()
             try:

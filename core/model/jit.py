@@ -2,7 +2,7 @@
 
 The planner's inner loops (DIMT of one state pair, the exact ellipse-vs-obstacles test of one
 configuration) run millions of times on arrays of a few elements, where numpy's per-call
-overhead (1–5 µs per ufunc) dominates; numba compiles them to loops. Settings:
+overhead dominates (docs/measured.md, "Planner"); numba compiles them to loops. Settings:
 
 * ``cache=True``: compiled code is kept on disk, so a robot process loads it instead of
   compiling (the launcher imports the kernel modules before it starts the robots, the image

@@ -78,9 +78,9 @@ class RoundPlanner:
     def warm_up(self, iterations: int = 16) -> int:
         """Grow a scratch tree from the start ``x_0`` for ``iterations`` (its own random
         stream; my tree, seed and budget are untouched), so the compiled kernels' first calls
-        and the first rejection-sampling batch are paid before the mission. Without it, a
-        robot's first growth of the mission cost ~3.5 ms of CPU (with it ~2.0 ms; paper map,
-        N = 30), all 30 of them in the same tick window. Returns the iterations grown."""
+        and the first rejection-sampling batch are paid before the mission, not by every robot
+        in the mission's first tick window (docs/measured.md, "CPU per tick"). Returns the
+        iterations grown."""
         sc = self.shape_cfg
         scratch = self._new_tree([self.seed, 2**32 - 1])
         scratch.reset(0.0, sc.start, np.zeros_like(sc.start))

@@ -1,14 +1,8 @@
 """A robot as a member of the planning team (Algorithms 2 and 3), over a transport port.
 
-It ties the pure parts together: the tree and its rounds (:class:`~core.planner.rounds.
-RoundPlanner`), the token (:class:`~core.team.protocol.TokenState`), the bid convergecast
-(:class:`~core.team.convergecast.Convergecast`) and the plan book
-(:class:`~core.team.planbook.PlanBook`), and carries out the actions they return: relay a plan,
-a bid bundle, a winner, an obstacle or a failure; report a plan to the world. Team-wide
-messages arrive by relay: ``τ_new`` is adopted when its id is newer; ``O_new`` extends ``O``;
-``failure`` updates the membership view; bids and winners drive the token. A robot that senses
-an obstacle blocking ``τ`` commits the emergency stop itself. Every message is validated; a bad
-one is dropped and counted by the caller and never changes the plan.
+It ties the pure parts together (rounds, the token, the bid convergecast, the plan book) and
+carries out the actions they return; every message is validated, and a bad one is dropped and
+counted by the caller. The rules are in docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -34,6 +28,7 @@ from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, Token
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
+from core.wire.events import EventKind
 from core.wire.messages import PlanId, PlanLimits
 
 
@@ -106,12 +101,12 @@ class Member:
             self.service(done)  # keep the transport serviced
             if self.clock.now() - last[0] > 1.0:
                 last[0] = self.clock.now()
-                self.event("planning", iterations=done)
+                self.event(EventKind.PLANNING, iterations=done)
 
         plan, iters, wall = first_plan(self.rounds.tree, self.scen, 0.0, progress)
         self.stats.iterations += iters
         if plan is None:
-            self.event("no_plan", iterations=iters, wall=wall)
+            self.event(EventKind.NO_PLAN, iterations=iters, wall=wall)
             return
         self.commit(plan, "first", t_switch=plan.t0, iterations=iters, wall=wall)
 
@@ -184,7 +179,7 @@ class Member:
         cand, why = self.book.take(rnd, self.t, self.scen.world.dt, self.knowledge.checker)
         if cand is None:
             if why != "none":
-                self.event("candidate_dropped", round=rnd, why=why)
+                self.event(EventKind.CANDIDATE_DROPPED, round=rnd, why=why)
             return
         self.commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
 
@@ -197,11 +192,11 @@ class Member:
             return
         if b.stop is None:  # already braking as hard as it can
             pid = self.book.id
-            self.event("estop_blocked", plan=pid.to_wire() if pid else None,
+            self.event(EventKind.ESTOP_BLOCKED, plan=pid.to_wire() if pid else None,
                        collision_at=b.t_hit)
             return
         self.stats.estops += 1
-        self.event("estop", why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
+        self.event(EventKind.ESTOP, why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
         self.commit(b.stop, "estop", t_switch=b.t_switch, why=why)
 
     def commit(self, plan: Plan, reason: str, *, t_switch: float, **info: Any) -> None:
@@ -214,13 +209,14 @@ class Member:
         try:  # what the others will check: a plan they would drop is never committed
             msg.read(msg.PlanMsg, body, self.ctx)
         except WireError as err:
-            self.event("plan_invalid", plan=pid.to_wire(), reason=reason, why=str(err)[:120])
+            self.event(EventKind.PLAN_INVALID, plan=pid.to_wire(), reason=reason,
+                       why=str(err)[:120])
             return
         old = None if self.plan is None else self.rounds.cost(self.plan)
         improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
         self.net.relay(msg.PLAN, body)
         self.stats.commits += 1
-        self.event("plan_committed", plan=pid.to_wire(), author=self.me, cost=plan.cost(),
+        self.event(EventKind.PLAN_COMMITTED, plan=pid.to_wire(), author=self.me, cost=plan.cost(),
                    reason=reason, improvement=improvement, t_switch=t_switch, **info)
         self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason)
 
@@ -233,7 +229,7 @@ class Member:
         self.net.send_world(msg.PLAN_REPORT, report.to_body())
         if self.t is not None and t_switch < self.t - 1e-9:
             self.stats.plans_late += 1
-            self.event("plan_late", plan=pid.to_wire(), late=self.t - t_switch)
+            self.event(EventKind.PLAN_LATE, plan=pid.to_wire(), late=self.t - t_switch)
         if self.rounds.rnd >= 0:  # my tree was rooted on the old τ: restart the round on τ_new
             self.rounds.start(plan, pid, self.rounds.t_round, self.rounds.rnd, self.lead)
         if pid.author != self.me and self.t is not None:
@@ -249,7 +245,7 @@ class Member:
         self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh)).to_body())
         for o in fresh:
             self.stats.obstacles_sensed += 1
-            self.event("obstacle_sensed", obstacle=o.id, relayed=True)
+            self.event(EventKind.OBSTACLE_SENSED, obstacle=o.id, relayed=True)
         if self.plan is not None:
             self.check_blocked("obstacle_sensed", obstacles=[o.id for o in fresh])
 
@@ -272,7 +268,7 @@ class Member:
             fresh = self.rounds.learn(msg.read(msg.ObstaclesMsg, r.body, self.ctx).obs)
             if fresh:
                 self.stats.obstacles_learnt += len(fresh)
-                self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
+                self.event(EventKind.OBSTACLE_LEARNT, obstacles=[o.id for o in fresh], via=r.origin)
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.read(msg.Failure, r.body, self.ctx).robot)
         elif r.kind == msg.BIDS:

@@ -1,23 +1,8 @@
 """Who my two ring neighbours are, and when to change them: the ring's membership, pure.
 
-A :class:`Membership` decides; a :class:`LinkPort` does (subscribe to a robot, unsubscribe, ask
-which incarnations of one robot have a live liveliness token), so the walk, the rewiring and the
-checks run here without Zenoh.
-
-- Start: everyone on the roster is presumed alive (optimistic initial wiring).
-- A neighbour's last token goes (:meth:`Membership.on_token`): walk the roster to the nearest
-  robot that answers a probe, move the links there and record a :class:`RewireEvent`. Both sides
-  of a gap do the same, so they converge on each other. A new neighbour that vanishes while it
-  is being wired is skipped in turn, and the new links are probed again shortly after
-  (:data:`VERIFY_AFTER_S`): a robot that died meanwhile may leave no DELETE.
-- Periodically (:meth:`Membership.housekeep`): a robot of my gaps that answers is wired back in
-  (cause ``"rejoin"``), and with ``missing_grace_s`` a neighbour whose token never showed up in
-  that time is dropped (cause ``"missing"``).
-- An incarnation whose token I saw go is never alive again (a restart is a new incarnation),
-  whatever a lagging router still answers for it.
-
-A neighbour that becomes current after the start, or shows up with a new incarnation, may have
-missed relays: ``on_new_neighbour`` is called for it (anti-entropy is the owner's business).
+A :class:`Membership` decides; a :class:`LinkPort` does (subscribe, unsubscribe, probe a robot's
+liveliness tokens), so the walk and the rewiring run here without Zenoh. The rules are in
+docs/protocol.md ("Failures and rewiring").
 """
 
 from __future__ import annotations
@@ -232,10 +217,8 @@ class Membership:
     # ------------------------------------------------------------------------------ internals
 
     def _probe(self, rid: int) -> set[str]:
-        """Incarnations of ``rid`` whose token answers, not those I saw go (in the ``ring``
-        topology a router that has not yet heard of a death may still answer for the dead
-        robot's token: two robots were seen wired back to a robot SIGKILLed 6 s before, and
-        the survivors' spacing never recovered)."""
+        """Incarnations of ``rid`` whose token answers, not those I saw go (a router that has
+        not heard of a death yet may still answer for it: docs/measured.md, "Failures")."""
         return self.port.probe(rid) - self._gone.get(rid, set())
 
     def _is_alive(self, rid: int) -> bool:

@@ -1,33 +1,9 @@
 """The token protocol of the extended DMA-RRT (Algorithm 2, lines 9–20; Algorithm 3), pure.
 
-One :class:`TokenState` per robot. It holds what the robot believes of the token: the epoch,
-who holds it, and (when it holds it) the bids of the round being decided. It does no I/O: the
-robot feeds it what happened (a round ended, a bid or winner arrived, the ring changed) and
-executes the :class:`Action` values it returns (relay a bid or a winner, commit a plan).
-
-A round, at each boundary ``t_r`` (every ``planner.round`` s of mission time):
-
-1. every robot ends its round with an offer: ``cost(τ*)`` of its improvement, or None. It
-   relays ``bid(epoch, round, base, bid = cost(τ) − cost(τ*), cost = cost(τ*))``, where
-   ``base`` is the id of the committed plan ``τ`` its tree was grown on;
-2. the holder collects the bids of every robot it believes alive (or until a deadline), keeps
-   those grown on its own ``τ`` and picks the cheapest ``τ*`` (ties: the lower robot id); it
-   relays ``winner(epoch, round, w)`` every round, even when ``w`` is itself (the heartbeat of
-   the token) and commits its own ``τ*`` when it is the best;
-3. a winner ``w ≠ holder`` takes the token on ``winner`` and commits its ``τ*`` (the robot
-   checks that it is still valid). The old holder re-sends ``winner`` every ``retry`` s of
-   mission time until it sees that the token moved on (a later round's winner, or a higher
-   epoch), and every bid carries the newest winner its sender saw, so a lost message (even one
-   whose sender then died) does not lose the token.
-
-Regeneration: the token lives in one epoch at a time. When the robot that holds it (as I
-believe) lies in the gap between my ring predecessor and me, it is dead (the ring skipped it),
-and exactly one robot owns that gap: I regenerate the token in a new epoch
-(:func:`next_epoch`: higher than any I saw, and one that only I can create, so two robots that
-each missed the other's regeneration still never share an epoch) and announce it as
-``winner(epoch', round, me)``. Winners, bids and token claims of an older epoch are ignored
-from then on, so there is never more than one token per epoch, and a dead winner (one that
-was announced but never committed) is replaced the same way.
+One :class:`TokenState` per robot holds what it believes of the token (epoch, holder, the bids
+of the round it decides); the robot feeds it what happened and carries out the :class:`Action`
+values it returns. Rounds, winners and epochs: docs/protocol.md ("Winners and the token",
+"Token epochs").
 """
 
 from __future__ import annotations
@@ -38,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from core.team.ring import walk
+from core.wire.events import EventKind
 from core.wire.messages import Bid, PlanId, Winner
 
 
@@ -148,7 +125,7 @@ class TokenState:
         if self._pass is not None and t >= self._pass.next_retry:
             self._pass.next_retry = t + self.retry
             out.append(SendWinner(self._pass.winner))
-            out.append(Event("token_resent", {"winner": self._pass.winner.winner,
+            out.append(Event(EventKind.TOKEN_RESENT, {"winner": self._pass.winner.winner,
                                               "epoch": self._pass.winner.epoch}))
         if not self.has_token:
             if base is not None:
@@ -211,7 +188,7 @@ class TokenState:
         winner = min(bids, key=lambda r: (bids[r], r)) if bids else self.me
         w = Winner(col.epoch, col.round, winner)
         self.last = max(self.last, (col.epoch, col.round))
-        out: list[Action] = [SendWinner(w), Event("round", {
+        out: list[Action] = [SendWinner(w), Event(EventKind.ROUND, {
             "round": col.round, "epoch": col.epoch, "bids": len(bids),
             "answers": len(col.offers) - 1, "expected": len(col.expected),
             "winner": winner, "cost": bids.get(winner), "timed_out": force})]
@@ -221,7 +198,7 @@ class TokenState:
             return out
         self.holder = winner
         self._pass = _Pass(w, -math.inf)
-        out.append(Event("token_passed", {"to": winner, "epoch": col.epoch,
+        out.append(Event(EventKind.TOKEN_PASSED, {"to": winner, "epoch": col.epoch,
                                           "round": col.round}))
         return out
 
@@ -253,11 +230,11 @@ class TokenState:
         self.holder = w.winner
         if w.winner == self.me and not was_mine:
             self._taken.add(key)
-            out.append(Event("token_taken", {"epoch": w.epoch, "round": w.round}))
+            out.append(Event(EventKind.TOKEN_TAKEN, {"epoch": w.epoch, "round": w.round}))
             out.append(Commit(w.round))
         elif was_mine and w.winner != self.me:
             self._collect = None  # a newer epoch took the token from me
-            out.append(Event("token_yielded", {"to": w.winner, "epoch": w.epoch}))
+            out.append(Event(EventKind.TOKEN_YIELDED, {"to": w.winner, "epoch": w.epoch}))
         if self._ring_known and w.winner != self.me:  # passed to a robot the ring skipped?
             out += self.check_ring(self._prev, rnd=max(self._rnd, w.round))
         return out
@@ -281,8 +258,8 @@ class TokenState:
         self._pass = None
         w = Winner(self.epoch, self._rnd, self.me)
         self.last = max(self.last, (self.epoch, self._rnd))
-        return [SendWinner(w), Event("token_regenerated", {"epoch": self.epoch, "lost": lost,
-                                                           "round": self._rnd})]
+        return [SendWinner(w), Event(EventKind.TOKEN_REGENERATED,
+                                     {"epoch": self.epoch, "lost": lost, "round": self._rnd})]
 
 
 def next_epoch(epoch: int, slot: int, n: int) -> int:

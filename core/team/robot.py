@@ -1,28 +1,15 @@
 """One robot's decision loop, pure of I/O: a loop body over what a poll of its transport brings.
 
-The robot knows the scenario as the team does (known obstacles only), its own noisy position
-(from the world, every tick) and what its two ring neighbours publish. Per tick ``k`` at
-mission time ``t``:
-
-1. take the world's tick: the noisy position ``p̂_i`` and the obstacles in sensing range; an
-   obstacle it did not know is learnt and relayed as ``O_new`` (Algorithm 2, line 7);
-2. at a round boundary, end the round (the token holder commits its ``τ*`` if it is cheaper:
-   line 10) and re-root the tree at ``τ.next_node()`` (line 21);
-3. publish its state ``φ_i`` (its angle around ``τ(t)``) and its plan id to its neighbours;
-4. read its neighbours' ``φ_{i−1}, φ_{i+1}``, run the controller (Eq. 8–10) and answer the
-   world with the velocity command ``w_i``;
-5. until the next tick, grow its DIMT-RRT tree.
-
-When and how long it waits, and when the tree grows, is the clock's
-(:mod:`core.team.clock`); the planning team work is the :class:`~core.team.member.Member`'s.
-Switch times: a plan committed at mission time ``t`` takes effect at ``t_switch >= t + lead``.
+Per tick it takes the world's tick (sensing), ends a round at a boundary, publishes its state,
+answers with its command once its neighbours' states are in, and grows its tree until the next
+tick (docs/protocol.md, "A tick"); when to wait is the clock's (:mod:`core.team.clock`), the
+team's planning the :class:`~core.team.member.Member`'s.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
-import traceback
 from typing import Any
 
 import numpy as np
@@ -36,6 +23,9 @@ from core.team.neighbourhood import Neighbourhood, angles
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, Message, WireError
+from core.wire.events import EventKind
+
+log = logging.getLogger(__name__)
 
 HELLO_PERIOD = 0.2  # s, until the first tick
 REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still waits for it
@@ -155,7 +145,7 @@ class RobotCore:
                 self.stats.rejected[args[0].kind] += 1
         except Exception:  # a bug must not take the robot down: count it and say where
             self.net.drops.add("handler_error")
-            traceback.print_exc(file=sys.stderr)
+            log.exception("a handler failed (%s)", getattr(fn, "__name__", fn))
 
     def _republish(self) -> None:
         if self._state is not None:
@@ -257,7 +247,7 @@ class RobotCore:
         self.nbh.timed_out(waiting, latest)
         self.stats.nb_timeouts += len(waiting)
         if waiting and c.lockstep:  # (in realtime nobody waits: not worth an event)
-            self.event("nb_timeout", robots=waiting, k=tick.k)
+            self.event(EventKind.NB_TIMEOUT, robots=waiting, k=tick.k)
         angle = angles(latest)
         prev, nxt = self.net.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
@@ -309,7 +299,7 @@ class RobotCore:
         and once more when it shows it is wired to me, gets it there.
         """
         self._republish()
-        self.event("rewire", robot=ev.robot, cause=ev.cause, old=list(ev.old),
+        self.event(EventKind.REWIRE, robot=ev.robot, cause=ev.cause, old=list(ev.old),
                    new=list(ev.new), seen_at=ev.seen_at, done_at=ev.done_at,
                    latency=ev.latency)
         self.nbh.forget(ev.robot)

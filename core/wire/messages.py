@@ -1,23 +1,10 @@
-"""The messages of a distributed run: one struct per message, the table of kinds, the typed reader.
+"""The messages of a distributed run: the table of kinds per channel and the typed reader.
 
-Each message is one :mod:`core.wire.codec` envelope (msgpack, version, kind, sender, seq, body)
-whose body is the struct its kind names in a table: :data:`TO_ROBOT` (the world to robot ``i``
-on ``world/to/<i>``, sender :data:`WORLD`), :data:`TO_WORLD` (robot ``i`` to the world on
-``world/from/<i>``) and :data:`RELAYS` (team-wide relays, ``RingNode.relay(kind, body)``; the
-bids go by convergecast, ``RingNode.tell``). A robot's per-tick :class:`State` travels to its two
-neighbours inside the ring's state header. The structs are declared in
-:mod:`core.wire.world_msgs` and :mod:`core.wire.team_msgs`, their field types in
-:mod:`core.wire.fields`.
-
-Reading a body is two passes: the struct's types and ranges (msgspec), then ``validate(ctx)``
-against the run (roster, plan limits, digests). Either raises
-:class:`~core.wire.codec.WireError`; the receiver then drops the message and counts it, so a bad
-message never crashes a process and never changes a plan. The format lives in the core, below
-both processes, so the world reads it without importing robot code.
-
-``PlanId = [epoch, seq, author]``, ordered lexicographically: the epoch rises when the token is
-regenerated, ``seq`` with every commit in an epoch, and the author breaks ties. An obstacle is
-``{"id": int, "circle": [x, y, r]}`` or ``{"id": int, "polygon": [[x, y], ...]}``.
+The structs are declared in :mod:`core.wire.world_msgs` and :mod:`core.wire.team_msgs`, their
+field types in :mod:`core.wire.fields`. Reading is two passes (types and ranges, then
+``validate(ctx)`` against the run); either raises :class:`~core.wire.codec.WireError`, and the
+receiver drops and counts the message. The format is told in docs/protocol.md ("The wire",
+"Messages").
 """
 
 from __future__ import annotations
