@@ -130,10 +130,11 @@ class RobotTeam:
     # ------------------------------------------------------------------ scheduling
 
     def _answered(self) -> bool:
-        """The world's lockstep clock: every live robot answered tick k, and no tick at or
-        after τ_new's switch time until every live robot holds it."""
+        """The world's lockstep clock: every live robot answered tick k, knows every sensed
+        obstacle and holds the newest plan."""
         ledger = self.intake.ledger
-        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False)
+        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False,
+                               self.intake.sightings)
         for kind, fields in self.clock.take_events():
             self.record({"kind": kind, **fields})
         return wait is None

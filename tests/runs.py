@@ -44,7 +44,8 @@ class Run:
 
     def no_timeouts(self) -> None:
         kinds = {e["kind"] for e in self.summary["events"]}
-        assert not kinds & {EventKind.TICK_DEADLINE, EventKind.PLAN_BARRIER_TIMEOUT}, kinds
+        assert not kinds & {EventKind.TICK_DEADLINE, EventKind.PLAN_BARRIER_TIMEOUT,
+                            EventKind.OBSTACLE_GATE_TIMEOUT}, kinds
         slow = [e for e in self.summary["events"] if e["kind"] == EventKind.NB_TIMEOUT]
         assert all(a is None or a["stats"]["nb_timeouts"] == 0
                    for a in self.summary["agents"].values()), slow[:10]

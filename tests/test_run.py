@@ -87,7 +87,8 @@ def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
 # Events the robots decide (not the transport's or the world's own), with every field but the
 # wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
 DECIDED = {EventKind.PLAN_COMMITTED, EventKind.ESTOP, EventKind.ESTOP_BLOCKED,
-           EventKind.OBSTACLE_SENSED, EventKind.CANDIDATE_DROPPED, EventKind.ROUND,
+           EventKind.OBSTACLE_SENSED, EventKind.OBSTACLE_LEARNT, EventKind.CANDIDATE_DROPPED,
+           EventKind.ROUND,
            EventKind.TOKEN_PASSED, EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED,
            EventKind.TOKEN_YIELDED}
 WALL_FIELDS = {"wall", "iterations", "after_end"}
@@ -235,6 +236,39 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     assert_same_as_sim(run, sim, sim_metrics)
     assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
     assert any(e["kind"] == EventKind.OBSTACLE_SENSED for e in sim["events"])
+
+
+BOUNDARY = ROOT / "tests" / "boundary.toml"  # the wall first sensed on a round's boundary tick
+BOUNDARY_LIMIT = 12.0  # s: the e-stop (t = 9 s) and the rounds after it
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("kill", [None, 1])
+def test_sensing_on_a_round_boundary_run_equals_sim(runner: Runner, tmp_path: Path,
+                                                    kill: int | None) -> None:
+    """The wall is sensed on a round-boundary tick and the e-stop goes out during it (with a
+    robot killed at that tick, or not): whether another robot learns them before or after it
+    ends its round no longer depends on timing (relays tagged with their tick, the world's
+    obstacle and plan gates), so the run decides as the sim."""
+    scen = dataclasses.replace(load(BOUNDARY), time_limit=BOUNDARY_LIMIT)
+    t_sense = 9.0
+    assert (t_sense / scen.planner.round).is_integer()
+    faults = () if kill is None else (Fault(t_sense, kill),)
+    args = ["--time-limit", str(BOUNDARY_LIMIT)]
+    run = runner.run(*args, *(["--kill", f"{kill}@{t_sense}"] if faults else []),
+                     config=BOUNDARY, timeout=250)
+    assert run.rc == 1, run.stderr[-3000:]  # (the time limit)
+    run.no_timeouts()
+    sim, sim_metrics = sim_of(tmp_path, faults, scen=scen)
+    assert_same_as_sim(run, sim, sim_metrics)
+    sensed = [e for e in sim["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
+    learnt = [e for e in sim["events"] if e["kind"] == EventKind.OBSTACLE_LEARNT]
+    assert [e["t"] for e in sensed] == [t_sense] and sim["estops"] == 1
+    assert len(learnt) == scen.team.robots - 1 - len(faults)  # every other live robot
+    assert all(e["t"] == t_sense for e in learnt)  # before the next tick, after their rounds'
+    rounds = [e for e in run.summary["events"]
+              if e["kind"] == EventKind.ROUND and e["t"] == t_sense]
+    assert rounds  # the boundary tick ended a round
 
 
 def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:

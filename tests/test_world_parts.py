@@ -246,9 +246,11 @@ def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
     assert B in a.unreported and a.newest_named(ROSTER, led.newest) == A
 
 
-def test_plan_gate_holds_the_tick_at_the_switch_until_every_robot_holds_it() -> None:
+def test_plan_gate_holds_the_next_tick_until_every_robot_holds_the_plan() -> None:
+    """Whatever the plan's switch time (the next tick's, later, or past)."""
     dt, t = 0.05, 0.2
-    for t_switch, gated in ((t + 2 * dt, False), (t + dt, True), (t - 1.0, True)):
+    for t_switch, gated in ((t + 2 * dt, True), (t + 1.0, True), (t + dt, True),
+                            (t - 1.0, True)):
         clock, a, led = lockstep(t=t)
         answer_all(a, 4, A)
         report(led, 3, B, t_switch)

@@ -1,10 +1,11 @@
 """How the world gathers a tick's answers: one strategy object per clock.
 
 ``lockstep`` waits until every live robot answered tick ``k`` (or ``tick_deadline`` passes, so
-a dead or frozen robot never stalls it) and, before a tick at or after a new plan's switch
-time, until every live robot holds that plan (the plan gate). ``realtime`` ticks every ``dt``
-of wall time and counts the robots that fall behind; it sleeps through the tick and takes the
-answers at its end, not one wake-up per answer.
+a dead or frozen robot never stalls it), then until every live robot knows every obstacle
+sensed so far (the obstacle gate) and holds the newest plan (the plan gate): what a robot sent
+while taking tick ``k`` has reached every robot before tick ``k + 1``, as in the sim.
+``realtime`` ticks every ``dt`` of wall time and counts the robots that fall behind; it sleeps
+through the tick and takes the answers at its end, not one wake-up per answer.
 
 Pure state: given what has arrived (:class:`~world.answers.Answers`, the ledger's plans) and
 the wall time, :meth:`Clock.next` says how long to wait and whether to handle arrivals while
@@ -21,6 +22,7 @@ from core.wire.events import EventKind
 from core.wire.messages import PlanId
 from world.answers import Answers
 from world.ledger import Ledger, PlanRecord
+from world.sightings import Sightings
 
 BEHIND_STREAK = 3  # realtime: consecutive late ticks before a robot is reported behind
 POLL = 0.05  # wall s: the longest single wait, so a stop request is seen soon
@@ -60,7 +62,7 @@ class Clock(ABC):
 
     @abstractmethod
     def next(self, ring: list[int], answers: Answers, ledger: Ledger, now: float,
-             stopped: bool) -> Wait | None:
+             stopped: bool, sightings: Sightings | None = None) -> Wait | None:
         """What the tick still waits for, given what arrived; None when it is complete."""
 
     def settle(self, rec: PlanRecord | None, round_s: float) -> float:
@@ -85,7 +87,8 @@ class Clock(ABC):
 
 
 class Lockstep(Clock):
-    """Every answer (up to ``tick_deadline``), then the plan gate, within the same deadline."""
+    """Every answer (up to ``tick_deadline``), then the obstacle and the plan gates, within the
+    same deadline."""
 
     def __init__(self, roster: list[int], dt: float, tick_deadline: float) -> None:
         super().__init__(roster, dt)
@@ -101,7 +104,7 @@ class Lockstep(Clock):
         self._newest = None
 
     def next(self, ring: list[int], answers: Answers, ledger: Ledger, now: float,
-             stopped: bool) -> Wait | None:
+             stopped: bool, sightings: Sightings | None = None) -> Wait | None:
         wait = Wait(min(POLL, max(0.0, self._deadline - now)))
         over = now >= self._deadline
         if self._phase == "answers":
@@ -111,10 +114,27 @@ class Lockstep(Clock):
             self._note_late(waiting)
             if waiting:
                 self._event(EventKind.TICK_DEADLINE, robots=waiting)
+            self._phase = "obstacles"
+        if self._phase == "obstacles":
+            if self._unaware(ring, sightings, over or stopped):
+                return wait
             self._phase = "reported"
         if self._phase == "reported":
             return self._reported(ring, answers, ledger, over, stopped, wait)
         return self._held(ring, answers, over or stopped, wait)
+
+    def _unaware(self, ring: list[int], sightings: Sightings | None, over: bool) -> bool:
+        """Whether to wait for a robot that does not know an obstacle sensed at tick ``<= k``
+        yet (the robots sense in their tick and learn by relay after it, so without the gate
+        whether a robot learns it before its next tick would depend on timing)."""
+        unaware = {} if sightings is None else sightings.unaware(ring)
+        if not unaware:
+            return False
+        if not over:
+            return True
+        self._event(EventKind.OBSTACLE_GATE_TIMEOUT, robots=sorted(unaware),
+                    obstacles=sorted({o for ids in unaware.values() for o in ids}))
+        return False
 
     def _reported(self, ring: list[int], answers: Answers, ledger: Ledger, over: bool,
                   stopped: bool, wait: Wait) -> Wait | None:
@@ -130,13 +150,12 @@ class Lockstep(Clock):
             answers.unreported.add(newest)  # never reported (dropped as invalid?): once
             self._event(EventKind.PLAN_UNREPORTED, plan=newest.to_wire())
             return None
-        if rec.t_switch > self.t + self.dt + 1e-9:
-            return None
         self._newest, self._phase = newest, "held"
         return self._held(ring, answers, over or stopped, wait)
 
     def _held(self, ring: list[int], answers: Answers, over: bool, wait: Wait) -> Wait | None:
-        """No tick at or after τ_new's switch time until every live robot holds it."""
+        """No tick until every live robot holds τ_new (whatever its switch time: a robot that
+        adopted it a tick later than the others would grow another tree)."""
         assert self._newest is not None
         behind = answers.behind(ring, self._newest)
         if not behind:
@@ -165,7 +184,7 @@ class Realtime(Clock):
             self.overruns += 1
 
     def next(self, ring: list[int], answers: Answers, ledger: Ledger, now: float,
-             stopped: bool) -> Wait | None:
+             stopped: bool, sightings: Sightings | None = None) -> Wait | None:
         left = self._end - now
         if left > 0 and not stopped:
             return Wait(min(left, POLL), listen=False)

@@ -23,6 +23,7 @@ from core.wire.messages import PlanLimits
 from world.answers import Answers
 from world.ledger import Ledger
 from world.membership import Membership
+from world.sightings import Sightings
 
 MAX_EVENTS_PER_ROBOT = 5000
 FAILED = {"kill": EventKind.ROBOT_KILLED, "freeze": EventKind.ROBOT_FROZEN,
@@ -46,6 +47,7 @@ class Intake:
         self.members = Membership(roster)
         self.answers = Answers(roster)
         self.ledger = Ledger()
+        self.sightings = Sightings()  # who knows which sensed obstacle
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
         self.ending = False  # robots leaving from now on are not failures
@@ -132,6 +134,7 @@ class Intake:
             msg.read(msg.Rewire, ev, msg.Ctx(self.roster))
             self.ledger.rewire(rid, ev)
         self._track_token(ev)
+        self.sightings.event(rid, ev)
         return [Note(ev, own=False)]
 
     def _track_token(self, ev: dict[str, Any]) -> None:

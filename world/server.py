@@ -219,7 +219,7 @@ class World:
         clock, answers = self.clock, self.intake.answers
         clock.begin(self.k, self.t, time.monotonic())
         while (w := clock.next(self.ring(), answers, self.ledger, time.monotonic(),
-                               self.terminate)) is not None:
+                               self.terminate, self.intake.sightings)) is not None:
             self._clock_events()
             if w.listen:
                 self._pump(w.seconds)

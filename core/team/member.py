@@ -72,6 +72,8 @@ class Member:
         self.cast = Convergecast(self.me, self.roster)
         self.failed: set[int] = set()
         self.t: float | None = None  # mission time of the last tick
+        self.k = -1  # the last tick taken
+        self._held: list[tuple[Any, msg.PlanMsg | msg.ObstaclesMsg]] = []  # tagged after k
         self.started = False
         self.on_announced: Callable[[], None] | None = None  # (fault injection: I won)
         self.service: Callable[[int], None] = lambda _done: None  # during a long first plan
@@ -205,7 +207,7 @@ class Member:
         if reason not in msg.PLAN_REASONS:
             raise ValueError(f"reason {reason!r}")
         body = msg.PlanMsg(pid, plan.digest(), self.book.id, float(t_switch), plan.cost(),
-                           reason, plan).to_body()
+                           reason, plan, self.k).to_body()
         try:  # what the others will check: a plan they would drop is never committed
             msg.read(msg.PlanMsg, body, self.ctx)
         except WireError as err:
@@ -242,7 +244,7 @@ class Member:
         fresh = self.rounds.learn(obs)
         if not fresh:
             return
-        self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh)).to_body())
+        self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh), self.k).to_body())
         for o in fresh:
             self.stats.obstacles_sensed += 1
             self.event(EventKind.OBSTACLE_SENSED, obstacle=o.id, relayed=True)
@@ -259,16 +261,13 @@ class Member:
     # ------------------------------------------------------------------ relays
 
     def on_relay(self, r: Any) -> None:
-        if r.kind == msg.PLAN:
-            pm = msg.read(msg.PlanMsg, r.body, self.ctx)
-            if self.book.newer(pm.id):
-                self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
-                            reason=pm.reason)
-        elif r.kind == msg.OBSTACLES:
-            fresh = self.rounds.learn(msg.read(msg.ObstaclesMsg, r.body, self.ctx).obs)
-            if fresh:
-                self.stats.obstacles_learnt += len(fresh)
-                self.event(EventKind.OBSTACLE_LEARNT, obstacles=[o.id for o in fresh], via=r.origin)
+        if r.kind in (msg.PLAN, msg.OBSTACLES):
+            body = msg.read(msg.RELAYS[r.kind], r.body, self.ctx)
+            assert isinstance(body, msg.PlanMsg | msg.ObstaclesMsg)
+            if self.clock.lockstep and body.k > self.k:
+                self._held.append((r, body))  # (the sender took tick k before I did)
+            else:
+                self._apply(r, body)
         elif r.kind == msg.FAILURE:
             self.failed.add(msg.read(msg.Failure, r.body, self.ctx).robot)
         elif r.kind == msg.BIDS:
@@ -284,6 +283,27 @@ class Member:
             self.do(self.proto.on_winner(w))  # (it re-checks my ring gap for a dead holder)
         else:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
+
+    def took_tick(self) -> None:
+        """My tick ``k`` is taken: the relays tagged ``<= k`` that waited for it, in order.
+
+        In the sim every robot takes tick ``k`` before any relay sent while taking it reaches
+        it; holding them here makes a lockstep run obey the same rule whatever the timing."""
+        due = [(r, b) for r, b in self._held if b.k <= self.k]
+        self._held = [(r, b) for r, b in self._held if b.k > self.k]
+        for r, b in due:
+            self._apply(r, b)
+
+    def _apply(self, r: Any, body: msg.PlanMsg | msg.ObstaclesMsg) -> None:
+        if isinstance(body, msg.PlanMsg):
+            if self.book.newer(body.id):
+                self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
+                            reason=body.reason)
+            return
+        fresh = self.rounds.learn(body.obs)
+        if fresh:
+            self.stats.obstacles_learnt += len(fresh)
+            self.event(EventKind.OBSTACLE_LEARNT, obstacles=[o.id for o in fresh], via=r.origin)
 
     def _on_bids(self, r: Any) -> None:
         """A bundle from the neighbour behind me: every bid in it is for the holder and for

@@ -134,6 +134,7 @@ class RobotCore:
             newest = max(ticks, key=lambda tk: tk.k)
             self.stats.skipped_ticks += len(ticks) - 1
             self._guarded(self._on_tick, newest)
+            self._guarded(self.team.took_tick)  # (lockstep: the relays that waited for it)
 
     def _guarded(self, fn: Any, *args: Any) -> None:
         """Run a message handler: a bad message is dropped and counted, never raised."""
@@ -204,7 +205,7 @@ class RobotCore:
         self._due_round()  # (realtime: my state of the last tick, if its window did not open)
         c, team = self.clock, self.team
         self.ticking = True
-        self._last_k, team.t = tick.k, tick.t
+        self._last_k, team.t, team.k = tick.k, tick.t, tick.k
         self.last_tick_wall = c.now()
         self.stats.ticks += 1
         c.observe(tick.k, tick.late, self.last_tick_wall)

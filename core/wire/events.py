@@ -27,6 +27,7 @@ class EventKind(StrEnum):
     PLAN_EVERYWHERE = "plan_everywhere"  # every live robot reported holding a committed plan
     PLAN_UNREPORTED = "plan_unreported"  # lockstep: a plan robots follow was never reported
     PLAN_BARRIER_TIMEOUT = "plan_barrier_timeout"  # lockstep: gave up waiting for a plan's spread
+    OBSTACLE_GATE_TIMEOUT = "obstacle_gate_timeout"  # lockstep: gave up on an O_new's spread
     FAULT_SKIPPED = "fault_skipped"  # a scripted fault could not be applied (why)
     ROBOT_KILLED = "robot_killed"  # the world SIGKILLed a robot (a scripted fault)
     ROBOT_FROZEN = "robot_frozen"  # the world SIGSTOPped a robot (a scripted fault)

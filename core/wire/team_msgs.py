@@ -52,7 +52,8 @@ class State(Body, frozen=True):
 
 class PlanMsg(Body, frozen=True):
     """τ_new: it equals ``base`` before ``t_switch``; a robot adopts it only if ``id`` is newer
-    than its own."""
+    than its own. ``k``: the tick it was committed in (-1: before the mission); a lockstep
+    robot applies it only once it took its own tick ``k``."""
 
     KIND = "plan"
     id: PlanId
@@ -62,6 +63,7 @@ class PlanMsg(Body, frozen=True):
     cost: Finite
     reason: PlanReason
     plan: PlanField
+    k: CountOrUnset = -1
 
     def __post_init__(self) -> None:
         set_plan(self, "plan")
@@ -138,10 +140,12 @@ class BidBundle(Body, frozen=True):
 
 
 class ObstaclesMsg(Body, frozen=True):
-    """O_new: obstacles a robot sensed that the team did not know."""
+    """O_new: obstacles a robot sensed that the team did not know, in its tick ``k`` (applied
+    as a :class:`PlanMsg` tagged ``k`` is)."""
 
     KIND = "obstacles"
     obs: Obstacles
+    k: CountOrUnset = -1
 
     def __post_init__(self) -> None:
         set_obstacles(self, "obs")
