@@ -8,15 +8,21 @@ import math
 import pytest
 
 from core.model.config import load
+from core.model.mission import team_view
 from core.model.trajectory import Plan
 from core.planner.rounds import Candidate
 from core.team.clock import Lockstep, Realtime, RobotConfig, VirtualTime, make_clock
 from core.team.convergecast import Convergecast, TellBids
+from core.team.member import Member, RobotStats
 from core.team.memnet import MemNet
 from core.team.planbook import PlanBook
+from core.wire import messages as msg
+from core.wire.events import EventKind
 from core.wire.messages import PlanId, State
+from core.wire.relay import RelayMessage
 
 SMALL = load("configs/small.toml")
+ESTOP = load("configs/estop.toml")
 R7 = list(range(7))
 
 
@@ -172,3 +178,43 @@ def test_memnet_relays_to_everyone_tells_a_neighbour_and_rewires_on_a_kill() -> 
     assert (ev.old, ev.new) == ((1, 3), (0, 3))
     assert nodes[3].poll().rewires == [] and nodes[0].gap() == [1]
     assert not math.isnan(net.time())
+
+
+# ---------------------------------------------------------------------- relays and ticks
+
+
+def _member(clock: str) -> tuple[Member, list[tuple[str, dict]]]:
+    events: list[tuple[str, dict]] = []
+    net = MemNet(list(range(5)))
+    view = team_view(ESTOP)  # (what a robot knows: the known obstacles)
+    m = Member(view, net.nodes[1], make_clock(view, RobotConfig(clock=clock), VirtualTime()),
+               seed=ESTOP.seed, planner_seed=0, stats=RobotStats(),
+               event=lambda kind, **f: events.append((kind, f)))
+    return m, events
+
+
+def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k() -> None:
+    """The sim's rule, in a run whatever the timing: every robot takes tick k before a relay
+    sent while taking it reaches it."""
+    (wall,) = [o for o in ESTOP.world.obstacles if not o.known]
+    sensed = msg.ObstaclesMsg((wall,), 9).to_body()
+    learnt = [(EventKind.OBSTACLE_LEARNT, {"obstacles": [wall.id], "via": 3})]
+    m, events = _member("lockstep")
+    m.k = 8
+    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    assert events == [] and wall.id not in {o.id for o in m.knowledge.obstacles}
+    m.took_tick()  # (still tick 8)
+    assert events == []
+    m.k = 9
+    m.took_tick()
+    assert events == learnt
+    m.took_tick()
+    assert events == learnt  # (applied once)
+    m, events = _member("lockstep")  # a relay of a tick I took already: at once
+    m.k = 10
+    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    assert events == learnt
+    m, events = _member("realtime")  # realtime: as it comes
+    m.k = 8
+    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    assert events == learnt

@@ -26,6 +26,7 @@ from world.intake import MAX_EVENTS_PER_ROBOT, Intake
 from world.ledger import Ledger
 from world.membership import Membership
 from world.sensing import SENSE_REFRESH, SenseFeed
+from world.sightings import Sightings
 from world.truth import WorldSim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -272,6 +273,56 @@ def test_plan_gate_holds_the_next_tick_until_every_robot_holds_the_plan() -> Non
         a.holds(r, B)
     assert clock.next(ROSTER, a, led, now=100.1, stopped=False) is None
     assert clock.take_events() == []
+
+
+def test_sightings_know_who_knows_each_sensed_obstacle() -> None:
+    s = Sightings()
+    assert s.unaware(ROSTER) == {}
+    s.event(3, {"kind": EventKind.OBSTACLE_SENSED, "t": 9.0, "obstacle": 2, "relayed": True})
+    assert s.unaware(ROSTER) == {0: [2], 1: [2], 2: [2], 4: [2]}
+    s.event(0, {"kind": EventKind.OBSTACLE_LEARNT, "t": 9.0, "obstacles": [2, 5], "via": 3})
+    s.event(1, {"kind": EventKind.OBSTACLE_LEARNT, "t": 9.0, "obstacles": "2"})  # (malformed)
+    s.event(2, {"kind": EventKind.ROUND, "t": 9.0, "obstacles": [2]})  # (another kind)
+    s.event(4, {"kind": EventKind.OBSTACLE_SENSED, "t": 9.0, "obstacle": 2})  # (itself)
+    assert s.unaware(ROSTER) == {1: [2], 2: [2]}
+    assert s.sensed == {2}  # (learning 5 from a relay says nothing of who sensed it)
+    assert s.unaware([0, 3, 4]) == {}
+
+
+def test_obstacle_gate_holds_the_next_tick_until_every_live_robot_knows_it() -> None:
+    clock, a, led = lockstep()
+    answer_all(a, 4, None)
+    s = Sightings()
+    assert clock.next(ROSTER, a, led, now=100.1, stopped=False, sightings=s) is None
+    clock.begin(5, 0.25, now=100.2)
+    answer_all(a, 5, None)
+    s.event(3, {"kind": EventKind.OBSTACLE_SENSED, "t": 0.25, "obstacle": 7})
+    assert clock.next(ROSTER, a, led, now=100.2, stopped=False, sightings=s) == Wait(0.05)
+    for r in (0, 1, 2):
+        s.event(r, {"kind": EventKind.OBSTACLE_LEARNT, "t": 0.25, "obstacles": [7]})
+    assert clock.next(ROSTER, a, led, now=100.3, stopped=False, sightings=s) == Wait(0.05)
+    assert clock.next([0, 1, 2, 3], a, led, now=100.3, stopped=False, sightings=s) is None
+    clock.begin(6, 0.3, now=100.4)  # robot 4 is back in the ring and still does not know
+    answer_all(a, 6, None)
+    assert clock.next(ROSTER, a, led, now=101.5, stopped=False, sightings=s) is None
+    assert clock.take_events() == [(EventKind.OBSTACLE_GATE_TIMEOUT,
+                                    {"robots": [4], "obstacles": [7]})]
+    realtime = clock_of("realtime", ROSTER, 0.05, 1.0)
+    realtime.start(100.0)
+    realtime.begin(0, 0.0, now=100.0)
+    answer_all(a, 0, None)
+    waits = [realtime.next(ROSTER, a, led, now=100.06, stopped=False, sightings=s)
+             for _ in range(2)]  # (realtime: one drain of the arrivals, then on: no gate)
+    assert waits[-1] is None and realtime.take_events() == []
+
+
+def test_intake_feeds_the_sightings_from_the_robots_events() -> None:
+    it = Intake(SMALL, ROSTER, holder=0)
+    it.handle(3, message(msg.EVENT, event(EventKind.OBSTACLE_SENSED, 1.0, obstacle=4), 3),
+              k=20, t=1.0, now=0.0)
+    it.handle(1, message(msg.EVENT, event(EventKind.OBSTACLE_LEARNT, 1.0, obstacles=[4]), 1),
+              k=20, t=1.0, now=0.0)
+    assert it.sightings.unaware(it.ring()) == {0: [4], 2: [4], 4: [4]}
 
 
 def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
