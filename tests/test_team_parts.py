@@ -13,10 +13,11 @@ from core.model.trajectory import Plan
 from core.planner.rounds import Candidate
 from core.team.clock import Lockstep, Realtime, RobotConfig, VirtualTime, make_clock
 from core.team.convergecast import Convergecast, TellBids
-from core.team.member import Member, RobotStats
+from core.team.member import MAX_HELD, Member, RobotStats
 from core.team.memnet import MemNet
 from core.team.planbook import PlanBook
 from core.wire import messages as msg
+from core.wire.codec import DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId, State
 from core.wire.relay import RelayMessage
@@ -218,3 +219,19 @@ def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k()
     m.k = 8
     m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
     assert events == learnt
+
+
+def test_relays_held_for_ticks_to_come_are_bounded() -> None:
+    """A relay tagged with a tick far ahead (none comes in a lockstep run) is held, never
+    applied, and past a bound dropped with a reason: it never grows without end."""
+    (wall,) = [o for o in ESTOP.world.obstacles if not o.known]
+    m, events = _member("lockstep")
+    for i in range(MAX_HELD):
+        body = msg.ObstaclesMsg((wall,), 10**9 + i).to_body()
+        m.on_relay(RelayMessage(3, "i", i, 2, msg.OBSTACLES, body, via=2))
+    with pytest.raises(WireError) as err:
+        m.on_relay(RelayMessage(3, "i", 99, 2, msg.OBSTACLES, body, via=2))
+    assert err.value.reason == DropReason.QUEUE_FULL
+    m.k = 5
+    m.took_tick()
+    assert events == [] and len(m._held) == MAX_HELD

@@ -31,6 +31,8 @@ from core.wire.codec import DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId, PlanLimits
 
+MAX_HELD = 64  # relays held for a tick of mine still to come
+
 
 @dataclass
 class RobotStats:
@@ -265,6 +267,8 @@ class Member:
             body = msg.read(msg.RELAYS[r.kind], r.body, self.ctx)
             assert isinstance(body, msg.PlanMsg | msg.ObstaclesMsg)
             if self.clock.lockstep and body.k > self.k:
+                if len(self._held) >= MAX_HELD:  # (no lockstep robot runs that far ahead)
+                    raise WireError(DropReason.QUEUE_FULL, f"relay of tick {body.k}")
                 self._held.append((r, body))  # (the sender took tick k before I did)
             else:
                 self._apply(r, body)
