@@ -36,7 +36,7 @@ from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
 from runtime.manifest import settings_from
 from runtime.options import AgentSettings
-from runtime.session import quiet_gc
+from runtime.session import quiet_gc, security
 from viz.setup import agent_viz
 
 log = logging.getLogger("agent")
@@ -108,9 +108,15 @@ def main(argv: list[str] | None = None) -> int:
     seed = scen.seed if st.seed is None else st.seed
     planner_seed = mission_draws(scen, seed).planner_seed
     cfg = robot_config(st)
-    conf = zenoh_config(listen=st.listen or ["tcp/127.0.0.1:0"], connect=st.connect,
+    try:
+        secured = security(st, len(roster))
+    except ValueError as e:
+        log.error("%s", e)
+        return 2
+    conf = zenoh_config(listen=st.listen or [f"{'tls' if secured else 'tcp'}/127.0.0.1:0"],
+                        connect=st.connect,
                         multicast=st.multicast, lease_ms=st.lease_ms,
-                        config_file=st.zenoh_config, mode=st.zenoh_mode)
+                        config_file=st.zenoh_config, mode=st.zenoh_mode, **secured)
     out = Path(st.out)
     quiet_gc()
     viz = agent_viz(scen, st.run_id, st.id, rrd=st.rrd, url=st.rerun_url)

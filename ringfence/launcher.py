@@ -5,10 +5,14 @@ uuid) and a run directory, writes the run manifest there (each process's setting
 :mod:`ringfence.manifest`), starts ``python -m world``, then one ``python -m agent`` per robot
 (each reads its part of the manifest), wired in one of two topologies (``runtime.session``):
 ``ring`` (the default: Zenoh routers, each robot linked to the world and its next ``CHORDS``
-robots over Unix sockets in a fresh directory of its own, removed at the end) or ``mesh``
-(peers: the world listens on ``tcp/127.0.0.1:<free port>`` or ``--listen``, robots connect to
-it and listen on ``tcp/127.0.0.1:0``, gossip meshes them; chosen by ``--connect``,
-``--listen``, ``--multicast`` or ``--zenoh-config``, which span hosts and containers), writes
+robots over TLS on loopback) or ``mesh`` (peers: the world listens on
+``tls/127.0.0.1:<free port>`` or ``--listen``, robots connect to it and listen on
+``tls/127.0.0.1:0``, gossip meshes them; chosen by ``--connect``, ``--listen``,
+``--multicast`` or ``--zenoh-config``, which span hosts and containers). Before anyone starts
+it makes the run's credentials (:mod:`runtime.credentials`: a certificate per process from the
+run's CA, in ``<run dir>/credentials``, private keys 0600 and deleted at the end): every link
+is mutual TLS and every process enforces the run's access control (:mod:`runtime.acl`). It
+writes
 their pids for the world (which applies the faults at exact mission times), shows the world's
 progress, and at the end merges the world's summary with the robots' reports. Whatever happens
 (goal, failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
@@ -44,10 +48,17 @@ from ringfence.manifest import build_manifest
 from ringfence.procs import Child, ProcessGroup, free_port
 from ringfence.progress import RunView
 from ringfence.viewing import Interrupted, Viewing, signals_raise_interrupted
+from runtime.credentials import (
+    Identity,
+    load_ca,
+    make_credentials,
+    process_name,
+    remove_private_keys,
+)
 from runtime.files import write_json
 from runtime.manifest import MANIFEST, write_manifest
 from runtime.options import RunOptions, check_team, validated
-from runtime.session import TOPOLOGIES, Endpoints, ring_endpoints
+from runtime.session import TOPOLOGIES, Endpoints, check_tls_endpoints, ring_endpoints
 from world.output import write_summary
 
 __all__ = ["Launcher", "RunOptions", "agent_nice", "choose_topology"]
@@ -100,6 +111,18 @@ def choose_topology(opts: RunOptions) -> str:
     return opts.topology
 
 
+def _unique_ports() -> Any:
+    """``name -> tls/127.0.0.1:<a free port>``, never the same port twice."""
+    seen: set[int] = set()
+
+    def ep(_name: str) -> str:
+        while (port := free_port()) in seen:
+            pass
+        seen.add(port)
+        return f"tls/127.0.0.1:{port}"
+    return ep
+
+
 def _connectable(ep: str) -> str:
     """An endpoint the robots can connect to for one the world listens on."""
     return ep.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
@@ -118,6 +141,11 @@ class Launcher:
         self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
         self.topology = choose_topology(opts)  # ValueError early
+        if not opts.plain:
+            check_tls_endpoints(opts.listen, opts.connect)
+        self.ca = (load_ca(opts.tls_ca_cert, opts.tls_ca_key)  # ValueError early
+                   if opts.tls_ca_cert and opts.tls_ca_key else None)
+        self.identities: dict[str, Identity] = {}  # made by _start (none in a plain run)
         self.agent_nice = (agent_nice(self.scen.team.robots) if opts.agent_nice is None
                            else opts.agent_nice)
         self.sock_dir: str | None = None  # (ring) made by _start, removed by _stop
@@ -169,13 +197,17 @@ class Launcher:
     def _start(self) -> None:
         """Write the manifest, start the world, wait until it listens, start the robots."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if not self.opts.plain:
+            names = [process_name(None), *(process_name(r) for r in range(self.scen.team.robots))]
+            self.identities = make_credentials(self.credentials_dir, names, ca=self.ca)
         self.viewing.start()
         world_eps, robot_eps = self._endpoints()
         manifest = build_manifest(self.opts, run_id=self.run_id, run_dir=self.run_dir,
                                   robots=self.scen.team.robots, seed=self.seed,
                                   topology=self.topology, world_eps=world_eps,
                                   robot_eps=robot_eps, agent_nice=self.agent_nice,
-                                  viz=self.viewing.process_settings)
+                                  viz=self.viewing.process_settings,
+                                  identities=self.identities)
         path = write_manifest(self.run_dir / MANIFEST, manifest)
         # (the run id on the command line too: `ps` shows whose process it is)
         py = [sys.executable, "-m"]
@@ -195,14 +227,22 @@ class Launcher:
     def _endpoints(self) -> tuple[Endpoints, dict[int, Endpoints]]:
         """Zenoh endpoints of the world and of each robot, for the run's topology."""
         roster = list(range(self.scen.team.robots))
+        scheme = "tcp" if self.opts.plain else "tls"
+        if self.topology == "ring" and not self.opts.plain:
+            return ring_endpoints(_unique_ports(), roster)
         if self.topology == "ring":
             # a short fresh directory: AF_UNIX paths are short, and no two runs share one
             self.sock_dir = tempfile.mkdtemp(prefix="rf-")
             return ring_endpoints(self.sock_dir, roster)
-        listen = self.opts.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        listen = self.opts.listen or [f"{scheme}/127.0.0.1:{free_port()}"]
         connect = [_connectable(ep) for ep in listen] + list(self.opts.connect)
         world = Endpoints(listen=list(listen), connect=list(self.opts.connect))
-        return world, {r: Endpoints(listen=[], connect=connect) for r in roster}
+        return world, {r: Endpoints(listen=[f"{scheme}/127.0.0.1:0"], connect=connect)
+                       for r in roster}
+
+    @property
+    def credentials_dir(self) -> Path:
+        return self.run_dir / "credentials"
 
     def _note(self, text: str) -> None:
         if not self.opts.quiet:
@@ -269,6 +309,8 @@ class Launcher:
         self.procs.kill_all()
         if self.sock_dir is not None:  # (every process that listened there is gone)
             shutil.rmtree(self.sock_dir, ignore_errors=True)
+        if self.identities:  # the certificates stay (public), the private keys go
+            remove_private_keys(self.credentials_dir)
 
     def _summary(self) -> dict[str, Any]:
         """The world's summary + lower bound, robot reports, drops, processes."""
@@ -292,7 +334,8 @@ class Launcher:
             "agent_nice": self.agent_nice,
         }
         summary["run_dir"] = str(self.run_dir)
-        summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir}
+        summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir,
+                               "transport": "plain" if self.opts.plain else "mtls+acl"}
         summary["viewer"] = self.viewing.choice.mode
         summary["recording"] = (None if self.viewing.recording is None
                                 else str(self.viewing.recording))

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from runtime.credentials import Identity, process_name
 from runtime.flags import fields_of
 from runtime.manifest import VERSION, Manifest
 from runtime.options import AgentSettings, RunOptions, WorldSettings
@@ -20,18 +21,27 @@ from runtime.session import Endpoints
 
 def build_manifest(opts: RunOptions, *, run_id: str, run_dir: Path, robots: int, seed: int,
                    topology: str, world_eps: Endpoints, robot_eps: dict[int, Endpoints],
-                   agent_nice: int, viz: Callable[[str], dict[str, Any]]) -> Manifest:
-    """The settings of the world and of every robot of this run."""
+                   agent_nice: int, viz: Callable[[str], dict[str, Any]],
+                   identities: dict[str, Identity] | None = None) -> Manifest:
+    """The settings of the world and of every robot of this run (``identities``: each
+    process's TLS files by :func:`~runtime.credentials.process_name`; none: a plain run)."""
+    ids = identities or {}
+
+    def tls(name: str) -> dict[str, Any]:
+        i = ids.get(name)
+        return {} if i is None else {"tls_ca": i.ca, "tls_cert": i.cert, "tls_key": i.key}
+
     mode = "router" if topology == "ring" else "peer"
     common = {"run_id": run_id, "robots": robots, "seed": seed, "out": str(run_dir),
               "zenoh_mode": mode, "parent_pid": os.getpid()}
     world = WorldSettings(**{**fields_of(WorldSettings, opts), **common,
                              "listen": world_eps.listen, "connect": world_eps.connect,
-                             "pids_file": str(run_dir / "pids.json"), **viz("world")})
+                             "pids_file": str(run_dir / "pids.json"), **viz("world"),
+                             **tls(process_name(None))})
     agents = [AgentSettings(**{**fields_of(AgentSettings, opts), **common,
                                "listen": robot_eps[rid].listen,
                                "connect": robot_eps[rid].connect, "id": rid,
                                "nice": agent_nice, "die_on_win": rid in opts.kill_on_win,
-                               **viz(f"robot-{rid}")})
+                               **viz(f"robot-{rid}"), **tls(process_name(rid))})
               for rid in range(robots)]
     return Manifest(version=VERSION, run_id=run_id, world=world, agents=agents)

@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import IO, Any
 
 
-def write_atomic(path: str | os.PathLike, data: bytes | str | Callable[[IO[str]], None]) -> Path:
+def write_atomic(path: str | os.PathLike, data: bytes | str | Callable[[IO[str]], None], *,
+                 mode: int = 0o644) -> Path:
     """Write ``data`` (bytes, text, or a function that writes text to the open file) to
-    ``path`` atomically, creating its directory; returns the path."""
+    ``path`` atomically, creating its directory; returns the path. ``mode`` 0o600 for a
+    secret: the temporary file is made 0600, so the secret is never readable by others."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -32,7 +34,7 @@ def write_atomic(path: str | os.PathLike, data: bytes | str | Callable[[IO[str]]
                     f.write(data)
                 else:
                     data(f)
-        os.chmod(tmp, 0o644)
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):

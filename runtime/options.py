@@ -99,6 +99,14 @@ class RunOptions(Struct, forbid_unknown_fields=True):
     rrd: Annotated[str, Meta(
         description="where to save the recording (default <run dir>/recording.rrd)",
         extra={"metavar": "PATH"})] | None = None
+    tls_ca_cert: Annotated[str, Meta(
+        description="sign the run's certificates with this CA (PEM; with --tls-ca-key) "
+                    "instead of a fresh one: processes started elsewhere with certificates of "
+                    "the same CA join the run (docs/security.md)", extra={"metavar": "PEM"})
+                           ] | None = None
+    tls_ca_key: Annotated[str, Meta(description="the private key of --tls-ca-cert (PEM)",
+                                    extra={"metavar": "PEM"})] | None = None
+    plain: Annotated[bool, Meta(extra={"cli": False})] = False  # bench only: no TLS, no ACL
 
     def faults(self) -> list[FaultSpec]:
         """``--kill`` and ``--freeze`` as fault specs (raises :class:`OptionError`)."""
@@ -123,6 +131,11 @@ def validated(opts: RunOptions) -> RunOptions:
 
     out = convert(RunOptions, msgspec.structs.asdict(opts), positional=("config",))
     out.faults()
+    if (out.tls_ca_cert is None) != (out.tls_ca_key is None):
+        given = "--tls-ca-cert" if out.tls_ca_key is None else "--tls-ca-key"
+        raise OptionError(given, "--tls-ca-cert and --tls-ca-key go together")
+    if out.plain and out.tls_ca_cert:
+        raise OptionError("--tls-ca-cert", "a plain run has no certificates")
     return out
 
 
@@ -158,6 +171,13 @@ class ProcessSettings(Struct, kw_only=True):
                              extra={"metavar": "PATH"})] | None = None
     rerun_url: Annotated[str, Meta(description="stream to a Rerun viewer at this proxy URL",
                                    extra={"metavar": "URL"})] | None = None
+    tls_ca: Annotated[str, Meta(description="the run's CA certificate (PEM): mutual TLS on "
+                                "every link, access control on (with --tls-cert, --tls-key)",
+                                extra={"metavar": "PEM"})] | None = None
+    tls_cert: Annotated[str, Meta(description="this process's certificate (PEM; common name "
+                                  "world or robot<id>)", extra={"metavar": "PEM"})] | None = None
+    tls_key: Annotated[str, Meta(description="this process's private key (PEM)",
+                                 extra={"metavar": "PEM"})] | None = None
 
 
 class _AgentOwn(Struct, kw_only=True):

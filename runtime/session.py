@@ -8,21 +8,29 @@ Two topologies (``ringfence run --topology``):
   container networks too.
 - ``ring``: every process is a Zenoh router with a few links that do not grow with ``N``: robot
   ``i`` links to the world and to the robots ``i+1 … i+CHORDS`` of the roster (so to ``i-1 …
-  i-CHORDS`` through their links), over Unix sockets in a run's own directory; the routers'
-  link-state routing carries anything else (a neighbour across a gap of dead robots is reached
-  over the chords or the world). No gossip, no multicast. One host only.
+  i-CHORDS`` through their links), over TLS on loopback (or, without credentials, Unix sockets
+  in a run's own directory); the routers' link-state routing carries anything else (a
+  neighbour across a gap of dead robots is reached over the chords or the world). No gossip,
+  no multicast. One host only.
+
+With an :class:`~runtime.credentials.Identity` every link is mutual TLS against the run's CA
+(Zenoh's TLS does not run over Unix sockets, and its user/password authentication proves only
+the connecting side to the listening one, so the ring uses TLS on loopback too), and with
+``acl`` (:func:`runtime.acl.access_control`) each process enforces who may say and hear what.
 """
 
 from __future__ import annotations
 
 import gc
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import zenoh
+
+    from runtime.credentials import Identity
 
 
 def zenoh_config(
@@ -35,6 +43,8 @@ def zenoh_config(
     gossip: bool = True,
     config_file: str | None = None,
     mode: str = "peer",
+    identity: Identity | None = None,
+    acl: dict[str, Any] | None = None,
 ) -> zenoh.Config:
     """A Zenoh config (peer mode unless ``mode="router"``). Explicit arguments override what
     ``config_file`` says.
@@ -46,6 +56,8 @@ def zenoh_config(
     ``mode="router"`` (the ``ring`` topology) links only to ``connect`` and whoever connects
     here: no gossip or multicast auto-connection; endpoints not up yet are retried quickly.
     Zenoh's shared memory is off, whatever ``config_file`` says (see the comment below).
+    ``identity``: this process's TLS files (mutual TLS on every ``tls/`` link); ``acl``: the
+    run's access control (both replace what ``config_file`` says of them).
     """
     if lease_ms <= 0 or keep_alive <= 0:
         raise ValueError("lease_ms and keep_alive must be positive")
@@ -68,7 +80,22 @@ def zenoh_config(
     # Zenoh's shared memory makes its pool lazily, at the first large put (a plan): a CPU spike
     # mid-mission in every robot in turn, for messages of a few KB (docs/measured.md).
     conf.insert_json5("transport/shared_memory/enabled", "false")
+    if identity is not None:
+        conf.insert_json5("transport/link/tls", json.dumps(tls_section(identity)))
+    if acl is not None:
+        conf.insert_json5("access_control", json.dumps(acl))
     return conf
+
+
+def tls_section(identity: Identity) -> dict[str, Any]:
+    """Zenoh's ``transport/link/tls`` for ``identity``: the same certificate to listen and to
+    connect, the peer's certificate required both ways (mTLS). The peer's host name is not
+    checked against its certificate: a peer is known by its certificate's common name, which
+    the access control checks (gossip and containers give addresses no certificate names)."""
+    return {"root_ca_certificate": identity.ca, "enable_mtls": True,
+            "listen_certificate": identity.cert, "listen_private_key": identity.key,
+            "connect_certificate": identity.cert, "connect_private_key": identity.key,
+            "verify_name_on_connect": False}
 
 
 MODES = ("peer", "router")
@@ -87,20 +114,21 @@ class Endpoints:
     connect: list[str]
 
 
-def ring_endpoints(sock_dir: str, roster: Sequence[int],
+def ring_endpoints(where: str | Callable[[str], str], roster: Sequence[int],
                    chords: int = CHORDS) -> tuple[Endpoints, dict[int, Endpoints]]:
-    """The ``ring`` topology: ``(world, {robot id: endpoints})`` over Unix sockets in
-    ``sock_dir``. Robot ``roster[j]`` connects to the world and to ``roster[j+1 … j+chords]``
-    (cyclically; a link is opened by one side only), so a robot has at most
-    ``2·chords + 1`` links whatever the team size."""
+    """The ``ring`` topology: ``(world, {robot id: endpoints})`` over Unix sockets in the
+    directory ``where``, or on the endpoint ``where(name)`` of each process (``world``,
+    ``r<id>``; e.g. ``tls/127.0.0.1:<port>``). Robot ``roster[j]`` connects to the world and
+    to ``roster[j+1 … j+chords]`` (cyclically; a link is opened by one side only), so a robot
+    has at most ``2·chords + 1`` links whatever the team size."""
     if chords < 1:
         raise ValueError(f"chords must be >= 1, got {chords}")
+    made: dict[str, str] = {}
+
     def ep(name: str) -> str:
-        path = f"{sock_dir.rstrip('/')}/{name}.sock"
-        if len(path.encode()) > SOCKET_PATH_MAX:
-            raise ValueError(f"Unix socket path too long ({len(path.encode())} bytes > "
-                             f"{SOCKET_PATH_MAX}): {path}")
-        return f"unixsock-stream/{path}"
+        if name not in made:
+            made[name] = where(name) if callable(where) else _unix_endpoint(where, name)
+        return made[name]
 
     world = Endpoints(listen=[ep("world")], connect=[])
     n = len(roster)
@@ -118,6 +146,14 @@ def ring_endpoints(sock_dir: str, roster: Sequence[int],
     return world, robots
 
 
+def _unix_endpoint(sock_dir: str, name: str) -> str:
+    path = f"{sock_dir.rstrip('/')}/{name}.sock"
+    if len(path.encode()) > SOCKET_PATH_MAX:
+        raise ValueError(f"Unix socket path too long ({len(path.encode())} bytes > "
+                         f"{SOCKET_PATH_MAX}): {path}")
+    return f"unixsock-stream/{path}"
+
+
 def quiet_gc() -> None:
     """Make Python's cyclic GC rare in a long-running process: the start-up objects are frozen
     out of it and collections of the young generation happen 100x less often (a tick allocates
@@ -125,3 +161,37 @@ def quiet_gc() -> None:
     gc.collect()
     gc.freeze()
     gc.set_threshold(70_000, 20, 100)
+
+
+def security(st: Any, robots: int) -> dict[str, Any]:
+    """``zenoh_config``'s ``identity`` and ``acl`` for a process's settings (``tls_ca``,
+    ``tls_cert``, ``tls_key``, ``run_id``, ``zenoh_mode``): nothing without TLS files; raises
+    :class:`~runtime.flags.OptionError` when only some are given."""
+    from runtime.flags import OptionError
+
+    files = {"--tls-ca": st.tls_ca, "--tls-cert": st.tls_cert, "--tls-key": st.tls_key}
+    if not any(files.values()):
+        return {}
+    missing = [flag for flag, v in files.items() if not v]
+    if missing:
+        raise OptionError(missing[0], "the TLS files go together: --tls-ca, --tls-cert, "
+                          "--tls-key")
+    check_tls_endpoints(st.listen, st.connect)
+    from runtime.acl import access_control
+    from runtime.credentials import Identity
+
+    return {"identity": Identity(ca=st.tls_ca, cert=st.tls_cert, key=st.tls_key),
+            "acl": access_control(st.run_id, robots, relay_world=st.zenoh_mode == "router")}
+
+
+def check_tls_endpoints(listen: Sequence[str], connect: Sequence[str]) -> None:
+    """With credentials every link is TLS: raises :class:`~runtime.flags.OptionError` for a
+    ``--listen`` or ``--connect`` endpoint that is not ``tls/`` (a plain ``tcp/`` listener
+    would take sessions that prove nothing)."""
+    from runtime.flags import OptionError
+
+    for flag, eps in (("--listen", listen), ("--connect", connect)):
+        for ep in eps:
+            if not ep.startswith("tls/"):
+                raise OptionError(flag, f"{ep!r}: every link of a run is mutual TLS, give a "
+                                  "tls/HOST:PORT endpoint")

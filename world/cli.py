@@ -32,7 +32,7 @@ from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
 from runtime.manifest import settings_from
 from runtime.options import WorldSettings, parse_faults
-from runtime.session import quiet_gc, zenoh_config
+from runtime.session import quiet_gc, security, zenoh_config
 from viz.setup import world_viz
 from world.faults import scenario_faults
 from world.server import ServerOptions, World
@@ -73,12 +73,14 @@ def main(argv: list[str] | None = None) -> int:
         scen = with_robots(load(st.config), st.robots)
         faults = [] if st.no_config_faults else scenario_faults(scen)
         faults += parse_faults(st.kill, st.freeze)
+        secured = security(st, scen.team.robots)
     except (ConfigError, ValueError) as e:
         log.error("%s", e)
         return 2
     seed = scen.seed if st.seed is None else st.seed
     conf = zenoh_config(listen=st.listen, connect=st.connect, multicast=st.multicast,
-                        lease_ms=st.lease_ms, config_file=st.zenoh_config, mode=st.zenoh_mode)
+                        lease_ms=st.lease_ms, config_file=st.zenoh_config, mode=st.zenoh_mode,
+                        **secured)
     out = Path(st.out)
     quiet_gc()
     viz = world_viz(scen, st.run_id, rrd=st.rrd, url=st.rerun_url)

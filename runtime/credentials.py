@@ -1,0 +1,194 @@
+"""A run's credentials: one X.509 certificate per process, signed by the run's CA.
+
+The launcher makes them before it starts anyone (:func:`make_credentials`): a fresh CA per run
+(its private key lives only in the launcher's memory and is never written, so nobody can mint
+another identity for this run afterwards), or the CA a multi-host user supplies
+(``--tls-ca-cert``/``--tls-ca-key``: then certificates made elsewhere with the same CA, e.g.
+by ``python -m runtime.credentials``, join the same run). Each process gets a certificate with
+common name ``world`` or ``robot<k>`` (:func:`process_name`), the name Zenoh's access control
+knows it by (:mod:`runtime.acl`). Private keys are written mode 0600 in a 0700 directory;
+:func:`remove_private_keys` deletes them when the run ends (the certificates stay: public).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import ipaddress
+import os
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from runtime.files import write_atomic
+
+CA_NAME = "ringfence run CA"
+VALIDITY = datetime.timedelta(days=7)  # a run's certificates (a run lasts minutes)
+BACKDATE = datetime.timedelta(minutes=5)  # clocks of a few hosts a little apart
+LOCAL_NAMES = ("localhost", "127.0.0.1", "::1")  # also in every certificate's names
+
+
+def process_name(rid: int | None) -> str:
+    """The identity of a process: ``world`` (``rid`` None) or ``robot<rid>``."""
+    return "world" if rid is None else f"robot{int(rid)}"
+
+
+@dataclass(frozen=True)
+class Identity:
+    """The TLS files of one process: the CA it trusts, its certificate and its private key."""
+
+    ca: str
+    cert: str
+    key: str
+
+
+def _name(cn: str) -> Any:
+    from cryptography.x509 import Name, NameAttribute
+    from cryptography.x509.oid import NameOID
+
+    return Name([NameAttribute(NameOID.COMMON_NAME, cn)])
+
+
+def _alt_names(hosts: Iterable[str]) -> Any:
+    from cryptography import x509
+
+    out: list[Any] = []
+    for h in dict.fromkeys(hosts):
+        try:
+            out.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            out.append(x509.DNSName(h))
+    return x509.SubjectAlternativeName(out)
+
+
+def _pem(cert: Any) -> bytes:
+    from cryptography.hazmat.primitives.serialization import Encoding
+
+    return bytes(cert.public_bytes(Encoding.PEM))
+
+
+def _key_pem(key: Any) -> bytes:
+    from cryptography.hazmat.primitives import serialization as s
+
+    return bytes(key.private_bytes(s.Encoding.PEM, s.PrivateFormat.PKCS8, s.NoEncryption()))
+
+
+def new_ca() -> tuple[Any, Any]:
+    """``(certificate, private key)`` of a fresh self-signed CA (ECDSA P-256)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.asymmetric import ec
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    now = datetime.datetime.now(datetime.UTC)
+    cert = (x509.CertificateBuilder().subject_name(_name(CA_NAME)).issuer_name(_name(CA_NAME))
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - BACKDATE).not_valid_after(now + VALIDITY)
+            .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+            .add_extension(x509.KeyUsage(
+                digital_signature=True, key_cert_sign=True, crl_sign=True,
+                content_commitment=False, key_encipherment=False, data_encipherment=False,
+                key_agreement=False, encipher_only=False, decipher_only=False), critical=True)
+            .sign(key, hashes.SHA256()))
+    return cert, key
+
+
+def load_ca(cert_path: str, key_path: str) -> tuple[Any, Any]:
+    """A user's CA from PEM files; ValueError naming the file and why."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives.serialization import load_pem_private_key
+
+    try:
+        cert = x509.load_pem_x509_certificate(Path(cert_path).read_bytes())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{cert_path}: not a PEM certificate ({e})") from None
+    try:
+        key = load_pem_private_key(Path(key_path).read_bytes(), password=None)
+    except (OSError, ValueError, TypeError) as e:
+        raise ValueError(f"{key_path}: not an unencrypted PEM private key ({e})") from None
+    if key.public_key().public_numbers() != cert.public_key().public_numbers():  # type: ignore[union-attr]
+        raise ValueError(f"{key_path}: not the private key of {cert_path}")
+    return cert, key
+
+
+def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = ()) -> tuple[bytes, bytes]:
+    """``(certificate PEM, private key PEM)`` of ``cn``, signed by ``ca``; valid for TLS
+    server and client use, with ``hosts`` (and :data:`LOCAL_NAMES`) as its names."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    ca_cert, ca_key = ca
+    key = ec.generate_private_key(ec.SECP256R1())
+    now = datetime.datetime.now(datetime.UTC)
+    cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(ca_cert.subject)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - BACKDATE).not_valid_after(now + VALIDITY)
+            .add_extension(_alt_names([cn, *hosts, *LOCAL_NAMES]), critical=False)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
+                                                  ExtendedKeyUsageOID.CLIENT_AUTH]),
+                           critical=False)
+            .sign(ca_key, hashes.SHA256()))
+    return _pem(cert), _key_pem(key)
+
+
+def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
+                     ca: tuple[Any, Any] | None = None,
+                     hosts: Iterable[str] = ()) -> dict[str, Identity]:
+    """Write ``ca.pem`` and ``<name>.pem``/``<name>.key`` for every name into ``directory``
+    (made 0700; keys 0600); ``ca`` None: a fresh CA whose key is never written."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    os.chmod(d, 0o700)
+    ca = ca or new_ca()
+    ca_path = write_atomic(d / "ca.pem", _pem(ca[0]))
+    hosts = list(hosts)
+    out = {}
+    for name in names:
+        cert, key = issue(ca, name, hosts)
+        out[name] = Identity(ca=str(ca_path), cert=str(write_atomic(d / f"{name}.pem", cert)),
+                             key=str(write_atomic(d / f"{name}.key", key, mode=0o600)))
+    return out
+
+
+def remove_private_keys(directory: str | os.PathLike) -> None:
+    """Delete the ``*.key`` files of a run's credentials (the run is over)."""
+    for p in Path(directory).glob("*.key"):
+        p.unlink(missing_ok=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m runtime.credentials DIR --name robot3 ...``: certificates for processes of a
+    run started by hand (another host, containers), signed by a CA of one's own."""
+    p = argparse.ArgumentParser(prog="python -m runtime.credentials", description=main.__doc__)
+    p.add_argument("dir", help="where to write ca.pem, <name>.pem and <name>.key")
+    p.add_argument("--name", action="append", required=True,
+                   help="a process identity: world or robot<k> (repeatable)")
+    p.add_argument("--host", action="append", default=[],
+                   help="a DNS name or address to put in every certificate (repeatable)")
+    p.add_argument("--ca-cert", help="the CA certificate (PEM); with --ca-key")
+    p.add_argument("--ca-key", help="the CA private key (PEM, unencrypted)")
+    a = p.parse_args(argv)
+    try:
+        if bool(a.ca_cert) != bool(a.ca_key):
+            raise ValueError("--ca-cert and --ca-key go together")
+        for n in a.name:
+            if n != "world" and not (n.startswith("robot") and n[5:].isdigit()):
+                raise ValueError(f"--name: {n!r} is not world or robot<k>")
+        ca = load_ca(a.ca_cert, a.ca_key) if a.ca_cert else None
+        if ca is None:  # a CA of its own for this set, kept so that more can be signed later
+            ca = new_ca()
+            write_atomic(Path(a.dir) / "ca.key", _key_pem(ca[1]), mode=0o600)
+        make_credentials(a.dir, a.name, ca=ca, hosts=a.host)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
