@@ -52,6 +52,7 @@ from core.wire.messages import PLAN_MAX_BYTES
 from ringfence.launcher import agent_nice
 from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
+from runtime.credentials import Identity
 from runtime.session import zenoh_config
 
 SCEN = load(CONFIG)
@@ -138,8 +139,8 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert len(set(pids)) == N + 1 and os.getpid() not in pids
     # every round's bids reached the holder in one bundle per robot, nobody waited in vain
     assert all(a["stats"]["bundle_timeouts"] == 0 for a in s["agents"].values())
-    assert s["topology"]["kind"] == "ring"  # the default: routers over Unix sockets ...
-    assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
+    assert s["topology"] == {"kind": "ring", "socket_dir": None,  # the default: routers ...
+                             "transport": "mtls+acl"}  # ... over mutual TLS (test_tls.py)
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
     assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
@@ -259,12 +260,20 @@ def test_sigstop_detected_by_the_lease(runner: Runner) -> None:
 def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     run_id = runner.new_id()
     port = free_port()
-    cmd, d = runner.command(run_id, "--listen", f"tcp/127.0.0.1:{port}", "--settle", "6")
+    cmd, d = runner.command(run_id, "--listen", f"tls/127.0.0.1:{port}", "--settle", "6")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     keys = RunKeys(run_id)
     try:
-        with zenoh.open(zenoh_config(listen=[], connect=[f"tcp/127.0.0.1:{port}"])) as z:
+        cred = d / "credentials"  # robot 1's identity: its keys are the ones it may put on
+        deadline = time.monotonic() + 60
+        while not (cred / "robot1.key").exists():
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        robot1 = Identity(ca=str(cred / "ca.pem"), cert=str(cred / "robot1.pem"),
+                          key=str(cred / "robot1.key"))
+        with zenoh.open(zenoh_config(listen=[], connect=[f"tls/127.0.0.1:{port}"],
+                                     identity=robot1)) as z:
             expect, expect_world = inject(z, keys)
         _, err = proc.communicate(timeout=100)
     finally:
@@ -275,10 +284,7 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     assert proc.returncode == 0, err[-3000:]
     assert summary["reached_goal"] and summary["collisions"] == 0
     for r in (0, 2):  # robot 1's neighbours heard everything on its keys
-        want = dict(expect)
-        if r == 0:
-            want["malformed"] += 1  # the garbage on world/to/0 as well
-        assert summary["drops"][str(r)] == want, r
+        assert summary["drops"][str(r)] == dict(expect), r
     assert summary["drops"]["1"] == {"bad_body": 1}  # the forged plan, relayed back to it
     for r in (3, 4):
         assert summary["drops"][str(r)] == {"bad_body": 1}
@@ -290,7 +296,8 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
 
 
 def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int]]:
-    """Once every robot is up, put bad messages on robot 1's keys, world/to/0, world/from/1."""
+    """Once every robot is up, put bad messages on robot 1's keys and world/from/1 (``z``
+    holds robot 1's identity: world/to/0 is not its to put on, test_tls.py)."""
     deadline = time.monotonic() + 120  # start-up: a loaded machine can take long
     while time.monotonic() < deadline:
         alive = {str(r.ok.key_expr).split("/")[3] for r in
@@ -303,7 +310,7 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
     block = zenoh.CongestionControl.BLOCK
     pubs = {name: z.declare_publisher(key, congestion_control=block)
             for name, key in (("state", keys.state(1)), ("relay", keys.relay(1)),
-                              ("to0", keys.world_to(0)), ("from1", keys.world_from(1)))}
+                              ("from1", keys.world_from(1)))}
     deadline = time.monotonic() + 5
     while not all(p.matching_status.matching for p in pubs.values()):
         assert time.monotonic() < deadline
@@ -327,7 +334,6 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
     relay = {"o": 1, "i": "forged", "q": 0, "h": 0, "k": "plan", "b": plan_body}
     pubs["relay"].put(wire.encode("relay", relay, sender=1, seq=10**6))
     expect[DropReason.BAD_BODY.value] += 1
-    pubs["to0"].put(b"\xc1")
     world_bad = [b"\xc1", wire.encode("cmd", {"k": 0, "w": [0.0, 0.0], "plan": None},
                                       sender=3, seq=0),
                  wire.encode("cmd", {"k": 0, "w": [1.0], "plan": None}, sender=1, seq=0),
