@@ -37,25 +37,28 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any
 
-from core.model.config import load
+from core.model.config import ConfigError, load
 from core.model.mission import with_robots
 
 # (importing the planner compiles its numba kernels, or loads them from the cache, here in the
 # launcher, before any robot starts: processes started together never compile in parallel)
 from core.planner.planning import lower_bound
 from ringfence import results
+from ringfence.limits import max_robots, this_machine
 from ringfence.manifest import build_manifest
 from ringfence.procs import Child, ProcessGroup, free_port
 from ringfence.progress import RunView
 from ringfence.viewing import Interrupted, Viewing, signals_raise_interrupted
 from runtime.credentials import (
+    CAError,
     Identity,
     load_ca,
     make_credentials,
     process_name,
     remove_private_keys,
 )
-from runtime.files import write_json
+from runtime.files import unwritable, write_json
+from runtime.flags import OptionError
 from runtime.manifest import MANIFEST, write_manifest
 from runtime.options import RunOptions, check_team, validated
 from runtime.session import TOPOLOGIES, Endpoints, check_tls_endpoints, ring_endpoints
@@ -143,8 +146,16 @@ class Launcher:
         self.topology = choose_topology(opts)  # ValueError early
         if not opts.plain:
             check_tls_endpoints(opts.listen, opts.connect)
-        self.ca = (load_ca(opts.tls_ca_cert, opts.tls_ca_key)  # ValueError early
-                   if opts.tls_ca_cert and opts.tls_ca_key else None)
+        self._check_team_size()
+        for flag, out in (("--summary-json", opts.summary_json), ("--metrics", opts.metrics)):
+            if out and (why := unwritable(out)):
+                raise OptionError(flag, f"{out}: {why}")
+        self.ca = None
+        if opts.tls_ca_cert and opts.tls_ca_key:
+            try:
+                self.ca = load_ca(opts.tls_ca_cert, opts.tls_ca_key)
+            except CAError as e:
+                raise OptionError(f"--tls-ca-{e.part}", str(e)) from None
         self.identities: dict[str, Identity] = {}  # made by _start (none in a plain run)
         self.agent_nice = (agent_nice(self.scen.team.robots) if opts.agent_nice is None
                            else opts.agent_nice)
@@ -157,6 +168,17 @@ class Launcher:
         self.error: str | None = None
         self.viewing = Viewing(opts.viewer, url=opts.viewer_url, rrd=opts.rrd,
                                run_dir=self.run_dir, note=self._note)
+
+    def _check_team_size(self) -> None:
+        """No more robots than this machine runs (:mod:`ringfence.limits`)."""
+        n = self.scen.team.robots
+        cap, why = max_robots(this_machine(), topology=self.topology, clock=self.opts.clock,
+                              dt=self.scen.world.dt)
+        if n > cap:
+            reason = f"{n} robots are more than this machine runs: at most {cap} ({why})"
+            if self.opts.robots is not None:
+                raise OptionError("--robots", reason)
+            raise ConfigError(self.opts.config, "team.robots", reason)
 
     # ------------------------------------------------------------------------------- main
 

@@ -95,21 +95,29 @@ def new_ca() -> tuple[Any, Any]:
     return cert, key
 
 
+class CAError(ValueError):
+    """A CA that cannot be used: ``part`` is ``"cert"`` or ``"key"``, ``str(err)`` says why."""
+
+    def __init__(self, part: str, text: str) -> None:
+        super().__init__(text)
+        self.part = part
+
+
 def load_ca(cert_path: str, key_path: str) -> tuple[Any, Any]:
-    """A user's CA from PEM files; ValueError naming the file and why."""
+    """A user's CA from PEM files; :class:`CAError` naming the file and why."""
     from cryptography import x509
     from cryptography.hazmat.primitives.serialization import load_pem_private_key
 
     try:
         cert = x509.load_pem_x509_certificate(Path(cert_path).read_bytes())
     except (OSError, ValueError) as e:
-        raise ValueError(f"{cert_path}: not a PEM certificate ({e})") from None
+        raise CAError("cert", f"{cert_path}: not a PEM certificate ({e})") from None
     try:
         key = load_pem_private_key(Path(key_path).read_bytes(), password=None)
     except (OSError, ValueError, TypeError) as e:
-        raise ValueError(f"{key_path}: not an unencrypted PEM private key ({e})") from None
+        raise CAError("key", f"{key_path}: not an unencrypted PEM private key ({e})") from None
     if key.public_key().public_numbers() != cert.public_key().public_numbers():  # type: ignore[union-attr]
-        raise ValueError(f"{key_path}: not the private key of {cert_path}")
+        raise CAError("key", f"{key_path}: not the private key of {cert_path}")
     return cert, key
 
 

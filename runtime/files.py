@@ -47,3 +47,21 @@ def write_json(path: str | os.PathLike, data: Any, *, indent: int | None = None,
                allow_nan: bool = False) -> Path:
     """``data`` as JSON, atomically (non-finite floats refused unless ``allow_nan``)."""
     return write_atomic(path, json.dumps(data, indent=indent, allow_nan=allow_nan))
+
+
+def unwritable(path: str | os.PathLike) -> str | None:
+    """Why :func:`write_atomic` could not write ``path`` (None: it could): asked before a run,
+    so that an output nobody can write fails the command at once, not after the mission. Its
+    directory is made and a temporary file is made and removed there (the honest test, also
+    for root, whom permission bits do not stop)."""
+    path = Path(path)
+    if path.is_dir():
+        return "is a directory"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=path.parent)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        return f"cannot be written ({e.strerror or e})"
+    return None

@@ -245,6 +245,10 @@ def parse(data: dict, path: str = "<memory>") -> Scenario:
         if k * world.dt > 1.0:
             raise c.fail(f"team.{key}", f"{key}·world.dt = {k * world.dt:.3g} must be <= 1 for "
                          "a stable discrete controller")
+    if team.v_max * world.dt > world.sensing_range / 2:  # a tick's step: half the range at most
+        raise c.fail("world.dt", f"team.v_max·dt = {team.v_max * world.dt:.3g} m must be <= "
+                     f"world.sensing_range / 2 = {world.sensing_range / 2:.3g} m (a robot "
+                     "must sense an obstacle ticks before it can reach it)")
     noise = NoiseConfig(**msgspec.structs.asdict(f.noise))
     if noise.mean_error > 0 and noise.max_error < noise.mean_error:
         raise c.fail("noise.max_error", "must be >= mean_error")
