@@ -163,6 +163,27 @@ def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
     return out
 
 
+def per_process_dirs(directory: str | os.PathLike, robots: int, *,
+                     ca: tuple[Any, Any] | None = None, owner: int | None = None) -> None:
+    """``directory/<name>/`` for the world and every robot, each with only its own key (one
+    directory to mount in each container, :func:`mounted_flags`), from one CA (None: a fresh
+    one whose key is not kept); chowned to uid and gid ``owner`` when this process may."""
+    ca = ca or new_ca()
+    for name in [process_name(None), *(process_name(r) for r in range(robots))]:
+        sub = Path(directory) / name
+        make_credentials(sub, [name], ca=ca)
+        if owner is not None and os.geteuid() == 0:
+            for p in [sub, *sub.iterdir()]:
+                os.chown(p, owner, owner)
+
+
+def mounted_flags(name: str, at: str = "/tls") -> list[str]:
+    """The TLS flags of process ``name`` with its directory of :func:`per_process_dirs`
+    mounted at ``at``."""
+    return ["--tls-ca", f"{at}/ca.pem", "--tls-cert", f"{at}/{name}.pem",
+            "--tls-key", f"{at}/{name}.key"]
+
+
 def remove_private_keys(directory: str | os.PathLike) -> None:
     """Delete the ``*.key`` files of a run's credentials (the run is over)."""
     for p in Path(directory).glob("*.key"):

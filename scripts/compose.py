@@ -4,14 +4,23 @@ N robots (``agent0`` .. ``agent<N-1>``), one container each, on one bridge netwo
 
     scripts/compose.py [N] [--config configs/small.toml] [--clock realtime] [-o compose.yaml]
 
-The world listens on ``tcp/0.0.0.0:7447`` in its container and every robot connects to
-``tcp/world:7447`` (the service name) and listens on ``tcp/0.0.0.0:7447`` in its own: Zenoh
+    scripts/compose.py [N] ... -o compose.yaml --credentials compose-credentials
+
+The world listens on ``tls/0.0.0.0:7447`` in its container and every robot connects to
+``tls/world:7447`` (the service name) and listens on ``tls/0.0.0.0:7447`` in its own: Zenoh
 gossip then meshes the robots peer to peer (multicast scouting does not cross a bridge network,
 so no scouting is needed or used). No router: the world is the one well-known peer, as in
 ``ringfence run``. Container names are ``ringfence_world``, ``ringfence_agent<i>`` and
 ``ringfence_viewer`` (so ``podman kill ringfence_agent2`` kills robot 2). Outputs go to the
 named volume ``ringfence-out`` (``/out`` in the containers). ``RUN_ID`` and ``RINGFENCE_IMAGE``
 are read from the environment when the file is used (compose interpolation).
+
+Every link is mutual TLS and every process enforces the run's access control
+(docs/security.md): each service mounts its own credentials read-only at ``/tls``
+(``<credentials>/<name>/``: ``ca.pem``, ``<name>.pem``, ``<name>.key``, name ``world`` or
+``robot<i>``). ``--credentials DIR`` makes them (a fresh CA whose key is not kept, or
+``--ca-cert``/``--ca-key`` of one's own; needs ``cryptography``), owned by the image's user
+(uid 1000) when run as root; rootless podman: ``podman unshare chown -R 1000:1000 DIR``.
 
 Standard library only (no PyYAML): the file is YAML block mappings with JSON scalars and flow
 lists, which YAML reads as they are.
@@ -28,6 +37,11 @@ ROOT = Path(__file__).resolve().parents[1]
 VIEWER_GRPC = 9876
 VIEWER_WEB = 9090
 RERUN_URL = f"rerun+http://viewer:{VIEWER_GRPC}/proxy"
+CREDENTIALS = "compose-credentials"  # beside compose.yaml (made by --credentials)
+IMAGE_UID = 1000  # the image's user `ringfence` (Dockerfile)
+
+sys.path.insert(0, str(ROOT))
+from runtime.credentials import mounted_flags as tls_flags  # noqa: E402
 
 
 def rerun_flags_exist(root: Path = ROOT) -> bool:
@@ -58,6 +72,8 @@ def compose(n: int, config: str, clock: str, rerun: bool) -> str:
         f"{n - 1}. See README \"Containers\".",
         "#   export CONTAINERS_CONF=$PWD/scripts/containers.conf   # runc + limits (these CI"
         " machines)",
+        f"#   scripts/compose.py {n} -o compose.yaml --credentials {CREDENTIALS}   # mTLS"
+        " identities",
         "#   scripts/build-image.sh && podman-compose up -d",
         f"#   open http://localhost:{VIEWER_WEB}/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A"
         f"{VIEWER_GRPC}%2Fproxy",
@@ -91,9 +107,9 @@ def compose(n: int, config: str, clock: str, rerun: bool) -> str:
         "  world:",
         "    <<: *ringfence",
         "    container_name: ringfence_world",
-        "    command: " + _list(["world", *common, "--listen", "tcp/0.0.0.0:7447",
-                                 "--startup-timeout", "120", *viz]),
-        "    volumes: [\"ringfence-out:/out\"]",
+        "    command: " + _list(["world", *common, "--listen", "tls/0.0.0.0:7447",
+                                 *tls_flags("world"), "--startup-timeout", "120", *viz]),
+        f"    volumes: [\"ringfence-out:/out\", \"./{CREDENTIALS}/world:/tls:ro\"]",
         "    depends_on: [viewer]",
     ]
     for i in range(n):
@@ -103,9 +119,10 @@ def compose(n: int, config: str, clock: str, rerun: bool) -> str:
             "    <<: *ringfence",
             f"    container_name: ringfence_agent{i}",
             "    command: " + _list(["agent", *common, "--id", str(i),
-                                     "--connect", "tcp/world:7447",
-                                     "--listen", "tcp/0.0.0.0:7447", *viz]),
-            "    volumes: [\"ringfence-out:/out\"]",
+                                     "--connect", "tls/world:7447",
+                                     "--listen", "tls/0.0.0.0:7447", *tls_flags(f"robot{i}"),
+                                     *viz]),
+            f"    volumes: [\"ringfence-out:/out\", \"./{CREDENTIALS}/robot{i}:/tls:ro\"]",
             "    depends_on: [world]",
         ]
     lines += [
@@ -131,9 +148,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", action=argparse.BooleanOptionalAction, default=None,
                    help="pass --rerun-url to world and robots (default: if they have it)")
     p.add_argument("-o", "--output", default="-", help="file to write (default stdout)")
+    p.add_argument("--credentials", metavar="DIR",
+                   help=f"also make every service's TLS credentials in DIR (compose.yaml mounts "
+                        f"./{CREDENTIALS})")
+    p.add_argument("--ca-cert", help="sign them with this CA (PEM; with --ca-key)")
+    p.add_argument("--ca-key", help="the CA's private key (PEM)")
     args = p.parse_args(argv)
     if args.robots < 1:
         p.error("robots must be >= 1")
+    if bool(args.ca_cert) != bool(args.ca_key):
+        p.error("--ca-cert and --ca-key go together")
+    if args.credentials:
+        from runtime.credentials import load_ca, per_process_dirs
+
+        try:
+            per_process_dirs(Path(args.credentials), args.robots, owner=IMAGE_UID,
+                             ca=load_ca(args.ca_cert, args.ca_key) if args.ca_cert else None)
+        except (OSError, ValueError) as e:
+            p.error(f"--credentials: {e}")
     rerun = rerun_flags_exist() if args.rerun is None else args.rerun
     text = compose(args.robots, args.config, args.clock, rerun)
     if args.output == "-":

@@ -7,7 +7,10 @@ The image is built with ``scripts/build-image.sh`` (on the local base image of
 ``scripts/make-base-image.sh``, from the cached wheel dir: offline); the runtime and limits come
 from ``scripts/containers.conf`` (``CONTAINERS_CONF``), the one place for them. Robots connect
 to the world by name (``tcp/world:7447``, a network alias) and listen on their container's
-address; gossip meshes them (multicast does not cross the bridge).
+address; gossip meshes them (multicast does not cross the bridge). Every link is mutual TLS
+with the run's access control: each container mounts its own credentials read-only at ``/tls``
+(``runtime.credentials.per_process_dirs``, as ``scripts/compose.py`` makes them, owned by
+the image's user).
 
 Every container and the network made here are removed afterwards, pass or fail (the image
 stays, tagged ``localhost/ringfence:test-cache``, as the build cache); each container also runs
@@ -33,6 +36,7 @@ import pytest
 
 from core.model.config import load
 from core.model.mission import token_holder
+from runtime.credentials import mounted_flags, per_process_dirs
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = "configs/small.toml"  # inside the image (WORKDIR /opt/ringfence)
@@ -42,6 +46,7 @@ ROSTER = list(range(ROBOTS))
 TIME_LIMIT = 60.0  # mission s (the mission takes ~33 s; lockstep runs at >= 10x real time)
 KILL_AFTER = 5.0  # mission s: the victim is killed at the first progress line at or after this
 CONTAINER_TIMEOUT = 300  # wall s: `timeout` inside every container, a backstop
+IMAGE_UID = 1000  # the image's user `ringfence` (Dockerfile): it reads its key
 CACHE_TAG = "localhost/ringfence:test-cache"
 BASE_IMAGE = os.environ.get("RINGFENCE_BASE_IMAGE", "localhost/ringfence-base:bookworm")
 ENV = {**os.environ,
@@ -112,13 +117,16 @@ class Cluster:
     def create_network(self) -> None:
         podman("network", "create", "--label", self.label, self.network)
 
-    def run(self, name: str, *args: str, alias: str | None = None) -> str:
-        """Start container ``<run id>-<name>`` (detached) running ``python3 -m ARGS``."""
+    def run(self, name: str, *args: str, alias: str | None = None,
+            tls: Path | None = None) -> str:
+        """Start container ``<run id>-<name>`` (detached) running ``python3 -m ARGS``, with
+        ``tls`` (a process's credentials directory) mounted read-only at ``/tls``."""
         cname = f"{self.run_id}-{name}"
         self.names.append(cname)
         podman("run", "-d", "--name", cname, "--label", self.label, "--network", self.network,
                *(["--network-alias", alias] if alias else []), *self.cgroup,
-               "-v", f"{self.out}:/out", "--entrypoint", "timeout", self.image,
+               "-v", f"{self.out}:/out", *(["-v", f"{tls}:/tls:ro"] if tls else []),
+               "--entrypoint", "timeout", self.image,
                "-s", "KILL", str(CONTAINER_TIMEOUT), "python3", "-m", *args)
         return cname
 
@@ -190,15 +198,19 @@ def test_kill_robot_container_ring_rewires_and_mission_completes(image: str,
     survivors = [r for r in ROSTER if r != victim]
     common = ["--config", CONFIG, "--run-id", run_id, "--robots", str(ROBOTS),
               "--seed", str(seed), "--clock", "lockstep", "--out", "/out"]
+    creds = tmp_path / "credentials"
+    per_process_dirs(creds, ROBOTS, owner=IMAGE_UID)
     cluster = Cluster(image, run_id, out)
     try:
         cluster.create_network()
-        world = cluster.run("world", "world", *common, "--listen", "tcp/0.0.0.0:7447",
-                            "--time-limit", str(TIME_LIMIT), "--tick-deadline", "5",
-                            "--startup-timeout", "120", alias="world")
+        world = cluster.run("world", "world", *common, "--listen", "tls/0.0.0.0:7447",
+                            *mounted_flags("world"), "--time-limit", str(TIME_LIMIT),
+                            "--tick-deadline", "5", "--startup-timeout", "120", alias="world",
+                            tls=creds / "world")
         agents = {r: cluster.run(f"agent{r}", "agent", *common, "--id", str(r),
-                                 "--connect", "tcp/world:7447", "--listen", "tcp/0.0.0.0:7447",
-                                 "--nb-wait", "2")
+                                 "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447",
+                                 *mounted_flags(f"robot{r}"), "--nb-wait", "2",
+                                 tls=creds / f"robot{r}")
                   for r in ROSTER}
 
         # kill the victim's container once the mission is under way
