@@ -10,6 +10,9 @@
 - ``sigstop``: SIGSTOP -> each neighbour rewired (lease 1 s), N = 8, 3 freezes;
 - ``spread``: commit of a plan -> every robot holds it, N = 5 and N = 15 (lockstep);
 - ``realtime30``: N = 30 robots in realtime: late answers, world overruns.
+- ``tls``: the cost of identity at the transport: lockstep N = 5 with and without the run's
+  mutual TLS and access control (plain: Unix sockets in the ring, TCP in the mesh),
+  alternated, 3 pairs per topology (``--pairs``): the real-time factors side by side.
 
 Each prints one line per figure; machine load matters (say what else ran). With
 ``--against REV`` the benches run side by side with the code of git revision ``REV`` (a
@@ -174,7 +177,39 @@ BENCHES = {
     "sigstop": lambda c, t: bench_faults(c, t, "freeze"),
     "spread": bench_spread,
     "realtime30": bench_realtime30,
+    "tls": lambda c, t: bench_tls(c, t),
 }
+
+
+TLS_PAIRS = {"pairs": 3}  # per topology (--pairs)
+
+
+def bench_tls(config: str, tmp: Path) -> Figures:
+    figures: Figures = {}
+    topologies = [RUN_OPTIONS["topology"]] if "topology" in RUN_OPTIONS else ["ring", "mesh"]
+    base = {k: v for k, v in RUN_OPTIONS.items() if k != "topology"}
+    for topology in topologies:
+        rtf: dict[bool, list[float]] = {False: [], True: []}
+        tick: dict[bool, list[float]] = {False: [], True: []}
+        for _ in range(TLS_PAIRS["pairs"]):
+            for plain in (True, False):
+                d = tmp / uuid.uuid4().hex[:8]
+                opts = RunOptions(config=config, headless=True, quiet=True, viewer="none",
+                                  run_dir=str(d), summary_json=str(d / "summary.json"),
+                                  robots=5, topology=topology, plain=plain, **base)
+                Launcher(opts).run()
+                s = json.loads((d / "summary.json").read_text())
+                rtf[not plain].append(s["realtime_factor"])
+                tick[not plain].append(1e3 * s["mission_wall"] / s["ticks"])
+        med = {k: statistics.median(v) for k, v in rtf.items()}
+        print(f"tls {topology} N=5 lockstep: real-time factor plain "
+              f"{', '.join(f'{x:.1f}x' for x in rtf[False])} (median {med[False]:.1f}x, "
+              f"{statistics.median(tick[False]):.2f} ms/tick) vs mTLS+ACL "
+              f"{', '.join(f'{x:.1f}x' for x in rtf[True])} (median {med[True]:.1f}x, "
+              f"{statistics.median(tick[True]):.2f} ms/tick): ratio "
+              f"{med[True] / med[False]:.2f}")
+        figures[f"{topology}_plain_rtf"], figures[f"{topology}_tls_rtf"] = med[False], med[True]
+    return figures
 
 
 def main() -> None:
@@ -191,10 +226,12 @@ def main() -> None:
                     help="robots' nice below the world (default: the launcher's, from N)")
     ap.add_argument("--against", metavar="REV", default=None,
                     help="run side by side with the code of git revision REV")
-    ap.add_argument("--pairs", type=int, default=3, help="with --against: pairs of runs")
+    ap.add_argument("--pairs", type=int, default=3,
+                    help="with --against: pairs of runs; tls: pairs per topology")
     ap.add_argument("--emit", default=None, help=argparse.SUPPRESS)  # (a side's figures)
     args = ap.parse_args()
     names = args.only or list(BENCHES)
+    TLS_PAIRS["pairs"] = args.pairs
     if args.against is not None:
         side_by_side(args, names)
         return
