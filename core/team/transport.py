@@ -1,0 +1,61 @@
+"""The port a robot's decision core talks through: its two ring links, the relay, the world.
+
+:class:`Transport` is what :class:`core.team.robot.RobotCore` needs of a network; the Zenoh
+``agent.net.RingNode`` is one, the in-process :class:`core.team.memnet.MemNode` another. What
+a poll hands back (:class:`PollResult`: relays, states, world messages, rewires) is plain
+data, the same as ``agent.net``'s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from core.team.membership import RewireEvent
+from core.wire.codec import DropCounter, Message
+from core.wire.relay import NeighbourState, RelayMessage
+
+__all__ = ["NeighbourState", "PollResult", "RelayMessage", "RewireEvent", "Transport"]
+
+
+@dataclass(slots=True)
+class PollResult:
+    """What one poll hands back."""
+
+    relays: list[RelayMessage] = field(default_factory=list)
+    states: dict[int, NeighbourState] = field(default_factory=dict)
+    world: list[Message] = field(default_factory=list)
+    rewires: list[RewireEvent] = field(default_factory=list)
+
+
+class Transport(Protocol):
+    """A robot's network: see the module docstring."""
+
+    me: int
+    roster: list[int] | tuple[int, ...]
+    incarnation: str
+    drops: DropCounter
+
+    @property
+    def neighbours(self) -> tuple[int | None, int | None]: ...
+
+    @property
+    def prev(self) -> int | None: ...
+
+    def publish_state(self, body: dict[str, Any]) -> None: ...
+
+    def relay(self, kind: str, body: dict[str, Any]) -> int: ...
+
+    def tell(self, rid: int, kind: str, body: dict[str, Any]) -> int: ...
+
+    def send_world(self, kind: str, body: dict[str, Any]) -> None: ...
+
+    def poll(self, timeout: float = 0.0) -> Any: ...
+
+    def gap(self) -> list[int]: ...
+
+    def ready(self) -> bool: ...
+
+    def confirmed(self) -> bool: ...
+
+    def link_confirmed(self, rid: int) -> bool: ...
