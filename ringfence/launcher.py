@@ -12,8 +12,7 @@ robots over TLS on loopback) or ``mesh`` (peers: the world listens on
 it makes the run's credentials (:mod:`runtime.credentials`: a certificate per process from the
 run's CA, in ``<run dir>/credentials``, private keys 0600 and deleted at the end): every link
 is mutual TLS and every process enforces the run's access control (:mod:`runtime.acl`). It
-writes
-their pids for the world (which applies the faults at exact mission times), shows the world's
+writes their pids for the world (which applies the faults at exact mission times), shows the world's
 progress, and at the end merges the world's summary with the robots' reports. Whatever happens
 (goal, failure, time-out, Ctrl-C, SIGTERM) every child is ended and reaped before it returns.
 The viewer is :mod:`ringfence.viewing`, the merged outputs :mod:`ringfence.results`.
@@ -33,6 +32,7 @@ import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any
@@ -114,7 +114,7 @@ def choose_topology(opts: RunOptions) -> str:
     return opts.topology
 
 
-def _unique_ports() -> Any:
+def _unique_ports() -> Callable[[str], str]:
     """``name -> tls/127.0.0.1:<a free port>``, never the same port twice."""
     seen: set[int] = set()
 
