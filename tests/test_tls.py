@@ -34,7 +34,7 @@ from runtime.acl import access_control
 from runtime.credentials import Identity, load_ca, make_credentials, process_name
 from runtime.session import zenoh_config
 
-SETTLE = 2.0  # mission s after the goal: the attack is over well before the run ends
+SETTLE = 20.0  # mission s after the goal: the attack is over well before the run ends
 GARBAGE = b"\xc1"  # never a MessagePack value: a receiver counts it as malformed
 
 
@@ -69,7 +69,7 @@ def _forge(z: zenoh.Session, keys: RunKeys, robots: list[int]) -> None:
             z.put(key, GARBAGE, congestion_control=block)
         z.put(keys.relay(rid), plan, congestion_control=block)
         tokens.append(z.liveliness().declare_token(keys.alive(rid, "forged")))
-    time.sleep(1.0)
+    time.sleep(0.3)
     for t in tokens:
         t.undeclare()
 
@@ -105,6 +105,8 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
                         keys.world_to(2),
                         keys.world_from_all(), f"{keys.prefix}/**"):
                 z1.declare_subscriber(key, lambda s: heard1.append(str(s.key_expr)))
+            _forge(z1f, keys, [2])  # robot 1's identity speaking for robot 2 and the world
+            z1f.put(keys.state(1), GARBAGE)  # ... and for itself: the control
             foreign: dict[str, list[str]] = {}
             for name, ep, ident in (("no credentials", endpoint, None),
                                     ("another CA", endpoint, other),
@@ -121,10 +123,10 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
                     foreign[name] = heard + [f"linked to {p}" for z in (zl, zf)
                                              for p in [*z.info.peers_zid(),
                                                        *z.info.routers_zid()]]
-            _forge(z1f, keys, [2])  # robot 1's identity speaking for robot 2 and the world
-            z1f.put(keys.state(1), GARBAGE)  # ... and for itself: the control
-            time.sleep(0.5)
-            seen = {"foreign": foreign, "robot1 heard": set(heard1), "tokens": set(tokens)}
+            states = len(heard1)  # the run still ticks after the attack: it met a live run
+            time.sleep(0.2)
+            seen = {"foreign": foreign, "robot1 heard": set(heard1), "tokens": set(tokens),
+                    "live after the attack": len(heard1) > states}
         _, err = proc.communicate(timeout=150)
     finally:
         if proc.poll() is None:
@@ -140,6 +142,7 @@ def test_forgeries_without_and_with_credentials_get_nothing_through(
     run, seen = _attacked_run(runner, topology)
     s = run.summary
     run.ok()
+    assert seen["live after the attack"]  # (else the attack met a run that had ended)
     keys = RunKeys(s["run_id"])
     for name, heard in seen["foreign"].items():  # never linked: heard nothing, no peer
         assert heard == [], (name, heard)
