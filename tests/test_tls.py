@@ -18,6 +18,7 @@ import json
 import os
 import stat
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -218,3 +219,21 @@ def test_access_control_gives_each_identity_its_own_keys() -> None:
     relay = access_control("r1", 3, relay_world=True)  # ring: the world's router forwards
     assert [r["key_exprs"] for r in relay["rules"] if r["id"].startswith("world")] == [
         ["ringfence/r1/**"], ["ringfence/r1/**"]]
+
+
+def test_compose_links_over_tls_and_mounts_each_service_its_own_key(tmp_path: Path) -> None:
+    out, creds = tmp_path / "compose.yaml", tmp_path / "creds"
+    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "compose.py"), "3", "-o",
+                          str(out), "--credentials", str(creds)], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    text = out.read_text()
+    assert "tcp/" not in text
+    for name in ("world", "robot0", "robot1", "robot2"):
+        assert sorted(p.name for p in (creds / name).iterdir()) == [
+            "ca.pem", f"{name}.key", f"{name}.pem"]  # its own key, no other
+        assert f'"./compose-credentials/{name}:/tls:ro"' in text
+        assert f'"--tls-cert", "/tls/{name}.pem", "--tls-key", "/tls/{name}.key"' in text
+    assert text.count('"--tls-ca", "/tls/ca.pem"') == 4
+    cas = {(creds / n / "ca.pem").read_bytes() for n in ("world", "robot0", "robot1", "robot2")}
+    assert len(cas) == 1  # one CA for the whole compose run
