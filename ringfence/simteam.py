@@ -32,6 +32,7 @@ from core.team.memnet import MemNet
 from core.team.robot import RobotCore
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.messages import PlanId
 from world.clock import Lockstep
 from world.intake import Intake
@@ -82,8 +83,8 @@ class RobotTeam:
             if progress is not None:
                 serve = core.team.service
                 core.team.service = lambda done, s=serve: (s(done), progress(done))
-            self.net.to_robot(core.me, msg.START, msg.start_body(core.team.holder,
-                                                                self.roster), 0)
+            self.net.to_robot(core.me, msg.START, msg.Start(core.team.holder,
+                                                             tuple(self.roster)).to_body(), 0)
         self._run(lambda: self._first_plan_everywhere() or self.no_plan)
         return self._first_plan_everywhere()
 
@@ -99,8 +100,8 @@ class RobotTeam:
         self.time.advance_to(EPOCH + t)
         self.clock.begin(k, t, self.time.now)
         for i, r in enumerate(ring):
-            self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i],
-                                                         self.clock.late_prev), k)
+            self.net.to_robot(r, msg.TICK, msg.Tick(k, t, est[i], obs[i],
+                                                    self.clock.late_prev).to_body(), k)
         # As in a run, where the world's ticks go out at once: every robot takes its tick
         # before the relays the others send while taking theirs reach it; and after a kill
         # (the world kills, then ticks) before the ring learns of the death.
@@ -129,10 +130,11 @@ class RobotTeam:
     # ------------------------------------------------------------------ scheduling
 
     def _answered(self) -> bool:
-        """The world's lockstep clock: every live robot answered tick k, and no tick at or
-        after τ_new's switch time until every live robot holds it."""
+        """The world's lockstep clock: every live robot answered tick k, knows every sensed
+        obstacle and holds the newest plan."""
         ledger = self.intake.ledger
-        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False)
+        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False,
+                               self.intake.sightings)
         for kind, fields in self.clock.take_events():
             self.record({"kind": kind, **fields})
         return wait is None
@@ -177,8 +179,8 @@ class RobotTeam:
                 continue
             for n in notes:
                 kind = n.ev["kind"]
-                self.no_plan = self.no_plan or kind == "no_plan"
-                if kind == "plan_committed":
+                self.no_plan = self.no_plan or kind == EventKind.NO_PLAN
+                if kind == EventKind.PLAN_COMMITTED:
                     self._reasons[tuple(n.ev["plan"])] = n.ev.get("reason")
                 self.record(n.ev)
 
@@ -212,11 +214,11 @@ class SingleTree:
     def start(self, progress: Callable[[int], None] | None) -> bool:
         plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
         if plan is None:
-            self.record({"t": 0.0, "kind": "no_plan", "iterations": iters})
+            self.record({"t": 0.0, "kind": EventKind.NO_PLAN, "iterations": iters})
             return False
         self.plan = plan
         self.entries.append(PlanEntry([0, 0, self.holder], 0.0, plan, "first"))
-        self.record({"t": 0.0, "kind": "plan_committed", "cost": plan.cost(),
+        self.record({"t": 0.0, "kind": EventKind.PLAN_COMMITTED, "cost": plan.cost(),
                      "author": self.holder, "reason": "first", "iterations": iters,
                      "wall": wall})
         return True
@@ -248,7 +250,7 @@ class SingleTree:
                 self.plan_id = PlanId(0, self.plan_id.seq + 1, self.holder)
                 self.entries.append(PlanEntry(self.plan_id.to_wire(), cand.t_switch,
                                               cand.plan, "improve"))
-                self.record({"t": t, "kind": "plan_committed", "author": self.holder,
+                self.record({"t": t, "kind": EventKind.PLAN_COMMITTED, "author": self.holder,
                              "reason": "improve", "round": rnd, "cost": self.plan.tf,
                              "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
         rp.start(self.plan, self.plan_id, t, rnd, self.lead)

@@ -50,11 +50,13 @@ from core.model.mission import token_holder
 from core.team.protocol import next_epoch
 from core.wire import codec as wire
 from core.wire.codec import DropReason
+from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from core.wire.messages import PLAN_MAX_BYTES
 from ringfence.launcher import agent_nice
 from ringfence.output import METRICS_HEADER, read_metrics, write_metrics
 from ringfence.sim import Simulation
+from runtime.credentials import Identity
 from runtime.session import zenoh_config
 
 SCEN = load(CONFIG)
@@ -85,9 +87,11 @@ def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
 
 # Events the robots decide (not the transport's or the world's own), with every field but the
 # wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
-DECIDED = {"plan_committed", "estop", "collision_unavoidable", "obstacle_sensed",
-           "candidate_dropped",
-           "round", "token_passed", "token_taken", "token_regenerated", "token_yielded"}
+DECIDED = {EventKind.PLAN_COMMITTED, EventKind.ESTOP, EventKind.COLLISION_UNAVOIDABLE,
+           EventKind.OBSTACLE_SENSED, EventKind.OBSTACLE_LEARNT, EventKind.CANDIDATE_DROPPED,
+           EventKind.ROUND,
+           EventKind.TOKEN_PASSED, EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED,
+           EventKind.TOKEN_YIELDED}
 WALL_FIELDS = {"wall", "iterations", "after_end"}
 
 
@@ -103,7 +107,7 @@ def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
         assert s[key] == sim[key], key
     # the same committed plans: ids, authors, costs, switch times
     commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
-                     for e in sim["events"] if e["kind"] == "plan_committed")
+                     for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED)
     assert [(p["id"], p["id"][2], p["cost"], p["t_switch"]) for p in s["plans"]] == [
         c[:4] for c in commits]
     assert decided(s["events"]) == decided(sim["events"])
@@ -163,19 +167,19 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert len(set(pids)) == N + 1 and os.getpid() not in pids
     # every round's bids reached the holder in one bundle per robot, nobody waited in vain
     assert all(a["stats"]["bundle_timeouts"] == 0 for a in s["agents"].values())
-    assert s["topology"]["kind"] == "ring"  # the default: routers over Unix sockets ...
-    assert not Path(s["topology"]["socket_dir"]).exists()  # ... in a directory removed after
+    assert s["topology"] == {"kind": "ring", "socket_dir": None,  # the default: routers ...
+                             "transport": "mtls+acl"}  # ... over mutual TLS (test_tls.py)
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
     assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
-    assert kinds["plan_committed"] == 1 + s["improvements"]
-    assert kinds["plan_everywhere"] == kinds["plan_committed"]
-    assert kinds["goal_reached"] == 1
+    assert kinds[EventKind.PLAN_COMMITTED] == 1 + s["improvements"]
+    assert kinds[EventKind.PLAN_EVERYWHERE] == kinds[EventKind.PLAN_COMMITTED]
+    assert kinds[EventKind.GOAL_REACHED] == 1
     holder = token_holder(SCEN.seed, ROSTER)
     assert s["token_holder"] == holder
     # anytime improvement by the team: the same commits, by the same robots, as the sim's
     authors = [p["id"][2] for p in s["plans"]]
-    assert authors == [e["author"] for e in sim["events"] if e["kind"] == "plan_committed"]
+    assert authors == [e["author"] for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
     assert authors[0] == holder and s["improvements"] >= 2 and len(set(authors[1:])) >= 2
     costs = [p["cost"] for p in s["plans"]]
     assert costs == sorted(costs, reverse=True)  # the committed cost only falls
@@ -232,7 +236,40 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     sim, sim_metrics = sim_of(tmp_path, scen=scen)
     assert_same_as_sim(run, sim, sim_metrics)
     assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
-    assert any(e["kind"] == "obstacle_sensed" for e in sim["events"])
+    assert any(e["kind"] == EventKind.OBSTACLE_SENSED for e in sim["events"])
+
+
+BOUNDARY = ROOT / "tests" / "boundary.toml"  # the wall first sensed on a round's boundary tick
+BOUNDARY_LIMIT = 12.0  # s: the e-stop (t = 9 s) and the rounds after it
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("kill", [None, 1])
+def test_sensing_on_a_round_boundary_run_equals_sim(runner: Runner, tmp_path: Path,
+                                                    kill: int | None) -> None:
+    """The wall is sensed on a round-boundary tick and the e-stop goes out during it (with a
+    robot killed at that tick, or not): whether another robot learns them before or after it
+    ends its round no longer depends on timing (relays tagged with their tick, the world's
+    obstacle and plan gates), so the run decides as the sim."""
+    scen = dataclasses.replace(load(BOUNDARY), time_limit=BOUNDARY_LIMIT)
+    t_sense = 9.0
+    assert (t_sense / scen.planner.round).is_integer()
+    faults = () if kill is None else (Fault(t_sense, kill),)
+    args = ["--time-limit", str(BOUNDARY_LIMIT)]
+    run = runner.run(*args, *(["--kill", f"{kill}@{t_sense}"] if faults else []),
+                     config=BOUNDARY, timeout=250)
+    assert run.rc == 1, run.stderr[-3000:]  # (the time limit)
+    run.no_timeouts()
+    sim, sim_metrics = sim_of(tmp_path, faults, scen=scen)
+    assert_same_as_sim(run, sim, sim_metrics)
+    sensed = [e for e in sim["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
+    learnt = [e for e in sim["events"] if e["kind"] == EventKind.OBSTACLE_LEARNT]
+    assert [e["t"] for e in sensed] == [t_sense] and sim["estops"] == 1
+    assert len(learnt) == scen.team.robots - 1 - len(faults)  # every other live robot
+    assert all(e["t"] == t_sense for e in learnt)  # before the next tick, after their rounds'
+    rounds = [e for e in run.summary["events"]
+              if e["kind"] == EventKind.ROUND and e["t"] == t_sense]
+    assert rounds  # the boundary tick ended a round
 
 
 def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> None:
@@ -243,20 +280,21 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
     run.ok()
     (killed,) = [f for f in run.summary["failures"] if f["kind"] == "kill"]
     holder = killed["robot"]
-    passes = [e for e in run.summary["events"] if e["kind"] == "token_taken" and e["t"] < 7.5]
+    passes = [e for e in run.summary["events"]
+              if e["kind"] == EventKind.TOKEN_TAKEN and e["t"] < 7.5]
     assert holder == (passes[-1]["robot_from"] if passes else token_holder(SCEN.seed, ROSTER))
     survivors = [r for r in ROSTER if r != holder]
     assert_rewired(run, holder, by=set(ring_neighbours(ROSTER, holder)), within=0.5)
     assert_uniform(run, survivors)
     # its successor on the ring regenerates the token, once, in a new epoch of its own
-    regen = [e for e in run.summary["events"] if e["kind"] == "token_regenerated"]
+    regen = [e for e in run.summary["events"] if e["kind"] == EventKind.TOKEN_REGENERATED]
     successor = ring_neighbours(ROSTER, holder)[1]
     epoch = next_epoch(0, successor, N)
     assert [(e["robot_from"], e["epoch"], e["lost"]) for e in regen] == [
         (successor, epoch, holder)]
     assert run.summary["token"]["conflicts"] == 0
     assert all(run.report(r)["token"]["epoch"] == epoch for r in survivors)
-    sensed = [e for e in run.summary["events"] if e["kind"] == "obstacle_sensed"]
+    sensed = [e for e in run.summary["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
     assert sensed and all(e["obstacle"] == 2 for e in sensed)
     for r in survivors:  # sensed it, or got it relayed as O_new
         st = run.summary["agents"][str(r)]["stats"]
@@ -308,12 +346,20 @@ def test_sigstop_detected_by_the_lease(runner: Runner) -> None:
 def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     run_id = runner.new_id()
     port = free_port()
-    cmd, d = runner.command(run_id, "--listen", f"tcp/127.0.0.1:{port}", "--settle", "6")
+    cmd, d = runner.command(run_id, "--listen", f"tls/127.0.0.1:{port}", "--settle", "6")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     keys = RunKeys(run_id)
     try:
-        with zenoh.open(zenoh_config(listen=[], connect=[f"tcp/127.0.0.1:{port}"])) as z:
+        cred = d / "credentials"  # robot 1's identity: its keys are the ones it may put on
+        deadline = time.monotonic() + 60
+        while not (cred / "robot1.key").exists():
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        robot1 = Identity(ca=str(cred / "ca.pem"), cert=str(cred / "robot1.pem"),
+                          key=str(cred / "robot1.key"))
+        with zenoh.open(zenoh_config(listen=[], connect=[f"tls/127.0.0.1:{port}"],
+                                     identity=robot1)) as z:
             expect, expect_world = inject(z, keys)
         _, err = proc.communicate(timeout=100)
     finally:
@@ -324,10 +370,7 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     assert proc.returncode == 0, err[-3000:]
     assert summary["reached_goal"] and summary["collisions"] == 0
     for r in (0, 2):  # robot 1's neighbours heard everything on its keys
-        want = dict(expect)
-        if r == 0:
-            want["malformed"] += 1  # the garbage on world/to/0 as well
-        assert summary["drops"][str(r)] == want, r
+        assert summary["drops"][str(r)] == dict(expect), r
     assert summary["drops"]["1"] == {"bad_body": 1}  # the forged plan, relayed back to it
     for r in (3, 4):
         assert summary["drops"][str(r)] == {"bad_body": 1}
@@ -339,7 +382,8 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
 
 
 def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int]]:
-    """Once every robot is up, put bad messages on robot 1's keys, world/to/0, world/from/1."""
+    """Once every robot is up, put bad messages on robot 1's keys and world/from/1 (``z``
+    holds robot 1's identity: world/to/0 is not its to put on, test_tls.py)."""
     deadline = time.monotonic() + 120  # start-up: a loaded machine can take long
     while time.monotonic() < deadline:
         alive = {str(r.ok.key_expr).split("/")[3] for r in
@@ -352,7 +396,7 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
     block = zenoh.CongestionControl.BLOCK
     pubs = {name: z.declare_publisher(key, congestion_control=block)
             for name, key in (("state", keys.state(1)), ("relay", keys.relay(1)),
-                              ("to0", keys.world_to(0)), ("from1", keys.world_from(1)))}
+                              ("from1", keys.world_from(1)))}
     deadline = time.monotonic() + 5
     while not all(p.matching_status.matching for p in pubs.values()):
         assert time.monotonic() < deadline
@@ -376,7 +420,6 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
     relay = {"o": 1, "i": "forged", "q": 0, "h": 0, "k": "plan", "b": plan_body}
     pubs["relay"].put(wire.encode("relay", relay, sender=1, seq=10**6))
     expect[DropReason.BAD_BODY.value] += 1
-    pubs["to0"].put(b"\xc1")
     world_bad = [b"\xc1", wire.encode("cmd", {"k": 0, "w": [0.0, 0.0], "plan": None},
                                       sender=3, seq=0),
                  wire.encode("cmd", {"k": 0, "w": [1.0], "plan": None}, sender=1, seq=0),
