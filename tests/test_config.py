@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from core.model.config import ConfigError, Scenario, load, parse
+from core.model.jit import COMPILE_NOTICE
 from core.model.shapes import EllipseFixedArea, FourierStar
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -395,6 +396,7 @@ def test_the_commands_say_a_bad_scenario_in_one_line(tmp_path: Path, cmd: str) -
                          (latin, "not UTF-8 text"), (tmp_path, "is a directory")):
         p = subprocess.run([sys.executable, "-m", "ringfence.cli", cmd, str(config)],
                            capture_output=True, text=True, timeout=120, cwd=ROOT)
-        lines = p.stderr.strip().splitlines()
+        # (the progress line of a slow start, on a cold cache or a loaded host, is not the error)
+        lines = [ln for ln in p.stderr.strip().splitlines() if ln != COMPILE_NOTICE]
         assert p.returncode == 2 and len(lines) == 1, p.stderr
         assert lines[0].startswith(f"ringfence: bad scenario: {config}: ") and says in lines[0]

@@ -86,13 +86,14 @@ R1 = numba.types.Array(numba.float64, 1, "A", readonly=True)
 R2 = numba.types.Array(numba.float64, 2, "A", readonly=True)
 
 
+COMPILE_NOTICE = "ringfence: compiling the planner's kernels (numba; once per machine, ~10 s) ..."
+
+
 @contextlib.contextmanager
 def compile_notice(after_s: float = 1.5) -> Iterator[None]:
     """Say on stderr that the kernels are being compiled when the enclosed imports take longer
     than ``after_s`` (the first run on a machine: ~8 s; later runs load the cache)."""
-    timer = threading.Timer(after_s, lambda: print(
-        "ringfence: compiling the planner's kernels (numba; once per machine, ~10 s) ...",
-        file=sys.stderr, flush=True))
+    timer = threading.Timer(after_s, lambda: print(COMPILE_NOTICE, file=sys.stderr, flush=True))
     timer.daemon = True
     timer.start()
     try:
