@@ -1,72 +1,211 @@
-"""Planner benchmark (by hand): RRT iterations and nodes per second, and time to first solution
-on the paper scenario with every obstacle known, over many seeds.
+"""Planner benchmark (by hand): time to a first solution over many seeds, one map or a suite.
 
-    python bench/bench_planner.py [--seeds 40] [--budget 1.0] [--config configs/paper.toml]
+    python bench/bench_planner.py [--config configs/paper.toml] [--seeds 40] [--budget 1.0]
+    python bench/bench_planner.py --suite [bench/maps] [--seeds 20] [--cap 10] [--ompl rrt,sst]
+    python bench/bench_planner.py --suite --best-known 60     # record bench/maps/best_known.json
 
-Times are CPU seconds of this process (robust to a busy machine). Prints the percentiles of
-the time to the first solution, the fraction of seeds solved within the
-budget, and the distribution of plan_cost / lower_bound. One process, one core.
+One map: per seed the CPU time to the first solution, then its percentiles, the fraction solved
+within ``--budget`` and ``--cap``, iterations/s and cost/lower bound.
+
+``--suite``: every ``*.toml`` of the directory (bench/maps/: maps made to break planners), per
+map over ``--seeds`` seeds: % first-solved within 1 s and within ``--cap`` s, median and p95
+(unsolved seeds count as infinite), first cost / lower bound and first cost / best-known cost.
+``--ompl rrt,sst`` adds OMPL's control-space RRT and SST on the same maps (bench/ompl_setup.py:
+our collision checker as the state validity checker, the same lower bound) side by side, as
+the ratio of their median to ours. ``--best-known S`` grows every planner for ``S`` s per seed
+(ours: the tree keeps improving after its first solution) and records the best cost per map in
+``bench/maps/best_known.json``.
+
+Times are CPU seconds of this process (``time.process_time``: one core, robust to a busy
+machine); the seeds run one after another. Progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from core.model.collision import CollisionChecker
-from core.model.config import load
+from core.model.config import Scenario, load
 from core.planner.planning import lower_bound, rrt_settings
 from core.planner.rrt import DimtRRT
+from runtime.files import write_atomic
+
+MAPS = Path(__file__).parent / "maps"
+BEST_KNOWN = MAPS / "best_known.json"
+
+
+def checker_of(scen: Scenario) -> CollisionChecker:
+    """The checker of every known and unknown obstacle (the bench plans with full knowledge)."""
+    sc = scen.shape
+    return CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds, sc.margin,
+                            sc.q_min, sc.q_max)
+
+
+@dataclass
+class Run:
+    """One seed of one planner on one map: first-solution CPU time and cost, best cost."""
+
+    first_s: float = math.inf
+    first_cost: float = math.inf
+    best_cost: float = math.inf
+    iterations: int = 0
+    nodes: int = 0
+    cpu: float = 0.0
+
+
+def run_ours(scen: Scenario, checker: CollisionChecker, seed: int, cap: float,
+             improve: float = 0.0) -> Run:
+    """Grow our tree from the start until a first solution (or ``cap`` CPU seconds), then on
+    for ``improve`` CPU seconds more (each solution lowers the bound)."""
+    sc = scen.shape
+    p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, rrt_settings(scen), seed=seed)
+    p.reset(0.0, sc.start, np.zeros(sc.shape.n))
+    r = Run()
+    t0 = time.process_time()
+    plan = None
+    while plan is None and time.process_time() - t0 < cap:
+        plan = p.grow(10)
+    r.cpu = time.process_time() - t0
+    if plan is not None:
+        r.first_s, r.first_cost = r.cpu, plan.cost()
+        stop = time.process_time() + improve
+        while time.process_time() < stop and p.size < p.settings.max_nodes:
+            p.grow(10)
+        r.best_cost = p.best.cost() if p.best is not None else r.first_cost
+    r.iterations, r.nodes = p.stats.iterations, p.size
+    return r
+
+
+def percentile(t: np.ndarray, q: float) -> float:
+    return float(np.percentile(t, q, method="higher")) if len(t) else math.inf
+
+
+def summary(runs: list[Run], lb: float, best: float | None, budget: float,
+            cap: float) -> dict:
+    t = np.array([r.first_s for r in runs])
+    costs = np.array([r.first_cost for r in runs if math.isfinite(r.first_cost)])
+    return {"within_budget": float((t <= budget).mean()), "within_cap": float((t <= cap).mean()),
+            "median": percentile(t, 50), "p95": percentile(t, 95),
+            "cost_lb": float(np.median(costs)) / lb if len(costs) else math.inf,
+            "cost_best": float(np.median(costs)) / best if len(costs) and best else math.inf,
+            "best": float(min((r.best_cost for r in runs), default=math.inf))}
+
+
+def fmt_s(x: float) -> str:
+    return f"{x:6.2f}" if math.isfinite(x) else "   inf"
+
+
+def load_best() -> dict[str, float]:
+    return json.loads(BEST_KNOWN.read_text()) if BEST_KNOWN.exists() else {}
+
+
+def suite(args: argparse.Namespace) -> None:
+    maps = sorted(Path(args.suite).glob("*.toml"))
+    planners = ["ours"] + [p for p in (args.ompl.split(",") if args.ompl else []) if p]
+    if len(planners) > 1:
+        from bench.ompl_setup import run_ompl
+    best_known = load_best()
+    improve = args.best_known or 0.0
+    cap = args.best_known or args.cap
+    rows = []
+    for path in maps:
+        scen = load(path)
+        checker = checker_of(scen)
+        lb = lower_bound(scen)
+        res = {}
+        for name in planners:
+            runs = []
+            for seed in range(args.seeds):
+                t0 = time.process_time()
+                if name == "ours":
+                    r = run_ours(scen, checker, seed, cap, improve)
+                else:
+                    r = run_ompl(name, scen, checker, seed, cap if improve == 0 else improve)
+                runs.append(r)
+                print(f"{scen.name:12s} {name:5s} seed {seed:2d}: first {fmt_s(r.first_s)} s "
+                      f"cost {r.first_cost:8.1f} best {r.best_cost:8.1f} "
+                      f"({time.process_time() - t0:.1f} s CPU)", file=sys.stderr, flush=True)
+            res[name] = summary(runs, lb, best_known.get(scen.name), args.budget, args.cap)
+        rows.append((scen.name, lb, res))
+        if improve:
+            found = min(v["best"] for v in res.values())
+            old = best_known.get(scen.name, math.inf)
+            best_known[scen.name] = round(min(found, old), 3)
+            write_atomic(BEST_KNOWN, json.dumps(best_known, indent=1, sort_keys=True) + "\n")
+    print(f"\nsuite {args.suite}: {args.seeds} seeds, CPU time of one core; unsolved = inf")
+    print(f"{'map':12s} {'LB s':>6s} {'≤1s':>5s} {'≤' + str(int(args.cap)) + 's':>5s} "
+          f"{'median':>6s} {'p95':>6s} {'c/LB':>5s} {'c/best':>6s}" +
+          "".join(f"  {n}:{'≤cap':>5s} {'med×':>6s}" for n in planners[1:]))
+    for name, lb, res in rows:
+        o = res["ours"]
+        line = (f"{name:12s} {lb:6.1f} {o['within_budget'] * 100:4.0f}% "
+                f"{o['within_cap'] * 100:4.0f}% {fmt_s(o['median'])} {fmt_s(o['p95'])} "
+                f"{o['cost_lb']:5.2f} {o['cost_best']:6.2f}")
+        for n in planners[1:]:
+            x = res[n]
+            ratio = x["median"] / o["median"] if math.isfinite(o["median"]) else math.nan
+            line += f"  {n}:{x['within_cap'] * 100:4.0f}% {ratio:6.1f}"
+        print(line)
+    if len(planners) > 1:
+        print("med×: the planner's median first-solution time / ours (inf: it solved fewer "
+              "than half the seeds)")
+
+
+def single(args: argparse.Namespace) -> None:
+    scen = load(args.config)
+    checker = checker_of(scen)
+    lb = lower_bound(scen)
+    runs = []
+    for seed in range(args.seeds):
+        r = run_ours(scen, checker, seed, args.cap)
+        runs.append(r)
+        shown = f"{r.first_s:.3f} s" if math.isfinite(r.first_s) else "none"
+        print(f"seed {seed:3d}: {shown:>9}  {r.iterations:6d} iterations  {r.nodes:6d} nodes",
+              flush=True)
+    t = np.array([r.first_s for r in runs])
+    solved = np.isfinite(t)
+    print()
+    print(f"scenario {scen.name}: {args.seeds} seeds, lower bound {lb:.2f} s")
+    print(f"iterations/s  median {np.median([r.iterations / r.cpu for r in runs]):8.0f}")
+    print(f"nodes/s       median {np.median([r.nodes / r.cpu for r in runs]):8.0f}")
+    print(f"first solution: solved {solved.mean() * 100:.0f}% within {args.cap:.0f} s, "
+          f"{(t <= args.budget).mean() * 100:.0f}% within {args.budget:.1f} s")
+    for q in (10, 50, 90, 95):
+        tq = percentile(t, q)
+        iq = np.percentile([r.iterations for r in runs], q, method="higher")
+        print(f"  p{q:<3d} {tq:8.3f} s   ({iq:7.0f} iterations)")
+    ratios = np.array([r.first_cost / lb for r in runs if math.isfinite(r.first_cost)])
+    if len(ratios):
+        print(f"plan_cost / lower_bound: min {ratios.min():.2f}  median {np.median(ratios):.2f}"
+              f"  max {ratios.max():.2f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--config", default="configs/paper.toml")
-    ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--suite", nargs="?", const=str(MAPS), default=None,
+                    help="run every map of this directory (default bench/maps)")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per map (40; suite 20)")
     ap.add_argument("--budget", type=float, default=1.0, help="seconds per seed for 'solved'")
     ap.add_argument("--cap", type=float, default=10.0, help="give up after this many seconds")
+    ap.add_argument("--ompl", default="", help="suite: OMPL planners beside ours (rrt,sst)")
+    ap.add_argument("--best-known", type=float, default=None, metavar="S",
+                    help="suite: grow every planner S s per seed, record the best cost per map")
     args = ap.parse_args()
-    scen = load(args.config)
-    sc = scen.shape
-    checker = CollisionChecker(sc.shape, scen.world.obstacles, scen.world.bounds, sc.margin,
-                               sc.q_min, sc.q_max)
-    lb = lower_bound(scen)
-    times, iters, ratios, nodes_rate, it_rate = [], [], [], [], []
-    for seed in range(args.seeds):
-        p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, rrt_settings(scen), seed=seed)
-        p.reset(0.0, sc.start, np.zeros(sc.shape.n))
-        t0 = time.process_time()
-        plan = None
-        while plan is None and time.process_time() - t0 < args.cap:
-            plan = p.grow(10)
-        el = time.process_time() - t0
-        times.append(el if plan is not None else np.inf)
-        iters.append(p.stats.iterations)
-        nodes_rate.append(p.size / el)
-        it_rate.append(p.stats.iterations / el)
-        if plan is not None:
-            ratios.append(plan.cost() / lb)
-        shown = f"{el:.3f} s" if plan else "none"
-        print(f"seed {seed:3d}: {shown:>9}  "
-              f"{p.stats.iterations:6d} iterations  {p.size:6d} nodes", flush=True)
-    t = np.array(times)
-    solved = np.isfinite(t)
-    print()
-    print(f"scenario {scen.name}: {args.seeds} seeds, lower bound {lb:.2f} s")
-    print(f"iterations/s  median {np.median(it_rate):8.0f}")
-    print(f"nodes/s       median {np.median(nodes_rate):8.0f}")
-    print(f"first solution: solved {solved.mean() * 100:.0f}% within {args.cap:.0f} s, "
-          f"{(t <= args.budget).mean() * 100:.0f}% within {args.budget:.1f} s")
-    for q in (10, 50, 90, 95):
-        tq = np.percentile(t, q, method="higher")
-        iq = np.percentile(iters, q, method="higher")
-        print(f"  p{q:<3d} {tq:8.3f} s   ({iq:7.0f} iterations)")
-    if ratios:
-        r = np.array(ratios)
-        print(f"plan_cost / lower_bound: min {r.min():.2f}  median {np.median(r):.2f}  "
-              f"max {r.max():.2f}")
+    if args.seeds is None:
+        args.seeds = 20 if args.suite else 40
+    if args.suite:
+        suite(args)
+    else:
+        single(args)
 
 
 if __name__ == "__main__":
