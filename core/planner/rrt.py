@@ -40,6 +40,7 @@ import numpy as np
 
 from core.model.collision import CollisionChecker
 from core.model.trajectory import Plan
+from core.planner.connect import GoalTree
 from core.planner.extender import Extender
 from core.planner.nearest import Nearest
 from core.planner.rrt_settings import RRTSettings, RRTStats
@@ -66,6 +67,14 @@ class DimtRRT:
         self.nearest = Nearest(self.tree, self.v_max, self.a_max)
         self.extender = Extender(self.tree, self.nearest, checker, self.v_max, self.a_max,
                                  self.goal_q, settings, self.stats)
+        self.goal_tree = (GoalTree(checker, self.v_max, self.a_max, self.goal_q, settings,
+                                   self._goal_seed(seed)) if settings.bidirectional else None)
+        self._turn = 0  # batches grown since the root: odd ones grow the goal tree
+
+    @staticmethod
+    def _goal_seed(seed: int | Sequence[int]) -> list[int]:
+        """The goal tree's random stream: its own, derived from the start tree's seed."""
+        return [*(np.atleast_1d(seed).tolist()), 1]
 
     @property
     def checker(self) -> CollisionChecker:
@@ -94,6 +103,9 @@ class DimtRRT:
         if self.tree.is_root(t_root, q_root, v_root):
             return False
         self.tree.root(t_root, q_root, v_root)
+        if self.goal_tree is not None:
+            self.goal_tree.root(q_root, v_root)
+        self._turn = 0
         self.stats.resets += 1
         return True
 
@@ -104,11 +116,15 @@ class DimtRRT:
     def reseed(self, seed: int | Sequence[int]) -> None:
         """A fresh random stream (a round's tree then depends only on its root and seed)."""
         self.sampler.reseed(seed)
+        if self.goal_tree is not None:
+            self.goal_tree.reseed(self._goal_seed(seed))
 
     def set_checker(self, checker: CollisionChecker) -> None:
         """New obstacle knowledge: the old tree may cross them, so it is dropped (re-rooted)."""
         self.sampler.set_checker(checker)
         self.extender.checker = checker
+        if self.goal_tree is not None:
+            self.goal_tree.set_checker(checker)
         tree = self.tree
         if tree.size:
             q, v, t = tree.q[0].copy(), tree.v[0].copy(), tree.root_t
@@ -135,15 +151,77 @@ class DimtRRT:
         stop = Termination(iterations, deadline, st.max_nodes, st.batch, clock)
         found: Plan | None = None
         while k := stop.next_batch(self.tree.size):
-            samples = [self.sampler.sample() for _ in range(k)]
             self.stats.iterations += k
-            for q_rand, v_rand, known in self.extender.screen(samples):
-                best = self.tree.best
-                limit = min(bound, best.duration) if best is not None else bound
-                plan = self.extender.extend(q_rand, v_rand, limit, known)
-                if plan is not None:
-                    found = plan
+            self._turn += 1
+            plan = self._goal_batch(k, bound) if self._turn % 2 == 0 else self._batch(k, bound)
+            if plan is not None:
+                found = plan
         return found
+
+    def _limit(self, bound: float) -> float:
+        best = self.tree.best
+        return min(bound, best.duration) if best is not None else bound
+
+    def _batch(self, k: int, bound: float) -> Plan | None:
+        """One batch of the start tree: samples, and (bidirectional) goal-tree targets."""
+        found = None
+        samples, targets = [], []
+        rng, gt = self.sampler.rng, self.goal_tree
+        for _ in range(k):
+            tgt = gt.target(rng) if gt is not None and rng.random() < self.settings.connect_bias \
+                else None
+            if tgt is None:
+                samples.append(self.sampler.sample())
+            else:
+                targets.append(tgt)
+        rejected = self.stats.rejected
+        for q_rand, v_rand, known in self.extender.screen(samples):
+            plan = self.extender.extend(q_rand, v_rand, self._limit(bound), known)
+            if plan is not None:
+                found = plan
+        self.tree.relax_domains(self.stats.rejected - rejected, len(samples),
+                                self.settings.domain_growth)
+        for q_t, v_t, node in targets:
+            plan = self._connect(q_t, v_t, node, bound)
+            if plan is not None:
+                found = plan
+        return found
+
+    def _connect(self, q_t: np.ndarray, v_t: np.ndarray, node: int, bound: float) -> Plan | None:
+        """Extend toward the goal-tree ``node``'s state; ``τ*`` if it was reached exactly and
+        the joined plan beats the bound."""
+        tree, tol = self.tree, self.settings.goal_tolerance
+        before = tree.size
+        plan = self.extender.extend(q_t, v_t, self._limit(bound), None)
+        if plan is not None or tree.size == before:
+            return plan
+        last = tree.size - 1
+        if not (np.all(np.abs(tree.q[last] - q_t) <= tol)
+                and np.all(np.abs(tree.v[last] - v_t) <= tol)):
+            return None
+        prior = tree.best
+        head = tree.solution(last)  # (which keeps it as the best: put the prior one back)
+        tree.best = prior
+        return self._accept(self.goal_tree.join(head, node), bound)
+
+    def _goal_batch(self, k: int, bound: float) -> Plan | None:
+        """One batch of the goal tree; a solution if it reached the start root at rest."""
+        gt = self.goal_tree
+        if gt is None:
+            return self._batch(k, bound)
+        back = gt.grow(k, self._limit(bound))
+        if back is None:
+            return None
+        gt.tree.best = None
+        return self._accept(gt.reversed_solution(back, self.tree.root_t, self.tree.q[0]), bound)
+
+    def _accept(self, plan: Plan, bound: float) -> Plan | None:
+        """``plan`` as the tree's best ``τ*`` if it beats the bound and the best so far."""
+        if not plan.duration < self._limit(bound):
+            return None
+        self.tree.best = plan
+        self.stats.solutions += 1
+        return plan
 
     # ---------- export ----------
     def segments(self, dims: tuple[int, int] | None = None) -> np.ndarray:

@@ -23,9 +23,12 @@ class RRTSettings:
     bridge_spread: float = 0.05  # bridge length (std per dimension) / configuration range
     bridge_draws: int = 4  # candidate bridges drawn per configuration of a refill batch
     domain: float = 2.0  # dynamic-domain radius after a failed extension, in units of Δt
+    domain_growth: float = 2.0  # shrunk domains grow by this when most of a batch is rejected
     pool: int = 256  # configurations drawn per vectorized rejection-sampling batch
     batch: int = 16  # samples screened together (lines 5–8 vectorized over the batch)
     chunk: int = 8  # most nodes checked per vectorized collision call while extending
+    bidirectional: bool = True  # grow a goal-rooted tree too, joined exactly (connect.py)
+    connect_bias: float = 0.1  # share of start-tree samples that are goal-tree states
 
 
 @dataclass

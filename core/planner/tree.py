@@ -110,6 +110,15 @@ class Tree:
         self.size += k
         return k
 
+    def relax_domains(self, rejected: int, drawn: int, factor: float) -> None:
+        """Adaptive dynamic domains: when most of a batch's ``drawn`` samples were
+        ``rejected`` (in no node's domain), every shrunk domain grows by ``factor``. A node
+        blocked once stays reachable: without this, a root blocked on its first extension,
+        with a radius far below the DIMT to almost every sample, never grows again."""
+        if drawn and 2 * rejected > drawn:
+            d = self.domain[:self.size]
+            d[np.isfinite(d)] *= factor
+
     def solution(self, node: int) -> Plan:
         """τ* from the root to ``node`` (the windows of the DIMT paths along the chain), kept
         as :attr:`best`."""
