@@ -1,0 +1,267 @@
+"""The planning teams ``ringfence sim`` can fly with (:class:`ringfence.sim.Simulation`).
+
+- :class:`RobotTeam` (``--planner team``, the default): the robots' own decision cores
+  (:class:`core.team.robot.RobotCore`, as in ``ringfence run``) over the in-process ring
+  :class:`core.team.memnet.MemNet`, on a virtual clock; the world's intake
+  (:class:`world.intake.Intake`) takes their messages and its lockstep clock
+  (:class:`world.clock.Lockstep`) says when a tick is complete: the robots run until every live
+  one answered it, holds the plans that switch before the next tick and has nothing left to do.
+  Sensing, unknown obstacles, e-stops, the token and the convergecast are the robots'.
+- :class:`SingleTree` (``--planner single``): the fast baseline, one tree planning for the
+  whole team over a perfect network (it knows every obstacle), the controller run for all
+  robots at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from core.model.config import Scenario
+from core.model.mission import team_view
+from core.model.trajectory import Plan
+from core.planner.knowledge import Knowledge
+from core.planner.planning import first_plan
+from core.planner.rounds import RoundPlanner
+from core.team.clock import RobotConfig, VirtualTime
+from core.team.controller import control, gains_of
+from core.team.memnet import MemNet
+from core.team.robot import RobotCore
+from core.wire import messages as msg
+from core.wire.codec import WireError
+from core.wire.messages import PlanId
+from world.clock import Lockstep
+from world.intake import Intake
+from world.runfiles import PlanEntry, plans_of
+
+STALL_STEP = 0.01  # s of virtual time the clock moves on when every robot waits
+STALL_LIMIT = 5.0  # s of virtual time a tick may stall before the world goes on (a deadline)
+EPOCH = 100.0  # virtual clock at mission time 0 (the start-up happens before it)
+
+
+class RobotTeam:
+    """Every robot's decision core over one :class:`MemNet`, the world's intake and lockstep
+    clock taking their answers; see the module docstring."""
+
+    def __init__(self, scen: Scenario, seed: int, planner_seed: int, holder: int,
+                 event: Callable[[dict[str, Any]], None], now: Callable[[], float],
+                 cfg: RobotConfig | None = None) -> None:
+        self.scen, self.record, self.mission_t = scen, event, now
+        self.roster = list(range(scen.team.robots))
+        self.time = VirtualTime()
+        self.net = MemNet(self.roster, time=self.time.monotonic)
+        view = team_view(scen)
+        self.cores = {r: RobotCore(view, self.net.nodes[r], seed=seed, planner_seed=planner_seed,
+                                   cfg=cfg or RobotConfig(), time=self.time)
+                      for r in self.roster}
+        self.intake = Intake(scen, self.roster, holder)
+        self.clock = Lockstep(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
+        self.k = -1
+        self.no_plan = False  # the holder found no first plan
+        self._reasons: dict[tuple[int, ...], str | None] = {}  # plan id -> why committed
+
+    @property
+    def planner(self) -> Any:
+        """The first token holder's tree (it plans the first τ)."""
+        core = next(c for c in self.cores.values() if c.team.holder == c.me)
+        return core.team.rounds.tree
+
+    @property
+    def plan(self) -> Plan | None:
+        return self.intake.ledger.plan
+
+    def live(self) -> list[int]:
+        return self.intake.ring()
+
+    def start(self, progress: Callable[[int], None] | None) -> bool:
+        """Send ``start``; run until every robot holds the first plan (False: none found)."""
+        for core in self.cores.values():
+            if progress is not None:
+                serve = core.team.service
+                core.team.service = lambda done, s=serve: (s(done), progress(done))
+            self.net.to_robot(core.me, msg.START, msg.start_body(core.team.holder,
+                                                                self.roster), 0)
+        self._run(lambda: self._first_plan_everywhere() or self.no_plan)
+        return self._first_plan_everywhere()
+
+    def _first_plan_everywhere(self) -> bool:
+        newest = self.intake.ledger.newest
+        return newest is not None and not self.intake.answers.behind(self.live(), newest)
+
+    def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
+             obs: list[Any]) -> None:
+        """Tick ``k``: every live robot gets its position and obstacles; run until the world's
+        lockstep clock has all it waits for and nothing is left to do."""
+        self.k = k
+        self.time.advance_to(EPOCH + t)
+        self.clock.begin(k, t, self.time.now)
+        for i, r in enumerate(ring):
+            self.net.to_robot(r, msg.TICK, msg.tick_body(k, t, est[i], obs[i],
+                                                         self.clock.late_prev), k)
+        # As in a run, where the world's ticks go out at once: every robot takes its tick
+        # before the relays the others send while taking theirs reach it; and after a kill
+        # (the world kills, then ticks) before the ring learns of the death.
+        for r in ring:
+            self.cores[r].step(self.net.nodes[r].poll_world())
+            self._drain()
+        if self.net.killed():
+            self.net.rewire()
+        self._run(self._answered)
+
+    def commands(self, ring: list[int]) -> np.ndarray:
+        return self.intake.answers.commands(ring)
+
+    def kill(self, rid: int) -> None:
+        self.intake.fail(rid, "kill", self.mission_t(), None)
+        self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)
+
+    def stop(self, reason: str) -> None:
+        """The mission is over: every robot is told (and takes its final state)."""
+        self.intake.ending = True
+        for r in self.live():
+            self.net.to_robot(r, msg.STOP, {"reason": reason}, self.k + 1)
+            self.cores[r].step(self.net.nodes[r].poll())
+        self._drain()
+
+    # ------------------------------------------------------------------ scheduling
+
+    def _answered(self) -> bool:
+        """The world's lockstep clock: every live robot answered tick k, and no tick at or
+        after τ_new's switch time until every live robot holds it."""
+        ledger = self.intake.ledger
+        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False)
+        for kind, fields in self.clock.take_events():
+            self.record({"kind": kind, **fields})
+        return wait is None
+
+    def _pending(self) -> bool:
+        return any(self.net.nodes[r].pending() for r in self.live())
+
+    def _run(self, done: Callable[[], bool]) -> None:
+        """Step the live robots in ring order until ``done`` and nothing is left to do;
+        when every robot waits, the virtual clock moves on (its time-outs are real)."""
+        start = self.time.now
+        while True:
+            sent = self.net.sent
+            busy = False
+            for r in self.live():
+                node, core = self.net.nodes[r], self.cores[r]
+                if node.pending() or core.busy():
+                    busy = True
+                    core.step(node.poll())
+                self._drain()
+            if not busy and not self._pending() and done():
+                return
+            if self.net.sent == sent and not self._pending():
+                for r in self.live():  # nothing moves: let the clock run (the time-outs)
+                    self.cores[r].step(self.net.nodes[r].poll())
+                self._drain()
+                if not self._pending() and done():
+                    return
+                if self.time.now - start > STALL_LIMIT:
+                    return  # (the clock said why: tick_deadline, plan_barrier_timeout)
+                self.time.advance_to(self.time.now + STALL_STEP)
+
+    def _drain(self) -> None:
+        """The robots' messages to the world, taken by the world's intake."""
+        out, self.net.to_world = self.net.to_world, []
+        for rid, m in out:
+            try:
+                notes = self.intake.handle(rid, m, k=self.k, t=self.mission_t(),
+                                           now=self.time.now)
+            except WireError as err:
+                self.intake.dropped(rid, err.reason.value)
+                continue
+            for n in notes:
+                kind = n.ev["kind"]
+                self.no_plan = self.no_plan or kind == "no_plan"
+                if kind == "plan_committed":
+                    self._reasons[tuple(n.ev["plan"])] = n.ev.get("reason")
+                self.record(n.ev)
+
+    def plan_entries(self) -> list[PlanEntry]:
+        """Every committed plan, oldest first (plans.json)."""
+        return [dataclasses.replace(e, reason=self._reasons.get(tuple(e.id)))
+                for e in plans_of(self.intake.ledger)]
+
+
+class SingleTree:
+    """One tree for the team (``iterations`` per round), perfect network; see the module
+    docstring."""
+
+    def __init__(self, scen: Scenario, holder: int, planner_seed: int,
+                 event: Callable[[dict[str, Any]], None], iterations: int | None = None,
+                 plan: Plan | None = None) -> None:
+        budget = iterations or scen.planner.iterations_per_round
+        self.scen = dataclasses.replace(scen, planner=dataclasses.replace(
+            scen.planner, iterations_per_round=budget))
+        self.record, self.holder = event, holder
+        self.rounds = RoundPlanner(self.scen, planner_seed, Knowledge(self.scen))
+        self.planner = self.rounds.tree
+        self.plan = plan
+        self.plan_id = PlanId(0, 0, holder)
+        self.lead = 2 * scen.world.dt  # as a lockstep run
+        self.gains = gains_of(scen)
+        self.next_round = 0.0
+        self.entries: list[PlanEntry] = []
+        self._w: dict[int, np.ndarray] = {}
+
+    def start(self, progress: Callable[[int], None] | None) -> bool:
+        plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
+        if plan is None:
+            self.record({"t": 0.0, "kind": "no_plan", "iterations": iters})
+            return False
+        self.plan = plan
+        self.entries.append(PlanEntry([0, 0, self.holder], 0.0, plan, "first"))
+        self.record({"t": 0.0, "kind": "plan_committed", "cost": plan.cost(),
+                     "author": self.holder, "reason": "first", "iterations": iters,
+                     "wall": wall})
+        return True
+
+    def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
+             obs: list[Any]) -> None:
+        if t + 1e-9 >= self.next_round:
+            self._round(t)
+            self.next_round += self.scen.planner.round
+        assert self.plan is not None
+        q, qd, _ = self.plan.state(np.array(t))
+        shape = self.scen.shape.shape
+        _, phi = shape.to_body(est, q)
+        cmd = control(shape, est, np.roll(phi, 1), np.roll(phi, -1), q, qd, self.gains,
+                      n=len(ring))
+        self._w = dict(zip(ring, np.asarray(cmd.w).reshape(-1, 2), strict=True))
+
+    def _round(self, t: float) -> None:
+        """End the round (commit τ* if cheaper), start the next on τ, grow it all at once."""
+        rnd = int(round(t / self.scen.planner.round))
+        rp = self.rounds
+        assert self.plan is not None
+        if rp.rnd >= 0:
+            rp.grow_rest()
+            cand = rp.finish(self.plan, t, self.lead)
+            if cand is not None:
+                old = self.plan.tf
+                self.plan = cand.plan
+                self.plan_id = PlanId(0, self.plan_id.seq + 1, self.holder)
+                self.entries.append(PlanEntry(self.plan_id.to_wire(), cand.t_switch,
+                                              cand.plan, "improve"))
+                self.record({"t": t, "kind": "plan_committed", "author": self.holder,
+                             "reason": "improve", "round": rnd, "cost": self.plan.tf,
+                             "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
+        rp.start(self.plan, self.plan_id, t, rnd, self.lead)
+        rp.grow_rest()
+
+    def commands(self, ring: list[int]) -> np.ndarray:
+        return np.array([self._w[r] for r in ring]).reshape(-1, 2)
+
+    def kill(self, rid: int) -> None:
+        self._w.pop(rid, None)
+
+    def stop(self, reason: str) -> None:
+        """(nothing to tell)"""
+
+    def plan_entries(self) -> list[PlanEntry]:
+        return self.entries
