@@ -23,6 +23,7 @@ machine); the seeds run one after another. Progress goes to stderr.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -36,6 +37,7 @@ from core.model.collision import CollisionChecker
 from core.model.config import Scenario, load
 from core.planner.planning import lower_bound, rrt_settings
 from core.planner.rrt import DimtRRT
+from core.planner.rrt_settings import RRTSettings
 from runtime.files import write_atomic
 
 MAPS = Path(__file__).parent / "maps"
@@ -61,12 +63,16 @@ class Run:
     cpu: float = 0.0
 
 
+SETTINGS: dict[str, object] = {}  # --set overrides of the tree's settings (experiments)
+
+
 def run_ours(scen: Scenario, checker: CollisionChecker, seed: int, cap: float,
              improve: float = 0.0) -> Run:
     """Grow our tree from the start until a first solution (or ``cap`` CPU seconds), then on
     for ``improve`` CPU seconds more (each solution lowers the bound)."""
     sc = scen.shape
-    p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, rrt_settings(scen), seed=seed)
+    settings = dataclasses.replace(rrt_settings(scen), **SETTINGS)
+    p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, settings, seed=seed)
     p.reset(0.0, sc.start, np.zeros(sc.shape.n))
     r = Run()
     t0 = time.process_time()
@@ -109,6 +115,8 @@ def load_best() -> dict[str, float]:
 
 def suite(args: argparse.Namespace) -> None:
     maps = sorted(Path(args.suite).glob("*.toml"))
+    if args.maps:
+        maps = [m for m in maps if m.stem in args.maps.split(",")]
     planners = ["ours"] + [p for p in (args.ompl.split(",") if args.ompl else []) if p]
     if len(planners) > 1:
         from bench.ompl_setup import run_ompl
@@ -199,7 +207,14 @@ def main() -> None:
     ap.add_argument("--ompl", default="", help="suite: OMPL planners beside ours (rrt,sst)")
     ap.add_argument("--best-known", type=float, default=None, metavar="S",
                     help="suite: grow every planner S s per seed, record the best cost per map")
+    ap.add_argument("--maps", default="", help="suite: only these maps (comma-separated names)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a tree setting (core/planner/rrt_settings.py), repeatable")
     args = ap.parse_args()
+    for kv in args.set:
+        name, _, value = kv.partition("=")
+        kind = type(getattr(RRTSettings(step=1.0), name))
+        SETTINGS[name] = value.lower() in ("1", "true") if kind is bool else kind(value)
     if args.seeds is None:
         args.seeds = 20 if args.suite else 40
     if args.suite:

@@ -16,7 +16,9 @@ Schema (extend it, do not rename)::
     [shape]   kind, area (fixed-area kinds), fourier + vary (star), start, goal, q_min, q_max,
               v_max, a_max (per dimension of q), margin, goal_tolerance
     [team]    robots, v_max, omega, k_rho, k_phi
-    [planner] step (Δt), round, goal_bias, iterations_per_round, first_plan_budget, max_nodes
+    [planner] step (Δt), round, goal_bias, iterations_per_round, first_plan_budget, max_nodes,
+              velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
+              bidirectional, connect_bias (docs/planner.md)
     [noise]   mean_error, max_error
     [mission] time_limit
     [[faults]] at, kill
@@ -75,6 +77,14 @@ class PlannerConfig:
     iterations_per_round: Count = 300
     first_plan_budget: Count = 20000
     max_nodes: Count = 20000
+    # the tree's heuristics (docs/planner.md: each default and its rule)
+    velocity_scale: Annotated[float, Meta(ge=0, le=1)] = 0.25
+    bridge_bias: Annotated[float, Meta(ge=0, le=1)] = 0.5
+    bridge_spread: Positive = 0.05
+    domain: Positive = 2.0
+    domain_growth: Annotated[float, Meta(ge=1)] = 2.0
+    bidirectional: bool = False
+    connect_bias: Annotated[float, Meta(ge=0, le=1)] = 0.1
 
 
 @dataclass(frozen=True)

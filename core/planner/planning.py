@@ -25,10 +25,15 @@ MIN_IMPROVEMENT = 1e-9
 
 
 def rrt_settings(scen: Scenario) -> RRTSettings:
-    """DIMT-RRT settings (Δt, goal bias, node cap, goal tolerance) of the scenario."""
+    """DIMT-RRT settings of the scenario: ``[planner]`` (docs/planner.md) and the shape's
+    goal tolerance."""
     p = scen.planner
     return RRTSettings(step=p.step, goal_bias=p.goal_bias, max_nodes=p.max_nodes,
-                       goal_tolerance=scen.shape.goal_tolerance)
+                       goal_tolerance=scen.shape.goal_tolerance,
+                       velocity_scale=p.velocity_scale, bridge_bias=p.bridge_bias,
+                       bridge_spread=p.bridge_spread, domain=p.domain,
+                       domain_growth=p.domain_growth, bidirectional=p.bidirectional,
+                       connect_bias=p.connect_bias)
 
 
 def lower_bound(scen: Scenario) -> float:

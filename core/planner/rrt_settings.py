@@ -27,7 +27,7 @@ class RRTSettings:
     pool: int = 256  # configurations drawn per vectorized rejection-sampling batch
     batch: int = 16  # samples screened together (lines 5–8 vectorized over the batch)
     chunk: int = 8  # most nodes checked per vectorized collision call while extending
-    bidirectional: bool = True  # grow a goal-rooted tree too, joined exactly (connect.py)
+    bidirectional: bool = False  # also grow a goal-rooted tree, joined exactly (connect.py)
     connect_bias: float = 0.1  # share of start-tree samples that are goal-tree states
 
 
