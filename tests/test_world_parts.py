@@ -16,6 +16,7 @@ from core.team.controller import control, gains_of
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import WireError
+from core.wire.events import EventKind
 from core.wire.messages import Cmd, Hello, PlanId
 from ringfence.sim import Simulation
 from world.answers import Answers, Divergence
@@ -25,6 +26,7 @@ from world.intake import MAX_EVENTS_PER_ROBOT, Intake
 from world.ledger import Ledger
 from world.membership import Membership
 from world.sensing import SENSE_REFRESH, SenseFeed
+from world.sightings import Sightings
 from world.truth import WorldSim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +46,10 @@ def cmd(k: int, pid: PlanId | None = A, w: tuple[float, float] = (1.0, 0.0)) -> 
 def report(ledger: Ledger, rid: int, pid: PlanId, t_switch: float) -> None:
     plan = rest()
     ledger.plan_report(rid, msg.PlanReport(pid, plan, t_switch, 0.0, 0, plan.digest()))
+
+
+def event(kind: str, t: float, **fields: object) -> dict:
+    return msg.Event(kind, t, fields).to_body()
 
 
 def message(kind: str, body: dict, sender: int) -> wire.Message:
@@ -217,7 +223,7 @@ def test_lockstep_waits_for_every_answer_until_the_deadline() -> None:
     assert clock.take_events() == []
     answer_all(a, 4, None, [3])
     assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None  # the deadline
-    assert clock.take_events() == [("tick_deadline", {"robots": [4]})]
+    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": [4]})]
     assert clock.late[4] == 1 and clock.late_prev == 1 and clock.late_by_tick == [(4, 1)]
     clock.begin(5, 0.25, now=102.0)
     answer_all(a, 5, None)
@@ -228,7 +234,7 @@ def test_lockstep_waits_for_every_answer_until_the_deadline() -> None:
 def test_lockstep_stop_ends_the_wait_for_answers() -> None:
     clock, a, led = lockstep()
     assert clock.next(ROSTER, a, led, now=100.0, stopped=True) is None
-    assert clock.take_events() == [("tick_deadline", {"robots": ROSTER})]
+    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": ROSTER})]
 
 
 def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
@@ -237,13 +243,15 @@ def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
     answer_all(a, 4, B)  # every robot follows B, nobody reported it yet
     assert clock.next(ROSTER, a, led, now=100.5, stopped=True) == Wait(0.05)  # (no stop here)
     assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None
-    assert clock.take_events() == [("plan_unreported", {"plan": B.to_wire()})]
+    assert clock.take_events() == [(EventKind.PLAN_UNREPORTED, {"plan": B.to_wire()})]
     assert B in a.unreported and a.newest_named(ROSTER, led.newest) == A
 
 
-def test_plan_gate_holds_the_tick_at_the_switch_until_every_robot_holds_it() -> None:
+def test_plan_gate_holds_the_next_tick_until_every_robot_holds_the_plan() -> None:
+    """Whatever the plan's switch time (the next tick's, later, or past)."""
     dt, t = 0.05, 0.2
-    for t_switch, gated in ((t + 2 * dt, False), (t + dt, True), (t - 1.0, True)):
+    for t_switch, gated in ((t + 2 * dt, True), (t + 1.0, True), (t + dt, True),
+                            (t - 1.0, True)):
         clock, a, led = lockstep(t=t)
         answer_all(a, 4, A)
         report(led, 3, B, t_switch)
@@ -256,7 +264,7 @@ def test_plan_gate_holds_the_tick_at_the_switch_until_every_robot_holds_it() -> 
             a.holds(r, B)
         assert clock.next(ROSTER, a, led, now=100.2, stopped=False) == Wait(0.05)
         assert clock.next(ROSTER, a, led, now=101.5, stopped=False) is None
-        assert clock.take_events() == [("plan_barrier_timeout",
+        assert clock.take_events() == [(EventKind.PLAN_BARRIER_TIMEOUT,
                                         {"plan": B.to_wire(), "robots": [4]})]
     clock, a, led = lockstep(t=t)
     answer_all(a, 4, A)
@@ -265,6 +273,56 @@ def test_plan_gate_holds_the_tick_at_the_switch_until_every_robot_holds_it() -> 
         a.holds(r, B)
     assert clock.next(ROSTER, a, led, now=100.1, stopped=False) is None
     assert clock.take_events() == []
+
+
+def test_sightings_know_who_knows_each_sensed_obstacle() -> None:
+    s = Sightings()
+    assert s.unaware(ROSTER) == {}
+    s.event(3, {"kind": EventKind.OBSTACLE_SENSED, "t": 9.0, "obstacle": 2, "relayed": True})
+    assert s.unaware(ROSTER) == {0: [2], 1: [2], 2: [2], 4: [2]}
+    s.event(0, {"kind": EventKind.OBSTACLE_LEARNT, "t": 9.0, "obstacles": [2, 5], "via": 3})
+    s.event(1, {"kind": EventKind.OBSTACLE_LEARNT, "t": 9.0, "obstacles": "2"})  # (malformed)
+    s.event(2, {"kind": EventKind.ROUND, "t": 9.0, "obstacles": [2]})  # (another kind)
+    s.event(4, {"kind": EventKind.OBSTACLE_SENSED, "t": 9.0, "obstacle": 2})  # (itself)
+    assert s.unaware(ROSTER) == {1: [2], 2: [2]}
+    assert s.sensed == {2}  # (learning 5 from a relay says nothing of who sensed it)
+    assert s.unaware([0, 3, 4]) == {}
+
+
+def test_obstacle_gate_holds_the_next_tick_until_every_live_robot_knows_it() -> None:
+    clock, a, led = lockstep()
+    answer_all(a, 4, None)
+    s = Sightings()
+    assert clock.next(ROSTER, a, led, now=100.1, stopped=False, sightings=s) is None
+    clock.begin(5, 0.25, now=100.2)
+    answer_all(a, 5, None)
+    s.event(3, {"kind": EventKind.OBSTACLE_SENSED, "t": 0.25, "obstacle": 7})
+    assert clock.next(ROSTER, a, led, now=100.2, stopped=False, sightings=s) == Wait(0.05)
+    for r in (0, 1, 2):
+        s.event(r, {"kind": EventKind.OBSTACLE_LEARNT, "t": 0.25, "obstacles": [7]})
+    assert clock.next(ROSTER, a, led, now=100.3, stopped=False, sightings=s) == Wait(0.05)
+    assert clock.next([0, 1, 2, 3], a, led, now=100.3, stopped=False, sightings=s) is None
+    clock.begin(6, 0.3, now=100.4)  # robot 4 is back in the ring and still does not know
+    answer_all(a, 6, None)
+    assert clock.next(ROSTER, a, led, now=101.5, stopped=False, sightings=s) is None
+    assert clock.take_events() == [(EventKind.OBSTACLE_GATE_TIMEOUT,
+                                    {"robots": [4], "obstacles": [7]})]
+    realtime = clock_of("realtime", ROSTER, 0.05, 1.0)
+    realtime.start(100.0)
+    realtime.begin(0, 0.0, now=100.0)
+    answer_all(a, 0, None)
+    waits = [realtime.next(ROSTER, a, led, now=100.06, stopped=False, sightings=s)
+             for _ in range(2)]  # (realtime: one drain of the arrivals, then on: no gate)
+    assert waits[-1] is None and realtime.take_events() == []
+
+
+def test_intake_feeds_the_sightings_from_the_robots_events() -> None:
+    it = Intake(SMALL, ROSTER, holder=0)
+    it.handle(3, message(msg.EVENT, event(EventKind.OBSTACLE_SENSED, 1.0, obstacle=4), 3),
+              k=20, t=1.0, now=0.0)
+    it.handle(1, message(msg.EVENT, event(EventKind.OBSTACLE_LEARNT, 1.0, obstacles=[4]), 1),
+              k=20, t=1.0, now=0.0)
+    assert it.sightings.unaware(it.ring()) == {0: [4], 2: [4], 4: [4]}
 
 
 def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
@@ -286,8 +344,9 @@ def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
         while (w := clock.next(ROSTER, a, led, now=late_start, stopped=False)):
             assert w.seconds == 0.0
     assert clock.overruns == BEHIND_STREAK + 1
-    assert clock.take_events() == [("robot_behind", {"robot": 0, "ticks": BEHIND_STREAK}),
-                                   ("robot_caught_up", {"robot": 0, "ticks": BEHIND_STREAK})]
+    streak = {"robot": 0, "ticks": BEHIND_STREAK}
+    assert clock.take_events() == [(EventKind.ROBOT_BEHIND, streak),
+                                   (EventKind.ROBOT_CAUGHT_UP, streak)]
     assert clock.late[0] == BEHIND_STREAK and clock.streak[0] == 0
 
 
@@ -314,34 +373,34 @@ def test_intake_reports_events_hellos_and_failures() -> None:
     it = Intake(SMALL, ROSTER, holder=2)
     now = dict(k=3, t=0.15, now=50.0)
     for r in ROSTER:
-        it.handle(r, message(msg.HELLO, msg.hello_body(f"i{r}", 10 + r, linked=True,
-                                                       started=False), r), **now)
+        it.handle(r, message(msg.HELLO, msg.Hello(f"i{r}", 10 + r, True,
+                                                   False).to_body(), r), **now)
     assert it.members.ready()
     plan = rest()
     notes = []
     for r in ROSTER:
-        body = msg.plan_report_body(A, plan, t_switch=0.0, at=50.0 + r, hops=r)
+        body = msg.PlanReport(A, plan, 0.0, 50.0 + r, r, plan.digest()).to_body()
         notes += it.handle(r, message(msg.PLAN_REPORT, body, r), **now)
-    assert [n.ev["kind"] for n in notes] == ["plan_everywhere"]
+    assert [n.ev["kind"] for n in notes] == [EventKind.PLAN_EVERYWHERE]
     assert notes[0].own and notes[0].ev["hops"] == 4 and notes[0].ev["latency"] == 2.0
     assert all(it.answers.of[r].held == A for r in ROSTER)
-    it.handle(1, message(msg.CMD, msg.cmd_body(3, np.array([1.0, 2.0]), A), 1), **now)
+    it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([1.0, 2.0]), A).to_body(), 1), **now)
     assert it.answers.of[1].k == 3
-    [n] = it.handle(4, message(msg.EVENT, msg.event_body("token_taken", -1.0, epoch=2), 4),
+    [n] = it.handle(4, message(msg.EVENT, event(EventKind.TOKEN_TAKEN, -1.0, epoch=2), 4),
                     **now)
     assert not n.own and n.ev["t"] == 0.15 and n.ev["robot_from"] == 4
     assert it.token == (2, 4)
-    it.handle(0, message(msg.EVENT, msg.event_body("token_passed", 0.1, epoch=1, to=3), 0),
+    it.handle(0, message(msg.EVENT, event(EventKind.TOKEN_PASSED, 0.1, epoch=1, to=3), 0),
               **now)
     assert it.token == (2, 4)  # an older epoch
     [n] = it.fail(1, "kill", 0.15, 49.0)
-    assert n.ev == {"t": 0.15, "kind": "robot_killed", "robot": 1}
+    assert n.ev == {"t": 0.15, "kind": EventKind.ROBOT_KILLED, "robot": 1}
     assert it.fail(1, "kill", 0.2, 49.5) == [] and it.ring() == [0, 2, 3, 4]
     assert it.ledger.failures[1].at == 49.0
-    it.handle(1, message(msg.CMD, msg.cmd_body(3, np.array([5.0, 5.0]), A), 1), **now)
+    it.handle(1, message(msg.CMD, msg.Cmd(3, np.array([5.0, 5.0]), A).to_body(), 1), **now)
     assert it.answers.commands([1]).tolist() == [[0.0, 0.0]]  # a dead robot's command
     it.alive(3, "z", False, 0.2)
-    assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == ["robot_lost"]
+    assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == [EventKind.ROBOT_LOST]
     it.handle(0, message(msg.BYE, {}, 0), **now)
     assert it.members[0].bye
     with pytest.raises(WireError):
@@ -351,14 +410,14 @@ def test_intake_reports_events_hellos_and_failures() -> None:
 def test_intake_marks_events_after_the_end_and_caps_them() -> None:
     it = Intake(SMALL, ROSTER, holder=0)
     it.ending = True
-    body = msg.event_body("rewire", 1.0, robot=2, cause="delete", seen_at=1.0, done_at=1.0,
-                          latency=0.0, new=[1, 3])
+    body = event(EventKind.REWIRE, 1.0, robot=2, cause="delete", seen_at=1.0, done_at=1.0,
+                 latency=0.0, new=[1, 3])
     [n] = it.handle(0, message(msg.EVENT, body, 0), k=0, t=0.0, now=0.0)
     assert n.ev["after_end"] and it.ledger.failures == {}  # leaving at the end: no rewire
     for _ in range(MAX_EVENTS_PER_ROBOT - 1):
-        it.handle(0, message(msg.EVENT, msg.event_body("x", 0.0), 0), k=0, t=0.0, now=0.0)
+        it.handle(0, message(msg.EVENT, event("x", 0.0), 0), k=0, t=0.0, now=0.0)
     with pytest.raises(WireError):
-        it.handle(0, message(msg.EVENT, msg.event_body("x", 0.0), 0), k=0, t=0.0, now=0.0)
+        it.handle(0, message(msg.EVENT, event("x", 0.0), 0), k=0, t=0.0, now=0.0)
 
 
 def test_the_pure_parts_import_no_zenoh() -> None:
@@ -376,7 +435,7 @@ def test_the_pure_parts_import_no_zenoh() -> None:
 
 def test_intake_receives_only_a_robots_own_well_formed_samples() -> None:
     it = Intake(SMALL, ROSTER, holder=0)
-    good = wire.encode(msg.CMD, msg.cmd_body(0, np.array([1.0, 0.0]), None), sender=2, seq=0)
+    good = wire.encode(msg.CMD, msg.Cmd(0, np.array([1.0, 0.0]), None).to_body(), sender=2, seq=0)
     assert it.receive(None, good, k=0, t=0.0, now=0.0) == []
     assert it.receive(7, good, k=0, t=0.0, now=0.0) == []
     assert it.drops["unknown_robot"] == 2 and it.answers.of[2].k == -1

@@ -1,14 +1,8 @@
 """A robot as a member of the planning team (Algorithms 2 and 3), over a transport port.
 
-It ties the pure parts together: the tree and its rounds (:class:`~core.planner.rounds.
-RoundPlanner`), the token (:class:`~core.team.protocol.TokenState`), the bid convergecast
-(:class:`~core.team.convergecast.Convergecast`) and the plan book
-(:class:`~core.team.planbook.PlanBook`), and carries out the actions they return: relay a plan,
-a bid bundle, a winner, an obstacle or a failure; report a plan to the world. Team-wide
-messages arrive by relay: ``τ_new`` is adopted when its id is newer; ``O_new`` extends ``O``;
-``failure`` updates the membership view; bids and winners drive the token. A robot that senses
-an obstacle blocking ``τ`` commits the emergency stop itself. Every message is validated; a bad
-one is dropped and counted by the caller and never changes the plan.
+It ties the pure parts together (rounds, the token, the bid convergecast, the plan book) and
+carries out the actions they return; every message is validated, and a bad one is dropped and
+counted by the caller. The rules are in docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -34,7 +28,10 @@ from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, Token
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
+from core.wire.events import EventKind
 from core.wire.messages import PlanId, PlanLimits
+
+MAX_HELD = 64  # relays held for a tick of mine still to come
 
 
 @dataclass
@@ -68,6 +65,7 @@ class Member:
         self.roster = list(net.roster)
         self.holder = token_holder(seed, self.roster)
         self.limits = PlanLimits.of(scen.shape)
+        self.ctx = msg.Ctx(self.roster, self.limits)
         self.knowledge = Knowledge(scen)
         seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
@@ -76,6 +74,8 @@ class Member:
         self.cast = Convergecast(self.me, self.roster)
         self.failed: set[int] = set()
         self.t: float | None = None  # mission time of the last tick
+        self.k = -1  # the last tick taken
+        self._held: list[tuple[Any, msg.PlanMsg | msg.ObstaclesMsg]] = []  # tagged after k
         self.started = False
         self.on_announced: Callable[[], None] | None = None  # (fault injection: I won)
         self.service: Callable[[int], None] = lambda _done: None  # during a long first plan
@@ -83,6 +83,9 @@ class Member:
         self._bid_wall: dict[int, float] = {}
         self._latency: deque[float] = deque(maxlen=8)  # s, bid sent -> winner received
         self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
+        self._recheck: tuple[str, dict[str, Any]] | None = None  # τ changed by relay
+        self._learnt: tuple[float, list[int]] | None = None  # O_new by relay: (check at, ids)
+        self._unavoidable: PlanId | None = None  # the plan collision_unavoidable was told for
 
     @property
     def plan(self) -> Plan | None:
@@ -105,12 +108,12 @@ class Member:
             self.service(done)  # keep the transport serviced
             if self.clock.now() - last[0] > 1.0:
                 last[0] = self.clock.now()
-                self.event("planning", iterations=done)
+                self.event(EventKind.PLANNING, iterations=done)
 
         plan, iters, wall = first_plan(self.rounds.tree, self.scen, 0.0, progress)
         self.stats.iterations += iters
         if plan is None:
-            self.event("no_plan", iterations=iters, wall=wall)
+            self.event(EventKind.NO_PLAN, iterations=iters, wall=wall)
             return
         self.commit(plan, "first", t_switch=plan.t0, iterations=iters, wall=wall)
 
@@ -145,7 +148,7 @@ class Member:
         for a in actions:
             if isinstance(a, SendBid):
                 if a.to is not None:
-                    self._tell(self.cast.send(a.bid.round, a.to, a.bid.to_body(),
+                    self._tell(self.cast.send(a.bid.round, a.to, a.bid,
                                               self.net.neighbours, self._bundle_deadline()))
             elif isinstance(a, SendWinner):
                 self.net.relay(msg.WINNER, a.winner.to_body())
@@ -183,70 +186,86 @@ class Member:
         cand, why = self.book.take(rnd, self.t, self.scen.world.dt, self.knowledge.checker)
         if cand is None:
             if why != "none":
-                self.event("candidate_dropped", round=rnd, why=why)
+                self.event(EventKind.CANDIDATE_DROPPED, round=rnd, why=why)
             return
         self.commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
 
     def check_blocked(self, why: str, **info: Any) -> None:
-        """An e-stop if τ now hits a known obstacle (Section III-C): brake from τ(t_s)."""
+        """The e-stop rule (Section III-C; docs/protocol.md): if τ now hits a known obstacle,
+        whoever committed it, brake from τ(t_s) and announce it (a newer plan id, so every
+        robot ends on it); a stop that still hits is ``collision_unavoidable``."""
         t = self.t if self.t is not None else 0.0
         b = self.book.check_blocked(self.knowledge, t, self.lead, self.scen.world.dt,
                                     self.scen.shape.a_max)
         if b is None:
             return
+        pid = self.book.id
+        if b.unavoidable is not None and pid != self._unavoidable:
+            self._unavoidable = pid
+            self.event(EventKind.COLLISION_UNAVOIDABLE, plan=pid.to_wire() if pid else None,
+                       collision_at=b.unavoidable, why=why)
         if b.stop is None:  # already braking as hard as it can
-            pid = self.book.id
-            self.event("estop_blocked", plan=pid.to_wire() if pid else None,
-                       collision_at=b.t_hit)
             return
         self.stats.estops += 1
-        self.event("estop", why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
+        self.event(EventKind.ESTOP, why=why, collision_at=b.t_hit, t_switch=b.t_switch, **info)
         self.commit(b.stop, "estop", t_switch=b.t_switch, why=why)
 
     def commit(self, plan: Plan, reason: str, *, t_switch: float, **info: Any) -> None:
         """Relay τ_new around the ring and follow it."""
         pid = self.book.next_id(self.proto.epoch)
-        body = msg.plan_body(pid, plan, base=self.book.id, t_switch=t_switch, reason=reason)
+        if reason not in msg.PLAN_REASONS:
+            raise ValueError(f"reason {reason!r}")
+        body = msg.PlanMsg(pid, plan.digest(), self.book.id, float(t_switch), plan.cost(),
+                           reason, plan, self.k).to_body()
         try:  # what the others will check: a plan they would drop is never committed
-            msg.parse_plan_msg(body, self.roster, self.limits)
+            msg.read(msg.PlanMsg, body, self.ctx)
         except WireError as err:
-            self.event("plan_invalid", plan=pid.to_wire(), reason=reason, why=str(err)[:120])
+            self.event(EventKind.PLAN_INVALID, plan=pid.to_wire(), reason=reason,
+                       why=str(err)[:120])
             return
         old = None if self.plan is None else self.rounds.cost(self.plan)
         improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
         self.net.relay(msg.PLAN, body)
         self.stats.commits += 1
-        self.event("plan_committed", plan=pid.to_wire(), author=self.me, cost=plan.cost(),
+        self.event(EventKind.PLAN_COMMITTED, plan=pid.to_wire(), author=self.me, cost=plan.cost(),
                    reason=reason, improvement=improvement, t_switch=t_switch, **info)
-        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason)
+        self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason,
+                    base=self.book.id)
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
-               t_switch: float, reason: str) -> None:
-        self.book.adopt(pid, plan, body, reason)
+               t_switch: float, reason: str, base: PlanId | None) -> None:
+        self.book.adopt(pid, plan, body, reason, t_switch, base)
         self.stats.plans_adopted += 1
-        self.net.send_world(msg.PLAN_REPORT, msg.plan_report_body(
-            pid, plan, t_switch=t_switch, at=self.clock.now(), hops=hops))
+        report = msg.PlanReport(pid, plan, float(t_switch), float(self.clock.now()), int(hops),
+                                plan.digest())
+        self.net.send_world(msg.PLAN_REPORT, report.to_body())
         if self.t is not None and t_switch < self.t - 1e-9:
             self.stats.plans_late += 1
-            self.event("plan_late", plan=pid.to_wire(), late=self.t - t_switch)
+            self.event(EventKind.PLAN_LATE, plan=pid.to_wire(), late=self.t - t_switch)
         if self.rounds.rnd >= 0:  # my tree was rooted on the old τ: restart the round on τ_new
             self.rounds.start(plan, pid, self.rounds.t_round, self.rounds.rnd, self.lead)
-        if pid.author != self.me and self.t is not None:
-            self.check_blocked("plan_adopted", plan=pid.to_wire())
+        if pid.author != self.me:  # checked at my next tick, once the batch is in
+            why = "earlier_estop" if math.isfinite(self.book.brake_by) else "plan_adopted"
+            self._recheck = (why, {"plan": pid.to_wire()})
 
     def sense(self, obs: tuple[Obstacle, ...] | None) -> None:
-        """The obstacles in range: a new one is learnt, relayed as ``O_new`` and checked."""
-        if obs is None:
-            return
-        fresh = self.rounds.learn(obs)
-        if not fresh:
-            return
-        self.net.relay(msg.OBSTACLES, msg.obstacles_body(fresh))
+        """The obstacles in range: a new one is learnt and relayed as ``O_new``; then τ is
+        checked if an obstacle was sensed, τ changed by relay since the last tick, or ``O``
+        did by relay one lead ago (by then the sensing robot's e-stop is everywhere)."""
+        fresh = [] if obs is None else self.rounds.learn(obs)
+        if fresh:
+            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh), self.k).to_body())
         for o in fresh:
             self.stats.obstacles_sensed += 1
-            self.event("obstacle_sensed", obstacle=o.id, relayed=True)
-        if self.plan is not None:
-            self.check_blocked("obstacle_sensed", obstacles=[o.id for o in fresh])
+            self.event(EventKind.OBSTACLE_SENSED, obstacle=o.id, relayed=True)
+        recheck, self._recheck = self._recheck, None
+        if self._learnt is not None and self.t is not None and self.t >= self._learnt[0] - 1e-9:
+            recheck = recheck or ("obstacle_learnt", {"obstacles": self._learnt[1]})
+            self._learnt = None
+        if fresh:
+            recheck = ("obstacle_sensed", {"obstacles": [o.id for o in fresh]})
+        if recheck is not None and self.plan is not None and self.t is not None:
+            self.check_blocked(recheck[0], **recheck[1])
 
     def sync(self, states: dict[int, msg.State], my_k: int) -> None:
         """Anti-entropy: re-relay τ to a neighbour that missed it (:meth:`PlanBook.resends`)."""
@@ -258,22 +277,21 @@ class Member:
     # ------------------------------------------------------------------ relays
 
     def on_relay(self, r: Any) -> None:
-        if r.kind == msg.PLAN:
-            pm = msg.parse_plan_msg(r.body, self.roster, self.limits)
-            if self.book.newer(pm.id):
-                self._adopt(pm.id, pm.plan, r.body, hops=r.hops, t_switch=pm.t_switch,
-                            reason=pm.reason)
-        elif r.kind == msg.OBSTACLES:
-            fresh = self.rounds.learn(msg.parse_obstacles(r.body))
-            if fresh:
-                self.stats.obstacles_learnt += len(fresh)
-                self.event("obstacle_learnt", obstacles=[o.id for o in fresh], via=r.origin)
+        if r.kind in (msg.PLAN, msg.OBSTACLES):
+            body = msg.read(msg.RELAYS[r.kind], r.body, self.ctx)
+            assert isinstance(body, msg.PlanMsg | msg.ObstaclesMsg)
+            if self.clock.lockstep and body.k > self.k:
+                if len(self._held) >= MAX_HELD:  # (no lockstep robot runs that far ahead)
+                    raise WireError(DropReason.QUEUE_FULL, f"relay of tick {body.k}")
+                self._held.append((r, body))  # (the sender took tick k before I did)
+            else:
+                self._apply(r, body)
         elif r.kind == msg.FAILURE:
-            self.failed.add(msg.parse_failure(r.body, self.roster).robot)
+            self.failed.add(msg.read(msg.Failure, r.body, self.ctx).robot)
         elif r.kind == msg.BIDS:
             self._on_bids(r)
         elif r.kind == msg.WINNER:
-            w = msg.parse_winner(r.body, self.roster)
+            w = msg.read(msg.Winner, r.body, self.ctx)
             if (self.on_announced is not None and w.winner == self.me
                     and not self.proto.has_token):
                 self.on_announced()  # before committing: the token dies with me
@@ -284,18 +302,41 @@ class Member:
         else:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
 
+    def took_tick(self) -> None:
+        """My tick ``k`` is taken: the relays tagged ``<= k`` that waited for it, in order.
+
+        In the sim every robot takes tick ``k`` before any relay sent while taking it reaches
+        it; holding them here makes a lockstep run obey the same rule whatever the timing."""
+        due = [(r, b) for r, b in self._held if b.k <= self.k]
+        self._held = [(r, b) for r, b in self._held if b.k > self.k]
+        for r, b in due:
+            self._apply(r, b)
+
+    def _apply(self, r: Any, body: msg.PlanMsg | msg.ObstaclesMsg) -> None:
+        if isinstance(body, msg.PlanMsg):
+            if self.book.newer(body.id):
+                self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
+                            reason=body.reason, base=body.base)
+            return
+        fresh = self.rounds.learn(body.obs)
+        if fresh:
+            self.stats.obstacles_learnt += len(fresh)
+            self.event(EventKind.OBSTACLE_LEARNT, obstacles=[o.id for o in fresh], via=r.origin)
+            # checked once the sensing robot's own e-stop is everywhere: one lead on
+            due, ids = self._learnt or ((self.t or 0.0) + self.lead, [])
+            self._learnt = (due, ids + [o.id for o in fresh])
+
     def _on_bids(self, r: Any) -> None:
         """A bundle from the neighbour behind me: every bid in it is for the holder and for
         the robots on the way (they learn the newest winner from it); then it goes on."""
-        bundle = msg.parse_bids(r.body, self.roster)
+        bundle = msg.read(msg.BidBundle, r.body, self.ctx)
         for sender, bid in bundle.bids:
             self.do(self.proto.on_bid(bid, sender))
         if bundle.to == self.me:
             return
-        bodies = {int(rid): body for rid, body in r.body["bids"]}
         rounds = {bid.round for _, bid in bundle.bids}
-        self._tell(self.cast.on_bundle(bundle.to, bodies, rounds, r.via, self.net.neighbours,
-                                       self._bundle_deadline()))
+        self._tell(self.cast.on_bundle(bundle.to, dict(bundle.bids), rounds, r.via,
+                                       self.net.neighbours, self._bundle_deadline()))
 
     def _bundle_deadline(self) -> float:
         return self.clock.now() + self.clock.bundle_wait()
@@ -303,7 +344,8 @@ class Member:
     def _tell(self, tells: list[TellBids]) -> None:
         for tb in tells:
             with contextlib.suppress(ValueError):  # (a rewire took it away just now)
-                self.net.tell(tb.nb, msg.BIDS, msg.bids_body(tb.to, list(tb.bids.items())))
+                bundle = msg.BidBundle(tb.to, tuple(tb.bids.items()))
+                self.net.tell(tb.nb, msg.BIDS, bundle.to_body())
 
     def on_failure(self, ev: Any) -> None:
         """A neighbour is gone (or back): relay ``failure`` for it and any the walk skipped."""
@@ -312,7 +354,7 @@ class Member:
             for rid in dict.fromkeys([ev.robot, *self.net.gap()]):
                 if rid not in self.failed:
                     self.failed.add(rid)
-                    self.net.relay(msg.FAILURE, msg.failure_body(rid, ev.cause))
+                    self.net.relay(msg.FAILURE, msg.Failure(rid, ev.cause).to_body())
         else:
             self.failed.discard(ev.robot)
         self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))

@@ -1,28 +1,15 @@
 """One robot's decision loop, pure of I/O: a loop body over what a poll of its transport brings.
 
-The robot knows the scenario as the team does (known obstacles only), its own noisy position
-(from the world, every tick) and what its two ring neighbours publish. Per tick ``k`` at
-mission time ``t``:
-
-1. take the world's tick: the noisy position ``p̂_i`` and the obstacles in sensing range; an
-   obstacle it did not know is learnt and relayed as ``O_new`` (Algorithm 2, line 7);
-2. at a round boundary, end the round (the token holder commits its ``τ*`` if it is cheaper:
-   line 10) and re-root the tree at ``τ.next_node()`` (line 21);
-3. publish its state ``φ_i`` (its angle around ``τ(t)``) and its plan id to its neighbours;
-4. read its neighbours' ``φ_{i−1}, φ_{i+1}``, run the controller (Eq. 8–10) and answer the
-   world with the velocity command ``w_i``;
-5. until the next tick, grow its DIMT-RRT tree.
-
-When and how long it waits, and when the tree grows, is the clock's
-(:mod:`core.team.clock`); the planning team work is the :class:`~core.team.member.Member`'s.
-Switch times: a plan committed at mission time ``t`` takes effect at ``t_switch >= t + lead``.
+Per tick it takes the world's tick (sensing), ends a round at a boundary, publishes its state,
+answers with its command once its neighbours' states are in, and grows its tree until the next
+tick (docs/protocol.md, "A tick"); when to wait is the clock's (:mod:`core.team.clock`), the
+team's planning the :class:`~core.team.member.Member`'s.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
-import traceback
 from typing import Any
 
 import numpy as np
@@ -36,6 +23,9 @@ from core.team.neighbourhood import Neighbourhood, angles
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, Message, WireError
+from core.wire.events import EventKind
+
+log = logging.getLogger(__name__)
 
 HELLO_PERIOD = 0.2  # s, until the first tick
 REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still waits for it
@@ -144,6 +134,7 @@ class RobotCore:
             newest = max(ticks, key=lambda tk: tk.k)
             self.stats.skipped_ticks += len(ticks) - 1
             self._guarded(self._on_tick, newest)
+            self._guarded(self.team.took_tick)  # (lockstep: the relays that waited for it)
 
     def _guarded(self, fn: Any, *args: Any) -> None:
         """Run a message handler: a bad message is dropped and counted, never raised."""
@@ -155,14 +146,14 @@ class RobotCore:
                 self.stats.rejected[args[0].kind] += 1
         except Exception:  # a bug must not take the robot down: count it and say where
             self.net.drops.add("handler_error")
-            traceback.print_exc(file=sys.stderr)
+            log.exception("a handler failed (%s)", getattr(fn, "__name__", fn))
 
     def _republish(self) -> None:
         if self._state is not None:
             self.net.publish_state(self._state)
 
     def _publish_state(self, k: int, phi: float | None) -> None:
-        self._state = msg.state_body(k, phi, self.team.book.id)
+        self._state = msg.State(k, None if phi is None else float(phi), self.team.book.id).to_body()
         self.net.publish_state(self._state)
 
     def _housekeeping(self) -> None:
@@ -180,8 +171,8 @@ class RobotCore:
         if now >= self._next_hello:
             self._next_hello = now + HELLO_PERIOD
             linked = self.net.ready() and self.net.confirmed()
-            self.net.send_world(msg.HELLO, msg.hello_body(
-                self.net.incarnation, self.pid, linked=linked, started=self.team.started))
+            self.net.send_world(msg.HELLO, msg.Hello(
+                self.net.incarnation, self.pid, linked, self.team.started).to_body())
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD
             self._publish_state(-1, None)
@@ -191,16 +182,16 @@ class RobotCore:
 
     def _on_world(self, m: Any, ticks: list[msg.Tick]) -> None:
         if m.kind == msg.TICK:
-            ticks.append(msg.parse_tick(m.body))
+            ticks.append(msg.read(msg.Tick, m.body, self.team.ctx))
         elif m.kind == msg.START:
-            start = msg.parse_start(m.body, self.roster)
+            start = msg.read(msg.Start, m.body, self.team.ctx)
             if start.holder != self.team.holder:
                 raise WireError(DropReason.BAD_BODY, "start names another token holder")
             if not self.team.started:
                 self.team.started = True
                 self.team.maybe_first_plan()
         elif m.kind == msg.STOP:
-            self.stop_reason = msg.parse_stop(m.body)
+            self.stop_reason = msg.read(msg.Stop, m.body, self.team.ctx).reason
         elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
             self.stop_reason, self.exit = self.stop_reason or "exit", True
         else:
@@ -214,7 +205,7 @@ class RobotCore:
         self._due_round()  # (realtime: my state of the last tick, if its window did not open)
         c, team = self.clock, self.team
         self.ticking = True
-        self._last_k, team.t = tick.k, tick.t
+        self._last_k, team.t, team.k = tick.k, tick.t, tick.k
         self.last_tick_wall = c.now()
         self.stats.ticks += 1
         c.observe(tick.k, tick.late, self.last_tick_wall)
@@ -222,7 +213,7 @@ class RobotCore:
         if not after:
             team.sense(tick.obs)
         if team.plan is None:  # the world only ticks once every robot holds τ; be safe
-            self.net.send_world(msg.CMD, msg.cmd_body(tick.k, np.zeros(2), None))
+            self.net.send_world(msg.CMD, msg.Cmd(tick.k, np.zeros(2), None).to_body())
             return
         if c.lockstep:  # (realtime: once the tick is answered, in the tree's window)
             team.round(tick.t)
@@ -257,13 +248,13 @@ class RobotCore:
         self.nbh.timed_out(waiting, latest)
         self.stats.nb_timeouts += len(waiting)
         if waiting and c.lockstep:  # (in realtime nobody waits: not worth an event)
-            self.event("nb_timeout", robots=waiting, k=tick.k)
+            self.event(EventKind.NB_TIMEOUT, robots=waiting, k=tick.k)
         angle = angles(latest)
         prev, nxt = self.net.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
         cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
                       self.gains, n=len(self.roster) - len(team.failed))
-        self.net.send_world(msg.CMD, msg.cmd_body(tick.k, cmd.w, team.book.id))
+        self.net.send_world(msg.CMD, msg.Cmd(tick.k, cmd.w, team.book.id).to_body())
         if self.viz is not None:
             self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
                           (a_prev, a_next), (prev, nxt), team.rounds.tree)
@@ -309,7 +300,7 @@ class RobotCore:
         and once more when it shows it is wired to me, gets it there.
         """
         self._republish()
-        self.event("rewire", robot=ev.robot, cause=ev.cause, old=list(ev.old),
+        self.event(EventKind.REWIRE, robot=ev.robot, cause=ev.cause, old=list(ev.old),
                    new=list(ev.new), seen_at=ev.seen_at, done_at=ev.done_at,
                    latency=ev.latency)
         self.nbh.forget(ev.robot)
@@ -319,7 +310,7 @@ class RobotCore:
 
     def event(self, kind: str, **fields: Any) -> None:
         t = -1.0 if self.team.t is None else self.team.t
-        self.net.send_world(msg.EVENT, msg.event_body(kind, t, **fields))
+        self.net.send_world(msg.EVENT, msg.Event(kind, float(t), fields).to_body())
         if self.viz is not None:
             self.viz.event(kind, t, fields)
 
