@@ -113,12 +113,7 @@ class RingNode:
         self.max_bytes = max_bytes
         self.max_batch = max_batch
         self.on_new_neighbour = on_new_neighbour
-        # (as given; the inbox, the links and the membership hold the settings they use)
-        self.max_queue = max_queue
-        self.probe_timeout_s = probe_timeout_s
-        self.maintenance_s = maintenance_s
-        self.missing_grace_s = missing_grace_s
-        self.clock = clock
+        self.clock = clock  # (the inbox, the links and the membership hold their own settings)
         self.drop_rate = drop_rate
         self._drop_rng = random.Random(drop_seed)
         self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
