@@ -14,7 +14,6 @@ mission, every robot every tick), nothing adopted, nothing rejected.
 
 from __future__ import annotations
 
-import json
 import os
 import stat
 import subprocess
@@ -25,6 +24,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from hostile import GARBAGE, endpoint_of, finished, robot_identity, session, stop, wait_for
 from runs import ROOT, Run, Runner
 from test_run import ROSTER, assert_same_as_sim, sim_of
 
@@ -32,23 +32,9 @@ from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.keys import RunKeys
 from runtime.acl import access_control
-from runtime.credentials import Identity, load_ca, make_credentials, process_name
-from runtime.session import zenoh_config
+from runtime.credentials import load_ca, make_credentials, process_name
 
 SETTLE = 20.0  # mission s after the goal: the attack is over well before the run ends
-GARBAGE = b"\xc1"  # never a MessagePack value: a receiver counts it as malformed
-
-
-def _wait_for(path: Path, proc: subprocess.Popen[str], timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        assert proc.poll() is None, "the run ended before it wrote its manifest"
-        assert time.monotonic() < deadline, f"no {path}"
-        time.sleep(0.05)
-
-
-def _session(endpoint: str, identity: Identity | None) -> zenoh.Session:
-    return zenoh.open(zenoh_config(listen=[], connect=[endpoint], identity=identity))
 
 
 def _forge(z: zenoh.Session, keys: RunKeys, robots: list[int]) -> None:
@@ -84,14 +70,12 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
     keys = RunKeys(run_id)
     seen: dict[str, Any] = {}
     try:
-        _wait_for(d / "manifest.json", proc)
-        endpoint = json.loads((d / "manifest.json").read_text())["world"]["listen"][0]
-        cred = d / "credentials"
-        robot = {r: Identity(ca=str(cred / "ca.pem"), cert=str(cred / f"robot{r}.pem"),
-                             key=str(cred / f"robot{r}.key")) for r in (1, 3)}
+        wait_for(d / "manifest.json", proc)
+        endpoint = endpoint_of(d)
+        robot = {r: robot_identity(d, r) for r in (1, 3)}
         other = make_credentials(runner.tmp / "other-ca", ["robot2"])["robot2"]
-        with (_session(endpoint, robot[1]) as z1, _session(endpoint, robot[1]) as z1f,
-              _session(endpoint, robot[3]) as z3):
+        with (session(endpoint, robot[1]) as z1, session(endpoint, robot[1]) as z1f,
+              session(endpoint, robot[3]) as z3):
             tokens: list[str] = []
             z3.liveliness().declare_subscriber(f"{keys.prefix}/alive/*/*",
                                                lambda s: tokens.append(str(s.key_expr)),
@@ -113,7 +97,7 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
                                     ("another CA", endpoint, other),
                                     ("plain tcp", endpoint.replace("tls/", "tcp/"), None)):
                 # (one session listens, another speaks: a session hears its own puts)
-                with _session(ep, ident) as zl, _session(ep, ident) as zf:
+                with session(ep, ident) as zl, session(ep, ident) as zf:
                     heard: list[str] = []
                     zl.declare_subscriber(f"{keys.prefix}/**",
                                           lambda s, h=heard: h.append(str(s.key_expr)))
@@ -130,11 +114,8 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
                     "live after the attack": len(heard1) > states}
         _, err = proc.communicate(timeout=150)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    summary = json.loads((d / "summary.json").read_text())
-    return Run(proc.returncode, summary, d, d / "out.csv", err), seen
+        stop(proc)
+    return finished(proc, d, err), seen
 
 
 @pytest.mark.parametrize("topology", ["ring", "mesh"])

@@ -18,9 +18,11 @@ from core.model.geometry import Obstacle, circle, polygon
 from core.model.trajectory import Plan
 from core.wire import codec as wire
 from core.wire import messages as msg
+from core.wire import relay as ring
 from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.fields import MAX_COUNT, MAX_ID, Ctx, PlanId, PlanLimits
+from core.wire.keys import RunKeys
 
 ROOT = Path(__file__).resolve().parents[1]
 ROSTER = (0, 1, 2, 3, 4)
@@ -274,3 +276,73 @@ def test_states_out_of_range_are_never_accepted(k: int, phi: float | None, epoch
             assert not want, body
         else:
             assert want and (got.k, got.phi, tuple(got.plan)) == (k, phi, (epoch, seq, author))
+
+
+# ------------------------------------------------------------- the ring's headers and keys
+
+HEADS = st.fixed_dictionaries({}, optional={
+    "nb": TREES | st.lists(EDGE_INTS, max_size=3), "i": TREES | st.text(max_size=70),
+    "b": TREES | st.just(BASELINES[msg.State]), "o": EDGE_INTS | st.sampled_from(ROSTER),
+    "q": EDGE_INTS, "h": EDGE_INTS | st.sampled_from(ROSTER), "k": TREES | st.sampled_from(
+        sorted(msg.RELAY_KINDS)), "t": EDGE_INTS | st.sampled_from(ROSTER) | st.none()})
+
+
+@FUZZ
+@given(head=HEADS | TREES, kind=st.sampled_from([ring.STATE_KIND, ring.RELAY_KIND, "x"]),
+       rid=st.sampled_from(ROSTER) | EDGE_INTS, sender=EDGE_INTS | st.sampled_from(ROSTER),
+       seq=EDGE_INTS)
+def test_state_and_relay_headers_are_dropped_or_in_range(head: Any, kind: str, rid: int,
+                                                         sender: Any, seq: Any) -> None:
+    """:func:`core.wire.relay.parse_state` and ``parse_relay`` on any header (through the
+    envelope's bytes): WireError, or what they give is in range."""
+    try:
+        m = wire.decode(msgpack.packb({"v": wire.WIRE_VERSION, "k": kind, "s": sender,
+                                       "n": seq, "b": head}, use_bin_type=True))
+    except WireError:
+        return
+    try:
+        st_ = ring.parse_state(rid, m, 0.0)
+    except WireError:
+        pass
+    else:
+        assert st_.robot == rid == m.sender and kind == ring.STATE_KIND
+        assert len(st_.neighbours) <= 2 and 0 < len(st_.incarnation) <= 64
+        assert isinstance(st_.body, dict)
+    try:
+        r = ring.parse_relay(rid, m, ROSTER)
+    except WireError:
+        return
+    assert r.via == rid == m.sender and kind == ring.RELAY_KIND and r.origin in ROSTER
+    assert r.seq >= 0 and 1 <= r.hops <= len(ROSTER) + 1 and isinstance(r.body, dict)
+    assert 0 < len(r.kind) <= wire.MAX_KIND_LEN and 0 < len(r.incarnation) <= 64
+    assert r.target is None or (r.target in ROSTER and r.target != r.origin == rid)
+
+
+KEYS = RunKeys("r1")
+KEY_TEXT = st.text(alphabet=st.sampled_from("0123456789/*x_-²٣０ \x00"), max_size=12)
+
+
+@FUZZ
+@given(tail=KEY_TEXT, head=st.sampled_from(["alive/", "robot/", "world/from/", "", "world/to/"]))
+def test_key_parsers_never_raise_and_read_only_canonical_ids(tail: str, head: str) -> None:
+    """A key from the network (a sample's or a token's) is this run's and names a robot by its
+    canonical decimal id, or it is None: never an exception (``"²".isdigit()``), never robot
+    0 read from ``00``."""
+    key = f"{KEYS.prefix}/{head}{tail}"
+    for got in (KEYS.parse_alive(key), KEYS.parse_robot(key)):
+        if got is not None:
+            assert key.split("/")[3] == str(got[0])
+    rid = KEYS.parse_world_from(key)
+    assert rid is None or key == KEYS.world_from(rid)
+
+
+@FUZZ
+@given(st.binary(max_size=80))
+def test_array_extension_is_dropped_or_read(data: bytes) -> None:
+    """The numpy array extension (``ndim``, dims, float64 data): WireError or an array whose
+    size matches its data."""
+    try:
+        a = wire.unpack_array(data)
+    except WireError:
+        return
+    assert a.dtype == np.float64 and 1 + 4 * a.ndim + 8 * a.size == len(data)

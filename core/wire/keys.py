@@ -39,6 +39,14 @@ def _check_id(robot_id: int) -> int:
     return robot_id
 
 
+def _robot_id(chunk: str) -> int | None:
+    """The robot id a key chunk names in its one canonical form (ASCII decimal, no leading
+    zero: ``00`` and ``²`` name nobody), else None."""
+    if not (chunk.isascii() and chunk.isdecimal()) or str(int(chunk)) != chunk:
+        return None
+    return int(chunk)
+
+
 @dataclass(frozen=True, slots=True)
 class RunKeys:
     """Key-expression builders and parsers for one run id."""
@@ -92,9 +100,10 @@ class RunKeys:
         if not key.startswith(head):
             return None
         parts = key[len(head):].split("/")
-        if len(parts) != 2 or not parts[0].isdigit() or not _CHUNK.match(parts[1]):
+        rid = _robot_id(parts[0])
+        if len(parts) != 2 or rid is None or not _CHUNK.match(parts[1]):
             return None
-        return int(parts[0]), parts[1]
+        return rid, parts[1]
 
     def parse_robot(self, key: str) -> tuple[int, str] | None:
         """``(robot_id, "state" | "relay")`` of a robot data key of this run, else None."""
@@ -102,14 +111,14 @@ class RunKeys:
         if not key.startswith(head):
             return None
         parts = key[len(head):].split("/")
-        if len(parts) != 2 or not parts[0].isdigit() or parts[1] not in ("state", "relay"):
+        rid = _robot_id(parts[0])
+        if len(parts) != 2 or rid is None or parts[1] not in ("state", "relay"):
             return None
-        return int(parts[0]), parts[1]
+        return rid, parts[1]
 
     def parse_world_from(self, key: str) -> int | None:
         """Robot id of a ``<p>/world/from/<id>`` key of this run, else None."""
         head = f"{self.prefix}/world/from/"
         if not key.startswith(head):
             return None
-        rest = key[len(head):]
-        return int(rest) if rest.isdigit() else None
+        return _robot_id(key[len(head):])
