@@ -30,10 +30,11 @@ from core.model.config import load
 from core.model.trajectory import Plan
 from core.wire import codec as wire
 from core.wire import messages as msg
+from core.wire import relay as ring
 from core.wire.codec import WireError
 from core.wire.fields import PlanId
 from core.wire.keys import RunKeys
-from core.wire.relay import RELAY_KIND, STATE_KIND, relay_body
+from core.wire.relay import RELAY_KIND, STATE_KIND
 from runtime.credentials import Identity
 from runtime.session import zenoh_config
 
@@ -153,6 +154,7 @@ class Insider:
     keys: RunKeys
     watch: Watch
     endpoint: str
+    run_dir: Path
     seq: int = 10**6
     attack: str = ""  # the attack being sent
     notes: dict[str, Any] = dataclasses.field(default_factory=dict)  # what attacks noted
@@ -167,10 +169,23 @@ class Insider:
 
     def relay(self, kind: str, body: dict[str, Any], *, origin: int = INSIDER,
               inc: str = FORGED_INC, target: int | None = None) -> None:
-        """A relay on robot 1's key: its own (``origin`` 1), or one it says it forwards."""
+        """A relay on robot 1's key: its own (``origin`` 1), or one it says it forwards; signed
+        with robot 1's relay key where relays are signed (the insider holds that key too)."""
         self.seq += 1
-        head = relay_body(origin, inc, self.seq, 0, kind, body, target)
+        if hasattr(ring, "signed_part"):  # signed relays (issue 18 item 2, branch sign)
+            signed = ring.signed_part(origin, inc, self.seq, kind, body, target)
+            head = ring.relay_body(origin, 0, signed, self._signature(signed))
+        else:
+            head = ring.relay_body(origin, inc, self.seq, 0, kind, body, target)
         self.put(self.keys.relay(INSIDER), self.envelope(RELAY_KIND, head))
+
+    def _signature(self, signed: bytes) -> bytes | None:
+        key = self.run_dir / "credentials" / f"robot{INSIDER}.sign.key"
+        if not key.exists():
+            return None
+        from runtime.signing import RelaySeal, load_signing_key
+
+        return RelaySeal(self.keys.run_id, {}, load_signing_key(key)).sign(signed)
 
     def state(self, body: dict[str, Any], *, inc: str, seq: int) -> None:
         head = {"nb": [], "i": inc, "b": body}
@@ -216,7 +231,7 @@ def attacked_run(runner: Runner, attacks: list[Attack], script: Script, *args: s
         ident = robot_identity(d, INSIDER)
         with session(endpoint, ident) as zl, session(endpoint, ident) as zs:
             watch = Watch(zl, keys, script, load(config).world.dt)
-            insider = Insider(zs, keys, watch, endpoint)
+            insider = Insider(zs, keys, watch, endpoint, d)
             for a in sorted(attacks, key=lambda a: a.at):
                 deadline = time.monotonic() + 120
                 while watch.tick() < a.at or len(watch.inc) < 2:

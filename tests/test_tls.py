@@ -24,7 +24,9 @@ from typing import Any
 
 import pytest
 import zenoh
-from hostile import GARBAGE, endpoint_of, finished, robot_identity, session, stop, wait_for
+from hostile import GARBAGE, endpoint_of, finished, robot_identity, stop
+from hostile import session as _session
+from hostile import wait_for as _wait_for
 from runs import ROOT, Run, Runner
 from test_run import ROSTER, assert_same_as_sim, sim_of
 
@@ -70,12 +72,12 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
     keys = RunKeys(run_id)
     seen: dict[str, Any] = {}
     try:
-        wait_for(d / "manifest.json", proc)
+        _wait_for(d / "manifest.json", proc)
         endpoint = endpoint_of(d)
         robot = {r: robot_identity(d, r) for r in (1, 3)}
         other = make_credentials(runner.tmp / "other-ca", ["robot2"])["robot2"]
-        with (session(endpoint, robot[1]) as z1, session(endpoint, robot[1]) as z1f,
-              session(endpoint, robot[3]) as z3):
+        with (_session(endpoint, robot[1]) as z1, _session(endpoint, robot[1]) as z1f,
+              _session(endpoint, robot[3]) as z3):
             tokens: list[str] = []
             z3.liveliness().declare_subscriber(f"{keys.prefix}/alive/*/*",
                                                lambda s: tokens.append(str(s.key_expr)),
@@ -97,7 +99,7 @@ def _attacked_run(runner: Runner, topology: str) -> tuple[Run, dict[str, Any]]:
                                     ("another CA", endpoint, other),
                                     ("plain tcp", endpoint.replace("tls/", "tcp/"), None)):
                 # (one session listens, another speaks: a session hears its own puts)
-                with session(ep, ident) as zl, session(ep, ident) as zf:
+                with _session(ep, ident) as zl, _session(ep, ident) as zf:
                     heard: list[str] = []
                     zl.declare_subscriber(f"{keys.prefix}/**",
                                           lambda s, h=heard: h.append(str(s.key_expr)))
