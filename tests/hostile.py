@@ -23,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import msgpack
 import zenoh
 from runs import CONFIG, ROOT, Run, Runner
 
@@ -188,8 +189,11 @@ class Insider:
         return RelaySeal(self.keys.run_id, {}, load_signing_key(key)).sign(signed)
 
     def state(self, body: dict[str, Any], *, inc: str, seq: int) -> None:
-        head = {"nb": [], "i": inc, "b": body}
-        self.put(self.keys.state(INSIDER), self.envelope(STATE_KIND, head, seq=seq))
+        """A state on robot 1's key, its envelope packed by hand (``seq`` may be one the
+        codec would refuse to encode)."""
+        env = {"v": wire.WIRE_VERSION, "k": STATE_KIND, "s": INSIDER, "n": seq,
+               "b": {"nb": [], "i": inc, "b": body}}
+        self.put(self.keys.state(INSIDER), msgpack.packb(env, use_bin_type=True))
 
     def to_world(self, body: msg.Body) -> None:
         self.put(self.keys.world_from(INSIDER), self.envelope(body.KIND, body.to_body()))
