@@ -16,6 +16,7 @@ whose defence is not on main is a strict xfail naming the branch that builds it.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 from pathlib import Path
 from typing import Any
@@ -207,8 +208,10 @@ SMALL_ATTACKS = [  # (their defences are on main)
 ]
 # Attacks whose defence is not on main yet: before it lands, each of them changes the mission
 # (and some stall it for minutes), so they have a run of their own (``configs/estop.toml``,
-# the unknown wall and its e-stop, the token holder SIGKILLed at 12 s), played when
-# RINGFENCE_HOSTILE_PENDING=1 is set; their tests are strict xfails naming the defence.
+# the unknown wall and its e-stop, the token holder SIGKILLed at 12 s), played once the three
+# defences are on main (their modules: runtime/signing.py of branch sign, core/team/receipt.py
+# of checks, world/following.py of referee) or with RINGFENCE_HOSTILE_PENDING=1; their tests
+# are strict xfails naming the defence, so they fail the moment it works: remove the mark.
 KILL_AT = 12.0
 PENDING_ATTACKS = [
     Attack("own plan resting on a known obstacle", "insider", 60, plan_on_obstacle, {None: 1},
@@ -233,7 +236,9 @@ PENDING_ATTACKS = [
     Attack("plan report 'rest at the goal' to the world", "insider", 160, report_rest_at_goal,
            {}, world={None: 1}, defence="referee"),
 ]
-PENDING = os.environ.get("RINGFENCE_HOSTILE_PENDING") == "1"
+DEFENCES = ("runtime.signing", "core.team.receipt", "world.following")
+PENDING = (os.environ.get("RINGFENCE_HOSTILE_PENDING") == "1"
+           or all(importlib.util.find_spec(m) is not None for m in DEFENCES))
 
 
 # ------------------------------------------------------------------------------ the runs
@@ -285,7 +290,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> Any:
 @pytest.fixture(scope="module")
 def pending(tmp_path_factory: pytest.TempPathFactory) -> Any:
     if not PENDING:
-        pytest.skip("the attacks whose defence is not on main: RINGFENCE_HOSTILE_PENDING=1")
+        pytest.skip("their defences are not on main (RINGFENCE_HOSTILE_PENDING=1 plays them)")
     tmp = tmp_path_factory.mktemp("hostile-pending")
     scen = load(ESTOP)
     killed = _holder_at(scen, KILL_AT)
