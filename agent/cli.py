@@ -26,17 +26,20 @@ from typing import Any
 
 import zenoh
 
+from agent.inbox import sender_rates
 from agent.net import RingNode, zenoh_config
 from agent.robot import Robot, RobotConfig
 from core.model.config import ConfigError, load
 from core.model.mission import mission_draws, team_view, with_robots
-from core.wire.messages import PLAN_MAX_BYTES
+from core.team.robot import REPUBLISH_PERIOD
+from core.wire.messages import PLAN_MAX_BYTES, Ctx, PlanLimits
 from runtime.files import write_json
 from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
 from runtime.manifest import settings_from
 from runtime.options import AgentSettings
 from runtime.session import quiet_gc, security
+from runtime.signing import seal_for
 from viz.setup import agent_viz
 
 log = logging.getLogger("agent")
@@ -110,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = robot_config(st)
     try:
         secured = security(st, len(roster))
+        seal = seal_for(st)
     except ValueError as e:
         log.error("%s", e)
         return 2
@@ -124,7 +128,11 @@ def main(argv: list[str] | None = None) -> int:
         node = RingNode(session, run_id=st.run_id, roster=roster, me=st.id,
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=st.missing_grace,
                         drop_rate=st.drop_rate, drop_seed=seed * 1009 + st.id,
-                        state_wakes=st.clock == "lockstep")
+                        state_wakes=st.clock == "lockstep", seal=seal,
+                        ctx=Ctx(roster, PlanLimits.of(scen.shape)),
+                        rates=sender_rates(robots=len(roster), dt=scen.world.dt,
+                                           round_s=scen.planner.round,
+                                           republish_s=REPUBLISH_PERIOD))
         robot = Robot(scen, node, seed=seed, planner_seed=planner_seed, cfg=cfg, viz=viz)
         robot.rounds.warm_up()  # (before my token: nobody waits for me yet)
 

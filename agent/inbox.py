@@ -1,14 +1,22 @@
-"""The queue between Zenoh's callback threads and the node's own thread.
+"""The queues between Zenoh's callback threads and the node's own thread.
 
 Zenoh callbacks only enqueue ``(tag, robot, data, received)``; the owner takes the items in its
-own thread (:meth:`Inbox.take`). A full queue drops the sample (counted as ``queue_full``).
-States may go to a queue aside that nobody blocks on, so that they wake no waiting poll.
+own thread (:meth:`Inbox.take`), oldest first. Each traffic class (:data:`CLASSES`: the world's
+messages, the neighbours' states, their relays, liveliness) has its own bounded queue, and each
+sender of a class its own token bucket (:class:`Bucket`, rates from :func:`sender_rates`), so a
+flood on one robot's keys fills neither the queue of the world's ticks nor another robot's
+share: what is over its rate is dropped as ``rate_limited``, what finds its class's queue full
+as ``queue_full``, both counted by reason (the node's :class:`DropCounter`) and by class and
+reason (:attr:`Inbox.class_drops`) before anything is decoded. States may wait aside: a state
+then wakes no waiting :meth:`Inbox.take`.
 """
 
 from __future__ import annotations
 
-import queue
-from collections.abc import Callable, Iterator
+import threading
+from collections import Counter, deque
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
@@ -16,69 +24,160 @@ import zenoh
 from core.wire.codec import DropCounter, DropReason
 
 Item = tuple[str, int, Any, float]  # (tag, robot, data, received on the node clock)
+CLASSES = ("world", "state", "relay", "alive")  # the tags of the queues
+
+#: How far above the most a well-behaved sender says a sender's rate is set (a burst of
+#: retries, copies both ways round, a slow tick that let a few pile up stay well within it).
+HEADROOM = 4.0
+
+
+@dataclass(frozen=True, slots=True)
+class Rate:
+    """A token bucket's refill (``per_s`` of the node clock and ``per_tick`` of the world's
+    ticks) and its size ``burst``."""
+
+    per_s: float
+    per_tick: float
+    burst: float
+
+
+def sender_rates(*, robots: int, dt: float, round_s: float,
+                 republish_s: float) -> dict[str, Rate]:
+    """The rate of one sender per class, from the scenario (``robots``, the tick ``dt``, the
+    planning round ``round_s``), :data:`HEADROOM` above what a robot sends at most:
+
+    - ``state``: one per tick, and one per ``republish_s`` while the world waits (a lockstep
+      robot repeats its state that often, ``core.team.robot.REPUBLISH_PERIOD``);
+    - ``relay``: per round a neighbour publishes its bids bundle, and at most two copies (one
+      each way round, the short way's again) of each team-wide relay: the winner, the plan,
+      and per robot an e-stop plan, an ``O_new`` and a failure; before the first tick each
+      robot's plan once a second (anti-entropy), two copies. A burst holds a round's worth;
+    - ``alive``: a token comes and goes a few times (restarts), none per tick.
+
+    The world's messages have no rate: only the world may put them (:mod:`runtime.acl`)."""
+    ticks = max(1.0, round_s / dt)
+    per_round = 1 + 2 * (2 + 3 * robots)
+    return {
+        "state": Rate(per_s=HEADROOM / republish_s, per_tick=HEADROOM,
+                      burst=HEADROOM * ticks),
+        "relay": Rate(per_s=HEADROOM * 2 * robots, per_tick=HEADROOM * per_round / ticks,
+                      burst=HEADROOM * per_round),
+        "alive": Rate(per_s=HEADROOM, per_tick=0.0, burst=HEADROOM * 4),
+    }
+
+
+class Bucket:
+    """A token bucket refilled by the clock and by the world's ticks; starts full."""
+
+    __slots__ = ("rate", "tokens", "t", "k")
+
+    def __init__(self, rate: Rate, now: float, ticks: int) -> None:
+        self.rate = rate
+        self.tokens = rate.burst
+        self.t = now
+        self.k = ticks
+
+    def take(self, now: float, ticks: int) -> bool:
+        """Spend one token if there is one (after refilling for the time and ticks since)."""
+        r = self.rate
+        self.tokens = min(r.burst, self.tokens + r.per_s * max(0.0, now - self.t)
+                          + r.per_tick * max(0, ticks - self.k))
+        self.t, self.k = now, ticks
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
 
 
 class Inbox:
-    """Samples waiting for the owner. ``max_queue`` bounds each queue; with ``states_aside``,
-    the ``"state"`` samples wait on a queue of their own that wakes no :meth:`take`."""
+    """Samples waiting for the owner. ``max_queue`` bounds each class's queue; ``rates`` (by
+    class, :func:`sender_rates`; None or a class missing: no limit) each sender's; with
+    ``states_aside``, the ``"state"`` samples wake no :meth:`take`. :attr:`ticks` (the world's
+    ticks the owner took) refills the buckets."""
 
     def __init__(self, *, max_queue: int, drops: DropCounter, clock: Callable[[], float],
-                 states_aside: bool = False) -> None:
+                 states_aside: bool = False, rates: Mapping[str, Rate] | None = None) -> None:
         self.max_queue = max_queue
         self.drops = drops
         self.clock = clock
-        self._q: queue.SimpleQueue[Item] = queue.SimpleQueue()
-        # nobody blocks on this queue, so a put wakes no one
-        self._aside: queue.SimpleQueue[Item] | None = (
-            queue.SimpleQueue() if states_aside else None)
+        self.rates = dict(rates or {})
+        self.ticks = 0
+        self.class_drops: Counter[str] = Counter()  # "<class> <reason>" -> samples
+        self._qs: dict[str, deque[Item]] = {c: deque() for c in CLASSES}
+        self._wakes = {c: not (c == "state" and states_aside) for c in CLASSES}
+        self._aside = states_aside
+        self._buckets: dict[tuple[str, int], Bucket] = {}
+        self._cv = threading.Condition()
+
+    def _put(self, tag: str, rid: int, data: Any) -> None:
+        now = self.clock()
+        with self._cv:
+            rate = self.rates.get(tag)
+            if rate is not None:
+                bucket = self._buckets.get((tag, rid))
+                if bucket is None:
+                    bucket = self._buckets[(tag, rid)] = Bucket(rate, now, self.ticks)
+                if not bucket.take(now, self.ticks):
+                    self._dropped(tag, DropReason.RATE_LIMITED)
+                    return
+            q = self._qs[tag]
+            if len(q) >= self.max_queue:
+                self._dropped(tag, DropReason.QUEUE_FULL)
+                return
+            q.append((tag, rid, data, now))
+            if self._wakes[tag]:
+                self._cv.notify()
+
+    def _dropped(self, tag: str, reason: DropReason) -> None:
+        self.drops.add(reason)
+        self.class_drops[f"{tag} {reason.value}"] += 1
 
     def data_callback(self, tag: str, rid: int) -> Callable[[zenoh.Sample], None]:
         """A subscriber callback queueing the payloads of robot ``rid``'s ``tag`` key."""
-        clock = self.clock
-        q = self._aside if tag == "state" and self._aside is not None else self._q
+        if tag not in CLASSES:
+            raise ValueError(f"no queue for {tag!r}")
 
         def cb(sample: zenoh.Sample) -> None:
-            if q.qsize() >= self.max_queue:
-                self.drops.add(DropReason.QUEUE_FULL)
-                return
-            q.put((tag, rid, sample.payload.to_bytes(), clock()))
+            self._put(tag, rid, sample.payload.to_bytes())
 
         return cb
 
     def alive_callback(self, rid: int) -> Callable[[zenoh.Sample], None]:
         """A liveliness subscriber callback queueing ``(key, gone)`` of robot ``rid``'s tokens."""
-        q, clock = self._q, self.clock
 
         def cb(sample: zenoh.Sample) -> None:
-            gone = sample.kind == zenoh.SampleKind.DELETE
-            q.put(("alive", rid, (str(sample.key_expr), gone), clock()))
+            self._put("alive", rid, (str(sample.key_expr), sample.kind == zenoh.SampleKind.DELETE))
 
         return cb
 
+    def _waiting(self) -> bool:
+        return any(self._qs[c] for c in CLASSES if self._wakes[c])
+
+    def _oldest(self) -> Item | None:
+        """Pop the item that arrived first among the queues that wake a take."""
+        with self._cv:
+            heads = [q for c, q in self._qs.items() if q and self._wakes[c]]
+            if not heads:
+                return None
+            return min(heads, key=lambda q: q[0][3]).popleft()
+
     def take(self, block_s: float, max_batch: int) -> Iterator[Item]:
         """The queued items, waiting up to ``block_s`` for the first: the states aside first (a
-        tick that wakes me uses them), then about ``max_batch`` of the main queue, each fetched
-        only once the one before was handled (so what that handling queued may follow)."""
-        try:
-            item: Item | None = (self._q.get(timeout=block_s) if block_s > 0
-                                 else self._q.get_nowait())
-        except queue.Empty:
-            item = None
-        if self._aside is not None:
-            for _ in range(max_batch):
-                try:
-                    aside = self._aside.get_nowait()
-                except queue.Empty:
-                    break
-                yield aside
+        tick that wakes me uses them), then up to ``max_batch`` of the other queues in the
+        order they arrived, each fetched only once the one before was handled (so what that
+        handling queued may follow)."""
+        if block_s > 0:
+            with self._cv:
+                if not self._waiting():
+                    self._cv.wait_for(self._waiting, timeout=block_s)
+        if self._aside:
+            with self._cv:
+                states = list(self._qs["state"])[:max_batch]
+                for _ in states:
+                    self._qs["state"].popleft()
+            yield from states
         for _ in range(max_batch):
+            item = self._oldest()
             if item is None:
-                break
+                return
             yield item
-            try:
-                item = self._q.get_nowait()
-            except queue.Empty:
-                item = None
-        else:
-            if item is not None:
-                yield item

@@ -20,26 +20,32 @@ docs/protocol.md ("Keys", "The relay").
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 import uuid
 from collections import Counter
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
-from agent.inbox import Inbox, Item
+from agent.inbox import Inbox, Item, Rate
 from agent.links import Declarations, Declared, KeyDeclaration, ZenohLinks
 from core.team.membership import VERIFY_AFTER_S, Membership, RewireEvent
 from core.team.ring import RelayFlood, check_roster
 from core.team.transport import PollResult  # (what a poll hands back: the robot's port)
 from core.wire import codec as wire
+from core.wire import messages as msgs
 from core.wire import relay as ring_wire
 from core.wire.codec import DropCounter, WireError
+from core.wire.fields import Ctx
 from core.wire.keys import RunKeys
 from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
 from runtime.session import zenoh_config as zenoh_config  # re-exported
+
+if TYPE_CHECKING:
+    from runtime.signing import RelaySeal
 
 __all__ = [
     "RELAY_KIND", "STATE_KIND", "VERIFY_AFTER_S", "KeyDeclaration", "NeighbourState",
@@ -57,6 +63,9 @@ _PUB_OPTIONS: dict[str, dict[str, Any]] = {
 }
 
 
+log = logging.getLogger("agent.net")
+
+
 def new_incarnation() -> str:
     """A fresh incarnation id (a restart under the same robot id gets a new one)."""
     return uuid.uuid4().hex[:12]
@@ -67,7 +76,8 @@ class RingNode:
 
     ``run_id`` scopes every key; ``roster`` is the ring order and ``me`` my id in it;
     ``incarnation`` defaults to a fresh random id. ``max_bytes`` bounds an accepted payload,
-    ``max_queue`` the samples waiting for :meth:`poll` (more are dropped as ``queue_full``),
+    ``max_queue`` the samples of each traffic class waiting for :meth:`poll` (more are dropped
+    as ``queue_full``),
     ``max_batch`` the samples handled per poll. ``probe_timeout_s`` bounds a liveliness get.
     Every ``maintenance_s`` the node probes the robots inside its gaps (a robot that (re)appears
     there is wired back in), and with ``missing_grace_s`` drops a neighbour whose token never
@@ -80,6 +90,12 @@ class RingNode:
     ``on_new_neighbour(rid)`` is called (in the owner's thread) for every neighbour that
     becomes current after the start, and for a neighbour seen with a new incarnation: both may
     have missed relays.
+    ``seal`` (:class:`runtime.signing.RelaySeal`; None: an unsigned run) signs my relays and
+    checks every relay's origin signature; ``ctx`` (None: not checked here) reads every relay's
+    body as its message (:func:`core.wire.messages.read_kind`). Both happen before a relay is
+    delivered or forwarded: a forged or invalid relay stops at the first honest robot, dropped,
+    counted and logged once per sender and reason. ``rates`` (:func:`agent.inbox.sender_rates`)
+    limit each sender per traffic class.
     """
 
     def __init__(
@@ -101,6 +117,9 @@ class RingNode:
         drop_rate: float = 0.0,
         drop_seed: int | None = None,
         state_wakes: bool = True,
+        seal: RelaySeal | None = None,
+        ctx: Ctx | None = None,
+        rates: dict[str, Rate] | None = None,
     ) -> None:
         check_roster(roster, me)
         if not 0.0 <= drop_rate < 1.0:
@@ -118,11 +137,14 @@ class RingNode:
         self._drop_rng = random.Random(drop_seed)
         self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
         self.drops = DropCounter()
+        self.seal = seal
+        self.ctx = ctx
+        self._logged: set[tuple[int, str]] = set()  # (sender, reason) already logged
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.flood = RelayFlood(len(self.roster))
         self._decl = Declarations(session, clock)
         self._inbox = Inbox(max_queue=max_queue, drops=self.drops, clock=clock,
-                            states_aside=not state_wakes)
+                            states_aside=not state_wakes, rates=rates)
         self._links = ZenohLinks(self._decl, self.keys, self._inbox,
                                  probe_timeout_s=probe_timeout_s)
         self.membership = Membership(
@@ -197,8 +219,9 @@ class RingNode:
 
     def _originate(self, kind: str, body: dict[str, Any], to: int | None) -> int:
         seq = self._relay_seq
-        head = ring_wire.relay_body(self.me, self.incarnation, seq, 0, kind, body, to)
-        self._put("relay", RELAY_KIND, head)  # raises (seq not used) on a bad body
+        signed = ring_wire.signed_part(self.me, self.incarnation, seq, kind, body, to)
+        sig = None if self.seal is None else self.seal.sign(signed)
+        self._put("relay", RELAY_KIND, ring_wire.relay_body(self.me, 0, signed, sig))
         self._relay_seq += 1
         self.flood.originated((self.me, self.incarnation), seq)
         return seq
@@ -283,6 +306,11 @@ class RingNode:
         return self.membership.rewires
 
     @property
+    def class_drops(self) -> dict[str, int]:
+        """Samples dropped before decoding, by ``"<class> <reason>"`` (:mod:`agent.inbox`)."""
+        return dict(self._inbox.class_drops)
+
+    @property
     def declared_keys(self) -> list[KeyDeclaration]:
         """Every declaration and undeclaration this node made, in order."""
         return self._decl.log
@@ -323,14 +351,28 @@ class RingNode:
             return
         try:
             if tag == "world":
+                if msg.kind == msgs.TICK:
+                    self._inbox.ticks += 1  # (the buckets' clock)
                 self._pending.world.append(msg)
             elif tag == "state":
                 self.membership.on_state(ring_wire.parse_state(rid, msg, t))
             else:
-                relay = ring_wire.parse_relay(rid, msg, self.roster)
-                relays.append((relay.hops, relay))
+                relays.append(self._checked_relay(rid, msg))
         except WireError as err:
             self.drops.add(err.reason)
+            if (rid, err.reason) not in self._logged:
+                self._logged.add((rid, err.reason))
+                log.warning("robot %s: dropped a %s from robot %s (%s; further ones are "
+                            "only counted)", self.me, tag, rid, err)
+
+    def _checked_relay(self, rid: int, msg: wire.Message) -> tuple[int, RelayMessage]:
+        """A relay from neighbour ``rid``, its origin's signature and its body checked (raises
+        WireError): nothing else reaches delivery or forwarding."""
+        relay = ring_wire.parse_relay(rid, msg, self.roster, max_bytes=self.max_bytes,
+                                      check=None if self.seal is None else self.seal.check)
+        if self.ctx is not None:
+            msgs.read_kind(msgs.RELAYS, relay.kind, relay.body, self.ctx)
+        return relay.hops, relay
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:
         """A liveliness sample on robot ``rid``'s token key ``key`` (``gone``: a DELETE)."""

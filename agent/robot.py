@@ -89,6 +89,7 @@ class Robot:
                               else time.process_time() - self._cpu_first_tick),
             "neighbours": list(n.neighbours),
             "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
+            "class_drops": n.class_drops,  # (dropped before decoding, by class and reason)
             "traffic": dict(n.traffic),
             "relay_hops": n.flood.hops(),  # (relays by the hops of their first/fewest copy)
             "rewires": [{"cause": e.cause, "robot": e.robot, "old": list(e.old),

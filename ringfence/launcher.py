@@ -220,7 +220,8 @@ class Launcher:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if not self.opts.plain:
             names = [process_name(None), *(process_name(r) for r in range(self.scen.team.robots))]
-            self.identities = make_credentials(self.credentials_dir, names, ca=self.ca)
+            self.identities = make_credentials(self.credentials_dir, names, ca=self.ca,
+                                               sign=not self.opts.unsigned)
         self.viewing.start()
         world_eps, robot_eps = self._endpoints()
         manifest = build_manifest(self.opts, run_id=self.run_id, run_dir=self.run_dir,
@@ -356,7 +357,8 @@ class Launcher:
         }
         summary["run_dir"] = str(self.run_dir)
         summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir,
-                               "transport": "plain" if self.opts.plain else "mtls+acl"}
+                               "transport": "plain" if self.opts.plain else "mtls+acl",
+                               "signed": bool(self.identities) and not self.opts.unsigned}
         summary["viewer"] = self.viewing.choice.mode
         summary["recording"] = (None if self.viewing.recording is None
                                 else str(self.viewing.recording))

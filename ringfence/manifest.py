@@ -29,7 +29,10 @@ def build_manifest(opts: RunOptions, *, run_id: str, run_dir: Path, robots: int,
 
     def tls(name: str) -> dict[str, Any]:
         i = ids.get(name)
-        return {} if i is None else {"tls_ca": i.ca, "tls_cert": i.cert, "tls_key": i.key}
+        if i is None:
+            return {}
+        signing = {} if i.sign_key is None else {"sign_key": i.sign_key, "signers": i.signers}
+        return {"tls_ca": i.ca, "tls_cert": i.cert, "tls_key": i.key, **signing}
 
     mode = "router" if topology == "ring" else "peer"
     common = {"run_id": run_id, "robots": robots, "seed": seed, "out": str(run_dir),

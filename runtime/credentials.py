@@ -37,11 +37,20 @@ def process_name(rid: int | None) -> str:
 
 @dataclass(frozen=True)
 class Identity:
-    """The TLS files of one process: the CA it trusts, its certificate and its private key."""
+    """The TLS files of one process: the CA it trusts, its certificate and its private key;
+    a robot's also its relay signing key and every robot's public keys
+    (:mod:`runtime.signing`; None: not made, e.g. for the world)."""
 
     ca: str
     cert: str
     key: str
+    sign_key: str | None = None
+    signers: str | None = None
+
+
+def robot_of(name: str) -> int | None:
+    """The robot id of identity ``name`` (``robot<k>``), None for another."""
+    return int(name[5:]) if name.startswith("robot") and name[5:].isdigit() else None
 
 
 def _name(cn: str) -> Any:
@@ -145,21 +154,34 @@ def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = ()) -> tuple[byte
 
 
 def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
-                     ca: tuple[Any, Any] | None = None,
-                     hosts: Iterable[str] = ()) -> dict[str, Identity]:
+                     ca: tuple[Any, Any] | None = None, hosts: Iterable[str] = (),
+                     sign: bool = True,
+                     signers: str | os.PathLike | None = None) -> dict[str, Identity]:
     """Write ``ca.pem`` and ``<name>.pem``/``<name>.key`` for every name into ``directory``
-    (made 0700; keys 0600); ``ca`` None: a fresh CA whose key is never written."""
+    (made 0700; keys 0600); ``ca`` None: a fresh CA whose key is never written. With ``sign``,
+    every ``robot<k>`` also gets its relay signing key ``robot<k>.sign.key`` (0600) and its
+    public key goes into ``signers`` (default ``directory/signers.json``, keys already there
+    kept; :func:`runtime.signing.make_signing_keys`)."""
+    from runtime.signing import SIGNERS, make_signing_keys
+
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     os.chmod(d, 0o700)
     ca = ca or new_ca()
     ca_path = write_atomic(d / "ca.pem", _pem(ca[0]))
     hosts = list(hosts)
+    robots = [r for r in map(robot_of, names) if r is not None] if sign else []
+    signers_path = Path(signers) if signers is not None else d / SIGNERS
+    sign_keys = make_signing_keys(d, robots, signers=signers_path) if robots else {}
     out = {}
     for name in names:
         cert, key = issue(ca, name, hosts)
+        rid = robot_of(name)
+        signed = rid in sign_keys
         out[name] = Identity(ca=str(ca_path), cert=str(write_atomic(d / f"{name}.pem", cert)),
-                             key=str(write_atomic(d / f"{name}.key", key, mode=0o600)))
+                             key=str(write_atomic(d / f"{name}.key", key, mode=0o600)),
+                             sign_key=str(sign_keys[rid]) if signed else None,
+                             signers=str(signers_path) if signed else None)
     return out
 
 
@@ -168,10 +190,16 @@ def per_process_dirs(directory: str | os.PathLike, robots: int, *,
     """``directory/<name>/`` for the world and every robot, each with only its own key (one
     directory to mount in each container, :func:`mounted_flags`), from one CA (None: a fresh
     one whose key is not kept); chowned to uid and gid ``owner`` when this process may."""
+    from runtime.signing import SIGNERS
+
     ca = ca or new_ca()
-    for name in [process_name(None), *(process_name(r) for r in range(robots))]:
+    names = [process_name(None), *(process_name(r) for r in range(robots))]
+    everyone = Path(directory) / SIGNERS  # every robot's public key, then copied to each
+    for name in names:
+        make_credentials(Path(directory) / name, [name], ca=ca, signers=everyone)
+    for name in names:
         sub = Path(directory) / name
-        make_credentials(sub, [name], ca=ca)
+        write_atomic(sub / SIGNERS, everyone.read_bytes())
         if owner is not None and os.geteuid() == 0:
             for p in [sub, *sub.iterdir()]:
                 os.chown(p, owner, owner)
@@ -179,20 +207,29 @@ def per_process_dirs(directory: str | os.PathLike, robots: int, *,
 
 def mounted_flags(name: str, at: str = "/tls") -> list[str]:
     """The TLS flags of process ``name`` with its directory of :func:`per_process_dirs`
-    mounted at ``at``."""
-    return ["--tls-ca", f"{at}/ca.pem", "--tls-cert", f"{at}/{name}.pem",
-            "--tls-key", f"{at}/{name}.key"]
+    mounted at ``at`` (a robot's with its signing key and the signers)."""
+    from runtime.signing import SIGNERS, sign_key_name
+
+    flags = ["--tls-ca", f"{at}/ca.pem", "--tls-cert", f"{at}/{name}.pem",
+             "--tls-key", f"{at}/{name}.key"]
+    rid = robot_of(name)
+    if rid is not None:
+        flags += ["--sign-key", f"{at}/{sign_key_name(rid)}", "--signers", f"{at}/{SIGNERS}"]
+    return flags
 
 
 def remove_private_keys(directory: str | os.PathLike) -> None:
-    """Delete the ``*.key`` files of a run's credentials (the run is over)."""
+    """Delete the ``*.key`` files of a run's credentials (the run is over): the TLS keys and
+    the robots' signing keys (``robot<k>.sign.key``)."""
     for p in Path(directory).glob("*.key"):
         p.unlink(missing_ok=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m runtime.credentials DIR --name robot3 ...``: certificates for processes of a
-    run started by hand (another host, containers), signed by a CA of one's own."""
+    run started by hand (another host, containers), signed by a CA of one's own; each robot
+    also gets its relay signing key, and its public key goes into ``DIR/signers.json`` (or
+    ``--signers FILE``: give every robot of the run the same file)."""
     p = argparse.ArgumentParser(prog="python -m runtime.credentials", description=main.__doc__)
     p.add_argument("dir", help="where to write ca.pem, <name>.pem and <name>.key")
     p.add_argument("--name", action="append", required=True,
@@ -201,18 +238,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="a DNS name or address to put in every certificate (repeatable)")
     p.add_argument("--ca-cert", help="the CA certificate (PEM); with --ca-key")
     p.add_argument("--ca-key", help="the CA private key (PEM, unencrypted)")
+    p.add_argument("--signers", help="add the robots' public keys to this file (default "
+                   "DIR/signers.json); every robot of a run needs all of them")
     a = p.parse_args(argv)
     try:
         if bool(a.ca_cert) != bool(a.ca_key):
             raise ValueError("--ca-cert and --ca-key go together")
         for n in a.name:
-            if n != "world" and not (n.startswith("robot") and n[5:].isdigit()):
+            if n != "world" and robot_of(n) is None:
                 raise ValueError(f"--name: {n!r} is not world or robot<k>")
         ca = load_ca(a.ca_cert, a.ca_key) if a.ca_cert else None
         if ca is None:  # a CA of its own for this set, kept so that more can be signed later
             ca = new_ca()
             write_atomic(Path(a.dir) / "ca.key", _key_pem(ca[1]), mode=0o600)
-        make_credentials(a.dir, a.name, ca=ca, hosts=a.host)
+        make_credentials(a.dir, a.name, ca=ca, hosts=a.host, signers=a.signers)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

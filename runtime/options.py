@@ -107,6 +107,7 @@ class RunOptions(Struct, forbid_unknown_fields=True):
     tls_ca_key: Annotated[str, Meta(description="the private key of --tls-ca-cert (PEM)",
                                     extra={"metavar": "PEM"})] | None = None
     plain: Annotated[bool, Meta(extra={"cli": False})] = False  # bench only: no TLS, no ACL
+    unsigned: Annotated[bool, Meta(extra={"cli": False})] = False  # bench only: no signatures
 
     def faults(self) -> list[FaultSpec]:
         """``--kill`` and ``--freeze`` as fault specs (raises :class:`OptionError`)."""
@@ -193,6 +194,14 @@ class _AgentOwn(Struct, kw_only=True):
                           ] = False
     nice: Annotated[int, Meta(ge=0, le=19, description="lower this process's CPU priority by N "
                               "(ringfence run: --agent-nice)", extra={"metavar": "N"})] = 0
+    sign_key: Annotated[str, Meta(
+        description="this robot's Ed25519 key (PEM): it signs every relay it originates "
+                    "(with --signers; required with the TLS files)", extra={"metavar": "PEM"})
+                        ] | None = None
+    signers: Annotated[str, Meta(
+        description="every robot's public key (JSON, signers.json beside ca.pem): a relay "
+                    "whose origin's signature does not check is dropped, never forwarded",
+        extra={"metavar": "JSON"})] | None = None
 
 
 class _WorldOwn(Struct, kw_only=True):
@@ -208,7 +217,7 @@ class _WorldOwn(Struct, kw_only=True):
 
 #: The run options each process takes, as they are (the rest is the launcher's own).
 SHARED = ("config", "robots", "seed", "clock", "lease_ms", "zenoh_config", "multicast")
-AGENT_TAKES = (*SHARED, "nb_wait", "drop_rate")
+AGENT_TAKES = (*SHARED, "nb_wait", "drop_rate", "unsigned")
 WORLD_TAKES = (*SHARED, "kill", "freeze", "settle", "time_limit", "tick_deadline")
 
 

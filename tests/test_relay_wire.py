@@ -11,11 +11,11 @@ from core.wire.codec import DropReason, WireError
 from core.wire.relay import (
     RELAY_KIND,
     STATE_KIND,
-    RelayMessage,
     forward_body,
     parse_relay,
     parse_state,
     relay_body,
+    signed_part,
     state_body,
 )
 
@@ -61,42 +61,73 @@ def test_a_state_or_relay_on_another_robots_key_or_of_another_kind_is_refused() 
     assert err.value.reason == DropReason.UNKNOWN_KIND
 
 
+def relay(origin: int, inc: str, seq: int, kind: str, body: Any, target: int | None = None,
+          hops: int = 0) -> dict[str, Any]:
+    """An unsigned relay envelope body."""
+    return relay_body(origin, hops, signed_part(origin, inc, seq, kind, body, target))
+
+
 def test_relay_round_trip_counts_the_hop_that_brought_it() -> None:
-    r = parse_relay(1, sent(RELAY_KIND, relay_body(1, "inc", 5, 0, "bid", {"c": 2.0})), ROSTER)
-    assert r == RelayMessage(1, "inc", 5, 1, "bid", {"c": 2.0}, 1, None)
+    r = parse_relay(1, sent(RELAY_KIND, relay(1, "inc", 5, "bid", {"c": 2.0})), ROSTER)
+    assert (r.origin, r.incarnation, r.seq, r.hops, r.kind, r.body, r.via, r.target) == (
+        1, "inc", 5, 1, "bid", {"c": 2.0}, 1, None)
     fwd = forward_body(r)
-    assert fwd == {"o": 1, "i": "inc", "q": 5, "h": 1, "k": "bid", "b": {"c": 2.0}}
+    assert fwd == {"o": 1, "h": 1, "m": r.signed}  # the signed part as it came, byte for byte
     again = parse_relay(2, sent(RELAY_KIND, fwd, sender=2), ROSTER)
     assert (again.origin, again.hops, again.via, again.target) == (1, 2, 2, None)
+    assert again.signed == r.signed
 
 
-def test_a_told_relay_names_its_target_and_is_never_forwarded_with_it() -> None:
-    told = parse_relay(1, sent(RELAY_KIND, relay_body(1, "inc", 0, 0, "w", {}, 2)), ROSTER)
+def test_a_told_relay_names_its_target() -> None:
+    told = parse_relay(1, sent(RELAY_KIND, relay(1, "inc", 0, "w", {}, 2)), ROSTER)
     assert told.target == 2
-    assert "t" not in forward_body(told)
+
+
+def test_the_signature_check_sees_the_exact_signed_bytes_before_they_are_read() -> None:
+    seen: list[tuple[int, bytes, Any]] = []
+    body = relay_body(1, 0, signed_part(1, "inc", 0, "w", {}), b"s" * 64)
+
+    def check(origin: int, signed: bytes, sig: Any) -> None:
+        seen.append((origin, signed, sig))
+        raise WireError(DropReason.BAD_SIGNATURE)
+
+    with pytest.raises(WireError) as err:
+        parse_relay(1, sent(RELAY_KIND, body), ROSTER, check=check)
+    assert err.value.reason == DropReason.BAD_SIGNATURE
+    assert seen == [(1, body["m"], b"s" * 64)]
+
+
+def _signed(origin: int = 1, inc: str = "x", seq: int = 0, kind: str = "t", body: Any = None,
+            target: int | None = None, sender: int | None = None) -> bytes:
+    return wire.encode(kind, {"i": inc, "b": {} if body is None else body,
+                              **({} if target is None else {"t": target})},
+                       sender=origin if sender is None else sender, seq=seq)
 
 
 @pytest.mark.parametrize(("body", "reason"), [
     ({"o": 1}, DropReason.BAD_BODY),
-    ({"o": 1, "i": "x", "q": 0, "h": 99, "k": "t", "b": {}}, DropReason.BAD_FIELD),
-    ({"o": 1, "i": "x", "q": -1, "h": 0, "k": "t", "b": {}}, DropReason.BAD_FIELD),
-    ({"o": 42, "i": "x", "q": 0, "h": 0, "k": "t", "b": {}}, DropReason.BAD_BODY),
-    ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "t", "b": [1]}, DropReason.BAD_BODY),
-    ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "", "b": {}}, DropReason.BAD_FIELD),
-    ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "t", "b": {}, "t": 1}, DropReason.BAD_BODY),
-    ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "t", "b": {}, "t": 9}, DropReason.BAD_BODY),
-    ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "t", "b": {}, "t": "2"}, DropReason.BAD_BODY),
-    ({"o": 0, "i": "x", "q": 0, "h": 1, "k": "t", "b": {}, "t": 2}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 99, "m": _signed()}, DropReason.BAD_FIELD),
+    ({"o": 42, "h": 0, "m": _signed()}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": "not bytes"}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": b"\xc1"}, DropReason.MALFORMED),
+    ({"o": 1, "h": 0, "m": _signed(sender=2)}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": _signed(body=[1])}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": _signed(inc="")}, DropReason.BAD_FIELD),
+    ({"o": 1, "h": 0, "m": _signed(target=1)}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": _signed(target=9)}, DropReason.BAD_BODY),
+    ({"o": 1, "h": 0, "m": _signed(target="2")}, DropReason.BAD_BODY),
+    ({"o": 0, "h": 1, "m": _signed(origin=0, target=2)}, DropReason.BAD_BODY),
 ])
 def test_bad_relays_are_refused_with_a_reason(body: dict[str, Any], reason: DropReason) -> None:
-    """Among them: a target that is the origin, not on the roster, not an int, or set on a
-    relay that the origin did not send itself (a told message is never forwarded)."""
+    """Among them: a signed part of another origin, a target that is the origin, not on the
+    roster, not an int, or set on a relay that the origin did not send itself (a told message
+    is never forwarded)."""
     with pytest.raises(WireError) as err:
         parse_relay(1, sent(RELAY_KIND, body), ROSTER)
     assert err.value.reason == reason
 
 
-def test_relay_body_refuses_a_bad_kind() -> None:
+def test_a_relay_of_a_bad_kind_is_refused_when_made() -> None:
     for kind in ("", "k" * (wire.MAX_KIND_LEN + 1)):
         with pytest.raises(WireError):
-            relay_body(0, "inc", 0, 0, kind, {})
+            signed_part(0, "inc", 0, kind, {})

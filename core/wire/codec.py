@@ -56,6 +56,10 @@ class DropReason(StrEnum):
     WRONG_SENDER = "wrong_sender"  # sender does not match the key it came on
     BAD_BODY = "bad_body"  # kind-specific body validation failed
     QUEUE_FULL = "queue_full"  # receiver overloaded, sample not queued
+    RATE_LIMITED = "rate_limited"  # the sender is over its rate (agent/inbox.py), not queued
+    NO_SIGNATURE = "no_signature"  # a relay without its origin's signature
+    UNKNOWN_SIGNER = "unknown_signer"  # a relay of an origin with no public key
+    BAD_SIGNATURE = "bad_signature"  # a relay whose signature is not its origin's over it
 
 
 class WireError(ValueError):

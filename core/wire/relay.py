@@ -6,14 +6,18 @@ and ``robot/<id>/relay``); this module fixes their bodies and checks them, so a 
 
 - state ``{"nb": [int], "i": incarnation, "b": body}``: ``nb`` the sender's current neighbours
   (at most two), so a neighbour can tell that it is heard.
-- relay ``{"o": origin, "i": incarnation, "q": seq, "h": hops, "k": kind, "b": body[, "t":
-  target]}``: ``hops`` the publications it took so far (0 at the origin); ``target`` set, it is
-  for that neighbour of the origin only and nobody forwards it.
+- relay ``{"o": origin, "h": hops, "m": signed part[, "g": signature]}``: ``hops`` the
+  publications it took so far (0 at the origin); the signed part (:func:`signed_part`) is the
+  exact bytes the origin signed, an envelope of the relayed kind from the origin with the
+  relay's seq and the body ``{"i": incarnation, "b": body[, "t": target]}``; ``target`` set,
+  it is for that neighbour of the origin only and nobody forwards it. The signature
+  (:mod:`runtime.signing`; absent in an unsigned run) covers everything but the hop count, so
+  forwarders pass the signed part on byte for byte and never re-encode it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,6 +41,8 @@ class RelayMessage:
     body: dict[str, Any]
     via: int  # the neighbour it came from
     target: int | None = None  # None: every robot; else that neighbour of the sender only
+    signed: bytes = b""  # the signed part as it came (forwarded unchanged)
+    signature: bytes | None = None  # the origin's signature of it (None: an unsigned run)
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,36 +87,64 @@ def parse_state(rid: int, msg: Message, received: float) -> NeighbourState:
     return NeighbourState(rid, inc, msg.seq, body, tuple(nb), received)
 
 
-def relay_body(origin: int, incarnation: str, seq: int, hops: int, kind: str,
-               body: dict[str, Any], target: int | None = None) -> dict[str, Any]:
-    """The body of a relay envelope; raises WireError on a bad ``kind``."""
-    wire.str_field(kind, max_len=wire.MAX_KIND_LEN, name="kind")
-    head = {"o": origin, "i": incarnation, "q": seq, "h": hops, "k": kind, "b": body}
+def signed_part(origin: int, incarnation: str, seq: int, kind: str, body: dict[str, Any],
+                target: int | None = None) -> bytes:
+    """The bytes an origin signs and every robot forwards unchanged: an envelope of ``kind``
+    from ``origin`` with the relay's ``seq``, its body ``{"i": incarnation, "b": body[, "t":
+    target]}``. Raises ValueError/TypeError on a body the wire refuses."""
+    inner: dict[str, Any] = {"i": incarnation, "b": body}
     if target is not None:
-        head["t"] = target
+        inner["t"] = target
+    return wire.encode(kind, inner, sender=origin, seq=seq)
+
+
+def relay_body(origin: int, hops: int, signed: bytes,
+               signature: bytes | None = None) -> dict[str, Any]:
+    """The body of a relay envelope: the origin, the hop count so far, the signed part and its
+    signature (None: an unsigned run)."""
+    head: dict[str, Any] = {"o": origin, "h": hops, "m": signed}
+    if signature is not None:
+        head["g"] = signature
     return head
 
 
 def forward_body(r: RelayMessage) -> dict[str, Any]:
-    """The body with which I forward relay ``r`` (its hop count so far; never a told one)."""
-    return relay_body(r.origin, r.incarnation, r.seq, r.hops, r.kind, r.body)
+    """The body with which I forward relay ``r``: its signed part and signature as they came,
+    its hop count so far (never a told one)."""
+    return relay_body(r.origin, r.hops, r.signed, r.signature)
 
 
-def parse_relay(rid: int, msg: Message, roster: Sequence[int]) -> RelayMessage:
+SealCheck = Callable[[int, bytes, Any], None]  # (origin, signed part, signature): raises
+
+
+def parse_relay(rid: int, msg: Message, roster: Sequence[int], *,
+                check: SealCheck | None = None,
+                max_bytes: int = wire.DEFAULT_MAX_BYTES) -> RelayMessage:
     """Validate a relay envelope from neighbour ``rid`` of a ring of ``roster``; raises
-    WireError. The hop count is one more than the sender's (the publication that brought it)."""
+    WireError. ``check`` (an unsigned run: None) is given the origin, the signed part and the
+    signature before the signed part is read. The hop count is one more than the sender's (the
+    publication that brought it)."""
     check_sender(rid, msg, RELAY_KIND)
     b = msg.body
     origin = wire.int_field(wire.require(b, "o"), name="origin")
-    inc = wire.str_field(wire.require(b, "i"), max_len=MAX_INCARNATION_LEN, name="incarnation")
-    seq = wire.int_field(wire.require(b, "q"), lo=0, name="relay seq")
     hops = wire.int_field(wire.require(b, "h"), lo=0, hi=len(roster), name="hops")
-    kind = wire.str_field(wire.require(b, "k"), max_len=wire.MAX_KIND_LEN, name="kind")
-    body = wire.require(b, "b")
-    target = b.get("t")
+    signed = wire.require(b, "m")
+    if origin not in roster or not isinstance(signed, bytes):
+        raise WireError(DropReason.BAD_BODY, "relay origin/signed part")
+    signature = b.get("g")
+    if check is not None:
+        check(origin, signed, signature)
+    inner = wire.decode(signed, max_bytes=max_bytes)
+    if inner.sender != origin:
+        raise WireError(DropReason.BAD_BODY, f"signed by {inner.sender}, relayed as {origin}'s")
+    ib = inner.body
+    inc = wire.str_field(wire.require(ib, "i"), max_len=MAX_INCARNATION_LEN, name="incarnation")
+    body = wire.require(ib, "b")
+    target = ib.get("t")
     if target is not None and (not wire.is_int(target) or target not in roster
                                or target == origin or origin != rid):
         raise WireError(DropReason.BAD_BODY, "relay target")
-    if origin not in roster or not isinstance(body, dict):
-        raise WireError(DropReason.BAD_BODY, "relay origin/body")
-    return RelayMessage(origin, inc, seq, hops + 1, kind, body, rid, target)
+    if not isinstance(body, dict):
+        raise WireError(DropReason.BAD_BODY, "relay body")
+    return RelayMessage(origin, inc, inner.seq, hops + 1, inner.kind, body, rid, target,
+                        signed, signature)

@@ -1,0 +1,225 @@
+"""Relay signatures (issue 18 item 2), pure: the seal (:mod:`runtime.signing`), the keys the
+credentials make, and a ring node's check before it delivers or forwards (no Zenoh: the node's
+publisher is a recorder, its samples are put straight into its inbox)."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from agent.inbox import Bucket, Inbox, Rate, sender_rates
+from agent.net import RingNode
+from core.wire import codec as wire
+from core.wire import messages as msg
+from core.wire.codec import DropCounter, DropReason, WireError
+from core.wire.relay import RELAY_KIND, parse_relay, relay_body, signed_part
+from runtime.credentials import make_credentials, remove_private_keys
+from runtime.signing import RelaySeal, load_signers, load_signing_key
+
+ROSTER = (0, 1, 2, 3, 4)
+RUN = "r-sign"
+
+
+@pytest.fixture(scope="module")
+def keys(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    d = tmp_path_factory.mktemp("cred")
+    ids = make_credentials(d, ["world", *(f"robot{r}" for r in ROSTER)])
+    return {"dir": d, "ids": ids, "signers": load_signers(d / "signers.json"),
+            "seal": {r: RelaySeal(RUN, load_signers(d / "signers.json"),
+                                  load_signing_key(ids[f"robot{r}"].sign_key or ""))
+                     for r in ROSTER}}
+
+
+def _relay(seal: RelaySeal | None, origin: int, inc: str = "inc", seq: int = 0,
+           kind: str = msg.WINNER, body: dict[str, Any] | None = None, hops: int = 0,
+           sender: int | None = None) -> bytes:
+    body = {"epoch": 1, "round": 0, "winner": 3} if body is None else body
+    signed = signed_part(origin, inc, seq, kind, body)
+    sig = None if seal is None else seal.sign(signed)
+    return wire.encode(RELAY_KIND, relay_body(origin, hops, signed, sig),
+                       sender=origin if sender is None else sender, seq=7)
+
+
+def _reason(seal: RelaySeal, payload: bytes, via: int) -> DropReason | None:
+    try:
+        parse_relay(via, wire.decode(payload), ROSTER, check=seal.check)
+    except WireError as err:
+        return err.reason
+    return None
+
+
+def test_the_credentials_make_one_private_signing_key_per_robot(keys: dict[str, Any]) -> None:
+    d: Path = keys["dir"]
+    assert sorted(keys["signers"]) == list(ROSTER)
+    assert keys["ids"]["world"].sign_key is None  # the world relays nothing
+    for r in ROSTER:
+        ident = keys["ids"][f"robot{r}"]
+        assert stat.S_IMODE(os.stat(ident.sign_key).st_mode) == 0o600
+        assert keys["seal"][r].matches(r) and not keys["seal"][r].matches((r + 1) % 5)
+    pub = json.loads((d / "signers.json").read_text())
+    assert set(pub) == {f"robot{r}" for r in ROSTER} and all(len(v) == 64 for v in pub.values())
+
+
+def test_a_signed_relay_checks_everywhere_and_each_forgery_has_its_reason(
+        keys: dict[str, Any]) -> None:
+    seal = keys["seal"]
+    good = _relay(seal[2], 2)
+    assert _reason(seal[0], good, via=2) is None
+    # forwarded by robot 3 with another hop count: the signature still holds
+    r = parse_relay(2, wire.decode(good), ROSTER, check=seal[3].check)
+    fwd = wire.encode(RELAY_KIND, relay_body(r.origin, r.hops, r.signed, r.signature),
+                      sender=3, seq=1)
+    assert _reason(seal[4], fwd, via=3) is None
+    # robot 1 forging robot 2's relay: signed with its own key (a swapped origin)
+    assert _reason(seal[0], _relay(seal[1], 2, sender=1), via=1) == DropReason.BAD_SIGNATURE
+    # a missing signature, or one of the wrong length
+    assert _reason(seal[0], _relay(None, 2), via=2) == DropReason.NO_SIGNATURE
+    short = wire.encode(RELAY_KIND, relay_body(2, 0, r.signed, b"x" * 10), sender=2, seq=0)
+    assert _reason(seal[0], short, via=2) == DropReason.NO_SIGNATURE
+
+
+def test_a_changed_body_origin_or_incarnation_breaks_the_signature(keys: dict[str, Any]) -> None:
+    seal = keys["seal"]
+    body = {"epoch": 1, "round": 0, "winner": 3}
+    signed = signed_part(2, "inc", 5, msg.WINNER, body)
+    sig = seal[2].sign(signed)
+
+    def forged(part: bytes, origin: int = 2) -> DropReason | None:
+        payload = wire.encode(RELAY_KIND, relay_body(origin, 1, part, sig), sender=1, seq=0)
+        return _reason(seal[0], payload, via=1)
+
+    assert forged(signed) is None  # (the genuine one, forwarded by robot 1)
+    tampered = signed_part(2, "inc", 5, msg.WINNER, {**body, "winner": 1})
+    assert forged(tampered) == DropReason.BAD_SIGNATURE
+    # replayed under another incarnation (robot 2 restarted: its seqs start over)
+    assert forged(signed_part(2, "other", 5, msg.WINNER, body)) == DropReason.BAD_SIGNATURE
+    assert forged(signed_part(2, "inc", 6, msg.WINNER, body)) == DropReason.BAD_SIGNATURE
+    assert forged(signed, origin=3) == DropReason.BAD_SIGNATURE  # another origin claimed
+    # the same bytes in another run
+    other_run = RelaySeal("another-run", keys["signers"])
+    with pytest.raises(WireError) as err:
+        other_run.check(2, signed, sig)
+    assert err.value.reason == DropReason.BAD_SIGNATURE
+    # an origin without a key
+    with pytest.raises(WireError) as err:
+        RelaySeal(RUN, {}).check(2, signed, sig)
+    assert err.value.reason == DropReason.UNKNOWN_SIGNER
+
+
+def test_the_private_signing_keys_go_with_the_tls_keys(tmp_path: Path) -> None:
+    make_credentials(tmp_path, ["robot0", "robot1"])
+    remove_private_keys(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "ca.pem", "robot0.pem", "robot1.pem", "signers.json"]
+
+
+# ------------------------------------------------------------------- the node, before forwarding
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.put_payloads: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.put_payloads.append(payload)
+
+
+def _node(me: int, seal: RelaySeal | None, ctx: msg.Ctx | None) -> tuple[RingNode, _Recorder]:
+    node = RingNode(None, run_id=RUN, roster=ROSTER, me=me, maintenance_s=None,  # type: ignore[arg-type]
+                    seal=seal, ctx=ctx)
+    pub = _Recorder()
+    node._pubs = {"relay": pub}  # type: ignore[dict-item]
+    return node, pub
+
+
+def test_a_forged_or_invalid_relay_stops_at_the_first_honest_robot(
+        keys: dict[str, Any], caplog: pytest.LogCaptureFixture) -> None:
+    """Robot 0 hears from robot 1: the genuine relay is delivered and forwarded; a forged one
+    (robot 1 signing as robot 2), an unsigned one and one whose body is no winner are
+    dropped, counted by reason and never forwarded."""
+    seal = keys["seal"]
+    node, pub = _node(0, seal[0], msg.Ctx(ROSTER))
+    bad_body = {"epoch": 1, "round": -5, "winner": 3}
+    for payload in (_relay(seal[1], 2, sender=1), _relay(None, 1), _relay(seal[1], 1, seq=1,
+                                                                          body=bad_body),
+                    _relay(seal[1], 1, seq=2)):
+        node._inbox._put("relay", 1, payload)
+    res = node.poll()
+    assert [(r.origin, r.seq) for r in res.relays] == [(1, 2)]
+    assert node.drops.as_dict() == {"bad_signature": 1, "no_signature": 1, "bad_field": 1}
+    assert len(pub.put_payloads) == 1  # only the genuine one went on
+    node._inbox._put("relay", 1, _relay(seal[1], 2, seq=9, sender=1))  # again: counted only
+    node.poll()
+    assert node.drops["bad_signature"] == 2
+    assert len([r for r in caplog.records if "dropped a relay from robot 1" in r.message]) == 3
+    fwd = parse_relay(0, wire.decode(pub.put_payloads[0]), ROSTER, check=seal[4].check)
+    assert (fwd.origin, fwd.seq, fwd.hops) == (1, 2, 2)  # (the 2nd publication)
+
+
+def test_an_unsigned_run_neither_signs_nor_checks() -> None:
+    node, pub = _node(0, None, None)
+    node._inbox._put("relay", 1, _relay(None, 1, kind="test", body={"x": 1}))
+    assert [r.kind for r in node.poll().relays] == ["test"]
+    node.relay("test", {"y": 2})
+    out = wire.decode(pub.put_payloads[-1])
+    assert "g" not in out.body
+
+
+# ------------------------------------------------------------------- queues and rate limits
+
+
+def test_rates_follow_from_the_scenario() -> None:
+    small = sender_rates(robots=5, dt=0.05, round_s=1.0, republish_s=0.03)
+    big = sender_rates(robots=15, dt=0.05, round_s=1.0, republish_s=0.03)
+    assert big["relay"].burst > small["relay"].burst  # more robots, more relays a round
+    slow = sender_rates(robots=5, dt=0.05, round_s=4.0, republish_s=0.03)
+    assert slow["relay"].per_tick < small["relay"].per_tick  # longer rounds, fewer per tick
+    assert small["state"].per_tick >= 1  # a state a tick always gets through
+
+
+def test_a_flood_from_one_sender_takes_neither_the_ticks_nor_others_states() -> None:
+    t = [0.0]
+    drops = DropCounter()
+    rates = {"relay": Rate(per_s=10.0, per_tick=2.0, burst=20.0),
+             "state": Rate(per_s=10.0, per_tick=1.0, burst=5.0)}
+    inbox = Inbox(max_queue=100, drops=drops, clock=lambda: t[0], rates=rates)
+    for i in range(10_000):
+        inbox._put("relay", 1, b"junk%d" % i)
+    inbox._put("world", -1, b"tick")
+    inbox._put("state", 2, b"state of 2")
+    taken = list(inbox.take(0.0, 1000))
+    assert [x[2] for x in taken if x[0] != "relay"] == [b"tick", b"state of 2"]
+    assert len([x for x in taken if x[0] == "relay"]) == 20  # the burst, no more
+    assert inbox.class_drops == {"relay rate_limited": 9_980}
+    assert drops.as_dict() == {"rate_limited": 9_980}
+    inbox.ticks += 3  # three ticks later robot 1 may say a little more
+    for _ in range(10):
+        inbox._put("relay", 1, b"more")
+    assert sum(1 for x in inbox.take(0.0, 100) if x[0] == "relay") == 6
+
+
+def test_each_class_has_its_own_bounded_queue_and_order_is_kept() -> None:
+    t = [0.0]
+
+    def clock() -> float:
+        t[0] += 1.0
+        return t[0]
+
+    inbox = Inbox(max_queue=3, drops=DropCounter(), clock=clock)
+    for i in range(5):
+        inbox._put("relay", 1, i)
+    inbox._put("world", -1, "tick")
+    assert inbox.class_drops == {"relay queue_full": 2}
+    assert [x[2] for x in inbox.take(0.0, 10)] == [0, 1, 2, "tick"]
+
+
+def test_a_bucket_refills_by_time_and_by_ticks() -> None:
+    b = Bucket(Rate(per_s=1.0, per_tick=0.5, burst=2.0), now=0.0, ticks=0)
+    assert [b.take(0.0, 0) for _ in range(3)] == [True, True, False]
+    assert b.take(1.0, 0) and not b.take(1.0, 0)
+    assert b.take(1.0, 2) and not b.take(1.0, 2)
