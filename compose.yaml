@@ -32,35 +32,35 @@ services:
   agent0:
     <<: *ringfence
     container_name: ringfence_agent0
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "0", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot0.pem", "--tls-key", "/tls/robot0.key", "--rerun-url", "rerun+http://viewer:9876/proxy"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "0", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot0.pem", "--tls-key", "/tls/robot0.key", "--sign-key", "/tls/robot0.sign.key", "--signers", "/tls/signers.json", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out", "./compose-credentials/robot0:/tls:ro"]
     depends_on: [world]
 
   agent1:
     <<: *ringfence
     container_name: ringfence_agent1
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "1", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot1.pem", "--tls-key", "/tls/robot1.key", "--rerun-url", "rerun+http://viewer:9876/proxy"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "1", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot1.pem", "--tls-key", "/tls/robot1.key", "--sign-key", "/tls/robot1.sign.key", "--signers", "/tls/signers.json", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out", "./compose-credentials/robot1:/tls:ro"]
     depends_on: [world]
 
   agent2:
     <<: *ringfence
     container_name: ringfence_agent2
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "2", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot2.pem", "--tls-key", "/tls/robot2.key", "--rerun-url", "rerun+http://viewer:9876/proxy"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "2", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot2.pem", "--tls-key", "/tls/robot2.key", "--sign-key", "/tls/robot2.sign.key", "--signers", "/tls/signers.json", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out", "./compose-credentials/robot2:/tls:ro"]
     depends_on: [world]
 
   agent3:
     <<: *ringfence
     container_name: ringfence_agent3
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "3", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot3.pem", "--tls-key", "/tls/robot3.key", "--rerun-url", "rerun+http://viewer:9876/proxy"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "3", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot3.pem", "--tls-key", "/tls/robot3.key", "--sign-key", "/tls/robot3.sign.key", "--signers", "/tls/signers.json", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out", "./compose-credentials/robot3:/tls:ro"]
     depends_on: [world]
 
   agent4:
     <<: *ringfence
     container_name: ringfence_agent4
-    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "4", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot4.pem", "--tls-key", "/tls/robot4.key", "--rerun-url", "rerun+http://viewer:9876/proxy"]
+    command: ["agent", "--config", "configs/small.toml", "--run-id", "${RUN_ID:-compose}", "--robots", "5", "--clock", "realtime", "--out", "/out", "--id", "4", "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447", "--tls-ca", "/tls/ca.pem", "--tls-cert", "/tls/robot4.pem", "--tls-key", "/tls/robot4.key", "--sign-key", "/tls/robot4.sign.key", "--signers", "/tls/signers.json", "--rerun-url", "rerun+http://viewer:9876/proxy"]
     volumes: ["ringfence-out:/out", "./compose-credentials/robot4:/tls:ro"]
     depends_on: [world]
 

@@ -230,10 +230,16 @@ def test_compose_links_over_tls_and_mounts_each_service_its_own_key(tmp_path: Pa
     text = out.read_text()
     assert "tcp/" not in text
     for name in ("world", "robot0", "robot1", "robot2"):
-        assert sorted(p.name for p in (creds / name).iterdir()) == [
-            "ca.pem", f"{name}.key", f"{name}.pem"]  # its own key, no other
+        signing = [] if name == "world" else [f"{name}.sign.key"]  # (its relay signing key)
+        assert sorted(p.name for p in (creds / name).iterdir()) == sorted([
+            "ca.pem", f"{name}.key", f"{name}.pem", *signing, "signers.json"])  # its own keys
+        if name != "world":
+            assert f'"--sign-key", "/tls/{name}.sign.key", "--signers", "/tls/signers.json"' \
+                in text
         assert f'"./compose-credentials/{name}:/tls:ro"' in text
         assert f'"--tls-cert", "/tls/{name}.pem", "--tls-key", "/tls/{name}.key"' in text
     assert text.count('"--tls-ca", "/tls/ca.pem"') == 4
     cas = {(creds / n / "ca.pem").read_bytes() for n in ("world", "robot0", "robot1", "robot2")}
     assert len(cas) == 1  # one CA for the whole compose run
+    signers = {(creds / n / "signers.json").read_bytes() for n in ("world", "robot0", "robot2")}
+    assert len(signers) == 1 and b"robot2" in signers.pop()  # every robot's public key, in each
