@@ -10,9 +10,10 @@
 - ``sigstop``: SIGSTOP -> each neighbour rewired (lease 1 s), N = 8, 3 freezes;
 - ``spread``: commit of a plan -> every robot holds it, N = 5 and N = 15 (lockstep);
 - ``realtime30``: N = 30 robots in realtime: late answers, world overruns.
-- ``tls``: the cost of identity at the transport: lockstep N = 5 with and without the run's
-  mutual TLS and access control (plain: Unix sockets in the ring, TCP in the mesh),
-  alternated, 3 pairs per topology (``--pairs``): the real-time factors side by side.
+- ``tls``: the cost of identity: lockstep N = 5 plain (Unix sockets in the ring, TCP in the
+  mesh), with the run's mutual TLS and access control, and with signed relays on top (the
+  default run), alternated, 3 rounds per topology (``--pairs``): the real-time factors side by
+  side.
 
 Each prints one line per figure; machine load matters (say what else ran). With
 ``--against REV`` the benches run side by side with the code of git revision ``REV`` (a
@@ -184,31 +185,37 @@ BENCHES = {
 TLS_PAIRS = {"pairs": 3}  # per topology (--pairs)
 
 
+#: the runs ``tls`` compares: no identity, identity at the transport, and signed relays on it
+TLS_MODES = {"plain": {"plain": True}, "mTLS+ACL": {"unsigned": True}, "signed": {}}
+
+
 def bench_tls(config: str, tmp: Path) -> Figures:
     figures: Figures = {}
     topologies = [RUN_OPTIONS["topology"]] if "topology" in RUN_OPTIONS else ["ring", "mesh"]
     base = {k: v for k, v in RUN_OPTIONS.items() if k != "topology"}
     for topology in topologies:
-        rtf: dict[bool, list[float]] = {False: [], True: []}
-        tick: dict[bool, list[float]] = {False: [], True: []}
+        rtf: dict[str, list[float]] = {m: [] for m in TLS_MODES}
+        tick: dict[str, list[float]] = {m: [] for m in TLS_MODES}
         for _ in range(TLS_PAIRS["pairs"]):
-            for plain in (True, False):
+            for mode, how in TLS_MODES.items():
                 d = tmp / uuid.uuid4().hex[:8]
                 opts = RunOptions(config=config, headless=True, quiet=True, viewer="none",
                                   run_dir=str(d), summary_json=str(d / "summary.json"),
-                                  robots=5, topology=topology, plain=plain, **base)
+                                  robots=5, topology=topology, **how, **base)
                 Launcher(opts).run()
                 s = json.loads((d / "summary.json").read_text())
-                rtf[not plain].append(s["realtime_factor"])
-                tick[not plain].append(1e3 * s["mission_wall"] / s["ticks"])
+                rtf[mode].append(s["realtime_factor"])
+                tick[mode].append(1e3 * s["mission_wall"] / s["ticks"])
         med = {k: statistics.median(v) for k, v in rtf.items()}
-        print(f"tls {topology} N=5 lockstep: real-time factor plain "
-              f"{', '.join(f'{x:.1f}x' for x in rtf[False])} (median {med[False]:.1f}x, "
-              f"{statistics.median(tick[False]):.2f} ms/tick) vs mTLS+ACL "
-              f"{', '.join(f'{x:.1f}x' for x in rtf[True])} (median {med[True]:.1f}x, "
-              f"{statistics.median(tick[True]):.2f} ms/tick): ratio "
-              f"{med[True] / med[False]:.2f}")
-        figures[f"{topology}_plain_rtf"], figures[f"{topology}_tls_rtf"] = med[False], med[True]
+        sides = " vs ".join(
+            f"{m} {', '.join(f'{x:.1f}x' for x in rtf[m])} (median {med[m]:.1f}x, "
+            f"{statistics.median(tick[m]):.2f} ms/tick)" for m in TLS_MODES)
+        print(f"tls {topology} N=5 lockstep: real-time factor {sides}: ratio mTLS+ACL/plain "
+              f"{med['mTLS+ACL'] / med['plain']:.2f}, signed/mTLS+ACL "
+              f"{med['signed'] / med['mTLS+ACL']:.2f}")
+        figures[f"{topology}_plain_rtf"], figures[f"{topology}_tls_rtf"] = (
+            med["plain"], med["mTLS+ACL"])
+        figures[f"{topology}_signed_rtf"] = med["signed"]
     return figures
 
 
