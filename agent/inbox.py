@@ -92,8 +92,8 @@ class Bucket:
 class Inbox:
     """Samples waiting for the owner. ``max_queue`` bounds each class's queue; ``rates`` (by
     class, :func:`sender_rates`; None or a class missing: no limit) each sender's; with
-    ``states_aside``, the ``"state"`` samples wake no :meth:`take`. :attr:`ticks` (the world's
-    ticks the owner took) refills the buckets."""
+    ``states_aside``, the ``"state"`` samples wake no :meth:`take`. :attr:`ticks`, the world's
+    messages queued (a tick each tick, and a few others), refills the buckets."""
 
     def __init__(self, *, max_queue: int, drops: DropCounter, clock: Callable[[], float],
                  states_aside: bool = False, rates: Mapping[str, Rate] | None = None) -> None:
@@ -125,6 +125,8 @@ class Inbox:
                 self._dropped(tag, DropReason.QUEUE_FULL)
                 return
             q.append((tag, rid, data, now))
+            if tag == "world":
+                self.ticks += 1  # (about one a tick: the buckets' clock; only the world puts them)
             if self._wakes[tag]:
                 self._cv.notify()
 

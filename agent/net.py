@@ -36,15 +36,14 @@ from core.team.membership import VERIFY_AFTER_S, Membership, RewireEvent
 from core.team.ring import RelayFlood, check_roster
 from core.team.transport import PollResult  # (what a poll hands back: the robot's port)
 from core.wire import codec as wire
-from core.wire import messages as msgs
 from core.wire import relay as ring_wire
 from core.wire.codec import DropCounter, WireError
-from core.wire.fields import Ctx
 from core.wire.keys import RunKeys
 from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
 from runtime.session import zenoh_config as zenoh_config  # re-exported
 
 if TYPE_CHECKING:
+    from core.wire.fields import Ctx
     from runtime.signing import RelaySeal
 
 __all__ = [
@@ -351,8 +350,6 @@ class RingNode:
             return
         try:
             if tag == "world":
-                if msg.kind == msgs.TICK:
-                    self._inbox.ticks += 1  # (the buckets' clock)
                 self._pending.world.append(msg)
             elif tag == "state":
                 self.membership.on_state(ring_wire.parse_state(rid, msg, t))
@@ -371,7 +368,9 @@ class RingNode:
         relay = ring_wire.parse_relay(rid, msg, self.roster, max_bytes=self.max_bytes,
                                       check=None if self.seal is None else self.seal.check)
         if self.ctx is not None:
-            msgs.read_kind(msgs.RELAYS, relay.kind, relay.body, self.ctx)
+            from core.wire import messages  # (only a robot that reads bodies loads them)
+
+            messages.read_kind(messages.RELAYS, relay.kind, relay.body, self.ctx)
         return relay.hops, relay
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:

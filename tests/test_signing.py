@@ -197,7 +197,8 @@ def test_a_flood_from_one_sender_takes_neither_the_ticks_nor_others_states() -> 
     assert len([x for x in taken if x[0] == "relay"]) == 20  # the burst, no more
     assert inbox.class_drops == {"relay rate_limited": 9_980}
     assert drops.as_dict() == {"rate_limited": 9_980}
-    inbox.ticks += 3  # three ticks later robot 1 may say a little more
+    for _ in range(2):  # two ticks (three world messages) later robot 1 may say a little more
+        inbox._put("world", -1, b"tick")
     for _ in range(10):
         inbox._put("relay", 1, b"more")
     assert sum(1 for x in inbox.take(0.0, 100) if x[0] == "relay") == 6
