@@ -111,11 +111,6 @@ class RelaySeal:
         self._signers = dict(signers)
         self._key = key
 
-    @classmethod
-    def from_files(cls, run_id: str, signers: str, key: str | None) -> RelaySeal:
-        """The seal of a robot given its files; raises :class:`SigningError`."""
-        return cls(run_id, load_signers(signers), None if key is None else load_signing_key(key))
-
     def sign(self, signed: bytes) -> bytes:
         """The signature of the signed part of one of my relays."""
         if self._key is None:
@@ -158,10 +153,13 @@ def seal_for(st: Any) -> RelaySeal | None:
                               "checks everybody's: give --sign-key and --signers (python -m "
                               "runtime.credentials makes them)")
     try:
-        seal = RelaySeal.from_files(st.run_id, st.signers, st.sign_key)
+        signers = load_signers(st.signers)
     except SigningError as e:
-        raise OptionError("--signers" if str(e).startswith(str(st.signers)) else "--sign-key",
-                          str(e)) from None
+        raise OptionError("--signers", str(e)) from None
+    try:
+        seal = RelaySeal(st.run_id, signers, load_signing_key(st.sign_key))
+    except SigningError as e:
+        raise OptionError("--sign-key", str(e)) from None
     if not seal.matches(st.id):
         raise OptionError("--sign-key", f"{st.sign_key}: not robot {st.id}'s key in "
                           f"{st.signers}")

@@ -142,6 +142,7 @@ def test_robot1_cannot_forge_robot2s_plan_through_the_ring(
     for r in (1, 3, 4):  # ... and it went no further
         assert s["drops"][str(r)] == {}, s["drops"]
     assert_same_as_sim(run, *sim_of(tmp_path, settle=SETTLE))
+    assert not list((run.run_dir / "credentials").glob("*.key"))  # signing keys gone too
 
 
 @pytest.mark.slow

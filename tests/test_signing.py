@@ -224,3 +224,35 @@ def test_a_bucket_refills_by_time_and_by_ticks() -> None:
     assert [b.take(0.0, 0) for _ in range(3)] == [True, True, False]
     assert b.take(1.0, 0) and not b.take(1.0, 0)
     assert b.take(1.0, 2) and not b.take(1.0, 2)
+
+
+def test_hand_started_robots_take_their_keys_as_flags(tmp_path: Path) -> None:
+    """``python -m runtime.credentials`` makes a robot's signing key and collects the public
+    keys; a robot with TLS files and no signing key is refused naming the flag."""
+    from types import SimpleNamespace
+
+    from runtime.credentials import main
+    from runtime.flags import OptionError
+    from runtime.signing import seal_for
+
+    signers = tmp_path / "signers.json"
+    assert main([str(tmp_path / "a"), "--name", "robot0", "--signers", str(signers)]) == 0
+    assert main([str(tmp_path / "b"), "--name", "robot1", "--signers", str(signers),
+                 "--ca-cert", str(tmp_path / "a" / "ca.pem"),
+                 "--ca-key", str(tmp_path / "a" / "ca.key")]) == 0
+    assert sorted(load_signers(signers)) == [0, 1]
+
+    def st(**kw: Any) -> SimpleNamespace:
+        base = {"id": 1, "run_id": RUN, "tls_ca": "ca.pem", "unsigned": False,
+                "sign_key": str(tmp_path / "b" / "robot1.sign.key"), "signers": str(signers)}
+        return SimpleNamespace(**{**base, **kw})
+
+    assert seal_for(st()) is not None
+    assert seal_for(st(tls_ca=None, sign_key=None, signers=None)) is None  # a plain run
+    assert seal_for(st(unsigned=True)) is None  # the bench's
+    for bad, flag in ((st(sign_key=None), "--sign-key"), (st(signers=None), "--signers"),
+                      (st(id=0), "--sign-key"), (st(signers=str(tmp_path / "none")), "--signers"),
+                      (st(sign_key=str(signers)), "--sign-key")):
+        with pytest.raises(OptionError) as err:
+            seal_for(bad)
+        assert err.value.flag == flag, (bad, err.value)
