@@ -345,10 +345,8 @@ class RingNode:
         if tag == "alive":
             self._on_alive(rid, data[0], data[1], t)
             return
-        msg = wire.try_decode(data, max_bytes=self.max_bytes, drops=self.drops)
-        if msg is None:
-            return
         try:
+            msg = wire.decode(data, max_bytes=self.max_bytes)
             if tag == "world":
                 self._pending.world.append(msg)
             elif tag == "state":
