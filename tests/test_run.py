@@ -360,7 +360,7 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
                           key=str(cred / "robot1.key"))
         with zenoh.open(zenoh_config(listen=[], connect=[f"tls/127.0.0.1:{port}"],
                                      identity=robot1)) as z:
-            expect, expect_world = inject(z, keys)
+            expect, expect_world = inject(z, keys, str(cred / "robot1.sign.key"))
         _, err = proc.communicate(timeout=100)
     finally:
         if proc.poll() is None:
@@ -371,19 +371,23 @@ def test_malformed_messages_are_dropped_and_counted(runner: Runner) -> None:
     assert summary["reached_goal"] and summary["collisions"] == 0
     for r in (0, 2):  # robot 1's neighbours heard everything on its keys
         assert summary["drops"][str(r)] == dict(expect), r
-    assert summary["drops"]["1"] == {"bad_body": 1}  # the forged plan, relayed back to it
-    for r in (3, 4):
-        assert summary["drops"][str(r)] == {"bad_body": 1}
-    for r in ROSTER:  # the forged plan was relayed to everyone and adopted by no one
+    for r in (1, 3, 4):  # the bad plan (signed by robot 1) went no further: read before forwarded
+        assert summary["drops"][str(r)] == {}, r
+    for r in ROSTER:  # ... and reached no robot's core
         rep = summary["agents"][str(r)]
-        assert rep["stats"]["rejected"] == {"plan": 1}
+        assert rep["stats"]["rejected"] == {}
         assert rep["plan"] == summary["plans"][-1]["id"]
     assert summary["world_drops_by_robot"] == {"1": expect_world}
 
 
-def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int]]:
+def inject(z: zenoh.Session, keys: RunKeys,
+           sign_key: str) -> tuple[Counter[str], dict[str, int]]:
     """Once every robot is up, put bad messages on robot 1's keys and world/from/1 (``z``
-    holds robot 1's identity: world/to/0 is not its to put on, test_tls.py)."""
+    holds robot 1's identity: world/to/0 is not its to put on, test_tls.py; ``sign_key`` is
+    robot 1's: its bad plan is signed, so only its body is wrong)."""
+    from core.wire.relay import relay_body, signed_part
+    from runtime.signing import RelaySeal, load_signing_key
+
     deadline = time.monotonic() + 120  # start-up: a loaded machine can take long
     while time.monotonic() < deadline:
         alive = {str(r.ok.key_expr).split("/")[3] for r in
@@ -417,8 +421,9 @@ def inject(z: zenoh.Session, keys: RunKeys) -> tuple[Counter[str], dict[str, int
                  "plan": {"v": 1, "n": 4, "m": 1, "t": np.array([0.0, 1.0]).tobytes(),
                           "q": np.zeros(4).tobytes(), "vel": np.full(4, 50.0).tobytes(),
                           "a": np.zeros(4).tobytes()}}
-    relay = {"o": 1, "i": "forged", "q": 0, "h": 0, "k": "plan", "b": plan_body}
-    pubs["relay"].put(wire.encode("relay", relay, sender=1, seq=10**6))
+    signed = signed_part(1, "forged", 0, "plan", plan_body)
+    sig = RelaySeal(keys.run_id, {}, load_signing_key(sign_key)).sign(signed)
+    pubs["relay"].put(wire.encode("relay", relay_body(1, 0, signed, sig), sender=1, seq=10**6))
     expect[DropReason.BAD_BODY.value] += 1
     world_bad = [b"\xc1", wire.encode("cmd", {"k": 0, "w": [0.0, 0.0], "plan": None},
                                       sender=3, seq=0),
