@@ -29,6 +29,7 @@ from world.ledger import token_summary
 from world.runfiles import PlanEntry
 from world.sensing import SenseFeed
 from world.truth import WorldSim
+from world.verdict import Verdict
 
 __all__ = ["Simulation", "SimResult", "first_plan", "gains_of", "initial_positions",
            "lower_bound", "rrt_settings"]
@@ -71,6 +72,7 @@ class Simulation:
             self.team = SingleTree(scen, self.holder, draws.planner_seed, self._event,
                                    iterations, plan)
         self.planner = self.team.planner
+        self.verdict = Verdict(scen, self.truth, self.roster)  # the goal, judged from the truth
 
     @property
     def t(self) -> float:
@@ -125,16 +127,24 @@ class Simulation:
         ring = list(self.alive)
         sensed = self.truth.sense(ring)
         obs = [self.feed.field(self.k, r, sensed.seen[i]) for i, r in enumerate(ring)]
-        plan = self.plan
-        assert plan is not None
-        _, m = self.truth.judge(ring, plan)
+        plan, pid = self.plan, self.team.plan_id
+        assert plan is not None and pid is not None
+        q, m = self.truth.judge(ring, plan)
         if self.record:
             self.rows.extend(m.rows())
         self.team.tick(self.k, self.t, ring, sensed.est, obs)
         ring = list(self.alive)
+        for ev in self.verdict.answered(ring, self.team.followed(ring, self.k), self.team.ledger,
+                                        {pid: (q, m.clearance)}):
+            self._event(ev)
         self.truth.advance(ring, self.team.commands(ring))
+        assert self.plan is not None
+        for ev in self.verdict.moved(ring, self.plan):
+            self._event(ev)
 
     def at_goal(self) -> bool:
+        """Whether the committed plan is at the goal now (the plan's fact, not the goal: the
+        goal is reached when the true robots ring it too, ``verdict.reached_at``)."""
         return at_goal(self.plan, self.t, self.scen.shape)
 
     def run(self, progress: Callable[[float, Simulation], None] | None = None,
@@ -147,9 +157,7 @@ class Simulation:
             self.step()
             if progress:
                 progress(self.t, self)
-            if reached_at is None and self.at_goal():
-                reached_at = self.t
-                self._event({"kind": EventKind.GOAL_REACHED})
+            reached_at = self.verdict.reached_at
             if reached_at is not None and self.t >= reached_at + settle - 1e-9:
                 break
         self.team.stop("goal" if reached_at is not None else "time_limit")
@@ -181,7 +189,8 @@ class Simulation:
                                     if e.get("reason") == "improve"}),
             "token": token_summary(evs, self.holder),
             "robots_alive": len(self.alive),
-            "robots": self.referee.final_errors(),
+            "robots": self.verdict.robots(self.referee.final_errors()),
+            **self.verdict.summary(),
             **self.referee.safety(evs),
             "events": evs + self.referee.events,
         }

@@ -35,7 +35,9 @@ from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId
 from world.clock import Lockstep
+from world.following import followed_plans
 from world.intake import Intake
+from world.ledger import Ledger
 from world.runfiles import PlanEntry, plans_of
 
 STALL_STEP = 0.01  # s of virtual time the clock moves on when every robot waits
@@ -72,7 +74,23 @@ class RobotTeam:
 
     @property
     def plan(self) -> Plan | None:
-        return self.intake.ledger.plan
+        """The committed plan as the world's referee takes it (:meth:`Intake.committed`)."""
+        rec = self.intake.committed()
+        return None if rec is None else rec.plan
+
+    @property
+    def plan_id(self) -> PlanId | None:
+        rec = self.intake.committed()
+        return None if rec is None else rec.id
+
+    @property
+    def ledger(self) -> Ledger:
+        """The plans the robots reported, as the world's referee holds them."""
+        return self.intake.ledger
+
+    def followed(self, ring: list[int], k: int) -> dict[int, tuple[PlanId, Plan]]:
+        """The plan each live robot's command named for tick ``k`` (as the world sees it)."""
+        return followed_plans(self.intake.answers, self.intake.ledger, ring, k)
 
     def live(self) -> list[int]:
         return self.intake.ring()
@@ -89,8 +107,7 @@ class RobotTeam:
         return self._first_plan_everywhere()
 
     def _first_plan_everywhere(self) -> bool:
-        newest = self.intake.ledger.newest
-        return newest is not None and not self.intake.answers.behind(self.live(), newest)
+        return self.intake.committed() is not None  # (every live robot holds it)
 
     def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
              obs: list[Any]) -> None:
@@ -210,6 +227,7 @@ class SingleTree:
         self.next_round = 0.0
         self.entries: list[PlanEntry] = []
         self._w: dict[int, np.ndarray] = {}
+        self.ledger = None  # (no plan reports: one tree, the whole team follows its plan)
 
     def start(self, progress: Callable[[int], None] | None) -> bool:
         plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
@@ -258,6 +276,11 @@ class SingleTree:
 
     def commands(self, ring: list[int]) -> np.ndarray:
         return np.array([self._w[r] for r in ring]).reshape(-1, 2)
+
+    def followed(self, ring: list[int], k: int) -> dict[int, tuple[PlanId, Plan]]:
+        """Every robot follows the one plan."""
+        assert self.plan is not None
+        return {r: (self.plan_id, self.plan) for r in ring}
 
     def kill(self, rid: int) -> None:
         self._w.pop(rid, None)

@@ -16,19 +16,28 @@ from core.wire.messages import Cmd, PlanId
 
 @dataclass
 class Answer:
-    """One robot's latest answer."""
+    """One robot's latest answer. ``doubted``: the plan ids the referee no longer believes
+    anyone holds (:class:`world.ledger.Ledger`), shared, so one forged report cannot make a
+    robot look as if it held every later plan."""
 
     w: np.ndarray = field(default_factory=lambda: np.zeros(2))  # held command
     k: int = -1  # the tick it answered
     followed: PlanId | None = None  # the plan it followed for tick ``k``
-    held: PlanId | None = None  # the newest plan it holds (reported or followed)
+    heard: set[PlanId] = field(default_factory=set)  # the plans it reported or followed
+    doubted: set[PlanId] = field(default_factory=set)
+
+    @property
+    def held(self) -> PlanId | None:
+        """The newest plan it holds (reported or followed), doubted ones aside."""
+        return max((p for p in self.heard if p not in self.doubted), default=None)
 
 
 class Answers:
     """Every robot's answer; plans named in commands but never reported are not waited for."""
 
-    def __init__(self, roster: list[int]) -> None:
-        self.of = {r: Answer() for r in roster}
+    def __init__(self, roster: list[int], doubted: set[PlanId] | None = None) -> None:
+        self.doubted = set() if doubted is None else doubted
+        self.of = {r: Answer(doubted=self.doubted) for r in roster}
         self.unreported: set[PlanId] = set()
 
     def command(self, rid: int, cmd: Cmd, k_now: int) -> None:
@@ -40,9 +49,8 @@ class Answers:
 
     def holds(self, rid: int, pid: PlanId | None) -> None:
         """``rid`` holds ``pid`` (a report, or a command naming it)."""
-        a = self.of[rid]
-        if pid is not None and (a.held is None or pid > a.held):
-            a.held = pid
+        if pid is not None:
+            self.of[rid].heard.add(pid)
 
     def stop(self, rid: int) -> None:
         """A robot that left: its held command is zero from now on."""
@@ -58,7 +66,7 @@ class Answers:
 
     def behind(self, ring: list[int], pid: PlanId) -> list[int]:
         """The robots of ``ring`` that do not hold ``pid`` yet."""
-        return [r for r in ring if self.of[r].held is None or self.of[r].held < pid]
+        return [r for r in ring if (h := self.of[r].held) is None or h < pid]
 
     def newest_named(self, live: list[int], reported: PlanId | None) -> PlanId | None:
         """The newest plan id reported, or named in a live robot's command."""

@@ -2,7 +2,8 @@
 
 ``lockstep`` waits until every live robot answered tick ``k`` (or ``tick_deadline`` passes, so
 a dead or frozen robot never stalls it), then until every live robot knows every obstacle
-sensed so far (the obstacle gate) and holds the newest plan (the plan gate): what a robot sent
+sensed so far (the obstacle gate) and holds the newest plan (the plan gate; not a doubted
+one, and a plan it timed out on once is not waited for again): what a robot sent
 while taking tick ``k`` has reached every robot before tick ``k + 1``, as in the sim.
 ``realtime`` ticks every ``dt`` of wall time and counts the robots that fall behind; it sleeps
 through the tick and takes the answers at its end, not one wake-up per answer.
@@ -96,6 +97,7 @@ class Lockstep(Clock):
         self._deadline = 0.0
         self._phase = "answers"
         self._newest: PlanId | None = None
+        self._given_up: set[PlanId] = set()  # plans the gate timed out on: not waited for again
 
     def begin(self, k: int, t: float, now: float) -> None:
         super().begin(k, t, now)
@@ -140,8 +142,8 @@ class Lockstep(Clock):
                   stopped: bool, wait: Wait) -> Wait | None:
         """A plan a robot already follows (its command names it) but has not reported yet is
         waited for too: its switch time is not known."""
-        newest = answers.newest_named(ring, ledger.newest)
-        if newest is None:
+        newest = answers.newest_named(ring, ledger.newest_except(self._given_up))
+        if newest is None or newest in self._given_up:
             return None
         rec = ledger.plans.get(newest)
         if rec is None:
@@ -163,6 +165,7 @@ class Lockstep(Clock):
         if not over:
             return wait
         self._event(EventKind.PLAN_BARRIER_TIMEOUT, plan=self._newest.to_wire(), robots=behind)
+        self._given_up.add(self._newest)  # (one the others never get costs one deadline)
         return None
 
 

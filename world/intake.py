@@ -21,7 +21,7 @@ from core.wire.codec import DropCounter, DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanLimits
 from world.answers import Answers
-from world.ledger import Ledger
+from world.ledger import Ledger, PlanRecord
 from world.membership import Membership
 from world.sightings import Sightings
 
@@ -45,8 +45,8 @@ class Intake:
         self.roster = list(roster)
         self.limits = PlanLimits.of(scen.shape)
         self.members = Membership(roster)
-        self.answers = Answers(roster)
         self.ledger = Ledger()
+        self.answers = Answers(roster, self.ledger.doubted)
         self.sightings = Sightings()  # who knows which sensed obstacle
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
@@ -56,6 +56,22 @@ class Intake:
 
     def ring(self) -> list[int]:
         return self.members.ring()
+
+    def committed(self) -> PlanRecord | None:
+        """The committed plan τ as the live robots show it: the newest plan, not doubted,
+        that every live robot holds, or a newer one a live robot's command follows. A plan
+        one robot reports and nobody follows is never it."""
+        ring, ledger, answers = self.ring(), self.ledger, self.answers
+        named = [a.followed for r in ring if (a := answers.of[r]).followed in ledger.plans
+                 and a.followed not in ledger.doubted]
+        best = max(named, default=None)
+        for pid in sorted(ledger.plans, reverse=True):
+            if best is not None and pid <= best:
+                break
+            if pid not in ledger.doubted and not answers.behind(ring, pid):
+                best = pid
+                break
+        return None if best is None else ledger.plans[best]
 
     def receive(self, rid: int | None, payload: bytes, *, k: int, t: float,
                 now: float) -> list[Note]:

@@ -8,12 +8,17 @@ process on one machine); ``t`` is mission time.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from core.model.trajectory import Plan
 from core.wire.events import EventKind, declared
 from core.wire.messages import FAILURE_CAUSES, PlanId, PlanReport
+
+CONTINUITY = 1e-6  # relative and absolute: a τ_new joins its base exactly, up to rounding
 
 
 @dataclass
@@ -85,7 +90,7 @@ class Ledger:
 
     def __init__(self) -> None:
         self.plans: dict[PlanId, PlanRecord] = {}
-        self.newest: PlanId | None = None
+        self.doubted: set[PlanId] = set()  # reported, but not a plan anyone follows
         self.failures: dict[int, FailureRecord] = {}
         self.events = EventLog()
         self.conflicts = 0
@@ -95,12 +100,43 @@ class Ledger:
         rec = self.plans.get(rep.id)
         if rec is None:
             rec = self.plans[rep.id] = PlanRecord(rep.id, rep.plan, rep.t_switch)
+            if not self._continues(rec):
+                self.doubted.add(rep.id)  # (a plan that continues none of ours)
         elif rec.plan.digest() != rep.plan.digest():
             self.conflicts += 1  # two different plans under one id
         rec.adopted.setdefault(rid, (rep.at, rep.hops))
-        if self.newest is None or rep.id > self.newest:
-            self.newest = rep.id
         return rec
+
+    def _continues(self, rec: PlanRecord) -> bool:
+        """Whether ``rec`` continues a plan already believed: at its switch time it is where
+        some such plan is, at the same velocity (a τ_new equals its base before ``t_switch``
+        and joins it C1 there; an e-stop brakes from it). The first plan continues nothing."""
+        base = [r for pid, r in self.plans.items() if pid not in self.doubted and r is not rec]
+        if not base:
+            return True
+        t = np.array(rec.t_switch)
+        q, qd, _ = rec.plan.state(t)
+        for r in base:
+            q0, qd0, _ = r.plan.state(t)
+            if np.allclose(q, q0, rtol=CONTINUITY, atol=CONTINUITY) and np.allclose(
+                    qd, qd0, rtol=CONTINUITY, atol=CONTINUITY):
+                return True
+        return False
+
+    def doubt(self, pid: PlanId) -> None:
+        """``pid`` is not a plan anyone follows: never the newest again."""
+        self.doubted.add(pid)
+
+    @property
+    def newest(self) -> PlanId | None:
+        """The newest plan reported and not doubted."""
+        return self.newest_except(())
+
+    def newest_except(self, skip: Iterable[PlanId]) -> PlanId | None:
+        """The newest plan reported, not doubted and not in ``skip``."""
+        skip = set(skip)
+        return max((p for p in self.plans if p not in self.doubted and p not in skip),
+                   default=None)
 
     def known(self, pid: PlanId) -> Plan | None:
         """The plan recorded under ``pid``, if any."""
@@ -140,8 +176,9 @@ class Ledger:
             rec.rewires.append({**ev, "robot_from": rid})
 
     def plans_summary(self) -> list[dict[str, Any]]:
+        """The plans believed (doubted ones are the summary's ``plan_unfollowed`` events)."""
         out = []
-        for pid in sorted(self.plans):
+        for pid in sorted(p for p in self.plans if p not in self.doubted):
             rec = self.plans[pid]
             hops = [h for _, h in rec.adopted.values()]
             out.append({"id": pid.to_wire(), "cost": rec.plan.cost(), "t_switch": rec.t_switch,

@@ -37,9 +37,9 @@ class PlanEntry:
 
 
 def plans_of(ledger: Ledger) -> list[PlanEntry]:
-    """The world's committed plans, oldest first."""
+    """The world's committed plans, oldest first (not the doubted: nobody followed them)."""
     return [PlanEntry(pid.to_wire(), rec.t_switch, rec.plan) for pid, rec in
-            sorted(ledger.plans.items())]
+            sorted(ledger.plans.items()) if pid not in ledger.doubted]
 
 
 def plan_json(e: PlanEntry) -> dict[str, Any]:

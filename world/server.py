@@ -21,7 +21,7 @@ from typing import Any
 import zenoh
 
 from core.model.config import Scenario
-from core.model.mission import at_goal, token_holder
+from core.model.mission import token_holder
 from core.ports import WorldViz
 from core.wire import codec as wire
 from core.wire import messages as msg
@@ -31,6 +31,7 @@ from core.wire.keys import RunKeys
 from world.answers import Divergence
 from world.clock import clock_of
 from world.faults import HOLDER, SIGNALS, FaultSpec
+from world.following import followed_plans
 from world.intake import Intake, Note
 from world.ledger import Ledger
 from world.output import write_metrics, write_summary
@@ -38,6 +39,7 @@ from world.runfiles import plans_of, write_plans
 from world.sensing import SenseFeed
 from world.summary import RunFacts, progress, world_summary
 from world.truth import WorldSim
+from world.verdict import Verdict
 
 log = logging.getLogger(__name__)
 
@@ -83,9 +85,9 @@ class World:
         self.clock = clock_of(opts.clock, self.roster, scen.world.dt, opts.tick_deadline)
         self.feed = SenseFeed()
         self.divergence = Divergence()
+        self.verdict = Verdict(scen, self.truth, self.roster)  # the goal, judged from the truth
         self.rows: list[tuple] = []
         self.terminate = False
-        self.reached_at: float | None = None
         self._pids: dict[int, int] | None = None
         self._q: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
         self._wall0 = time.monotonic()
@@ -127,7 +129,7 @@ class World:
 
     def _startup(self) -> str | None:
         """Wait for hellos, send start, wait for the first plan; None when motion can start."""
-        opts, members, answers = self.opts, self.intake.members, self.intake.answers
+        opts, members = self.opts, self.intake.members
         deadline = time.monotonic() + opts.startup_timeout
         while not members.ready():
             if self.terminate or time.monotonic() > deadline:
@@ -144,8 +146,7 @@ class World:
         next_start = 0.0
         while True:
             live = self.ring()
-            rec = self.ledger.newest
-            if rec is not None and all(answers.of[r].held == rec for r in live):
+            if self.intake.committed() is not None:  # every live robot holds a plan
                 break
             if self.terminate:
                 return "terminated"
@@ -162,8 +163,8 @@ class World:
             self._pump(0.02)
             self._progress(phase="planning")
         self._settle()
-        newest = self.ledger.newest
-        self._event(EventKind.MISSION_STARTED, plan=newest.to_wire() if newest else None)
+        first = self.intake.committed()
+        self._event(EventKind.MISSION_STARTED, plan=first.id.to_wire() if first else None)
         return None
 
     def _settle(self) -> None:
@@ -185,8 +186,9 @@ class World:
             ring = self.ring()
             if not ring:
                 return "no_robots"
-            plan = self.ledger.plan
-            assert plan is not None
+            rec = intake.committed()
+            assert rec is not None
+            plan = rec.plan
             sensed = truth.sense(ring)
             for i, r in enumerate(ring):
                 obs = self.feed.field(self.k, r, sensed.seen[i])
@@ -198,17 +200,19 @@ class World:
             self._collect()
             self.divergence.tick(self.t, intake.answers.followed(ring, self.k),
                                  self.ledger.plans)
+            ring = self.ring()
+            self._notes([Note(ev) for ev in self.verdict.answered(
+                ring, followed_plans(intake.answers, self.ledger, ring, self.k), self.ledger,
+                {rec.id: (q, m.clearance)})])
             if self.terminate:
                 return "terminated"
-            ring = self.ring()
             truth.advance(ring, intake.answers.commands(ring))
-            plan = self.ledger.plan
-            assert plan is not None
-            if self.reached_at is None and at_goal(plan, self.t, self.scen.shape):
-                self.reached_at = self.t
-                self._event(EventKind.GOAL_REACHED)
+            rec = intake.committed()
+            assert rec is not None
+            self._notes([Note(ev) for ev in self.verdict.moved(ring, rec.plan)])
             self._progress(phase="mission")
-            if self.reached_at is not None and self.t >= self.reached_at + self.opts.settle - 1e-9:
+            reached = self.verdict.reached_at
+            if reached is not None and self.t >= reached + self.opts.settle - 1e-9:
                 return "goal"
             if self.t >= limit:
                 self._event(EventKind.TIME_LIMIT)
@@ -340,7 +344,8 @@ class World:
         if now < self._next_progress:
             return
         self._next_progress = now + self.opts.progress_period
-        self.emit({"progress": progress(phase, self.scen, self.ledger.plan, self.t,
+        rec = self.intake.committed()
+        self.emit({"progress": progress(phase, self.scen, rec and rec.plan, self.t,
                                         self.truth.referee, alive=len(self.ring()),
                                         wall=now - self._wall0)})
 
@@ -357,9 +362,9 @@ class World:
         wall = (time.monotonic() - self._mission_wall0) if self._mission_wall0 else None
         facts = RunFacts(
             run_id=self.run_id, seed=self.seed, clock=self.opts.clock, holder=self.holder,
-            t=self.t, ticks=self.k, reached_at=self.reached_at, mission_wall=wall,
+            t=self.t, ticks=self.k, reached_at=self.verdict.reached_at, mission_wall=wall,
             cpu_s=time.process_time(),
             mission_cpu_s=(time.process_time() - self._mission_cpu0
                            if self._mission_cpu0 is not None else None))
         return world_summary(self.scen, reason, facts, self.truth.referee, self.intake,
-                             self.clock, self.divergence)
+                             self.clock, self.divergence, self.verdict)

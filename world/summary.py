@@ -17,6 +17,7 @@ from world.answers import Divergence
 from world.clock import Clock
 from world.intake import Intake
 from world.ledger import token_summary
+from world.verdict import Verdict
 
 
 @dataclass(frozen=True)
@@ -55,13 +56,15 @@ def progress(phase: str, scen: Scenario, plan: Plan | None, t: float, referee: R
 
 
 def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee,
-                  intake: Intake, clock: Clock, divergence: Divergence) -> dict[str, Any]:
+                  intake: Intake, clock: Clock, divergence: Divergence,
+                  verdict: Verdict) -> dict[str, Any]:
     """The summary written to ``world-summary.json``."""
     ledger = intake.ledger
     evs = ledger.events
     commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
     first = next((e for e in commits if e.get("reason") == "first"), {})
-    plan = ledger.plan
+    rec = intake.committed()
+    plan = None if rec is None else rec.plan
     wall = facts.mission_wall
     return {
         "scenario": scen.name,
@@ -88,7 +91,8 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "token": token_summary(evs, facts.holder),
         "divergence": divergence.summary(scen.world.dt),
         "robots_alive": len(intake.ring()),
-        "robots": referee.final_errors(),
+        "robots": verdict.robots(referee.final_errors()),
+        **verdict.summary(),
         "token_holder": facts.holder,
         "ticks": facts.ticks,
         "mission_wall": wall,

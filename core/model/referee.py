@@ -4,7 +4,8 @@ Per tick it computes, for the live robots in ring order, the errors of Eq. 11 fr
 positions and the true shape ``τ(t)``, the clearance of the true shape to every true
 obstacle and wall (negative = collision), and the contacts of the true robots (discs of the
 scenario's robot radius) with a true obstacle or with each other. It accumulates the summary
-the CLI writes.
+the CLI writes. :class:`GoalRing` is the goal rule on the truth: the robots' true positions
+must ring the goal shape, whatever plan anyone reports.
 """
 
 from __future__ import annotations
@@ -16,8 +17,116 @@ from typing import Any
 import numpy as np
 
 from core.model.collision import CollisionChecker
+from core.model.config import Scenario
 from core.model.perimeter import phi_error, radius_errors, winding
-from core.model.shapes import Shape
+from core.model.shapes import TWO_PI, Shape
+
+
+@dataclass(frozen=True)
+class Ring:
+    """How the live robots' true positions sit round a shape: the worst radial distance to its
+    boundary ``|ρ_i − ρ(φ_i, q_C)|`` and the largest angular gap between ring neighbours."""
+
+    radial: float
+    gap: float
+
+
+@dataclass(frozen=True)
+class GoalRing:
+    """The goal rule on the truth: every live robot within ``tolerance`` of the goal shape's
+    boundary ``ρ(φ, q_C goal)``, and the live robots spread round it (no angular gap of two
+    spacings ``2·2π/N``: a ring with one robot's place empty is not spread round the shape).
+
+    ``tolerance`` (:meth:`of`) follows from the scenario: the robot's radius, plus the radial
+    error the controller leaves of the localization noise (Eq. 9 corrects ``K_ρ·dt`` of the
+    error a tick, a low-pass of i.i.d. noise whose stationary spread is ``σ·sqrt(K_ρ dt /
+    (2 − K_ρ dt))``; taken at the noise's bound ``max_error``, about 3σ), plus how far the goal
+    shape's boundary moves within the plan's goal tolerance of ``q_f``.
+    """
+
+    shape: Shape
+    goal: np.ndarray
+    tolerance: float
+
+    @classmethod
+    def of(cls, scen: Scenario, *, noise: bool = True) -> GoalRing:
+        sc, team = scen.shape, scen.team
+        kdt = min(team.k_rho * scen.world.dt, 1.0)
+        noise_part = scen.noise.max_error * np.sqrt(kdt / (2.0 - kdt)) if noise else 0.0
+        return cls(sc.shape, np.asarray(sc.goal, float),
+                   scen.robot_radius + float(noise_part) + goal_offset(sc.shape, sc.goal,
+                                                                       sc.goal_tolerance))
+
+    def max_gap(self, alive: int) -> float:
+        """The largest angular gap a ring of ``alive`` robots may leave: two spacings."""
+        return 2.0 * TWO_PI / max(alive, 1)
+
+    def measure(self, xy: np.ndarray) -> Ring:
+        """The ring of the robots at ``xy (n, 2)`` round the goal shape."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        if len(xy) == 0:
+            return Ring(np.inf, TWO_PI)
+        rho, phi = self.shape.to_body(xy, self.goal)
+        radial = float(np.max(np.abs(rho - self.shape.g(phi, self.goal[: self.shape.n_c]))))
+        ang = np.sort(phi)
+        gaps = np.diff(np.concatenate((ang, ang[:1] + TWO_PI)))
+        return Ring(radial, float(gaps.max()))
+
+    def ringed(self, xy: np.ndarray) -> bool:
+        """Whether the robots at ``xy`` ring the goal shape (both conditions)."""
+        return self.holds(self.measure(xy), len(xy))
+
+    def holds(self, m: Ring, alive: int) -> bool:
+        """Whether the ring ``m`` of ``alive`` robots meets both conditions."""
+        return m.radial <= self.tolerance and m.gap <= self.max_gap(alive) + 1e-12
+
+
+@dataclass
+class GoalWatch:
+    """When a mission reaches its goal. Two facts: the committed plan is at the goal
+    (``plan_at``: τ over, within goal tolerance of ``q_f``, as reported), and the goal is
+    reached (``reached_at``): the plan is at the goal *and* the robots' true positions ring the
+    goal shape (:class:`GoalRing`). A plan at the goal with the robots elsewhere is not."""
+
+    rule: GoalRing
+    plan_at: float | None = None
+    reached_at: float | None = None
+    last: Ring | None = None  # the ring measured at the last tick the plan was at the goal
+    alive: int = 0
+
+    def tick(self, t: float, plan_at_goal: bool, xy: np.ndarray) -> tuple[bool, bool]:
+        """Tick at ``t`` with the live robots' true positions ``xy``: whether the plan reached
+        the goal now, and whether the goal was reached now (each true once)."""
+        plan_now = plan_at_goal and self.plan_at is None
+        if plan_now:
+            self.plan_at = t
+        if not plan_at_goal or self.reached_at is not None:
+            return plan_now, False
+        self.last, self.alive = self.rule.measure(xy), len(xy)
+        if self.rule.holds(self.last, self.alive):
+            self.reached_at = t
+            return plan_now, True
+        return plan_now, False
+
+    def summary(self) -> dict[str, Any]:
+        m = self.last
+        return {"plan_at": self.plan_at, "reached_at": self.reached_at,
+                "tolerance": self.rule.tolerance,
+                "max_gap": self.rule.max_gap(self.alive) if self.alive else None,
+                "radial": None if m is None else m.radial, "gap": None if m is None else m.gap}
+
+
+def goal_offset(shape: Shape, goal: np.ndarray, goal_tolerance: float) -> float:
+    """How far the boundary may move for a shape within the goal tolerance of ``q_f`` (each
+    coordinate within ``goal_tolerance·(1 + |q_f|)``), to first order: the centre's shift, the
+    rotation's sweep of the largest radius and ``|∂g/∂q_C|·δq_C`` (at ``q_f``, over φ)."""
+    goal = np.asarray(goal, float)
+    d = goal_tolerance * (1.0 + np.abs(goal))
+    n_c = shape.n_c
+    phi = np.linspace(0.0, TWO_PI, 361)
+    g_max = float(shape.g(phi, goal[:n_c]).max())
+    dq = np.abs(shape.dg_dqc(phi, goal[:n_c])).reshape(len(phi), -1).max(axis=0)
+    return float(np.hypot(d[n_c], d[n_c + 1]) + g_max * d[n_c + 2] + np.sum(dq * d[:n_c]))
 
 
 @dataclass

@@ -18,7 +18,9 @@ class EventKind(StrEnum):
     # --- the world
     TEAM_READY = "team_ready"  # every robot said hello and is linked: the ring is up
     MISSION_STARTED = "mission_started"  # the first plan is everywhere: mission time runs
-    GOAL_REACHED = "goal_reached"  # the referee saw the shape within goal tolerance
+    GOAL_REACHED = "goal_reached"  # the referee: the plan is at the goal, the true robots ring it
+    PLAN_AT_GOAL = "plan_at_goal"  # the referee: the committed plan is over, within goal tolerance
+    PLAN_UNFOLLOWED = "plan_unfollowed"  # the referee: a plan reported that no live robot follows
     TIME_LIMIT = "time_limit"  # mission time ran past the limit
     MISSION_END = "mission_end"  # the world stops the robots (with the reason)
     TICK_DEADLINE = "tick_deadline"  # lockstep: a tick's answers did not all come in time

@@ -1,0 +1,80 @@
+"""The referee's verdict on a mission from its truth, not from what the robots report: the goal
+(the committed plan at the goal *and* the true robots ringing the goal shape,
+:class:`core.model.referee.GoalWatch`) and what each robot really follows
+(:class:`world.following.Following`).
+
+Pure, one part for both shells: the world process and ``ringfence sim`` call it at the same
+two points of a tick (:meth:`Verdict.answered` once the answers are in, :meth:`Verdict.moved`
+once the robots moved), so a lockstep run and the sim judge alike.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from core.model.config import Scenario
+from core.model.mission import at_goal
+from core.model.referee import GoalRing, GoalWatch
+from core.model.trajectory import Plan
+from core.wire.events import EventKind
+from core.wire.messages import PlanId
+from world.following import Following, unfollowed_grace
+from world.ledger import Ledger
+from world.truth import WorldSim
+
+
+class Verdict:
+    """The goal and the robots' plans, judged from ``truth`` (see the module docstring)."""
+
+    def __init__(self, scen: Scenario, truth: WorldSim, roster: list[int]) -> None:
+        self.scen = scen
+        self.truth = truth
+        rule = GoalRing.of(scen, noise=truth.noise.sigma > 0)
+        self.goal = GoalWatch(rule)
+        self.following = Following(scen.shape.shape, truth.checker, roster,
+                                   tolerance=rule.tolerance, grace=unfollowed_grace(scen))
+
+    @property
+    def reached_at(self) -> float | None:
+        return self.goal.reached_at
+
+    def answered(self, ring: list[int], plans: dict[int, tuple[PlanId, Plan]],
+                 ledger: Ledger | None,
+                 known: dict[PlanId, tuple[np.ndarray, float]] | None = None
+                 ) -> list[dict[str, Any]]:
+        """Tick ``k`` answered: each live robot's followed plan (``plans``) judged at ``t``;
+        the anomalies of the plan reports in ``ledger`` (None: a team without reports)."""
+        t = self.truth.t
+        self.following.tick(t, ring, self.truth.p, plans, known)
+        return [] if ledger is None else self.following.reports(t, ledger)
+
+    def moved(self, ring: list[int], plan: Plan) -> list[dict[str, Any]]:
+        """The robots moved to ``t``: the goal's events, if reached now (``plan``: the
+        committed plan)."""
+        t = self.truth.t
+        plan_now, reached = self.goal.tick(t, at_goal(plan, t, self.scen.shape),
+                                           self.truth.p[ring])
+        out: list[dict[str, Any]] = []
+        if plan_now:
+            out.append({"t": t, "kind": EventKind.PLAN_AT_GOAL})
+        if reached:
+            m = self.goal.last
+            assert m is not None
+            out.append({"t": t, "kind": EventKind.GOAL_REACHED, "radial": m.radial,
+                        "gap": m.gap})
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """The summary's ``goal`` (both facts and the ring rule) and ``plans_unfollowed``."""
+        return {"goal": self.goal.summary(),
+                "plans_unfollowed": len(self.following.unfollowed)}
+
+    def robots(self, errors: dict[str, dict[str, float]]) -> dict[str, dict[str, Any]]:
+        """The summary's ``robots``: each robot's final errors (``errors``, the referee's) and
+        what it followed."""
+        out = {}
+        for rid, f in self.following.summary().items():
+            out[rid] = {**errors.get(rid, {}), **f}
+        return out
