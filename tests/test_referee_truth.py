@@ -203,9 +203,14 @@ def test_a_superseded_plan_nobody_followed_is_no_anomaly() -> None:
     assert not intake.ledger.doubted and intake.committed().id == c
 
 
-def test_the_sim_reaches_the_goal_when_the_plan_does_and_the_robots_ring_it() -> None:
-    sim = Simulation(SCEN)
-    s = sim.run()
+@pytest.fixture(scope="module")
+def sim() -> dict:
+    """``ringfence sim`` of small.toml: the unattacked outcome (a lockstep run equals it)."""
+    return Simulation(SCEN).run()
+
+
+def test_the_sim_reaches_the_goal_when_the_plan_does_and_the_robots_ring_it(sim: dict) -> None:
+    s = sim
     g = s["goal"]
     assert s["reached_goal"] and g["reached_at"] == s["mission_time"] >= g["plan_at"]
     assert g["radial"] <= g["tolerance"] and g["gap"] <= g["max_gap"]
@@ -228,11 +233,10 @@ def _wait(pred, proc: subprocess.Popen, timeout: float, what: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_rest_at_the_goal_told_to_the_world_is_not_the_goal(runner: Runner) -> None:
+def test_rest_at_the_goal_told_to_the_world_is_not_the_goal(runner: Runner, sim: dict) -> None:
     """Robot 1's credentials tell the world (``world/from/1``) that the team rests at the goal,
     once the mission runs: no ``goal_reached`` until the true robots ring the goal, the report
     is one ``plan_unfollowed``, the outcome is the unattacked one (the sim's)."""
-    sim = Simulation(SCEN).run()
     run_id = runner.new_id()
     cmd, d = runner.command(run_id)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
