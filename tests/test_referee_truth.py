@@ -278,3 +278,5 @@ def test_rest_at_the_goal_told_to_the_world_is_not_the_goal(runner: Runner, sim:
     for key in ("collisions", "improvements", "plan_cost", "robots_alive"):
         assert s[key] == pytest.approx(sim[key]), key
     assert all(v["plan_collisions"] == 0 for v in s["robots"].values())
+    kinds = {e["kind"] for e in s["events"]}  # the plan gate never waited for it
+    assert EventKind.PLAN_BARRIER_TIMEOUT not in kinds and EventKind.PLAN_EVERYWHERE in kinds
