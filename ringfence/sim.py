@@ -189,7 +189,7 @@ class Simulation:
                                     if e.get("reason") == "improve"}),
             "token": token_summary(evs, self.holder),
             "robots_alive": len(self.alive),
-            "robots": self.verdict.robots(self.referee.final_errors()),
+            "robots": self.referee.final_errors(),
             **self.verdict.summary(),
             **self.referee.safety(evs),
             "events": evs + self.referee.events,

@@ -215,7 +215,7 @@ def test_the_sim_reaches_the_goal_when_the_plan_does_and_the_robots_ring_it(sim:
     assert s["reached_goal"] and g["reached_at"] == s["mission_time"] >= g["plan_at"]
     assert g["radial"] <= g["tolerance"] and g["gap"] <= g["max_gap"]
     assert s["plans_unfollowed"] == 0 and all(
-        v["plan_collisions"] == 0 and v["plan_min_clearance"] > 0 for v in s["robots"].values())
+        v["plan_collisions"] == 0 and v["plan_min_clearance"] > 0 for v in s["followed"].values())
     kinds = [e["kind"] for e in s["events"]]
     assert kinds.count(EventKind.GOAL_REACHED) == 1 and kinds.count(EventKind.PLAN_AT_GOAL) == 1
 
@@ -277,6 +277,7 @@ def test_rest_at_the_goal_told_to_the_world_is_not_the_goal(runner: Runner, sim:
         e["plan"] for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
     for key in ("collisions", "improvements", "plan_cost", "robots_alive"):
         assert s[key] == pytest.approx(sim[key]), key
-    assert all(v["plan_collisions"] == 0 for v in s["robots"].values())
+    assert all(v["plan_collisions"] == 0 for v in s["followed"].values())
+    assert set(s["followed"]) == {str(r) for r in ROSTER}
     kinds = {e["kind"] for e in s["events"]}  # the plan gate never waited for it
     assert EventKind.PLAN_BARRIER_TIMEOUT not in kinds and EventKind.PLAN_EVERYWHERE in kinds

@@ -91,7 +91,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "token": token_summary(evs, facts.holder),
         "divergence": divergence.summary(scen.world.dt),
         "robots_alive": len(intake.ring()),
-        "robots": verdict.robots(referee.final_errors()),
+        "robots": referee.final_errors(),
         **verdict.summary(),
         "token_holder": facts.holder,
         "ticks": facts.ticks,

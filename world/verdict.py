@@ -67,14 +67,7 @@ class Verdict:
         return out
 
     def summary(self) -> dict[str, Any]:
-        """The summary's ``goal`` (both facts and the ring rule) and ``plans_unfollowed``."""
-        return {"goal": self.goal.summary(),
+        """The summary's ``goal`` (both facts and the ring rule), ``followed`` (per robot, what
+        it followed: :meth:`Following.summary`) and ``plans_unfollowed``."""
+        return {"goal": self.goal.summary(), "followed": self.following.summary(),
                 "plans_unfollowed": len(self.following.unfollowed)}
-
-    def robots(self, errors: dict[str, dict[str, float]]) -> dict[str, dict[str, Any]]:
-        """The summary's ``robots``: each robot's final errors (``errors``, the referee's) and
-        what it followed."""
-        out = {}
-        for rid, f in self.following.summary().items():
-            out[rid] = {**errors.get(rid, {}), **f}
-        return out

@@ -85,6 +85,19 @@ def recovery_lines(run: RunData) -> list[str]:
             for r in recoveries(run.summary, run.metrics)]
 
 
+def goal_line(s: dict) -> str:
+    """The referee's goal: when the plan got there, and how the true robots ringed it."""
+    g = s.get("goal")
+    if not isinstance(g, dict):
+        return "—"
+    def v(key: str, unit: str) -> str:
+        return fmt(g.get(key), unit=unit)
+
+    return (f"plan at the goal {v('plan_at', 's')}; true ring {v('radial', 'm')} off (tolerance "
+            f"{v('tolerance', 'm')}), largest gap {v('gap', 'rad')} (bound {v('max_gap', 'rad')})"
+            f"; {s.get('plans_unfollowed', 0)} plan reports nobody followed")
+
+
 def rows(run: RunData) -> list[tuple[str, str]]:
     """``(quantity, value)`` rows of the table."""
     s = run.summary
@@ -100,6 +113,7 @@ def rows(run: RunData) -> list[tuple[str, str]]:
         ("scenario", f"{run.scen.name} ({s.get('mode', '?')}, seed {s.get('seed', '?')})"),
         ("reached goal", ("yes" if s.get("reached_goal") else "no") + end),
         ("mission time", fmt(s.get("mission_time"), unit="s")),
+        ("goal from the truth", goal_line(s)),
         ("plan cost vs lower bound", f"{fmt(cost, unit='s')} vs {fmt(lb, unit='s')}{ratio}"),
         ("min clearance", fmt(s.get("min_clearance"), unit="m")),
         ("collisions", f"{s.get('collisions', 0)} ({s.get('collision_ticks', 0)} ticks)"),
