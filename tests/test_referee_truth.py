@@ -183,6 +183,22 @@ def test_a_plan_report_no_robot_follows_is_an_anomaly_never_the_plan() -> None:
     assert [p["id"] for p in intake.ledger.plans_summary()] == [real.to_wire()]
 
 
+def test_a_forged_plan_under_the_next_id_does_not_keep_it_from_the_real_one() -> None:
+    intake = Intake(SCEN, ROSTER, 0)
+    real, p0 = PlanId(0, 0, 0), moving()
+    for r in ROSTER:
+        report(intake, r, real, p0)
+    nxt = PlanId(0, 1, 1)
+    report(intake, 1, nxt, Plan.rest(0.0, GOAL))  # first, under the id robot 1 commits next
+    assert nxt in intake.ledger.doubted and intake.ledger.newest == real
+    estop = emergency_stop(p0, 3.0, SCEN.shape.a_max)
+    for r in ROSTER:
+        report(intake, r, nxt, estop, 3.0)  # the real one
+    assert nxt not in intake.ledger.doubted and intake.ledger.conflicts == 1
+    assert intake.ledger.plans[nxt].plan.digest() == estop.digest()
+    assert intake.committed().id == nxt
+
+
 def test_a_superseded_plan_nobody_followed_is_no_anomaly() -> None:
     intake = Intake(SCEN, ROSTER, 0)
     f = Following(SHAPE, WorldSim.of(SCEN, SCEN.seed).checker, ROSTER,

@@ -104,8 +104,19 @@ class Ledger:
                 self.doubted.add(rep.id)  # (a plan that continues none of ours)
         elif rec.plan.digest() != rep.plan.digest():
             self.conflicts += 1  # two different plans under one id
+            if rep.id in self.doubted:  # a doubted one does not keep the id from a real one
+                rec = self._replace(rec, PlanRecord(rep.id, rep.plan, rep.t_switch))
         rec.adopted.setdefault(rid, (rep.at, rep.hops))
         return rec
+
+    def _replace(self, old: PlanRecord, new: PlanRecord) -> PlanRecord:
+        """``new`` instead of the doubted ``old`` under one id, if it continues a believed
+        plan; else ``old``."""
+        if not self._continues(new):
+            return old
+        self.doubted.discard(new.id)
+        self.plans[new.id] = new
+        return new
 
     def _continues(self, rec: PlanRecord) -> bool:
         """Whether ``rec`` continues a plan already believed: at its switch time it is where
