@@ -81,27 +81,29 @@ class Following:
         their clearance measured already (the committed plan's, by the referee)."""
         shapes = dict(known or {})
         n_c = self.shape.n_c
+        by_plan: dict[PlanId, list[int]] = {}
         for r in ring:
-            if r not in plans:
-                continue
-            pid, plan = plans[r]
+            if r in plans:
+                by_plan.setdefault(plans[r][0], []).append(r)
+        for pid, robots in by_plan.items():  # (one shape, one clearance, per plan followed)
             if pid not in shapes:
-                q = plan.state(np.array(t))[0]
+                q = plans[robots[0]][1].state(np.array(t))[0]
                 shapes[pid] = (q, float(self.truth.clearance(q)))
             q, clearance = shapes[pid]
-            f = self.of[r]
-            f.plan = pid
+            rho, phi = self.shape.to_body(p_true[robots], q)
+            on = np.abs(rho - self.shape.g(phi, q[:n_c])) <= self.tolerance
             self.followed.add(pid)
-            f.min_clearance = min(f.min_clearance, clearance)
-            if clearance < 0:
-                f.collision_ticks += 1
-                f.collisions += not f._hit
-            f._hit = clearance < 0
-            rho, phi = self.shape.to_body(p_true[r], q)
-            on = abs(float(rho) - float(self.shape.g(phi, q[:n_c]))) <= self.tolerance
-            if f.on_plan and not on:
-                f.off_plan_ticks += 1
-            f.on_plan = f.on_plan or on
+            for r, on_r in zip(robots, on.tolist(), strict=True):
+                f = self.of[r]
+                f.plan = pid
+                f.min_clearance = min(f.min_clearance, clearance)
+                if clearance < 0:
+                    f.collision_ticks += 1
+                    f.collisions += not f._hit
+                f._hit = clearance < 0
+                if f.on_plan and not on_r:
+                    f.off_plan_ticks += 1
+                f.on_plan = f.on_plan or on_r
 
     def reports(self, t: float, ledger: Ledger) -> list[dict[str, Any]]:
         """The anomalies found at ``t``: plans reported at least ``grace`` ago that no live
