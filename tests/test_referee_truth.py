@@ -199,6 +199,22 @@ def test_a_forged_plan_under_the_next_id_does_not_keep_it_from_the_real_one() ->
     assert intake.committed().id == nxt
 
 
+def test_one_robots_commands_do_not_make_the_committed_plan() -> None:
+    intake = Intake(SCEN, ROSTER, 0)
+    real, p0 = PlanId(0, 0, 0), moving()
+    for r in ROSTER:
+        report(intake, r, real, p0)
+    forged = PlanId(2**40, 1, 1)  # plausible: joins τ at its switch time
+    report(intake, 1, forged, emergency_stop(p0, 2.5, SCEN.shape.a_max), 2.5)
+    for r in ROSTER:  # robot 1's credentials also name it in robot 1's commands
+        command(intake, r, 40, forged if r == 1 else real)
+    assert intake.committed().id == real
+    for r in (0, 2):  # most of the ring following it (a plan spreading in realtime) is it
+        report(intake, r, forged, emergency_stop(p0, 2.5, SCEN.shape.a_max), 2.5)
+        command(intake, r, 41, forged)
+    assert intake.committed().id == forged
+
+
 def test_a_superseded_plan_nobody_followed_is_no_anomaly() -> None:
     intake = Intake(SCEN, ROSTER, 0)
     f = Following(SHAPE, WorldSim.of(SCEN, SCEN.seed).checker, ROSTER,

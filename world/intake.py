@@ -59,12 +59,13 @@ class Intake:
 
     def committed(self) -> PlanRecord | None:
         """The committed plan τ as the live robots show it: the newest plan, not doubted,
-        that every live robot holds, or a newer one a live robot's command follows. A plan
-        one robot reports and nobody follows is never it."""
+        that every live robot holds, or a newer one the commands of most live robots follow
+        (a plan spreading in realtime). A plan one robot reports, or one robot's commands
+        name, is never it (unless it is most of the ring)."""
         ring, ledger, answers = self.ring(), self.ledger, self.answers
-        named = [a.followed for r in ring if (a := answers.of[r]).followed in ledger.plans
-                 and a.followed not in ledger.doubted]
-        best = max(named, default=None)
+        named = Counter(a.followed for r in ring if (a := answers.of[r]).followed in ledger.plans
+                        and a.followed not in ledger.doubted)
+        best = max((p for p, n in named.items() if 2 * n > len(ring)), default=None)
         for pid in sorted(ledger.plans, reverse=True):
             if best is not None and pid <= best:
                 break
