@@ -35,6 +35,7 @@ from runtime.session import zenoh_config
 from world.following import Following, followed_plans, unfollowed_grace
 from world.intake import Intake
 from world.truth import WorldSim
+from world.verdict import Verdict
 
 SCEN = load(CONFIG)
 N = SCEN.team.robots
@@ -147,6 +148,19 @@ def test_collisions_of_the_plan_each_robot_follows_are_its_own() -> None:
     truth.p[3] += 3 * RULE.tolerance  # robot 3's motion no longer shows its plan
     f.tick(0.0, ROSTER, truth.p, followed_plans(intake.answers, intake.ledger, ROSTER, 0))
     assert f.summary()["3"]["off_plan_ticks"] == 1
+
+
+def test_contacts_of_the_true_robots_are_reported_per_robot() -> None:
+    truth = WorldSim.of(SCEN, SCEN.seed)
+    verdict = Verdict(SCEN, truth, ROSTER)
+    truth.p[:] = ring_at(SCEN.shape.start)
+    truth.p[1] = [45.0, 22.0]  # robot 1 inside the known circle
+    truth.p[3] = truth.p[4] + [0.1, 0.0]  # robots 3 and 4 touching
+    truth.judge(ROSTER, moving())
+    followed = verdict.summary()["followed"]
+    assert followed["1"]["contacts"] == {"obstacle": 1, "robot": 0}
+    assert followed["3"]["contacts"] == followed["4"]["contacts"] == {"obstacle": 0, "robot": 1}
+    assert followed["0"]["contacts"] == {"obstacle": 0, "robot": 0}
 
 
 def test_a_plan_report_no_robot_follows_is_an_anomaly_never_the_plan() -> None:

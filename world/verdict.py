@@ -68,6 +68,16 @@ class Verdict:
 
     def summary(self) -> dict[str, Any]:
         """The summary's ``goal`` (both facts and the ring rule), ``followed`` (per robot, what
-        it followed: :meth:`Following.summary`) and ``plans_unfollowed``."""
-        return {"goal": self.goal.summary(), "followed": self.following.summary(),
+        it followed, :meth:`Following.summary`, and the contacts of its true disc) and
+        ``plans_unfollowed``."""
+        followed = self.following.summary()
+        for f in followed.values():
+            f["contacts"] = {"obstacle": 0, "robot": 0}
+        for e in self.truth.referee.events:  # the true robots' own contacts, per robot
+            if e.get("kind") == EventKind.CONTACT:
+                what = "obstacle" if "obstacle" in e else "robot"
+                for r in (e["robot"], e.get("other")):
+                    if r is not None and str(r) in followed:
+                        followed[str(r)]["contacts"][what] += 1
+        return {"goal": self.goal.summary(), "followed": followed,
                 "plans_unfollowed": len(self.following.unfollowed)}
