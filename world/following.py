@@ -109,7 +109,8 @@ class Following:
         """The anomalies found at ``t``: plans reported at least ``grace`` ago that no live
         robot followed, nor a newer plan. Each is doubted in ``ledger`` (events returned)."""
         out = []
-        newest_followed = max(self.followed, default=None)
+        newest_followed = max((p for p in self.followed if p not in ledger.doubted),
+                              default=None)  # (one robot naming a doubted plan settles none)
         for pid, rec in ledger.plans.items():
             if pid in self.settled:
                 continue
