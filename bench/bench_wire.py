@@ -3,7 +3,8 @@
     PYTHONPATH=. python bench/bench_wire.py
 
 ``plain``: a struct's plain body over the plain codec, then read (what the processes call: the
-ring's envelope is decoded plainly, its body read by ``msg.read``); ``typed``: the message
+ring's relay envelope, unsigned (signing costs: ``bench/bench_tls.py --only sign``), decoded
+plainly, its signed part parsed, its body read by ``msg.read``); ``typed``: the message
 structs read straight from the bytes. (A revision before the structs: run its own copy.)
 Times are this process's CPU time (the best of 7), so other programs on the machine matter less.
 """
@@ -20,6 +21,7 @@ from core.model.config import load
 from core.model.trajectory import Plan
 from core.wire import codec as wire
 from core.wire import messages as msg
+from core.wire import relay
 
 ROOT = Path(__file__).resolve().parents[1]
 ROSTER = list(range(8))
@@ -42,9 +44,11 @@ def main() -> None:
     pm = msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)
 
     def plan_plain() -> object:
-        head = {"o": 2, "i": "abc", "q": 5, "h": 0, "k": msg.PLAN, "b": pm.to_body()}
-        m = wire.decode(wire.encode("relay", head, sender=2, seq=9), max_bytes=msg.PLAN_MAX_BYTES)
-        return msg.read(msg.PlanMsg, m.body["b"], ctx)
+        signed = relay.signed_part(2, "abc", 5, msg.PLAN, pm.to_body())
+        env = wire.encode(relay.RELAY_KIND, relay.relay_body(2, 0, signed), sender=2, seq=9)
+        r = relay.parse_relay(2, wire.decode(env, max_bytes=msg.PLAN_MAX_BYTES), ROSTER,
+                              max_bytes=msg.PLAN_MAX_BYTES)
+        return msg.read(msg.PlanMsg, r.body, ctx)
 
     def state_plain() -> object:
         head = {"nb": [1, 3], "i": "abc", "b": msg.State(17, 1.25, pid).to_body()}
