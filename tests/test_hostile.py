@@ -325,12 +325,15 @@ def _pending_xfail(attacked: Attacked) -> None:
 
 
 def test_nobody_crashed(attacked: Attacked) -> None:
+    """Every process ended as a run ends (0; the world and the launcher 1 for a mission that
+    missed its goal: the outcome's test says so), none by a signal but the one killed."""
     run = attacked.run
-    assert run.rc == 0, run.stderr[-3000:]
+    assert run.rc in (0, 1), run.stderr[-3000:]
     codes = run.summary["processes"]["exit_codes"]
     killed = None if attacked.killed is None else f"robot{attacked.killed}"
-    assert {p: c for p, c in codes.items() if p != killed} == dict.fromkeys(
-        ["world", *(f"robot{r}" for r in ROSTER if f"robot{r}" != killed)], 0), codes
+    robots = [f"robot{r}" for r in ROSTER if f"robot{r}" != killed]
+    assert {p: c for p, c in codes.items() if p != killed} == {
+        "world": run.rc, **dict.fromkeys(robots, 0)}, codes
     for r in ROSTER:  # no handler raised (a bug caught and counted is still a bug)
         assert "handler_error" not in (run.summary["drops"].get(str(r)) or {}), r
     assert "Traceback" not in run.stderr
@@ -423,9 +426,12 @@ def _effect(t: Attacked, a: Attack) -> None:
             assert all(p["id"][0] < MAX_COUNT for p in s["plans"])
         case f if f is winning_bids:
             assert _rounds(s["events"]) == _rounds(sim["events"])
-        case f if f is failure_of_live:
-            assert s["failures"] == sim["failures"] and s["robots_alive"] == len(ROSTER)
-            assert all(not t.run.report(r)["failed"] for r in ROSTER)
+        case f if f is failure_of_live:  # nobody failed but the robot killed
+            gone = set() if t.killed is None else {t.killed}
+            assert {x["robot"] for x in s["failures"]} == gone
+            assert s["robots_alive"] == len(ROSTER) - len(gone)
+            assert all(set(t.run.report(r)["failed"]) <= gone for r in stats), [
+                t.run.report(r)["failed"] for r in stats]
         case f if f is obstacle_over_goal:
             learnt = [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_LEARNT]
             assert not [e for e in learnt if FAKE_OBSTACLE in e["obstacles"]], learnt
