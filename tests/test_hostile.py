@@ -1,16 +1,16 @@
 """Every hostile case of issue 18 against a real run (item 5): 0 adopted, 0 crashed, the outcome
-as the baseline, each rejection counted by the receivers.
+as the baseline, each rejection counted by the receivers and logged once.
 
-Two lockstep runs, each attacked by a list of attacks declared once as data (:class:`Attack`:
-name, side, tick, what it sends, what the receivers count): ``configs/small.toml`` (module
-scoped, every attack at its own tick, the team's plan settled by then) and
-``configs/estop.toml`` with the token holder SIGKILLed at 12 s (the attacks on the token's
-epoch, which matter when the e-stop for the unknown wall and the token's regeneration must be
-committed). An outsider cannot get through the transport (``tests/test_tls.py``): one outsider
-attack is kept as the control; the rest come from a session holding robot 1's credentials (its
-own keys only). Each attack's test checks its own effect is absent; the run's tests check
-nobody crashed, the outcome is the in-process sim's, and every drop is accounted for. An attack
-whose defence is not on main is a strict xfail naming the branch that builds it.
+The attacks are declared once as data (:class:`hostile.Attack`: name, side, tick, what it
+sends, what the receivers count). An outsider cannot get through the transport
+(``tests/test_tls.py``): one outsider attack is kept as the control; the rest come from a
+session holding robot 1's credentials (its own keys only, its own relay signing key). Two
+lockstep runs, module scoped: ``configs/small.toml``, attacked by the attacks whose defences
+are on main (each at its own tick, the team's plan settled by then), and the pending run
+(below) of those whose defence is not. Each attack's test checks its own effect is absent; the
+run's tests check nobody crashed, the outcome is the in-process sim's (every commit, every
+robot every tick), every drop is accounted for and logged once. An attack whose defence is not
+on main is a strict xfail naming the branch that builds it.
 """
 
 from __future__ import annotations
@@ -205,13 +205,18 @@ SMALL_ATTACKS = [  # (their defences are on main)
            {"bad_field": 1}),
     Attack("winner with epoch 2^64 - 1", "insider", 150, winner_epoch(2**64 - 1),
            {"bad_field": 1}),
+    Attack("robot 2's plan through robot 1's relay key", "as robot 2", 170, as_robot2,
+           {"bad_signature": 1}),
+    Attack("a flood of junk relays", "insider", 190, flood, {None: FLOOD}),
+    Attack("plan report 'rest at the goal' to the world", "insider", 210, report_rest_at_goal,
+           {}),
 ]
-# Attacks whose defence is not on main yet: before it lands, each of them changes the mission
-# (and some stall it for minutes), so they have a run of their own (``configs/estop.toml``,
-# the unknown wall and its e-stop, the token holder SIGKILLed at 12 s), played once the three
-# defences are on main (their modules: runtime/signing.py of branch sign, core/team/receipt.py
-# of checks, world/following.py of referee) or with RINGFENCE_HOSTILE_PENDING=1; their tests
-# are strict xfails naming the defence, so they fail the moment it works: remove the mark.
+# Attacks whose defence is not on main yet (the receipt checks, branch checks): before it lands,
+# each of them changes the mission (and some stall it for minutes), so they have a run of their
+# own (``configs/estop.toml``: the unknown wall and its e-stop, the token holder SIGKILLed at
+# 12 s), played once the defences' modules are on main or with RINGFENCE_HOSTILE_PENDING=1;
+# their tests are strict xfails naming the defence, so they fail the moment it works: then
+# remove the mark (and move the attack to SMALL_ATTACKS if the run is to stay one).
 KILL_AT = 12.0
 PENDING_ATTACKS = [
     Attack("own plan resting on a known obstacle", "insider", 60, plan_on_obstacle, {None: 1},
@@ -228,13 +233,8 @@ PENDING_ATTACKS = [
            defence="checks"),
     Attack("state with seq 2^62 under robot 1's incarnation", "insider", 120, state_seq,
            {None: 1}, defence="checks"),
-    Attack("robot 2's plan through robot 1's relay key", "as robot 2", 130, as_robot2,
-           {None: 1}, defence="sign"),
-    Attack("a flood of junk relays", "insider", 140, flood, {None: FLOOD}, defence="sign"),
     Attack("winner with epoch 2^53 (the top of the range), then the holder leaves", "insider",
            150, winner_epoch(MAX_COUNT), {None: 1}, defence="checks"),
-    Attack("plan report 'rest at the goal' to the world", "insider", 160, report_rest_at_goal,
-           {}, world={None: 1}, defence="referee"),
 ]
 DEFENCES = ("runtime.signing", "core.team.receipt", "world.following")
 PENDING = (os.environ.get("RINGFENCE_HOSTILE_PENDING") == "1"
@@ -309,16 +309,14 @@ def _holder_at(scen: Scenario, t: float) -> int:
 
 
 RUNS = ["small", "pending"]
+# the run-wide claims: the pending run's hold once all its attacks' defences work
+JUDGED = pytest.mark.parametrize("attacked", ["small", pytest.param("pending", marks=[
+    pytest.mark.xfail(strict=True, reason="defence: checks")])], indirect=True)
 
 
 @pytest.fixture(params=RUNS)
 def attacked(request: pytest.FixtureRequest) -> Attacked:
     return request.getfixturevalue(request.param)
-
-
-def _pending_xfail(attacked: Attacked) -> None:
-    if attacked.attacks is PENDING_ATTACKS:  # (strict: passes once every defence landed)
-        pytest.xfail("defence: sign, checks, referee")
 
 
 # ------------------------------------------------------------------------------ the tests
@@ -340,10 +338,10 @@ def test_nobody_crashed(attacked: Attacked) -> None:
     assert set(attacked.seen["sent"]) == {a.name for a in attacked.attacks}
 
 
+@JUDGED
 def test_the_outcome_is_the_baseline(attacked: Attacked) -> None:
     """The same mission as the in-process sim's (with the same kill): every commit, its author
     and cost, every robot every tick."""
-    _pending_xfail(attacked)
     attacked.run.ok()
     assert_same_as_sim(attacked.run, attacked.sim, attacked.sim_metrics)
 
@@ -356,27 +354,35 @@ def _counted(attacks: list[Attack], where: str) -> dict[str | None, int]:
     return total
 
 
+def _rejected(t: Attacked, r: int) -> dict[str, int]:
+    """What robot ``r`` dropped (by reason) and refused (by why; the receipt checks)."""
+    refused = t.run.report(r)["stats"].get("refused") or {}
+    return {**(t.run.summary["drops"].get(str(r)) or {}),
+            **{f"refused {w}": n for w, n in refused.items()}}
+
+
 def _matches(got: dict[str, int], want: dict[str | None, int]) -> bool:
     """``got`` holds ``want``'s named reasons, and as many drops in all."""
     named = all(got.get(r, 0) >= n for r, n in want.items() if r is not None)
     return named and sum(got.values()) == sum(want.values())
 
 
-@pytest.mark.xfail(strict=True, reason="defence: sign (validate before forward), checks")
+@JUDGED
 def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) -> None:
-    """Robot 1's two neighbours count each bad message of robot 1's once; nobody else counts
-    anything (a bad relay is not forwarded); the world counts what was sent to it."""
+    """Robot 1's two neighbours count each bad message of robot 1's once, dropped (by reason)
+    or refused by their receipt checks (by why); nobody else drops anything (a bad relay is not
+    forwarded); the world counts what was sent to it."""
     s = attacked.run.summary
     for r in ROSTER:
         got = s["drops"].get(str(r)) or {}
         if r in NEIGHBOURS:
-            assert _matches(got, _counted(attacked.attacks, "robots")), (r, got)
+            assert _matches(_rejected(attacked, r), _counted(attacked.attacks, "robots")), (r, got)
         elif r != attacked.killed:
-            assert got == {}, (r, got)
+            assert got == {}, (r, got)  # (a refusal of a valid relay may happen anywhere)
     assert _matches(s["world_drops"], _counted(attacked.attacks, "world")), s["world_drops"]
 
 
-@pytest.mark.xfail(strict=True, reason="defence: sign, checks (drops are counted, not logged)")
+@JUDGED
 def test_each_rejection_is_logged_once_with_its_reason(attacked: Attacked) -> None:
     for r in NEIGHBOURS:
         log = (attacked.run.run_dir / f"agent-{r}.log").read_text()
@@ -413,7 +419,8 @@ def _effect(t: Attacked, a: Attack) -> None:
     stats = {r: t.run.report(r)["stats"] for r in ROSTER if r != t.killed}
     for reason, n in a.counted.items():  # counted by robot 1's neighbours
         for r in NEIGHBOURS:
-            assert (drops[r].get(reason, 0) if reason else sum(drops[r].values())) >= n, (r, a)
+            got = _rejected(t, r)
+            assert (got.get(reason, 0) if reason else sum(got.values())) >= n, (r, got)
     match a.send:
         case f if f is outsider:
             assert t.seen["notes"]["outsider linked"] == []
@@ -443,8 +450,8 @@ def _effect(t: Attacked, a: Attack) -> None:
             assert s["mission_time"] == pytest.approx(sim["mission_time"])
             goal = [e["t"] for e in s["events"] if e["kind"] == EventKind.GOAL_REACHED]
             assert goal == [e["t"] for e in sim["events"] if e["kind"] == EventKind.GOAL_REACHED]
-            said = s["world_drops_by_robot"].get(str(INSIDER)) or {}
-            assert said or any("anomal" in e["kind"] for e in s["events"]), "not counted"
+            doubted = [e for e in s["events"] if e["kind"] == EventKind.PLAN_UNFOLLOWED]
+            assert [e["plan"] for e in doubted] == [list(t.seen["notes"][a.name])], doubted
         case _:  # the token's epoch
             assert all(p["id"][0] < MAX_COUNT for p in s["plans"])
             epochs = [e["epoch"] for e in s["events"] if "epoch" in e]
