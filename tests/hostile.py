@@ -238,7 +238,7 @@ def attacked_run(runner: Runner, attacks: list[Attack], script: Script, *args: s
             insider = Insider(zs, keys, watch, endpoint, d)
             for a in sorted(attacks, key=lambda a: a.at):
                 deadline = time.monotonic() + 120
-                while watch.tick() < a.at or len(watch.inc) < 2:
+                while watch.tick() < a.at or not {INSIDER, 2} <= watch.inc.keys():
                     assert proc.poll() is None, f"the run ended before {a.name}"
                     assert time.monotonic() < deadline, f"the team never reached tick {a.at}"
                     time.sleep(0.005)
