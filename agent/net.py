@@ -262,6 +262,11 @@ class RingNode:
         """Robots strictly between me and my current neighbours: the ring skips them."""
         return self.membership.gap()
 
+    def token_up(self, rid: int) -> bool:
+        """Whether robot ``rid``'s liveliness token answers a get now (a token I saw go does
+        not count): the evidence a failure claim is checked against."""
+        return bool(self.membership.probe(rid))
+
     @property
     def neighbours(self) -> tuple[int | None, int | None]:
         """Current ``(prev, next)``."""

@@ -40,3 +40,11 @@ class Knowledge:
                 self._obstacles[o.id] = o
             self.checker = self.checker.with_obstacles(tuple(self._obstacles.values()))
         return fresh
+
+    def forget(self, ids: Iterable[int]) -> list[int]:
+        """Drop the obstacles ``ids`` from ``O`` (learnt by relay, found absent by my own
+        sensing: core.team.receipt); returns those dropped (the checker is rebuilt if any)."""
+        gone = [i for i in ids if self._obstacles.pop(i, None) is not None]
+        if gone:
+            self.checker = self.checker.with_obstacles(tuple(self._obstacles.values()))
+        return gone

@@ -135,6 +135,16 @@ class RoundPlanner:
                 self.left = self.budget if self.t_root is not None else 0
         return fresh
 
+    def forget(self, ids: Iterable[int]) -> list[int]:
+        """Drop obstacles ``ids`` from ``O`` (found absent); the round restarts as on learning."""
+        gone = self.knowledge.forget(ids)
+        if gone:
+            self.tree.set_checker(self.knowledge.checker)
+            if self.rnd >= 0:
+                self.tree.reseed([self.seed, self.rnd])
+                self.left = self.budget if self.t_root is not None else 0
+        return gone
+
     def grow_chunk(self) -> int:
         """One tick's share of the round's budget (``chunk`` iterations, fewer at the end).
 

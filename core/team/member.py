@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from core.model.config import Scenario
-from core.model.geometry import Obstacle
+from core.model.geometry import Obstacle, same_obstacle
 from core.model.mission import robot_seed, token_holder
 from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
@@ -25,6 +25,7 @@ from core.team.clock import Lockstep, Realtime
 from core.team.convergecast import Convergecast, TellBids
 from core.team.planbook import PlanBook
 from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from core.team.receipt import Receipt, Refusal, Refused, unseen
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
@@ -32,6 +33,7 @@ from core.wire.events import EventKind
 from core.wire.messages import PlanId, PlanLimits
 
 MAX_HELD = 64  # relays held for a tick of mine still to come
+MAX_TOLD = 256  # refusals remembered as told (a re-sent one is counted, not told again)
 
 
 @dataclass
@@ -51,6 +53,8 @@ class RobotStats:
     iterations: int = 0
     bundle_timeouts: int = 0  # bids that went on without the rest of their round's bundle
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
+    refused: Counter[str] = field(default_factory=Counter)  # receipt checks failed, by why
+    obstacles_forgotten: int = 0  # learnt by relay, then not seen where my sensing covers
 
 
 class Member:
@@ -67,6 +71,14 @@ class Member:
         self.limits = PlanLimits.of(scen.shape)
         self.ctx = msg.Ctx(self.roster, self.limits)
         self.knowledge = Knowledge(scen)
+        self.receipt = Receipt(scen, len(self.roster),
+                               lead_max=scen.planner.round + clock.cfg.switch_lead)
+        self._checker = self.knowledge.checker  # O as of my last tick: plans are checked on it
+        self._by_relay: dict[int, Obstacle] = {}  # learnt by relay, not sensed by me since
+        self._disproved: dict[int, Obstacle] = {}  # forgotten: not learnt again by relay
+        self._told: set[tuple[str, Any]] = set()  # refusals already told (an event each)
+        self._epoch_seen, self._epoch_at = 0, 0.0  # my token epoch, and when it last rose
+        self._plan_at = 0.0  # mission time I adopted my plan
         seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
         self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
@@ -151,7 +163,12 @@ class Member:
                     self._tell(self.cast.send(a.bid.round, a.to, a.bid,
                                               self.net.neighbours, self._bundle_deadline()))
             elif isinstance(a, SendWinner):
-                self.net.relay(msg.WINNER, a.winner.to_body())
+                try:  # (what I say goes through the checks the others apply)
+                    body = msg.read(msg.Winner, a.winner.to_body(), self.ctx).to_body()
+                except WireError as err:
+                    self.event(EventKind.SEND_REFUSED, kind=msg.WINNER, why=str(err)[:120])
+                    continue
+                self.net.relay(msg.WINNER, body)
                 if a.winner.winner != self.me:
                     self.proto.arm_retry(self.t or 0.0)
                     self._await = (a.winner.winner, self.book.id,
@@ -234,7 +251,9 @@ class Member:
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
                t_switch: float, reason: str, base: PlanId | None) -> None:
+        self._since_epoch()  # (the time my epoch last rose, before τ's id may raise it)
         self.book.adopt(pid, plan, body, reason, t_switch, base)
+        self._plan_at = self.t or 0.0
         self.stats.plans_adopted += 1
         report = msg.PlanReport(pid, plan, float(t_switch), float(self.clock.now()), int(hops),
                                 plan.digest())
@@ -248,11 +267,18 @@ class Member:
             why = "earlier_estop" if math.isfinite(self.book.brake_by) else "plan_adopted"
             self._recheck = (why, {"plan": pid.to_wire()})
 
-    def sense(self, obs: tuple[Obstacle, ...] | None) -> None:
-        """The obstacles in range: a new one is learnt and relayed as ``O_new``; then τ is
-        checked if an obstacle was sensed, τ changed by relay since the last tick, or ``O``
-        did by relay one lead ago (by then the sensing robot's e-stop is everywhere)."""
+    def sense(self, obs: tuple[Obstacle, ...] | None, p: Any = None) -> None:
+        """The obstacles in range (``p``: my noisy position): a new one is learnt and relayed
+        as ``O_new``, one learnt by relay that my sensing covers and does not see is forgotten;
+        then τ is checked if an obstacle was sensed, τ changed by relay since the last tick,
+        or ``O`` did by relay one lead ago (by then the sensing robot's e-stop is everywhere).
+        The relayed plans until my next tick are checked against ``O`` as it is now."""
+        if obs is not None and p is not None:
+            self._forget_unseen(obs, p)
         fresh = [] if obs is None else self.rounds.learn(obs)
+        for o in obs or ():
+            self._by_relay.pop(o.id, None)  # (sensed myself: no longer only hearsay)
+        self._checker = self.knowledge.checker
         if fresh:
             self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh), self.k).to_body())
         for o in fresh:
@@ -266,6 +292,20 @@ class Member:
             recheck = ("obstacle_sensed", {"obstacles": [o.id for o in fresh]})
         if recheck is not None and self.plan is not None and self.t is not None:
             self.check_blocked(recheck[0], **recheck[1])
+
+    def _forget_unseen(self, obs: tuple[Obstacle, ...], p: Any) -> None:
+        """Forget the obstacles learnt by relay that this tick's full field must have shown."""
+        w = self.scen.world
+        gone = unseen(self._by_relay.values(), {o.id for o in obs}, p, w.sensing_range,
+                      self.scen.noise.max_error)
+        if not gone:
+            return
+        for o in gone:
+            del self._by_relay[o.id]
+            self._disproved[o.id] = o
+        self.rounds.forget([o.id for o in gone])
+        self.stats.obstacles_forgotten += len(gone)
+        self.event(EventKind.OBSTACLE_FORGOTTEN, obstacles=[o.id for o in gone])
 
     def sync(self, states: dict[int, msg.State], my_k: int) -> None:
         """Anti-entropy: re-relay τ to a neighbour that missed it (:meth:`PlanBook.resends`)."""
@@ -287,11 +327,15 @@ class Member:
             else:
                 self._apply(r, body)
         elif r.kind == msg.FAILURE:
-            self.failed.add(msg.read(msg.Failure, r.body, self.ctx).robot)
+            self._on_failure_claim(msg.read(msg.Failure, r.body, self.ctx), r.origin)
         elif r.kind == msg.BIDS:
             self._on_bids(r)
         elif r.kind == msg.WINNER:
             w = msg.read(msg.Winner, r.body, self.ctx)
+            bad = self._epoch_refusal(w.epoch, w.round)
+            if bad is not None:
+                self._refuse(msg.WINNER, bad, (w.epoch, w.round), via=r.origin)
+                return
             if (self.on_announced is not None and w.winner == self.me
                     and not self.proto.has_token):
                 self.on_announced()  # before committing: the token dies with me
@@ -315,10 +359,21 @@ class Member:
     def _apply(self, r: Any, body: msg.PlanMsg | msg.ObstaclesMsg) -> None:
         if isinstance(body, msg.PlanMsg):
             if self.book.newer(body.id):
+                bad = self._plan_refusal(body)
+                if bad is not None:
+                    self._refuse(msg.PLAN, bad, body.id, plan=body.id.to_wire(),
+                                 author=body.id.author, reason=body.reason)
+                    return
                 self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
                             reason=body.reason, base=body.base)
             return
-        fresh = self.rounds.learn(body.obs)
+        obs = [o for o in body.obs if not self._was_disproved(o)]
+        if len(obs) < len(body.obs):
+            self._refuse(msg.OBSTACLES, Refusal(Refused.DISPROVED, "sensed absent before"),
+                         None, via=r.origin)
+        fresh = self.rounds.learn(obs)
+        for o in fresh:
+            self._by_relay[o.id] = o
         if fresh:
             self.stats.obstacles_learnt += len(fresh)
             self.event(EventKind.OBSTACLE_LEARNT, obstacles=[o.id for o in fresh], via=r.origin)
@@ -326,17 +381,96 @@ class Member:
             due, ids = self._learnt or ((self.t or 0.0) + self.lead, [])
             self._learnt = (due, ids + [o.id for o in fresh])
 
+    # ------------------------------------------------------------------ receipt checks
+
+    def _since_epoch(self) -> float:
+        """Mission time since my token epoch (or my plan's) last rose."""
+        mine = max(self.proto.epoch, 0 if self.book.id is None else self.book.id.epoch)
+        if mine != self._epoch_seen:
+            self._epoch_seen, self._epoch_at = mine, self.t or 0.0
+        return (self.t or 0.0) - self._epoch_at
+
+    def _epoch_refusal(self, epoch: int, rnd: int | None = None) -> Refusal | None:
+        """A token epoch (and round) further ahead than the mission time explains."""
+        since = self._since_epoch()
+        if not self.receipt.epoch_ok(epoch, self._epoch_seen, since):
+            return Refusal(Refused.EPOCH, f"epoch {epoch} after {self._epoch_seen}")
+        if rnd is not None and not self.receipt.round_ok(rnd, self.t):
+            return Refusal(Refused.ROUND, f"round {rnd} at t={self.t}")
+        return None
+
+    def _plan_refusal(self, pm: msg.PlanMsg) -> Refusal | None:
+        """A newer plan of another robot: plausible id, C1 with τ, free of what I know."""
+        bad = self._epoch_refusal(pm.id.epoch)
+        if bad is None and not self.receipt.seq_ok(pm.id, self.book.id,
+                                                   (self.t or 0.0) - self._plan_at):
+            bad = Refusal(Refused.SEQ, f"plan {pm.id} after {self.book.id}")
+        if bad is None and pm.base is not None and pm.base > pm.id:
+            bad = Refusal(Refused.SEQ, f"plan {pm.id} on a newer base {pm.base}")
+        return bad or self.receipt.check_plan(pm, self.plan, self.book.id, self.t, self.lead,
+                                              self._checker)
+
+    def _refuse(self, kind: str, bad: Refusal, key: Any, **info: Any) -> None:
+        """Count a refusal; tell it once (an event) per message, and relay the obstacles that
+        block a refused plan so its author learns them."""
+        self.stats.refused[bad.why] += 1
+        self.stats.rejected[kind] += 1
+        if key is not None and (kind, key) in self._told:
+            return
+        if key is not None:
+            if len(self._told) >= MAX_TOLD:
+                self._told.clear()
+            self._told.add((kind, key))
+        kind_ev = EventKind.PLAN_REFUSED if kind == msg.PLAN else EventKind.RELAY_REFUSED
+        self.event(kind_ev, kind=kind, why=bad.why, detail=bad.detail[:120], **info,
+                   **({"blocking": [o.id for o in bad.blocking]} if bad.blocking else {}))
+        if bad.blocking:
+            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(bad.blocking, self.k).to_body())
+
+    def _was_disproved(self, o: Obstacle) -> bool:
+        d = self._disproved.get(o.id)
+        return d is not None and same_obstacle(d, o)
+
     def _on_bids(self, r: Any) -> None:
         """A bundle from the neighbour behind me: every bid in it is for the holder and for
         the robots on the way (they learn the newest winner from it); then it goes on."""
         bundle = msg.read(msg.BidBundle, r.body, self.ctx)
+        bids = {}
         for sender, bid in bundle.bids:
+            bad = self._bid_refusal(bid)
+            if bad is not None:
+                self._refuse(msg.BIDS, bad, (sender, bid.epoch, bid.round), robot=sender)
+                continue
+            bids[sender] = bid
             self.do(self.proto.on_bid(bid, sender))
-        if bundle.to == self.me:
+        if bundle.to == self.me or not bids:
             return
-        rounds = {bid.round for _, bid in bundle.bids}
-        self._tell(self.cast.on_bundle(bundle.to, dict(bundle.bids), rounds, r.via,
+        rounds = {bid.round for bid in bids.values()}
+        self._tell(self.cast.on_bundle(bundle.to, bids, rounds, r.via,
                                        self.net.neighbours, self._bundle_deadline()))
+
+    def _bid_refusal(self, bid: msg.Bid) -> Refusal | None:
+        """A bid (and the winner it names) as far as the mission has come, claiming no
+        arrival before the fastest one from τ at its round's start (when grown on my τ)."""
+        bad = self._epoch_refusal(bid.epoch, bid.round)
+        h = bid.holder
+        if bad is None and h is not None:
+            bad = self._epoch_refusal(h.epoch, h.round)
+        if bad is None and bid.base == self.book.id and self.plan is not None:
+            bound = self.receipt.cost_bound(self.plan, bid.round * self.scen.planner.round)
+            if not self.receipt.bid_ok(bid.cost, bound):
+                bad = Refusal(Refused.COST, f"cost {bid.cost:.3f} below {bound:.3f}")
+        return bad
+
+    def _on_failure_claim(self, f: msg.Failure, origin: int) -> None:
+        """Another robot says ``f.robot`` left: believed only if its token is gone for me too."""
+        if f.robot in self.failed:
+            return
+        if f.robot == self.me or self.net.token_up(f.robot):
+            self._refuse(msg.FAILURE, Refusal(Refused.NO_EVIDENCE, "its token is up"),
+                         (f.robot, origin), robot=f.robot, via=origin)
+            return
+        self.failed.add(f.robot)
 
     def _bundle_deadline(self) -> float:
         return self.clock.now() + self.clock.bundle_wait()

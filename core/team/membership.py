@@ -216,6 +216,10 @@ class Membership:
 
     # ------------------------------------------------------------------------------ internals
 
+    def probe(self, rid: int) -> set[str]:
+        """Incarnations of ``rid`` whose token answers now, not those I saw go."""
+        return self._probe(rid)
+
     def _probe(self, rid: int) -> set[str]:
         """Incarnations of ``rid`` whose token answers, not those I saw go (a router that has
         not heard of a death yet may still answer for it: docs/measured.md, "Failures")."""

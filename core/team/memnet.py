@@ -122,6 +122,9 @@ class MemNode:
         """Robots strictly between me and my current neighbours: the ring skips them."""
         return [r for r in self.roster if r != self.me and r not in self.net.alive]
 
+    def token_up(self, rid: int) -> bool:
+        return rid in self.net.alive
+
     def ready(self) -> bool:
         return True
 

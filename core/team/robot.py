@@ -211,7 +211,7 @@ class RobotCore:
         c.observe(tick.k, tick.late, self.last_tick_wall)
         after = not c.lockstep and team.plan is not None
         if not after:
-            team.sense(tick.obs)
+            team.sense(tick.obs, tick.p)
         if team.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.net.send_world(msg.CMD, msg.Cmd(tick.k, np.zeros(2), None).to_body())
             return
@@ -227,7 +227,7 @@ class RobotCore:
         self._republish_at = c.now() + REPUBLISH_PERIOD
         self._try_finish_tick()
         if after:  # realtime, once the tick is answered (an e-stop switches at t_k + dt at
-            team.sense(tick.obs)  # the earliest)
+            team.sense(tick.obs, tick.p)  # the earliest)
 
     def _try_finish_tick(self) -> None:
         """Answer the pending tick once both neighbours' states of it are in (or time is up)."""
@@ -326,8 +326,10 @@ class RobotCore:
             "plan": None if book.id is None else book.id.to_wire(),
             "plan_digest": None if book.plan is None else book.plan.digest(),
             "failed": sorted(team.failed),
-            "stats": {**{k: v for k, v in vars(self.stats).items() if k != "rejected"},
+            "stats": {**{k: v for k, v in vars(self.stats).items()
+                         if k not in ("rejected", "refused")},
                       "rejected": dict(self.stats.rejected),
+                      "refused": {str(k): v for k, v in self.stats.refused.items()},
                       "tree_backoffs": self.clock.backoffs,  # (realtime: late ticks)
                       "tree_refills": tree.stats.refills,
                       "tree_refills_reused": tree.stats.refills_reused},

@@ -48,6 +48,10 @@ class EventKind(StrEnum):
     COLLISION_UNAVOIDABLE = "collision_unavoidable"  # no stop from τ stays clear (its time)
     OBSTACLE_SENSED = "obstacle_sensed"  # a robot sensed an unknown obstacle
     OBSTACLE_LEARNT = "obstacle_learnt"  # a robot learnt obstacles by relay
+    OBSTACLE_FORGOTTEN = "obstacle_forgotten"  # learnt by relay, absent where a robot senses
+    PLAN_REFUSED = "plan_refused"  # a robot refused another's newer plan (why; what blocks it)
+    RELAY_REFUSED = "relay_refused"  # a robot refused a winner, bid, failure or O_new (why)
+    SEND_REFUSED = "send_refused"  # a message of a robot's own failed the others' checks
     # --- a robot: the ring and the token
     NB_TIMEOUT = "nb_timeout"  # lockstep: a neighbour's state of the tick did not come in time
     REWIRE = "rewire"  # a robot routed its ring links around a failed neighbour
