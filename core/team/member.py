@@ -166,7 +166,7 @@ class Member:
                 try:  # (what I say goes through the checks the others apply)
                     body = msg.read(msg.Winner, a.winner.to_body(), self.ctx).to_body()
                 except WireError as err:
-                    self.event(EventKind.SEND_REFUSED, kind=msg.WINNER, why=str(err)[:120])
+                    self.event(EventKind.SEND_REFUSED, message=msg.WINNER, why=str(err)[:120])
                     continue
                 self.net.relay(msg.WINNER, body)
                 if a.winner.winner != self.me:
@@ -422,7 +422,7 @@ class Member:
                 self._told.clear()
             self._told.add((kind, key))
         kind_ev = EventKind.PLAN_REFUSED if kind == msg.PLAN else EventKind.RELAY_REFUSED
-        self.event(kind_ev, kind=kind, why=bad.why, detail=bad.detail[:120], **info,
+        self.event(kind_ev, message=kind, why=bad.why, detail=bad.detail[:120], **info,
                    **({"blocking": [o.id for o in bad.blocking]} if bad.blocking else {}))
         if bad.blocking:
             self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(bad.blocking, self.k).to_body())

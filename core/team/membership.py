@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from core.team.ring import check_roster, neighbours, walk
+from core.wire.fields import seq_step_ok
 from core.wire.relay import NeighbourState
 
 VERIFY_AFTER_S = (0.05, 0.2)  # re-probe new neighbours this long after a rewire
@@ -91,6 +92,7 @@ class Membership:
         self._gone: dict[int, set[str]] = {}
         self._verify: list[float] = []  # times to re-probe the neighbours after a rewire
         self._next_maintenance = 0.0
+        self.implausible = 0  # states refused: their seq jumped further than any sender sends
 
     # ------------------------------------------------------------------------------ queries
 
@@ -155,8 +157,12 @@ class Membership:
         if st.robot not in self._links:
             return
         old = self.states.get(st.robot)
-        if old is not None and old.incarnation == st.incarnation and old.seq >= st.seq:
-            return  # out of order (a restarted robot's seqs start again at 0)
+        if old is not None and old.incarnation == st.incarnation:
+            if old.seq >= st.seq:
+                return  # out of order (a restarted robot's seqs start again at 0)
+            if not seq_step_ok(st.seq - old.seq, st.received - old.received):
+                self.implausible += 1  # (it would hide every real state after it)
+                return
         self.states[st.robot] = st
 
     def on_token(self, rid: int, inc: str, gone: bool, t: float) -> None:

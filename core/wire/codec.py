@@ -36,6 +36,7 @@ import numpy as np
 WIRE_VERSION = 1
 DEFAULT_MAX_BYTES = 64 * 1024
 EXT_F64 = 1
+MAX_COUNT = 2**53  # every count on the wire (ids, epochs, seqs, ticks): exact in a float64
 MAX_KIND_LEN = 64
 MAX_DEPTH = 16
 MAX_NDIM = 8
@@ -313,7 +314,7 @@ def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> byte
     """Pack one envelope. Raises ValueError/TypeError on input that ``decode`` would drop."""
     str_field(kind, max_len=MAX_KIND_LEN, name="kind")
     int_field(sender, name="sender")
-    int_field(seq, lo=0, name="seq")
+    int_field(seq, lo=0, hi=MAX_COUNT, name="seq")
     if not isinstance(body, Mapping):
         raise TypeError("body must be a mapping")
     body = dict(body)
@@ -336,7 +337,7 @@ def _header(v: Any, k: Any, s: Any, n: Any) -> tuple[str, int, int]:
     if not is_int(v) or v != WIRE_VERSION:
         raise WireError(DropReason.BAD_VERSION, repr(v))
     return (str_field(k, max_len=MAX_KIND_LEN, name="kind"), int_field(s, name="sender"),
-            int_field(n, lo=0, name="seq"))
+            int_field(n, lo=0, hi=MAX_COUNT, name="seq"))
 
 
 def open_envelope(payload: Any, *,

@@ -25,9 +25,9 @@ from core.model.config import ShapeConfig
 from core.model.geometry import Obstacle, circle, polygon
 from core.model.trajectory import MAX_SEGMENTS, Plan, PlanError, validate
 from core.wire import codec
-from core.wire.codec import DropReason, WireError
+from core.wire.codec import MAX_COUNT, DropReason, WireError
 
-MAX_COUNT = 2**53  # ids, epochs, seqs, tick counters: exact in a float64
+MAX_SEND_RATE = 100_000  # messages/s a process can send at most (each is an encode and a put)
 MAX_ID = 2**31  # robot and obstacle ids
 MAX_ROBOTS = 1024  # per roster or bundle
 MAX_OBSTACLES = 256  # per message
@@ -41,6 +41,12 @@ Finite = Annotated[float, Meta(ge=-_BIG, le=_BIG)]  # (NaN fails both bounds)
 Positive = Annotated[float, Meta(gt=0.0, le=_BIG)]
 Name = Annotated[str, Meta(min_length=1, max_length=64)]
 Digest = Annotated[str, Meta(max_length=64)]  # a plan's content hash (checked against the plan)
+
+
+def seq_step_ok(step: int, elapsed: float) -> bool:
+    """Whether a sender's message seq may have risen by ``step`` in ``elapsed`` s of my clock
+    (one per message it sent, at most :data:`MAX_SEND_RATE` a second, and a second's slack)."""
+    return step <= MAX_SEND_RATE * (max(0.0, elapsed) + 1.0)
 
 
 def bad(detail: str) -> WireError:

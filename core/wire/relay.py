@@ -103,7 +103,7 @@ def parse_relay(rid: int, msg: Message, roster: Sequence[int]) -> RelayMessage:
     b = msg.body
     origin = wire.int_field(wire.require(b, "o"), name="origin")
     inc = wire.str_field(wire.require(b, "i"), max_len=MAX_INCARNATION_LEN, name="incarnation")
-    seq = wire.int_field(wire.require(b, "q"), lo=0, name="relay seq")
+    seq = wire.int_field(wire.require(b, "q"), lo=0, hi=wire.MAX_COUNT, name="relay seq")
     hops = wire.int_field(wire.require(b, "h"), lo=0, hi=len(roster), name="hops")
     kind = wire.str_field(wire.require(b, "k"), max_len=wire.MAX_KIND_LEN, name="kind")
     body = wire.require(b, "b")
