@@ -116,7 +116,7 @@ def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() 
 @pytest.mark.parametrize(("pid", "why"), [
     (PlanId(MAX_COUNT, MAX_COUNT, 3), Refused.EPOCH),  # every later commit would overflow
     (PlanId(0, MAX_COUNT, 3), Refused.SEQ),
-    (PlanId(10**6, 0, 3), Refused.EPOCH)])
+    (PlanId(61, 0, 3), Refused.EPOCH)])  # 5 robots, 1 s in: 2N per regeneration, N + 1 of them
 def test_plan_ids_may_only_advance_by_plausible_steps(pid: PlanId, why: Refused) -> None:
     m, _, events = _member(_tau())
     _send(m, msg.PLAN, _plan_msg(_tau(), pid))

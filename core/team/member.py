@@ -77,8 +77,6 @@ class Member:
         self._by_relay: dict[int, Obstacle] = {}  # learnt by relay, not sensed by me since
         self._disproved: dict[int, Obstacle] = {}  # forgotten: not learnt again by relay
         self._told: set[tuple[str, Any]] = set()  # refusals already told (an event each)
-        self._epoch_seen, self._epoch_at = 0, 0.0  # my token epoch, and when it last rose
-        self._plan_at = 0.0  # mission time I adopted my plan
         seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
         self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
@@ -251,9 +249,8 @@ class Member:
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
                t_switch: float, reason: str, base: PlanId | None) -> None:
-        self._since_epoch()  # (the time my epoch last rose, before τ's id may raise it)
         self.book.adopt(pid, plan, body, reason, t_switch, base)
-        self._plan_at = self.t or 0.0
+        self.receipt.plan_at = self.t or 0.0
         self.stats.plans_adopted += 1
         report = msg.PlanReport(pid, plan, float(t_switch), float(self.clock.now()), int(hops),
                                 plan.digest())
@@ -383,32 +380,16 @@ class Member:
 
     # ------------------------------------------------------------------ receipt checks
 
-    def _since_epoch(self) -> float:
-        """Mission time since my token epoch (or my plan's) last rose."""
-        mine = max(self.proto.epoch, 0 if self.book.id is None else self.book.id.epoch)
-        if mine != self._epoch_seen:
-            self._epoch_seen, self._epoch_at = mine, self.t or 0.0
-        return (self.t or 0.0) - self._epoch_at
-
     def _epoch_refusal(self, epoch: int, rnd: int | None = None) -> Refusal | None:
-        """A token epoch (and round) further ahead than the mission time explains."""
-        since = self._since_epoch()
-        if not self.receipt.epoch_ok(epoch, self._epoch_seen, since):
-            return Refusal(Refused.EPOCH, f"epoch {epoch} after {self._epoch_seen}")
-        if rnd is not None and not self.receipt.round_ok(rnd, self.t):
-            return Refusal(Refused.ROUND, f"round {rnd} at t={self.t}")
-        return None
+        mine = max(self.proto.epoch, 0 if self.book.id is None else self.book.id.epoch)
+        return self.receipt.counters(epoch, rnd, mine, self.t)
 
     def _plan_refusal(self, pm: msg.PlanMsg) -> Refusal | None:
         """A newer plan of another robot: plausible id, C1 with τ, free of what I know."""
-        bad = self._epoch_refusal(pm.id.epoch)
-        if bad is None and not self.receipt.seq_ok(pm.id, self.book.id,
-                                                   (self.t or 0.0) - self._plan_at):
-            bad = Refusal(Refused.SEQ, f"plan {pm.id} after {self.book.id}")
-        if bad is None and pm.base is not None and pm.base > pm.id:
-            bad = Refusal(Refused.SEQ, f"plan {pm.id} on a newer base {pm.base}")
-        return bad or self.receipt.check_plan(pm, self.plan, self.book.id, self.t, self.lead,
-                                              self._checker)
+        return (self._epoch_refusal(pm.id.epoch)
+                or self.receipt.plan_id(pm.id, pm.base, self.book.id, self.t)
+                or self.receipt.check_plan(pm, self.plan, self.book.id, self.t, self.lead,
+                                           self._checker))
 
     def _refuse(self, kind: str, bad: Refusal, key: Any, **info: Any) -> None:
         """Count a refusal; tell it once (an event) per message, and relay the obstacles that

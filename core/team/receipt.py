@@ -78,6 +78,8 @@ class Receipt:
         self.a_max = np.asarray(sc.a_max, float)
         self.start = np.asarray(sc.start, float)
         self.goal = np.asarray(sc.goal, float)
+        self._epoch, self._epoch_at = 0, 0.0  # my epoch as last checked, since when
+        self.plan_at = 0.0  # mission time I adopted my plan (the robot sets it)
 
     # ------------------------------------------------------------------ counters
 
@@ -88,13 +90,38 @@ class Receipt:
         return 4 * self.n * (1 + ticks)
 
     def epoch_ok(self, epoch: int, mine: int, since: float) -> bool:
-        """A token epoch: a regeneration adds at most ``2N`` (``next_epoch``), one per step."""
-        return epoch <= min(MAX_COUNT // 2, mine + 2 * self.n * self.steps(since))
+        """A token epoch: a regeneration adds less than ``2N`` (``next_epoch``); at most ``N``
+        of them in a chain at once (each for a holder lost with a robot), and one a round
+        since my own epoch last rose."""
+        regenerations = self.n + math.ceil(max(0.0, since) / self.round_s)
+        return epoch <= min(MAX_COUNT // 2, mine + 2 * self.n * regenerations)
 
     def seq_ok(self, pid: PlanId, mine: PlanId | None, since: float) -> bool:
         """A plan id's seq: at most the steps since my own plan, above mine in my epoch."""
         base = mine.seq if mine is not None and mine.epoch == pid.epoch else 0
         return pid.seq <= min(MAX_COUNT // 2, base + self.steps(since))
+
+    def counters(self, epoch: int, rnd: int | None, mine: int,
+                 t: float | None) -> Refusal | None:
+        """An epoch (and round) said at mission time ``t``, my epoch being ``mine``."""
+        now = 0.0 if t is None else t
+        if mine != self._epoch:
+            self._epoch, self._epoch_at = mine, now
+        if not self.epoch_ok(epoch, mine, now - self._epoch_at):
+            return Refusal(Refused.EPOCH, f"epoch {epoch} after {mine}")
+        if rnd is not None and not self.round_ok(rnd, t):
+            return Refusal(Refused.ROUND, f"round {rnd} at t={now:.3f}")
+        return None
+
+    def plan_id(self, pid: PlanId, base: PlanId | None, mine: PlanId | None,
+                t: float | None) -> Refusal | None:
+        """A plan id after mine: its seq within the steps since I adopted mine, above its
+        base."""
+        if not self.seq_ok(pid, mine, (0.0 if t is None else t) - self.plan_at):
+            return Refusal(Refused.SEQ, f"plan {pid} after {mine}")
+        if base is not None and base > pid:
+            return Refusal(Refused.SEQ, f"plan {pid} on a newer base {base}")
+        return None
 
     def round_ok(self, rnd: int, t: float | None) -> bool:
         """A round the mission time ``t`` (None: before the mission) has reached, or the next."""
