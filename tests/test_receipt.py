@@ -161,9 +161,12 @@ def test_a_failure_claim_needs_the_token_gone() -> None:
     _send(m, msg.FAILURE, msg.Failure(1, "delete").to_body(), origin=4)  # me
     assert m.failed == set() and _refusals(events) == [
         (EventKind.RELAY_REFUSED, Refused.NO_EVIDENCE)] * 2
-    net.kill(3)
-    _send(m, msg.FAILURE, msg.Failure(3, "delete").to_body(), origin=4)
+    net.kill(3)  # its token goes: the refused claim is believed at my next tick
+    m.sense(None)
     assert m.failed == {3}
+    net.kill(0)
+    _send(m, msg.FAILURE, msg.Failure(0, "delete").to_body(), origin=4)
+    assert m.failed == {0, 3}
 
 
 def test_an_obstacle_learnt_by_relay_is_forgotten_where_my_sensing_sees_nothing() -> None:

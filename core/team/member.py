@@ -77,6 +77,7 @@ class Member:
         self._by_relay: dict[int, Obstacle] = {}  # learnt by relay, not sensed by me since
         self._disproved: dict[int, Obstacle] = {}  # forgotten: not learnt again by relay
         self._told: set[tuple[str, Any]] = set()  # refusals already told (an event each)
+        self._told_obs: dict[int, float] = {}  # obstacles relayed for refused plans: when
         seed_tree = planner_seed if self.holder == self.me else robot_seed(seed, self.me)
         self.rounds = RoundPlanner(scen, seed_tree, self.knowledge)
         self.proto = TokenState(self.me, self.roster, self.holder, retry=2 * scen.planner.round)
@@ -272,6 +273,7 @@ class Member:
         The relayed plans until my next tick are checked against ``O`` as it is now."""
         if obs is not None and p is not None:
             self._forget_unseen(obs, p)
+        self.failed.update(self.receipt.recheck_claims(self.t, self.failed, self.net.token_up))
         fresh = [] if obs is None else self.rounds.learn(obs)
         for o in obs or ():
             self._by_relay.pop(o.id, None)  # (sensed myself: no longer only hearsay)
@@ -381,8 +383,11 @@ class Member:
     # ------------------------------------------------------------------ receipt checks
 
     def _epoch_refusal(self, epoch: int, rnd: int | None = None) -> Refusal | None:
-        mine = max(self.proto.epoch, 0 if self.book.id is None else self.book.id.epoch)
-        return self.receipt.counters(epoch, rnd, mine, self.t)
+        return self.receipt.counters(epoch, rnd, self._epoch(), self.t)
+
+    def _epoch(self) -> int:
+        """My token epoch (or my plan's, if newer)."""
+        return max(self.proto.epoch, 0 if self.book.id is None else self.book.id.epoch)
 
     def _plan_refusal(self, pm: msg.PlanMsg) -> Refusal | None:
         """A newer plan of another robot: plausible id, C1 with τ, free of what I know."""
@@ -405,8 +410,12 @@ class Member:
         kind_ev = EventKind.PLAN_REFUSED if kind == msg.PLAN else EventKind.RELAY_REFUSED
         self.event(kind_ev, message=kind, why=bad.why, detail=bad.detail[:120], **info,
                    **({"blocking": [o.id for o in bad.blocking]} if bad.blocking else {}))
-        if bad.blocking:
-            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(bad.blocking, self.k).to_body())
+        t = self.t or 0.0
+        tell = [o for o in bad.blocking
+                if t >= self._told_obs.get(o.id, -math.inf) + self.scen.planner.round]
+        if tell:  # (at most once a round each: forged plans cannot make me flood the ring)
+            self._told_obs.update((o.id, t) for o in tell)
+            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(tell), self.k).to_body())
 
     def _was_disproved(self, o: Obstacle) -> bool:
         d = self._disproved.get(o.id)
@@ -418,7 +427,7 @@ class Member:
         bundle = msg.read(msg.BidBundle, r.body, self.ctx)
         bids = {}
         for sender, bid in bundle.bids:
-            bad = self._bid_refusal(bid)
+            bad = self.receipt.bid(bid, self.plan, self.book.id, self._epoch(), self.t)
             if bad is not None:
                 self._refuse(msg.BIDS, bad, (sender, bid.epoch, bid.round), robot=sender)
                 continue
@@ -430,28 +439,16 @@ class Member:
         self._tell(self.cast.on_bundle(bundle.to, bids, rounds, r.via,
                                        self.net.neighbours, self._bundle_deadline()))
 
-    def _bid_refusal(self, bid: msg.Bid) -> Refusal | None:
-        """A bid (and the winner it names) as far as the mission has come, claiming no
-        arrival before the fastest one from τ at its round's start (when grown on my τ)."""
-        bad = self._epoch_refusal(bid.epoch, bid.round)
-        h = bid.holder
-        if bad is None and h is not None:
-            bad = self._epoch_refusal(h.epoch, h.round)
-        if bad is None and bid.base == self.book.id and self.plan is not None:
-            bound = self.receipt.cost_bound(self.plan, bid.round * self.scen.planner.round)
-            if not self.receipt.bid_ok(bid.cost, bound):
-                bad = Refusal(Refused.COST, f"cost {bid.cost:.3f} below {bound:.3f}")
-        return bad
-
     def _on_failure_claim(self, f: msg.Failure, origin: int) -> None:
-        """Another robot says ``f.robot`` left: believed only if its token is gone for me too."""
+        """Another robot says ``f.robot`` left: believed only if its token is gone for me too
+        (:meth:`Receipt.claim`)."""
         if f.robot in self.failed:
             return
-        if f.robot == self.me or self.net.token_up(f.robot):
-            self._refuse(msg.FAILURE, Refusal(Refused.NO_EVIDENCE, "its token is up"),
-                         (f.robot, origin), robot=f.robot, via=origin)
+        if self.receipt.claim(f.robot, self.me, self.t, self.net.token_up):
+            self.failed.add(f.robot)
             return
-        self.failed.add(f.robot)
+        self._refuse(msg.FAILURE, Refusal(Refused.NO_EVIDENCE, "its token is up"),
+                     (f.robot, origin), robot=f.robot, via=origin)
 
     def _bundle_deadline(self) -> float:
         return self.clock.now() + self.clock.bundle_wait()

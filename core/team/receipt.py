@@ -21,7 +21,7 @@ authenticated one. So the receiver checks it against what it knows itself (docs/
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum, unique
 
@@ -32,7 +32,7 @@ from core.model.config import Scenario
 from core.model.geometry import Obstacle
 from core.model.trajectory import Plan, emergency_stop
 from core.wire.fields import MAX_COUNT, PlanId
-from core.wire.team_msgs import PlanMsg
+from core.wire.team_msgs import Bid, PlanMsg
 
 ESTOP_SAMPLES = 8  # times after an e-stop's switch at which it must be maximum braking
 
@@ -80,6 +80,7 @@ class Receipt:
         self.goal = np.asarray(sc.goal, float)
         self._epoch, self._epoch_at = 0, 0.0  # my epoch as last checked, since when
         self.plan_at = 0.0  # mission time I adopted my plan (the robot sets it)
+        self._claims: dict[int, float] = {}  # failure claims refused: re-checked until then
 
     # ------------------------------------------------------------------ counters
 
@@ -214,6 +215,46 @@ class Receipt:
 
     def bid_ok(self, cost: float | None, bound: float) -> bool:
         return cost is None or cost >= bound - 1e-6 * (1.0 + abs(bound))
+
+    def bid(self, bid: Bid, mine: Plan | None, my_id: PlanId | None, epoch: int,
+            t: float | None) -> Refusal | None:
+        """A bid (and the winner it names) as far as the mission has come, claiming no
+        arrival before the fastest one from my ``τ`` at its round's start (if grown on it)."""
+        bad = self.counters(bid.epoch, bid.round, epoch, t)
+        h = bid.holder
+        if bad is None and h is not None:
+            bad = self.counters(h.epoch, h.round, epoch, t)
+        if bad is None and bid.base == my_id and mine is not None:
+            bound = self.cost_bound(mine, bid.round * self.round_s)
+            if not self.bid_ok(bid.cost, bound):
+                bad = Refusal(Refused.COST, f"cost {bid.cost:.3f} below {bound:.3f}")
+        return bad
+
+    # ------------------------------------------------------------------ failure claims
+
+    def claim(self, rid: int, me: int, t: float | None,
+              token_up: Callable[[int], bool]) -> bool:
+        """Whether to believe a claim that robot ``rid`` failed: only if its token is gone
+        (``token_up``: a liveliness query). One refused is re-checked at my ticks for a round
+        (a router may not have heard of a death yet); claims meanwhile cost no query."""
+        if rid == me:
+            return False
+        if rid not in self._claims and not token_up(rid):
+            return True
+        self._claims.setdefault(rid, (0.0 if t is None else t) + self.round_s)
+        return False
+
+    def recheck_claims(self, t: float | None, failed: set[int],
+                       token_up: Callable[[int], bool]) -> list[int]:
+        """The refused claims whose token is gone by now: believed."""
+        now, out = 0.0 if t is None else t, []
+        for rid, until in list(self._claims.items()):
+            if rid in failed or not token_up(rid):
+                out.append(rid)
+                del self._claims[rid]
+            elif now > until:
+                del self._claims[rid]
+        return out
 
 
 def blocking(checker: CollisionChecker, plan: Plan, t_hit: float) -> tuple[Obstacle, ...]:
