@@ -17,6 +17,7 @@ from core.team.membership import Membership
 from core.team.memnet import MemNet
 from core.team.protocol import SendWinner
 from core.team.receipt import Refused
+from core.team.robot import RobotCore
 from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
@@ -211,3 +212,10 @@ def test_a_state_whose_seq_jumps_beyond_any_send_rate_is_refused() -> None:
     assert mb.states[1].seq == 6 and mb.implausible == 1
     mb.on_state(st(6 + MAX_SEND_RATE, 0.3))  # a busy second: fine
     assert mb.states[1].seq == 6 + MAX_SEND_RATE
+
+
+def test_a_tick_whose_count_does_not_match_its_time_is_dropped() -> None:
+    core = RobotCore(SMALL, MemNet(list(range(5))).nodes[1], seed=SMALL.seed, planner_seed=0)
+    forged = msg.Tick(2**40, 1.0, np.array([18.0, 20.0]), None)  # would hide every real tick
+    core._guarded(core._on_tick, forged)
+    assert core._last_k == -1 and core.net.drops.as_dict() == {"bad_body": 1}

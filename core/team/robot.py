@@ -200,6 +200,8 @@ class RobotCore:
     def _on_tick(self, tick: msg.Tick) -> None:
         if tick.k <= self._last_k:
             return
+        if abs(tick.t - tick.k * self.scen.world.dt) > self.scen.world.dt / 2:
+            raise WireError(DropReason.BAD_BODY, f"tick {tick.k} at t={tick.t}: not k·dt")
         if self._tick is not None:
             self.stats.skipped_ticks += 1
         self._due_round()  # (realtime: my state of the last tick, if its window did not open)
