@@ -219,3 +219,20 @@ def test_a_tick_whose_count_does_not_match_its_time_is_dropped() -> None:
     forged = msg.Tick(2**40, 1.0, np.array([18.0, 20.0]), None)  # would hide every real tick
     core._guarded(core._on_tick, forged)
     assert core._last_k == -1 and core.net.drops.as_dict() == {"bad_body": 1}
+
+
+def test_a_plan_grown_on_an_older_plan_or_improving_nothing_is_refused() -> None:
+    m, _, events = _member(_tau())
+    m.book.base = PlanId(0, 2, 0)  # (my τ grew on 0.2@0)
+    _send(m, msg.PLAN, _plan_msg(_tau(), base=PlanId(0, 1, 4)))
+    assert _refusals(events) == [(EventKind.PLAN_REFUSED, Refused.STALE_BASE)]
+    _send(m, msg.PLAN, _plan_msg(_tau(), PlanId(0, 5, 3), base=PlanId(0, 2, 0)))  # a sibling
+    assert m.book.id == PlanId(0, 5, 3)
+    m, _, events = _member(_tau())
+    _send(m, msg.PLAN, _plan_msg(_tau(), base=PlanId(0, 3, 4)))  # on one I missed
+    assert m.book.id == THEIRS and _refusals(events) == []
+    acc = np.array([0.0, 0.5, 0.25, 0.0])  # to the goal, at rest at t = 29 s
+    goal = Plan.from_controls(0.0, START, np.zeros(4), [4.0, 21.0, 4.0], [acc, 0 * acc, -acc])
+    m, _, events = _member(goal)
+    _send(m, msg.PLAN, _plan_msg(goal))  # "improve" my plan by nothing
+    assert m.book.id == MINE and _refusals(events) == [(EventKind.PLAN_REFUSED, Refused.COST)]

@@ -394,7 +394,7 @@ class Member:
         return (self._epoch_refusal(pm.id.epoch)
                 or self.receipt.plan_id(pm.id, pm.base, self.book.id, self.t)
                 or self.receipt.check_plan(pm, self.plan, self.book.id, self.t, self.lead,
-                                           self._checker))
+                                           self._checker, self.book.base))
 
     def _refuse(self, kind: str, bad: Refusal, key: Any, **info: Any) -> None:
         """Count a refusal; tell it once (an event) per message, and relay the obstacles that

@@ -30,6 +30,7 @@ import numpy as np
 from core.model.collision import CollisionChecker
 from core.model.config import Scenario
 from core.model.geometry import Obstacle
+from core.model.mission import plan_cost
 from core.model.trajectory import Plan, emergency_stop
 from core.wire.fields import MAX_COUNT, PlanId
 from core.wire.team_msgs import Bid, PlanMsg
@@ -48,7 +49,8 @@ class Refused(StrEnum):
     EPOCH = "epoch"  # a token epoch further ahead than the mission time explains
     SEQ = "seq"  # a plan seq further ahead than the mission time explains
     ROUND = "round"  # a round the mission has not reached
-    COST = "cost"  # a bid's cost below the fastest arrival the shape's limits allow
+    COST = "cost"  # a bid below the fastest arrival, or an "improvement" that does not improve
+    STALE_BASE = "stale_base"  # a plan grown on a plan older than mine (and not my base)
     NO_EVIDENCE = "no_evidence"  # a failure claim for a robot whose token is still up
     DISPROVED = "disproved"  # an obstacle my own sensing found absent
 
@@ -78,6 +80,7 @@ class Receipt:
         self.a_max = np.asarray(sc.a_max, float)
         self.start = np.asarray(sc.start, float)
         self.goal = np.asarray(sc.goal, float)
+        self.shape = sc
         self._epoch, self._epoch_at = 0, 0.0  # my epoch as last checked, since when
         self.plan_at = 0.0  # mission time I adopted my plan (the robot sets it)
         self._claims: dict[int, float] = {}  # failure claims refused: re-checked until then
@@ -141,11 +144,21 @@ class Receipt:
         return dq, dv
 
     def check_plan(self, pm: PlanMsg, mine: Plan | None, my_id: PlanId | None,
-                   t: float | None, lead: float, checker: CollisionChecker) -> Refusal | None:
-        """A relayed plan, against my ``τ`` (``mine``, id ``my_id``), at mission time ``t``
-        (None: before the mission), with my ``lead`` and my knowledge's ``checker``."""
+                   t: float | None, lead: float, checker: CollisionChecker,
+                   my_base: PlanId | None = None) -> Refusal | None:
+        """A relayed plan, against my ``τ`` (``mine``, id ``my_id``, grown on ``my_base``), at
+        mission time ``t`` (None: before the mission), with my ``lead`` and my knowledge's
+        ``checker``. It must grow on my plan, on my plan's base (a sibling) or on a plan newer
+        than mine (one I missed); an improvement on my plan must lower its cost."""
         plan, ts = pm.plan, pm.t_switch
         now = 0.0 if t is None else t
+        if (my_id is not None and pm.base is not None and pm.base < my_id
+                and pm.base != my_base):
+            return Refusal(Refused.STALE_BASE, f"grown on {pm.base}, older than my {my_id}")
+        if pm.reason == "improve" and pm.base == my_id and mine is not None:
+            old = plan_cost(mine, self.shape)
+            if math.isfinite(old) and not plan_cost(plan, self.shape) < old:
+                return Refusal(Refused.COST, f"cost {plan.cost():.3f} does not improve {old:.3f}")
         if pm.reason == "estop":
             bad = self._not_estop(pm, now)
             if bad is not None:
