@@ -93,8 +93,17 @@ def test_a_plan_into_a_known_obstacle_is_refused_and_the_obstacle_told() -> None
     (ev,) = [f for k, f in events if k == EventKind.PLAN_REFUSED]
     wall = next(o for o in SMALL.world.obstacles if o.kind == "circle")
     assert ev["why"] == Refused.BLOCKED and ev["blocking"] == [wall.id]
-    told = [r for r in net.nodes[3].poll().relays if r.kind == msg.OBSTACLES]
-    assert [o["id"] for o in told[0].body["obs"]] == [wall.id]  # the author learns it
+    assert net.nodes[3].poll().relays == []  # (the team knows it from the start)
+    m, net, events = _member(_tau())
+    post = circle(50, 36.0, 20.0, 0.5)  # sensed by me, just past where τ stops
+    m.sense((post,), np.array([20.0, 20.0]))
+    assert [r.kind for r in net.nodes[3].poll().relays] == [msg.OBSTACLES]  # (O_new)
+    _send(m, msg.PLAN, _plan_msg(_fast()))
+    (ev,) = [f for k, f in events if k == EventKind.PLAN_REFUSED]
+    assert ev["why"] == Refused.BLOCKED and ev["blocking"] == [post.id]
+    (told,) = net.nodes[3].poll().relays
+    assert told.kind == msg.OBSTACLES and told.body["obs"] == [post.to_wire()]  # the author
+    # learns it
 
 
 def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() -> None:
@@ -236,3 +245,11 @@ def test_a_plan_grown_on_an_older_plan_or_improving_nothing_is_refused() -> None
     m, _, events = _member(goal)
     _send(m, msg.PLAN, _plan_msg(goal))  # "improve" my plan by nothing
     assert m.book.id == MINE and _refusals(events) == [(EventKind.PLAN_REFUSED, Refused.COST)]
+
+
+def test_an_obstacle_relay_that_moves_a_known_obstacle_is_refused() -> None:
+    wall = SMALL.world.obstacles[0]
+    m, _, events = _member(_tau())
+    _send(m, msg.OBSTACLES, msg.ObstaclesMsg((circle(wall.id, 68.0, 45.0, 9.0),), 20).to_body())
+    assert _refusals(events) == [(EventKind.RELAY_REFUSED, Refused.KNOWN)]
+    assert m.knowledge.obstacles == SMALL.world.obstacles  # still where it is

@@ -75,6 +75,7 @@ class Member:
                                lead_max=scen.planner.round + clock.cfg.switch_lead)
         self._checker = self.knowledge.checker  # O as of my last tick: plans are checked on it
         self._by_relay: dict[int, Obstacle] = {}  # learnt by relay, not sensed by me since
+        self._known = {o.id: o for o in scen.world.obstacles}  # the team knows from the start
         self._disproved: dict[int, Obstacle] = {}  # forgotten: not learnt again by relay
         self._told: set[tuple[str, Any]] = set()  # refusals already told (an event each)
         self._told_obs: dict[int, float] = {}  # obstacles relayed for refused plans: when
@@ -366,8 +367,14 @@ class Member:
                 self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
                             reason=body.reason, base=body.base)
             return
-        obs = [o for o in body.obs if not self._was_disproved(o)]
-        if len(obs) < len(body.obs):
+        obs = [o for o in body.obs
+               if o.id not in self._known or same_obstacle(self._known[o.id], o)]
+        if len(obs) < len(body.obs):  # (the world's obstacles do not move: nobody senses that)
+            self._refuse(msg.OBSTACLES, Refusal(Refused.KNOWN, "changes a known obstacle"),
+                         None, via=r.origin)
+        n = len(obs)
+        obs = [o for o in obs if not self._was_disproved(o)]
+        if len(obs) < n:
             self._refuse(msg.OBSTACLES, Refusal(Refused.DISPROVED, "sensed absent before"),
                          None, via=r.origin)
         fresh = self.rounds.learn(obs)
@@ -411,8 +418,8 @@ class Member:
         self.event(kind_ev, message=kind, why=bad.why, detail=bad.detail[:120], **info,
                    **({"blocking": [o.id for o in bad.blocking]} if bad.blocking else {}))
         t = self.t or 0.0
-        tell = [o for o in bad.blocking
-                if t >= self._told_obs.get(o.id, -math.inf) + self.scen.planner.round]
+        tell = [o for o in bad.blocking if o.id not in self._known  # (everyone knows those)
+                and t >= self._told_obs.get(o.id, -math.inf) + self.scen.planner.round]
         if tell:  # (at most once a round each: forged plans cannot make me flood the ring)
             self._told_obs.update((o.id, t) for o in tell)
             self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(tell), self.k).to_body())

@@ -53,6 +53,7 @@ class Refused(StrEnum):
     STALE_BASE = "stale_base"  # a plan grown on a plan older than mine (and not my base)
     NO_EVIDENCE = "no_evidence"  # a failure claim for a robot whose token is still up
     DISPROVED = "disproved"  # an obstacle my own sensing found absent
+    KNOWN = "known"  # an O_new that changes an obstacle the team knows from the start
 
 
 @dataclass(frozen=True)
