@@ -45,10 +45,11 @@ def bench(path: str, n: int) -> None:
         print(f"{path}: no first plan")
         return
     ctx = msg.Ctx(list(range(scen.team.robots)), msg.PlanLimits.of(scen.shape))
-    mine, theirs = PlanId(0, 0, 1), PlanId(0, 1, 2)
+    mine, missed, theirs = PlanId(0, 0, 1), PlanId(0, 1, 3), PlanId(0, 2, 2)
     t, ts = 1.0, 1.0 + 2 * scen.world.dt
     rec = Receipt(scen, scen.team.robots, lead_max=scen.planner.round)
-    body = msg.PlanMsg(theirs, plan.digest(), mine, ts, plan.cost(), "improve", plan, 20)
+    # (grown on a plan I missed: the same trajectory passes as an improvement of it)
+    body = msg.PlanMsg(theirs, plan.digest(), missed, ts, plan.cost(), "improve", plan, 20)
     wire = body.to_body()
     stop = emergency_stop(plan, ts, scen.shape.a_max)
     estop = msg.PlanMsg(theirs, stop.digest(), mine, ts, stop.cost(), "estop", stop, 20)
