@@ -1,14 +1,16 @@
 """Cost against planning budget (by hand): the committed plan's cost over the lower bound, after
-30 s of mission and at arrival, for 40, 400 and 4000 RRT iterations per round, one tree
+30 s of mission and at arrival, for 40, 400 and 4000 RRT iterations per round and the paper's
+budget (``cpu``: each robot's ``planner.round`` s of its own CPU time per round), one tree
 (``--planner single``) and the team (every robot's tree and the token protocol), in process.
 
-    python bench/bench_budget.py [--config configs/paper.toml] [--budgets 40,400,4000]
-                                 [--modes single,team] [--seeds 1]
+    python bench/bench_budget.py [--config configs/paper.toml] [--budgets 40,400,4000,cpu]
+                                 [--modes single,team] [--seeds 1] [--first-seed S]
 
-Mission time is the lockstep clock: each round grows exactly its iteration budget, whatever
-it costs, so a larger budget dilates wall time, not the mission. The CPU seconds a round took
-are printed beside (the paper gives each robot 1 s of its own CPU per round: the budget whose
-CPU per round is ~1 s is the paper's). Progress goes to stderr.
+Mission time is the lockstep clock: a round grows exactly its budget, whatever it costs, so a
+larger budget dilates wall time, not the mission. The CPU seconds a round took (all robots of
+a team together) are printed beside. Per row: the median over the seeds of cost/LB at 30 s and
+at arrival (inf: not arrived), and the share of rounds whose committed plan improved. Each
+mission's own line goes to stderr as it ends.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import statistics
 import sys
 import time
 
@@ -27,15 +30,25 @@ from ringfence.sim import Simulation
 AT = 30.0  # s of mission after which the committed plan is read
 
 
-def run(scen, mode: str, budget: int, seed: int) -> tuple[float, float, float, int]:
-    """(cost at AT, cost at arrival, CPU s per round, rounds) of one mission."""
-    scen = dataclasses.replace(scen, planner=dataclasses.replace(
-        scen.planner, iterations_per_round=budget))
+@dataclasses.dataclass(frozen=True)
+class Mission:
+    at: float  # cost(τ) at AT
+    end: float  # cost(τ) at arrival (inf: none)
+    cpu_round: float  # CPU s per round, the whole team
+    improvements: int
+    rounds: int
+
+
+def run(scen, mode: str, budget: str, seed: int) -> Mission:
+    """One mission of ``mode`` (single|team) with ``budget`` (iterations per round, or cpu)."""
+    p = scen.planner
+    p = (dataclasses.replace(p, budget="cpu") if budget == "cpu"
+         else dataclasses.replace(p, budget="iterations", iterations_per_round=int(budget)))
+    scen = dataclasses.replace(scen, planner=p)
     sim = Simulation(scen, seed, noise=False, record=False, team=(mode == "team"),
-                     iterations=budget)
+                     iterations=p.iterations_per_round)
     t0 = time.process_time()
-    if not sim.plan_first():
-        return math.inf, math.inf, 0.0, 0
+    sim.plan_first()
     c0 = time.process_time()
     at = math.inf
     while sim.t < scen.time_limit and not sim.at_goal():
@@ -44,29 +57,42 @@ def run(scen, mode: str, budget: int, seed: int) -> tuple[float, float, float, i
             at = plan_cost(sim.plan, scen.shape)
     rounds = max(1, int(sim.t / scen.planner.round))
     end = plan_cost(sim.plan, scen.shape) if sim.at_goal() else math.inf
-    print(f"{mode:6s} {budget:5d}: first plan {c0 - t0:.1f} s CPU, mission "
-          f"{time.process_time() - c0:.1f} s CPU", file=sys.stderr, flush=True)
-    return at, end, (time.process_time() - c0) / rounds, rounds
+    if math.isinf(at):  # arrived before AT: the plan it flew
+        at = end
+    cpu = time.process_time() - c0
+    s = sim.summary(sim.at_goal())
+    print(f"{mode:6s} {budget:>5s} seed {seed}: first plan {c0 - t0:.1f} s CPU, mission "
+          f"{cpu:.1f} s CPU, cost {at:.1f} @{AT:.0f}s, {end:.1f} at arrival, "
+          f"{s['improvements']} improvements", file=sys.stderr, flush=True)
+    return Mission(at, end, cpu / rounds, s["improvements"], rounds)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--config", default="configs/paper.toml")
-    ap.add_argument("--budgets", default="40,400,4000")
+    ap.add_argument("--budgets", default="40,400,4000,cpu")
     ap.add_argument("--modes", default="single,team")
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--first-seed", type=int, default=None, help="default: the scenario's")
     args = ap.parse_args()
     scen = load(args.config)
     lb = lower_bound(scen)
-    print(f"{scen.name}: lower bound {lb:.1f} s; committed cost / LB after {AT:.0f} s and at "
-          "arrival, CPU s per round (all robots of a team together)")
-    print(f"{'mode':6s} {'iters':>5s} {'seed':>4s} {'@30s':>6s} {'end':>6s} {'CPU/round':>9s}")
+    first = scen.seed if args.first_seed is None else args.first_seed
+    seeds = list(range(first, first + args.seeds))
+    print(f"{scen.name}: lower bound {lb:.1f} s; median over seeds {seeds} of the committed "
+          f"cost / LB after {AT:.0f} s and at arrival; CPU s per round (a team's robots "
+          "together); improvements committed per mission")
+    print(f"| mode | budget per round | @{AT:.0f} s | arrival | CPU s/round | improvements |")
+    print("|---|---|---|---|---|---|")
     for mode in args.modes.split(","):
-        for budget in (int(b) for b in args.budgets.split(",")):
-            for seed in range(args.seeds):
-                at, end, cpu, _ = run(scen, mode, budget, scen.seed + seed)
-                print(f"{mode:6s} {budget:5d} {seed:4d} {at / lb:6.2f} {end / lb:6.2f} "
-                      f"{cpu:9.3f}", flush=True)
+        for budget in args.budgets.split(","):
+            ms = [run(scen, mode, budget, s) for s in seeds]
+            label = (f"{scen.planner.round:g} s CPU per robot" if budget == "cpu"
+                     else f"{budget} iterations")
+            print(f"| {mode} | {label} | {statistics.median(m.at for m in ms) / lb:.2f} | "
+                  f"{statistics.median(m.end for m in ms) / lb:.2f} | "
+                  f"{statistics.median(m.cpu_round for m in ms):.3f} | "
+                  f"{statistics.median(m.improvements for m in ms):g} |", flush=True)
 
 
 if __name__ == "__main__":

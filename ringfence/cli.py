@@ -25,6 +25,7 @@ def _sim(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from core.wire.events import EventKind
     from ringfence.output import write_metrics, write_summary
 
     with compile_notice():
@@ -39,29 +40,33 @@ def _sim(args: argparse.Namespace) -> int:
                   console=console, transient=False, disable=o.quiet) as prog:
         budget = scen.planner.first_plan_budget
         task = prog.add_task("planning", total=budget, info="first plan")
-        ok = sim.plan_first(lambda k: prog.update(task, completed=k))
-        if not ok:
-            prog.update(task, info="no plan found")
-        else:
-            prog.update(task, completed=budget,
-                        info=f"cost {sim.plan.cost():.1f} s after "
-                             f"{sim.first_plan_iterations} iterations")
-            mtask = prog.add_task("mission", total=sim.plan.tf, info="")
-            nc = scen.shape.shape.n_c
+        sim.plan_first(lambda k: prog.update(task, completed=k))
+        searching = sim.first_plan_iterations == 0  # holding x_0, the team searches on
+        prog.update(task, completed=budget, info=(
+            f"none in {budget} iterations: searching until t={scen.time_limit:.0f} s"
+            if searching else f"cost {sim.plan.cost():.1f} s after "
+                              f"{sim.first_plan_iterations} iterations"))
+        mtask = prog.add_task("mission", total=max(sim.plan.tf, 1e-9), info="")
+        nc = scen.shape.shape.n_c
 
-            def tick(t, s):
-                if int(round(t / scen.world.dt)) % 20:
-                    return
-                q = s.plan.state(t)[0]
-                dist = float(np.hypot(*(q - scen.shape.goal)[nc:nc + 2]))
-                prog.update(mtask, completed=min(t, s.plan.tf), total=s.plan.tf,
-                            info=f"t={t:6.1f}s  to goal {dist:6.1f} m  cost {s.plan.tf:6.1f}s"
-                                 f"  robots {len(s.alive)}  min clearance "
-                                 f"{s.referee.min_clearance:5.2f} m")
+        def tick(t, s):
+            if int(round(t / scen.world.dt)) % 20:
+                return
+            if s.plan.tf <= 0.0:  # (the hold plan: no plan yet)
+                latest = {e.get("robot_from"): e for e in s.events
+                          if e["kind"] == EventKind.PLANNING}  # each tree's newest
+                prog.update(mtask, info=f"t={t:6.1f}s  searching: iterations "
+                            f"{sum(e['iterations'] for e in latest.values())}, nodes "
+                            f"{sum(e['nodes'] for e in latest.values())} (every tree)")
+                return
+            q = s.plan.state(t)[0]
+            dist = float(np.hypot(*(q - scen.shape.goal)[nc:nc + 2]))
+            prog.update(mtask, completed=min(t, s.plan.tf), total=s.plan.tf,
+                        info=f"t={t:6.1f}s  to goal {dist:6.1f} m  cost {s.plan.tf:6.1f}s"
+                             f"  robots {len(s.alive)}  min clearance "
+                             f"{s.referee.min_clearance:5.2f} m")
 
-            summary = sim.run(tick, settle=o.settle)
-    if not ok:
-        summary = sim.summary(False)
+        summary = sim.run(tick, settle=o.settle)
     if o.summary_json:
         write_summary(o.summary_json, summary)
     if o.metrics:
@@ -70,7 +75,8 @@ def _sim(args: argparse.Namespace) -> int:
         from ringfence.simdir import write_sim_dir
 
         write_sim_dir(o.run_dir, sim, summary)
-    status = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
+    status = ("reached the goal" if summary["reached_goal"] else
+              "no plan within the time limit" if summary["no_plan"] else "did NOT reach the goal")
     console.print(f"[bold]{scen.name}[/]: {status} at t={summary['mission_time']:.1f} s, "
                   f"plan cost {summary['plan_cost'] or float('nan'):.1f} s "
                   f"(lower bound {summary['lower_bound']:.1f} s), min clearance "

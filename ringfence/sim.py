@@ -159,7 +159,7 @@ class Simulation:
         evs = self.events
         commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
         first = next((e for e in commits if e.get("reason") == "first"), {})
-        plan = self.plan
+        plan = self.plan if first else None  # (no plan: the team held x_0 until the end)
         return {
             "scenario": self.scen.name,
             "mode": "sim",
@@ -171,6 +171,7 @@ class Simulation:
             "collision_ticks": int(self.referee.collision_ticks),
             "winding": self.referee.last.winding if self.referee.last else None,
             "winding_ticks": int(self.referee.winding_ticks),
+            "no_plan": not first,  # no plan to the goal within the time limit
             "plan_cost": None if plan is None else plan.cost(),
             "lower_bound": lower_bound(self.scen),
             "first_plan_wall": first.get("wall"),
@@ -188,10 +189,13 @@ class Simulation:
 
     @property
     def first_plan_wall(self) -> float:
-        return next((e.get("wall", np.nan) for e in self.events
-                     if e["kind"] == EventKind.PLAN_COMMITTED), np.nan)
+        return next((e.get("wall", np.nan) for e in self._firsts()), np.nan)
 
     @property
     def first_plan_iterations(self) -> int:
-        return next((e.get("iterations", 0) for e in self.events
-                     if e["kind"] == EventKind.PLAN_COMMITTED), 0)
+        return next((e.get("iterations", 0) for e in self._firsts()), 0)
+
+    def _firsts(self) -> list[dict]:
+        """The commit of the first plan (not of ``hold``, while searching), if any."""
+        return [e for e in self.events if e["kind"] == EventKind.PLAN_COMMITTED
+                and e.get("reason") == "first"]

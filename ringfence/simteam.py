@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -26,7 +27,7 @@ from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
 from core.planner.planning import first_plan
 from core.planner.rounds import RoundPlanner
-from core.team.clock import RobotConfig, VirtualTime
+from core.team.clock import CPU_CLOCK, RobotConfig, VirtualTime
 from core.team.controller import control, gains_of
 from core.team.memnet import MemNet
 from core.team.robot import RobotCore
@@ -61,7 +62,6 @@ class RobotTeam:
         self.intake = Intake(scen, self.roster, holder)
         self.clock = Lockstep(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
         self.k = -1
-        self.no_plan = False  # the holder found no first plan
         self._reasons: dict[tuple[int, ...], str | None] = {}  # plan id -> why committed
 
     @property
@@ -85,7 +85,7 @@ class RobotTeam:
                 core.team.service = lambda done, s=serve: (s(done), progress(done))
             self.net.to_robot(core.me, msg.START, msg.Start(core.team.holder,
                                                              tuple(self.roster)).to_body(), 0)
-        self._run(lambda: self._first_plan_everywhere() or self.no_plan)
+        self._run(self._first_plan_everywhere)  # (the holder commits τ, or hold: searching)
         return self._first_plan_everywhere()
 
     def _first_plan_everywhere(self) -> bool:
@@ -179,7 +179,6 @@ class RobotTeam:
                 continue
             for n in notes:
                 kind = n.ev["kind"]
-                self.no_plan = self.no_plan or kind == EventKind.NO_PLAN
                 if kind == EventKind.PLAN_COMMITTED:
                     self._reasons[tuple(n.ev["plan"])] = n.ev.get("reason")
                 self.record(n.ev)
@@ -204,6 +203,7 @@ class SingleTree:
         self.rounds = RoundPlanner(self.scen, planner_seed, Knowledge(self.scen))
         self.planner = self.rounds.tree
         self.plan = plan
+        self.reason = "first"  # of the plan followed ("hold": no plan yet, searching)
         self.plan_id = PlanId(0, 0, holder)
         self.lead = 2 * scen.world.dt  # as a lockstep run
         self.gains = gains_of(scen)
@@ -212,14 +212,16 @@ class SingleTree:
         self._w: dict[int, np.ndarray] = {}
 
     def start(self, progress: Callable[[int], None] | None) -> bool:
+        """The first plan, or (budget out) ``hold`` at x_0 and keep searching round by round."""
         plan, iters, wall = first_plan(self.planner, self.scen, 0.0, progress)
+        reason = "first"
         if plan is None:
             self.record({"t": 0.0, "kind": EventKind.NO_PLAN, "iterations": iters})
-            return False
-        self.plan = plan
-        self.entries.append(PlanEntry([0, 0, self.holder], 0.0, plan, "first"))
+            plan, reason = Plan.rest(0.0, self.scen.shape.start), "hold"
+        self.plan, self.reason = plan, reason
+        self.entries.append(PlanEntry([0, 0, self.holder], 0.0, plan, reason))
         self.record({"t": 0.0, "kind": EventKind.PLAN_COMMITTED, "cost": plan.cost(),
-                     "author": self.holder, "reason": "first", "iterations": iters,
+                     "author": self.holder, "reason": reason, "iterations": iters,
                      "wall": wall})
         return True
 
@@ -242,19 +244,29 @@ class SingleTree:
         rp = self.rounds
         assert self.plan is not None
         if rp.rnd >= 0:
-            rp.grow_rest()
+            if self.scen.planner.budget != "cpu":
+                rp.grow_rest()
             cand = rp.finish(self.plan, t, self.lead)
             if cand is not None:
-                old = self.plan.tf
+                old = math.inf if self.reason == "hold" else self.plan.tf
+                self.reason = "first" if self.reason == "hold" else "improve"
                 self.plan = cand.plan
                 self.plan_id = PlanId(0, self.plan_id.seq + 1, self.holder)
                 self.entries.append(PlanEntry(self.plan_id.to_wire(), cand.t_switch,
-                                              cand.plan, "improve"))
+                                              cand.plan, self.reason))
                 self.record({"t": t, "kind": EventKind.PLAN_COMMITTED, "author": self.holder,
-                             "reason": "improve", "round": rnd, "cost": self.plan.tf,
-                             "improvement": old - self.plan.tf, "t_switch": cand.t_switch})
+                             "reason": self.reason, "round": rnd, "cost": self.plan.tf,
+                             "improvement": None if math.isinf(old) else old - self.plan.tf,
+                             "t_switch": cand.t_switch})
         rp.start(self.plan, self.plan_id, t, rnd, self.lead)
-        rp.grow_rest()
+        if self.scen.planner.budget == "cpu":  # the round's CPU, all at once
+            rp.grow_for(CPU_CLOCK() + self.scen.planner.round, clock=CPU_CLOCK)
+        else:
+            rp.grow_rest()
+        if self.reason == "hold":
+            tree = rp.tree
+            self.record({"t": t, "kind": EventKind.PLANNING, "iterations": tree.stats.iterations,
+                         "nodes": tree.tree.size, "elapsed": t})
 
     def commands(self, ring: list[int]) -> np.ndarray:
         return np.array([self._w[r] for r in ring]).reshape(-1, 2)

@@ -16,8 +16,8 @@ Schema (extend it, do not rename)::
     [shape]   kind, area (fixed-area kinds), fourier + vary (star), start, goal, q_min, q_max,
               v_max, a_max (per dimension of q), margin, goal_tolerance
     [team]    robots, v_max, omega, k_rho, k_phi, robot_radius
-    [planner] step (Δt), round, goal_bias, iterations_per_round, first_plan_budget, max_nodes,
-              velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
+    [planner] step (Δt), round, goal_bias, iterations_per_round, budget, first_plan_budget,
+              max_nodes, velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
               bidirectional, connect_bias (docs/planner.md)
     [noise]   mean_error, max_error
     [mission] time_limit
@@ -32,7 +32,7 @@ import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import msgspec
 import numpy as np
@@ -76,6 +76,9 @@ class PlannerConfig:
     round: Positive
     goal_bias: Annotated[float, Meta(ge=0, le=1)] = 0.05
     iterations_per_round: Count = 300
+    # a round's growth: ``iterations_per_round`` (deterministic) or ``round`` s of each robot's
+    # own CPU time (the paper's budget; lockstep mission time dilates, not deterministic)
+    budget: Literal["iterations", "cpu"] = "iterations"
     first_plan_budget: Count = 20000
     max_nodes: Count = 20000
     # the tree's heuristics (docs/planner.md: each default and its rule)

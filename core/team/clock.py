@@ -27,6 +27,7 @@ from core.planner.rounds import RoundPlanner
 from core.team.pacing import CPU_SHARE, GROW_FRACTION, TickPhase, Yield, grow_share, usable_cores
 
 BID_WAIT_ROUNDS = 0.25  # realtime: the holder waits this many rounds for the bids
+CPU_CLOCK = time.thread_time  # a CPU budget is real CPU time, even on a virtual clock
 BUNDLE_WAIT = 0.5  # of that wait (lockstep: of --nb-wait): a robot's wait for the bids behind it
 
 
@@ -126,7 +127,12 @@ class Clock:
 
 
 class Lockstep(Clock):
-    """The world waits for every answer: wait for neighbours and bids, grow by quota."""
+    """The world waits for every answer: wait for neighbours and bids, grow by quota.
+
+    The quota is one tick's share of the round's budget (``[planner] budget``): of its
+    ``iterations_per_round`` (deterministic: the tree does not depend on timing), or of
+    ``round`` s of this robot's own CPU time (the paper's budget: the thread's CPU clock,
+    :data:`CPU_CLOCK`, whatever time source the robot's waits use; mission time dilates)."""
 
     lockstep = True
     relays_first = True  # (as it always was, so the outcome does not depend on batching)
@@ -134,6 +140,9 @@ class Lockstep(Clock):
     def __init__(self, scen: Scenario, cfg: RobotConfig, source: TimeSource) -> None:
         super().__init__(scen, cfg, source)
         self.quota = 0  # chunks to grow before the next tick
+        p = scen.planner
+        self.cpu_share = (p.round / max(1, round(p.round / self.dt))
+                          if p.budget == "cpu" else None)  # CPU s per tick
 
     def nb_wait(self) -> float:
         return self.cfg.nb_wait
@@ -156,11 +165,14 @@ class Lockstep(Clock):
 
     def grow(self, rounds: RoundPlanner) -> int:
         self.quota = 0
+        if self.cpu_share is not None:
+            return rounds.grow_for(CPU_CLOCK() + self.cpu_share, clock=CPU_CLOCK)
         return rounds.grow_chunk()
 
     def round_end_growth(self, rounds: RoundPlanner) -> int:
-        """What is left of the round's budget, grown before the round ends."""
-        return rounds.grow_rest()
+        """What is left of the round's iterations, grown before the round ends (a CPU budget
+        was spent tick by tick)."""
+        return 0 if self.cpu_share is not None else rounds.grow_rest()
 
 
 class Realtime(Clock):

@@ -99,23 +99,42 @@ class Member:
     # ------------------------------------------------------------------ first plan, rounds
 
     def maybe_first_plan(self) -> None:
-        """The token holder plans τ from x_0 and relays it (motion starts once all hold it)."""
+        """The token holder plans τ from x_0 and relays it (motion starts once all hold it).
+
+        If ``first_plan_budget`` runs out first (event ``no_plan``), it commits ``hold``: rest
+        at x_0. The mission clock then runs (the robots circulate the start shape) while every
+        robot's tree keeps searching from x_0, round after round, as after an e-stop (a
+        persistent tree; the holder's is the tree it grew so far): the bids rank what they
+        found, the winner commits the first τ (reason ``first``); only the time limit ends
+        the search (docs/planner.md, "Keep searching")."""
         if not (self.started and self.proto.has_token and self.plan is None):
             return
-        last = [0.0]
+        t0 = self.clock.now()
+        last = [t0]
 
         def progress(done: int) -> None:
             self.service(done)  # keep the transport serviced
-            if self.clock.now() - last[0] > 1.0:
-                last[0] = self.clock.now()
-                self.event(EventKind.PLANNING, iterations=done)
+            now = self.clock.now()
+            if now - last[0] > 1.0:
+                last[0] = now
+                self.event(EventKind.PLANNING, iterations=done,
+                           nodes=self.rounds.tree.tree.size, elapsed=now - t0)
 
         plan, iters, wall = first_plan(self.rounds.tree, self.scen, 0.0, progress)
         self.stats.iterations += iters
         if plan is None:
             self.event(EventKind.NO_PLAN, iterations=iters, wall=wall)
+            self.commit(Plan.rest(0.0, self.scen.shape.start), "hold", t_switch=0.0,
+                        iterations=iters, wall=wall)
             return
         self.commit(plan, "first", t_switch=plan.t0, iterations=iters, wall=wall)
+
+    def _searching(self, t: float) -> None:
+        """While the team holds the start: my tree's progress, once a round."""
+        if self.book.reason == "hold":
+            tree = self.rounds.tree
+            self.event(EventKind.PLANNING, iterations=tree.stats.iterations,
+                       nodes=tree.tree.size, elapsed=t)
 
     def round(self, t: float) -> None:
         """Algorithm 2 at a round boundary: end the round (bid), then re-root the tree."""
@@ -132,6 +151,7 @@ class Member:
         self.stats.rounds += 1
         if cand is not None:
             self.stats.bids += 1
+        self._searching(t)
         self.book.offer(rnd, cand)
         self.rounds.start(self.plan, self.book.id, t, rnd, self.lead)
         now = self.clock.now()
@@ -188,7 +208,8 @@ class Member:
             if why != "none":
                 self.event(EventKind.CANDIDATE_DROPPED, round=rnd, why=why)
             return
-        self.commit(cand.plan, "improve", t_switch=cand.t_switch, round=rnd)
+        reason = "first" if self.book.reason == "hold" else "improve"
+        self.commit(cand.plan, reason, t_switch=cand.t_switch, round=rnd)
 
     def check_blocked(self, why: str, **info: Any) -> None:
         """The e-stop rule (Section III-C; docs/protocol.md): if τ now hits a known obstacle,

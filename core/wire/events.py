@@ -38,8 +38,8 @@ class EventKind(StrEnum):
     # --- the in-process sim
     ROBOT_FAILED = "robot_failed"  # the sim removed a robot (a scenario fault)
     # --- a robot: planning and plans
-    PLANNING = "planning"  # first-plan search progress (iterations so far)
-    NO_PLAN = "no_plan"  # the first-plan budget ran out without a plan
+    PLANNING = "planning"  # a search for the first plan: iterations, nodes, elapsed s
+    NO_PLAN = "no_plan"  # the first-plan budget ran out: the team holds x_0, searching on
     PLAN_COMMITTED = "plan_committed"  # a robot committed a plan (first, improvement, e-stop)
     PLAN_INVALID = "plan_invalid"  # a plan failed the robot's own checks and was not committed
     PLAN_LATE = "plan_late"  # a plan arrived after its switch time

@@ -30,7 +30,7 @@ from core.wire.fields import (
     set_plan,
 )
 
-PlanReason = Literal["first", "improve", "estop"]
+PlanReason = Literal["first", "improve", "estop", "hold"]  # hold: rest at x_0, searching
 FailureCause = Literal["delete", "missing", "vanished"]
 PLAN_REASONS: tuple[str, ...] = get_args(PlanReason)
 FAILURE_CAUSES: tuple[str, ...] = get_args(FailureCause)
