@@ -292,6 +292,8 @@ class Launcher:
         o = self.opts
         limit = o.time_limit or self.scen.time_limit
         wall_limit = o.wall_limit or 120.0 + 3.0 * limit
+        if self.scen.planner.budget == "cpu" and o.clock == "lockstep":  # mission time dilates:
+            wall_limit += limit * self.scen.team.robots  # a CPU s per mission s per robot
         deadline = time.monotonic() + wall_limit
         title = f"ringfence run {self.scen.name} ({o.clock}, {self.scen.team.robots} robots)"
         with RunView(title, headless=o.headless, quiet=o.quiet) as view:

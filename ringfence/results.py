@@ -53,7 +53,8 @@ def copy_metrics(run_dir: Path, to: str | None) -> None:
 
 def result_line(s: dict[str, Any], run_id: str, run_dir: Path) -> str:
     """The run's last line on the terminal (rich markup)."""
-    status = "reached the goal" if s["reached_goal"] else "did NOT reach the goal"
+    status = ("reached the goal" if s["reached_goal"] else "no plan within the time limit"
+              if s.get("no_plan") else "did NOT reach the goal")
     mt, cost, mc = s.get("mission_time"), s.get("plan_cost"), s.get("min_clearance")
     return (f"[bold]{s['scenario']}[/] ({s.get('clock')}, run {run_id}): {status}"
             f" at t={mt if mt is None else round(mt, 2)} s ({s.get('end_reason')}), plan cost "

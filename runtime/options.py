@@ -54,7 +54,8 @@ class RunOptions(Struct, forbid_unknown_fields=True):
                           ] | None = None
     wall_limit: Annotated[float, Meta(
         gt=0, le=FINITE, description="wall-clock limit (s); default 120 + 3 x the mission time "
-                                  "limit")] | None = None
+                                  "limit (+ robots x it in lockstep with [planner] budget = "
+                                  "cpu)")] | None = None
     settle: Annotated[float, Meta(ge=0, le=FINITE, description="keep running after the goal (s)")
                       ] = 0.0
     zenoh_config: Annotated[str, Meta(description="JSON5 Zenoh config for every process")
@@ -203,7 +204,8 @@ class _WorldOwn(Struct, kw_only=True):
     startup_timeout: Annotated[float, Meta(
         gt=0, le=FINITE, description="wall s to wait for every robot's hello")] = 60.0
     plan_timeout: Annotated[float, Meta(
-        gt=0, le=FINITE, description="wall s to wait for the first plan")] = 600.0
+        gt=0, le=FINITE, description="wall s to wait for the first plan (or the hold of a "
+        "team still searching), from the holder's last planning progress")] = 600.0
 
 
 #: The run options each process takes, as they are (the rest is the launcher's own).

@@ -53,7 +53,7 @@ class ServerOptions:
     time_limit: float | None = None  # mission time limit (default: the scenario's)
     tick_deadline: float = 1.0  # lockstep: longest wait (wall s) for a tick's answers
     startup_timeout: float = 60.0  # wall s to wait for every robot's hello
-    plan_timeout: float = 600.0  # wall s to wait for the first plan
+    plan_timeout: float = 600.0  # wall s to wait for the first plan, from the last progress
     pids_file: Path | None = None  # {"robots": {"<id>": pid}} written by the launcher
     progress_period: float = 0.1  # wall s between progress lines
     parent_pid: int | None = None
@@ -141,7 +141,7 @@ class World:
             return "no_robots"
         self._event(EventKind.TEAM_READY, robots=self.ring())
         deadline = time.monotonic() + opts.plan_timeout
-        next_start = 0.0
+        next_start, searched = 0.0, 0
         while True:
             live = self.ring()
             rec = self.ledger.newest
@@ -151,10 +151,11 @@ class World:
                 return "terminated"
             if not live:
                 return "no_robots"
+            progress = sum(e["kind"] == EventKind.PLANNING for e in self.ledger.events)
+            if progress > searched:  # the holder is still searching: not a silent team
+                searched, deadline = progress, time.monotonic() + opts.plan_timeout
             if time.monotonic() > deadline:
                 return "no_first_plan"
-            if any(e["kind"] == EventKind.NO_PLAN for e in self.ledger.events):
-                return "no_plan"
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
                 for r in members.unstarted():

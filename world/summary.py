@@ -61,7 +61,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
     evs = ledger.events
     commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
     first = next((e for e in commits if e.get("reason") == "first"), {})
-    plan = ledger.plan
+    plan = ledger.plan if first else None  # (no plan: the team held x_0 until the end)
     wall = facts.mission_wall
     return {
         "scenario": scen.name,
@@ -77,6 +77,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "collision_ticks": int(referee.collision_ticks),
         "winding": referee.last.winding if referee.last else None,
         "winding_ticks": int(referee.winding_ticks),
+        "no_plan": not first,  # no plan to the goal within the time limit
         "plan_cost": None if plan is None else plan.cost(),
         "first_plan_wall": first.get("wall"),
         "first_plan_iterations": first.get("iterations"),
