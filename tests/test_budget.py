@@ -8,13 +8,14 @@ import json
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 from runs import Runner
 
-from core.model.config import ConfigError, Scenario, load
+from core.model.config import ConfigError, Scenario, load, parse
 from core.model.trajectory import Plan
 from core.planner.rounds import RoundPlanner
 from core.team.clock import Lockstep, RobotConfig, VirtualTime
@@ -24,6 +25,7 @@ from ringfence.sim import Simulation
 SMALL_TOML = Path("configs/small.toml").read_text()
 # a wall across the whole world between the start (x = 18) and the goal (x = 68)
 WALL = "\n[[world.obstacles]]\npolygon = [[50.0, 0.0], [52.0, 0.0], [52.0, 80.0], [50.0, 80.0]]\n"
+_WALLED = parse(tomllib.loads(SMALL_TOML + WALL), "walled.toml")
 
 
 def _planner(scen: Scenario, **kw: object) -> Scenario:
@@ -120,3 +122,17 @@ def test_a_bad_budget_names_the_field(tmp_path: Path) -> None:
     cfg.write_text(SMALL_TOML.replace("first_plan_budget = 3000", 'budget = "seconds"'))
     with pytest.raises(ConfigError, match="planner.budget"):
         load(str(cfg))
+
+
+def test_a_full_search_tree_restarts_so_the_search_goes_on() -> None:
+    """The persistent tree (after ``hold`` or an e-stop) stops growing at ``max_nodes``; the
+    next round starts it afresh at the same root, so a long search never stalls."""
+    scen = _planner(_WALLED, max_nodes=60, iterations_per_round=400)
+    rp = RoundPlanner(scen, 4)
+    hold = Plan.rest(0.0, scen.shape.start)
+    rp.start(hold, "hold", 0.0, 0, 0.1)
+    rp.grow_rest()
+    assert rp.tree.size >= 60 and rp.grow(10) == 0  # full: nothing more this round
+    rp.start(hold, "hold", 1.0, 1, 0.1)
+    assert rp.tree.size < 60 and rp.left == 400
+    assert rp.grow(10) == 10

@@ -115,6 +115,8 @@ class RoundPlanner:
             self.left = self.budget if self.t_root is not None else 0
         else:
             q_end, _ = plan.end_state()
+            if self.tree.size >= self.scen.planner.max_nodes:  # full: it grows no more, so
+                self.tree.clear()  # the search restarts (a fresh tree, this round's seed)
             fresh = self.tree.reset(plan.tf, q_end, np.zeros_like(q_end))
             if fresh or not self.persistent:
                 self.tree.reseed([self.seed, rnd])
