@@ -115,6 +115,8 @@ class RoundPlanner:
             self.left = self.budget if self.t_root is not None else 0
         else:
             q_end, _ = plan.end_state()
+            if self.tree.size >= self.scen.planner.max_nodes:  # full: it grows no more, so
+                self.tree.clear()  # the search restarts (a fresh tree, this round's seed)
             fresh = self.tree.reset(plan.tf, q_end, np.zeros_like(q_end))
             if fresh or not self.persistent:
                 self.tree.reseed([self.seed, rnd])
@@ -134,6 +136,16 @@ class RoundPlanner:
                 self.tree.reseed([self.seed, self.rnd])
                 self.left = self.budget if self.t_root is not None else 0
         return fresh
+
+    def forget(self, ids: Iterable[int]) -> list[int]:
+        """Drop obstacles ``ids`` from ``O`` (found absent); the round restarts as on learning."""
+        gone = self.knowledge.forget(ids)
+        if gone:
+            self.tree.set_checker(self.knowledge.checker)
+            if self.rnd >= 0:
+                self.tree.reseed([self.seed, self.rnd])
+                self.left = self.budget if self.t_root is not None else 0
+        return gone
 
     def grow_chunk(self) -> int:
         """One tick's share of the round's budget (``chunk`` iterations, fewer at the end).

@@ -40,8 +40,8 @@ class EventKind(StrEnum):
     # --- the in-process sim
     ROBOT_FAILED = "robot_failed"  # the sim removed a robot (a scenario fault)
     # --- a robot: planning and plans
-    PLANNING = "planning"  # first-plan search progress (iterations so far)
-    NO_PLAN = "no_plan"  # the first-plan budget ran out without a plan
+    PLANNING = "planning"  # a search for the first plan: iterations, nodes, elapsed s
+    NO_PLAN = "no_plan"  # the first-plan budget ran out: the team holds x_0, searching on
     PLAN_COMMITTED = "plan_committed"  # a robot committed a plan (first, improvement, e-stop)
     PLAN_INVALID = "plan_invalid"  # a plan failed the robot's own checks and was not committed
     PLAN_LATE = "plan_late"  # a plan arrived after its switch time
@@ -50,6 +50,10 @@ class EventKind(StrEnum):
     COLLISION_UNAVOIDABLE = "collision_unavoidable"  # no stop from τ stays clear (its time)
     OBSTACLE_SENSED = "obstacle_sensed"  # a robot sensed an unknown obstacle
     OBSTACLE_LEARNT = "obstacle_learnt"  # a robot learnt obstacles by relay
+    OBSTACLE_FORGOTTEN = "obstacle_forgotten"  # learnt by relay, absent where a robot senses
+    PLAN_REFUSED = "plan_refused"  # a robot refused another's newer plan (why; what blocks it)
+    RELAY_REFUSED = "relay_refused"  # a robot refused a winner, bid, failure or O_new (why)
+    SEND_REFUSED = "send_refused"  # a message of a robot's own failed the others' checks
     # --- a robot: the ring and the token
     NB_TIMEOUT = "nb_timeout"  # lockstep: a neighbour's state of the tick did not come in time
     REWIRE = "rewire"  # a robot routed its ring links around a failed neighbour
