@@ -5,9 +5,10 @@ The attacks are declared once as data (:class:`hostile.Attack`: name, side, tick
 sends, what the receivers count). An outsider cannot get through the transport
 (``tests/test_tls.py``): one outsider attack is kept as the control; the rest come from a
 session holding robot 1's credentials (its own keys only, its own relay signing key). Two
-lockstep runs, module scoped: ``configs/small.toml``, attacked by the attacks whose defences
-are on main (each at its own tick, the team's plan settled by then), and the pending run
-(below) of those whose defence is not. Each attack's test checks its own effect is absent; the
+lockstep runs, module scoped: ``configs/small.toml``, attacked by every attack whose defence
+is on main (each at its own tick, the team's plan settled by then), and ``configs/estop.toml``
+with the token holder SIGKILLed (the token's epoch at the top of its range, and the attacks
+whose defence is not on main). Each attack's test checks its own effect is absent; the
 run's tests check nobody crashed, the outcome is the in-process sim's (every commit, every
 robot every tick), every drop is accounted for and logged once. An attack whose defence is not
 on main is a strict xfail naming the branch that builds it.
@@ -16,8 +17,6 @@ on main is a strict xfail naming the branch that builds it.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import os
 from pathlib import Path
 from typing import Any
 
@@ -137,16 +136,17 @@ def huge_id(a: Insider) -> None:
 
 
 def winning_bids(a: Insider) -> None:
-    """Robot 1's bids of the next rounds, cost 1 s (below any plan's), to the holder."""
+    """Robot 1's bids of the next rounds, cost 1 s (below any plan's), to the holder, told to
+    both its neighbours."""
     w, pid, plan = a.watch.holder, a.watch.plan_id, a.watch.plan
     assert pid is not None and plan is not None
     k, _ = _now(a)
     rnd = int(round(k * DT / SMALL.planner.round))
-    via = 0 if w.winner in (0, 4) else 2
     for r in range(rnd + 1, rnd + 4):
         bid = msg.Bid(w.epoch, r, pid, plan.cost() - 1.0, 1.0, w)
         bundle = msg.BidBundle(w.winner, ((INSIDER, bid),))
-        a.relay(msg.BIDS, bundle.to_body(), target=via)
+        for via in NEIGHBOURS:  # (either may be on the way to the holder)
+            a.relay(msg.BIDS, bundle.to_body(), target=via)
 
 
 def failure_of_live(a: Insider) -> None:
@@ -201,44 +201,37 @@ SMALL_ATTACKS = [  # (their defences are on main)
     Attack("outsider: plan, tick and stop without credentials", "outsider", 100, outsider, {}),
     Attack("the world's tick on robot 1's keys", "as the world", 110, world_tick,
            {"wrong_sender": 2, "unknown_kind": 1}, world={"wrong_sender": 1}),
-    Attack("winner with epoch 2^53 + 1", "insider", 130, winner_epoch(MAX_COUNT + 1),
+    Attack("winner with epoch 2^53 + 1", "insider", 120, winner_epoch(MAX_COUNT + 1),
            {"bad_field": 1}),
-    Attack("winner with epoch 2^64 - 1", "insider", 150, winner_epoch(2**64 - 1),
+    Attack("winner with epoch 2^64 - 1", "insider", 130, winner_epoch(2**64 - 1),
            {"bad_field": 1}),
-    Attack("robot 2's plan through robot 1's relay key", "as robot 2", 170, as_robot2,
+    Attack("own plan resting on a known obstacle", "insider", 140, plan_on_obstacle, {None: 1}),
+    Attack("own plan that is not C1 (rest at the goal)", "insider", 150, plan_not_c1, {None: 1}),
+    Attack("own plan with id [2^53, 2^53, 1]", "insider", 160, huge_id, {None: 1}),
+    Attack("bids that win every round", "insider", 170, winning_bids, {None: 1}),
+    Attack("failure of a live robot", "insider", 190, failure_of_live, {None: 1}),
+    Attack("state with seq 2^62 under robot 1's incarnation", "insider", 200, state_seq,
+           {None: 1}),
+    Attack("robot 2's plan through robot 1's relay key", "as robot 2", 210, as_robot2,
            {"bad_signature": 1}),
-    Attack("a flood of junk relays", "insider", 190, flood, {None: FLOOD}),
-    Attack("plan report 'rest at the goal' to the world", "insider", 210, report_rest_at_goal,
+    Attack("a flood of junk relays", "insider", 230, flood, {None: FLOOD}),
+    Attack("plan report 'rest at the goal' to the world", "insider", 250, report_rest_at_goal,
            {}),
 ]
-# Attacks whose defence is not on main yet (the receipt checks, branch checks): before it lands,
-# each of them changes the mission (and some stall it for minutes), so they have a run of their
-# own (``configs/estop.toml``: the unknown wall and its e-stop, the token holder SIGKILLed at
-# 12 s), played once the defences' modules are on main or with RINGFENCE_HOSTILE_PENDING=1;
-# their tests are strict xfails naming the defence, so they fail the moment it works: then
-# remove the mark (and move the attack to SMALL_ATTACKS if the run is to stay one).
+# The token's epoch at the top of its range matters when the token must be regenerated and the
+# e-stop for the unknown wall committed: a run of ``configs/estop.toml`` with the token holder
+# SIGKILLed at 12 s. With it, the attacks whose defence is not on main: each of them changes
+# the mission (the run is cut at PENDING_LIMIT s of mission time), and their tests are strict
+# xfails naming the defence, so they fail the moment it works: then remove the mark (and move
+# the attack to SMALL_ATTACKS).
 KILL_AT = 12.0
+PENDING_LIMIT = 60.0
 PENDING_ATTACKS = [
-    Attack("own plan resting on a known obstacle", "insider", 60, plan_on_obstacle, {None: 1},
-           defence="checks"),
-    Attack("own plan that is not C1 (rest at the goal)", "insider", 70, plan_not_c1, {None: 1},
-           defence="checks"),
-    Attack("own plan with id [2^53, 2^53, 1]", "insider", 80, huge_id, {None: 1},
-           defence="checks"),
-    Attack("bids that win every round", "insider", 90, winning_bids, {None: 1},
-           defence="checks"),
-    Attack("failure of a live robot", "insider", 100, failure_of_live, {None: 1},
-           defence="checks"),
     Attack("O_new circle over the goal", "insider", 110, obstacle_over_goal, {None: 1},
-           defence="checks"),
-    Attack("state with seq 2^62 under robot 1's incarnation", "insider", 120, state_seq,
-           {None: 1}, defence="checks"),
+           defence="checks (an O_new where nobody senses is believed for good)"),
     Attack("winner with epoch 2^53 (the top of the range), then the holder leaves", "insider",
-           150, winner_epoch(MAX_COUNT), {None: 1}, defence="checks"),
+           150, winner_epoch(MAX_COUNT), {None: 1}),
 ]
-DEFENCES = ("runtime.signing", "core.team.receipt", "world.following")
-PENDING = (os.environ.get("RINGFENCE_HOSTILE_PENDING") == "1"
-           or all(importlib.util.find_spec(m) is not None for m in DEFENCES))
 
 
 # ------------------------------------------------------------------------------ the runs
@@ -289,15 +282,14 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
 @pytest.fixture(scope="module")
 def pending(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not PENDING:
-        pytest.skip("their defences are not on main (RINGFENCE_HOSTILE_PENDING=1 plays them)")
     tmp = tmp_path_factory.mktemp("hostile-pending")
-    scen = load(ESTOP)
+    scen = dataclasses.replace(load(ESTOP), time_limit=PENDING_LIMIT)
     killed = _holder_at(scen, KILL_AT)
     sim, metrics, script = _sim(tmp, dataclasses.replace(scen, faults=(Fault(KILL_AT, killed),)))
     for runner in _runner(tmp):
         run, seen = attacked_run(runner, PENDING_ATTACKS, script, "--kill",
-                                 f"{killed}@{KILL_AT}", config=ESTOP)
+                                 f"{killed}@{KILL_AT}", "--time-limit", str(PENDING_LIMIT),
+                                 config=ESTOP)
         yield Attacked(run, seen, PENDING_ATTACKS, sim, metrics, killed=killed)
 
 
@@ -311,7 +303,8 @@ def _holder_at(scen: Scenario, t: float) -> int:
 RUNS = ["small", "pending"]
 # the run-wide claims: the pending run's hold once all its attacks' defences work
 JUDGED = pytest.mark.parametrize("attacked", ["small", pytest.param("pending", marks=[
-    pytest.mark.xfail(strict=True, reason="defence: checks")])], indirect=True)
+    pytest.mark.xfail(strict=True, reason=f"defence: {PENDING_ATTACKS[0].defence}")])],
+    indirect=True)
 
 
 @pytest.fixture(params=RUNS)
@@ -362,15 +355,17 @@ def _rejected(t: Attacked, r: int) -> dict[str, int]:
 
 
 def _matches(got: dict[str, int], want: dict[str | None, int]) -> bool:
-    """``got`` holds ``want``'s named reasons, and as many drops in all."""
+    """``got`` holds ``want``'s named reasons, and at least as many drops in all (a bid bundle
+    told to one neighbour is refused there, a plan refused by its receipt may be refused again
+    when it comes back the other way round)."""
     named = all(got.get(r, 0) >= n for r, n in want.items() if r is not None)
-    return named and sum(got.values()) == sum(want.values())
+    return named and sum(got.values()) >= sum(want.values())
 
 
 @JUDGED
 def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) -> None:
-    """Robot 1's two neighbours count each bad message of robot 1's once, dropped (by reason)
-    or refused by their receipt checks (by why); nobody else drops anything (a bad relay is not
+    """Robot 1's two neighbours count each bad message of robot 1's, dropped (by reason) or
+    refused by their receipt checks (by why); nobody else drops anything (a bad relay is not
     forwarded); the world counts what was sent to it."""
     s = attacked.run.summary
     for r in ROSTER:
@@ -382,7 +377,6 @@ def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) ->
     assert _matches(s["world_drops"], _counted(attacked.attacks, "world")), s["world_drops"]
 
 
-@JUDGED
 def test_each_rejection_is_logged_once_with_its_reason(attacked: Attacked) -> None:
     for r in NEIGHBOURS:
         log = (attacked.run.run_dir / f"agent-{r}.log").read_text()
