@@ -13,6 +13,7 @@ from pathlib import Path
 import msgspec
 import pytest
 
+from core.model.jit import COMPILE_NOTICE
 from runtime.faults import FaultSpec
 from runtime.flags import OptionError, add_flags, from_args
 from runtime.manifest import ManifestError, read_manifest, settings_from, write_manifest
@@ -161,7 +162,8 @@ def test_ringfence_run_refuses_bad_options_in_one_line() -> None:
                        (["--tick-deadline", "0"], "--tick-deadline")):
         p = _cli("ringfence.cli", "run", CONFIG, "--headless", "--viewer", "none", *argv)
         assert p.returncode == 2, p.stderr
-        lines = p.stderr.strip().splitlines()
+        # (the progress line of a slow start, on a cold cache or a loaded host, is not the error)
+        lines = [ln for ln in p.stderr.strip().splitlines() if ln != COMPILE_NOTICE]
         assert len(lines) == 1 and lines[0].startswith(f"ringfence run: {flag}: "), p.stderr
 
 

@@ -168,7 +168,8 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     # every round's bids reached the holder in one bundle per robot, nobody waited in vain
     assert all(a["stats"]["bundle_timeouts"] == 0 for a in s["agents"].values())
     assert s["topology"] == {"kind": "ring", "socket_dir": None,  # the default: routers ...
-                             "transport": "mtls+acl"}  # ... over mutual TLS (test_tls.py)
+                             "transport": "mtls+acl",  # ... over mutual TLS (test_tls.py)
+                             "signed": True}  # relays signed by their origin (test_signing.py)
     assert s["drops_total"] == 0 and s["world_drops"] == {}
     kinds = Counter(e["kind"] for e in s["events"])
     assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
