@@ -182,7 +182,7 @@ def test_a_failure_claim_needs_the_token_gone() -> None:
 def test_an_obstacle_learnt_by_relay_is_forgotten_where_my_sensing_sees_nothing() -> None:
     w, noise = SMALL.world, SMALL.noise
     reach = w.sensing_range - noise.max_error  # the world tells me all within range of my
-    ghost, far = circle(77, 20.0, 60.0, 2.0), circle(78, 90.0, 60.0, 2.0)  # true position
+    ghost, far = circle(77, 20.0, 60.0, 2.0), circle(78, 50.0, 20.0, 2.0)  # true position
     m, _, events = _member(_tau())
     _send(m, msg.OBSTACLES, msg.ObstaclesMsg((ghost, far), 20).to_body())
     ids = {o.id for o in m.knowledge.obstacles}
@@ -253,3 +253,26 @@ def test_an_obstacle_relay_that_moves_a_known_obstacle_is_refused() -> None:
     _send(m, msg.OBSTACLES, msg.ObstaclesMsg((circle(wall.id, 68.0, 45.0, 9.0),), 20).to_body())
     assert _refusals(events) == [(EventKind.RELAY_REFUSED, Refused.KNOWN)]
     assert m.knowledge.obstacles == SMALL.world.obstacles  # still where it is
+
+
+def test_an_obstacle_relay_out_of_sight_of_the_shape_is_refused() -> None:
+    """An O_new further from the shape's centre, at every time of my τ up to its tick, than a
+    robot of the shape senses (a circle over the goal) is refused; one within reach is learnt,
+    also where τ was earlier (a sighting told late)."""
+    m, _, events = _member(_tau())
+    reach = m._reach
+    goal = SMALL.shape.goal[1:3]
+    assert np.hypot(*(goal - START[1:3])) > reach + 3.0 + 1.0  # (the test means something)
+    over_goal = circle(81, *goal, 3.0)
+    _send(m, msg.OBSTACLES, msg.ObstaclesMsg((over_goal,), 20).to_body())
+    assert 81 not in {o.id for o in m.knowledge.obstacles}
+    assert _refusals(events) == [(EventKind.RELAY_REFUSED, Refused.UNSIGHTED)]
+    x0, y0 = START[1:3]
+    near_end = circle(83, x0 + 8.0 + reach - 3.0, y0, 2.0)  # in reach once τ is 8 m along
+    _send(m, msg.OBSTACLES, msg.ObstaclesMsg((near_end,), 20).to_body())
+    assert 83 not in {o.id for o in m.knowledge.obstacles}  # (not yet: τ is at the start)
+    m.t, m.k = 10.0, int(round(10.0 / SMALL.world.dt))
+    near_start = circle(82, x0 - reach + 3.0, y0, 2.0)  # in reach of τ(0) only: τ moves on +x
+    _send(m, msg.OBSTACLES, msg.ObstaclesMsg((near_start, near_end), m.k).to_body())
+    assert {82, 83} <= {o.id for o in m.knowledge.obstacles}
+    assert [w for _, w in _refusals(events)] == [Refused.UNSIGHTED] * 2

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from core.model.config import Scenario
 from core.model.geometry import Obstacle, same_obstacle
 from core.model.mission import robot_seed, token_holder
@@ -25,7 +27,7 @@ from core.team.clock import Lockstep, Realtime
 from core.team.convergecast import Convergecast, TellBids
 from core.team.planbook import PlanBook
 from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
-from core.team.receipt import Receipt, Refusal, Refused, unseen
+from core.team.receipt import Receipt, Refusal, Refused, out_of_sight, unseen
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
@@ -74,6 +76,8 @@ class Member:
         self.receipt = Receipt(scen, len(self.roster),
                                lead_max=scen.planner.round + clock.cfg.switch_lead)
         self._checker = self.knowledge.checker  # O as of my last tick: plans are checked on it
+        self._reach = self.receipt.sighting_reach(self._checker.rho_max, scen.world.sensing_range,
+                                                  scen.noise.max_error, scen.team.k_rho)
         self._by_relay: dict[int, Obstacle] = {}  # learnt by relay, not sensed by me since
         self._known = {o.id: o for o in scen.world.obstacles}  # the team knows from the start
         self._disproved: dict[int, Obstacle] = {}  # forgotten: not learnt again by relay
@@ -393,6 +397,12 @@ class Member:
         if len(obs) < len(body.obs):  # (the world's obstacles do not move: nobody senses that)
             self._refuse(msg.OBSTACLES, Refusal(Refused.KNOWN, "changes a known obstacle"),
                          None, via=r.origin)
+        far = out_of_sight([o for o in obs if o.id not in self._known],
+                           self._centres_until(body.k), self._reach)
+        if far:  # (where nobody of us could have sensed it: an obstacle over the goal)
+            self._refuse(msg.OBSTACLES, Refusal(Refused.UNSIGHTED, f"{len(far)} out of sight"),
+                         None, via=r.origin)
+            obs = [o for o in obs if o not in far]
         n = len(obs)
         obs = [o for o in obs if not self._was_disproved(o)]
         if len(obs) < n:
@@ -444,6 +454,17 @@ class Member:
         if tell:  # (at most once a round each: forged plans cannot make me flood the ring)
             self._told_obs.update((o.id, t) for o in tell)
             self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(tell), self.k).to_body())
+
+    def _centres_until(self, k: int) -> np.ndarray:
+        """The shape's centre along my ``τ`` from its start to tick ``k`` (my tick if unset),
+        at every tick: where the robots that sensed anything up to then were."""
+        nc = self.scen.shape.shape.n_c
+        if self.plan is None:
+            return np.asarray(self.scen.shape.start, float)[None, nc:nc + 2]
+        dt = self.scen.world.dt
+        t_k = (k if k >= 0 else max(self.k, 0)) * dt
+        times = np.arange(self.plan.t0, max(t_k, self.plan.t0) + dt, dt)
+        return self.plan.state(times)[0][:, nc:nc + 2]
 
     def _was_disproved(self, o: Obstacle) -> bool:
         d = self._disproved.get(o.id)

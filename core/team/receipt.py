@@ -14,8 +14,10 @@ authenticated one. So the receiver checks it against what it knows itself (docs/
   not refused for where its braking ends (:meth:`Receipt.check_plan`);
 - **a bid** must not claim an arrival before the fastest the shape's limits allow from ``τ``
   at the round's start (:meth:`Receipt.bid_ok`);
-- **an obstacle learnt by relay** that the receiver's own sensing covers without seeing it is
-  forgotten (:func:`unseen`).
+- **an obstacle learnt by relay** must lie where a robot of the shape could have sensed it: within
+  :meth:`Receipt.sighting_reach` of the shape's centre at some time of the receiver's ``τ`` up
+  to the relay's tick (:func:`out_of_sight`); one the receiver's own sensing covers without
+  seeing it is forgotten (:func:`unseen`).
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class Refused(StrEnum):
     NO_EVIDENCE = "no_evidence"  # a failure claim for a robot whose token is still up
     DISPROVED = "disproved"  # an obstacle my own sensing found absent
     KNOWN = "known"  # an O_new that changes an obstacle the team knows from the start
+    UNSIGHTED = "unsighted"  # an O_new further from the shape than any robot of it senses
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,17 @@ class Receipt:
         self._epoch, self._epoch_at = 0, 0.0  # my epoch as last checked, since when
         self.plan_at = 0.0  # mission time I adopted my plan (the robot sets it)
         self._claims: dict[int, float] = {}  # failure claims refused: re-checked until then
+
+    def sighting_reach(self, rho_max: float, sensing_range: float, max_error: float,
+                       k_rho: float) -> float:
+        """How far from the shape's centre a robot of it senses: a robot tracks ``ρ`` from
+        positions off by at most ``max_error`` and lags a boundary moving at the shape's speed
+        ``v`` by at most ``v / K_ρ``, so it is within ``rho_max + max_error + v / K_ρ`` of the
+        centre; it senses ``sensing_range`` around; and the plan it follows differs from mine
+        for at most ``lead_max`` at the shape's speed."""
+        nc = self.shape.shape.n_c
+        v_xy = float(np.hypot(*self.v_max[nc:nc + 2]))
+        return rho_max + max_error + v_xy / k_rho + sensing_range + v_xy * self.lead_max
 
     # ------------------------------------------------------------------ counters
 
@@ -275,6 +289,14 @@ def blocking(checker: CollisionChecker, plan: Plan, t_hit: float) -> tuple[Obsta
     """The obstacles of ``checker`` the shape along ``plan`` hits at ``t_hit``."""
     q = plan.state(np.array([t_hit]))[0]
     return tuple(o for o in checker.obstacles if checker.with_obstacles((o,)).collides(q)[0])
+
+
+def out_of_sight(obs: Iterable[Obstacle], centres: np.ndarray, reach: float) -> list[Obstacle]:
+    """The obstacles of ``obs`` further than ``reach`` from every one of ``centres`` (the
+    shape's centre along ``τ`` up to the sighting): no robot of the shape could have sensed
+    them, whoever says so."""
+    c = np.asarray(centres, float).reshape(-1, 2)
+    return [o for o in obs if float(np.min(o.distance(c))) > reach]
 
 
 def unseen(learnt: Iterable[Obstacle], seen_ids: set[int], p: np.ndarray, sensing_range: float,
