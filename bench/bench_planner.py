@@ -82,12 +82,28 @@ def run_ours(scen: Scenario, checker: CollisionChecker, seed: int, cap: float,
     r.cpu = time.process_time() - t0
     if plan is not None:
         r.first_s, r.first_cost = r.cpu, plan.cost()
-        stop = time.process_time() + improve
-        while time.process_time() < stop and p.size < p.settings.max_nodes:
-            p.grow(10)
-        r.best_cost = p.best.cost() if p.best is not None else r.first_cost
+        r.best_cost = improve_for(p, scen, checker, settings, seed, improve, r.first_cost)
     r.iterations, r.nodes = p.stats.iterations, p.size
     return r
+
+
+def improve_for(p: DimtRRT, scen: Scenario, checker: CollisionChecker,
+                settings: RRTSettings, seed: int, improve: float, best: float) -> float:
+    """Grow on for ``improve`` CPU seconds after the first solution; the best cost found.
+
+    A tree that fills its node cap is followed by a fresh one (the next random stream of the
+    seed) bounded by the best cost so far, so the whole time is spent searching."""
+    sc = scen.shape
+    stop, restart = time.process_time() + improve, 0
+    while time.process_time() < stop:
+        if p.size >= p.settings.max_nodes:
+            restart += 1
+            p = DimtRRT(checker, sc.v_max, sc.a_max, sc.goal, settings, seed=[seed, restart])
+            p.reset(0.0, sc.start, np.zeros(sc.shape.n))
+        plan = p.grow(10, bound=best)
+        if plan is not None:
+            best = min(best, plan.cost())
+    return best
 
 
 def percentile(t: np.ndarray, q: float) -> float:

@@ -96,8 +96,9 @@ def test_deterministic_for_seed_and_budget():
 def test_refill_is_the_bridge_test(seed):
     """The pool holds the free configurations of a uniform batch, a ``bridge_bias`` share of
     them replaced by bridge midpoints (both ends collide, the midpoint is free), shuffled:
-    checked against the definition, every configuration of the batch checked."""
-    p, _ = _planner(_paper(), seed)
+    checked against the definition, every configuration of the batch checked (without the
+    shape choice, which tests/test_shape_choice.py checks)."""
+    p, _ = _planner(_paper(), seed, shape_candidates=1)
     ch, st = p.checker, p.settings
     p.reseed([seed, 9])
     p.sampler.refill()

@@ -148,6 +148,18 @@ class CollisionChecker:
         return CollisionChecker(self.shape, obstacles, self.bounds, self.margin, self.q_min,
                                 self.q_max, radius=(self.rho_max, self.dg_max, self._rho_min))
 
+    def inflated(self, extra: float) -> CollisionChecker:
+        """The same checker with the margin grown by ``extra`` (a configuration it finds free
+        has a clearance of at least ``m + extra``: the planner's clearance levels)."""
+        return CollisionChecker(self.shape, self.obstacles, self.bounds, self.margin + extra,
+                                self.q_min, self.q_max,
+                                radius=(self.rho_max, self.dg_max, self._rho_min))
+
+    @property
+    def rho_min(self) -> float:
+        """A lower bound of the shape's radius ``g`` over the ``q_C`` box."""
+        return float(self._rho_min)
+
     # ---------- point-wise predicates ----------
     def in_bounds(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, float)

@@ -18,7 +18,8 @@ Schema (extend it, do not rename)::
     [team]    robots, v_max, omega, k_rho, k_phi, robot_radius
     [planner] step (Δt), round, goal_bias, iterations_per_round, first_plan_budget, max_nodes,
               velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
-              bidirectional, connect_bias (docs/planner.md)
+              shape_candidates, clearance_levels, along_axis, bidirectional, connect_bias
+              (docs/planner.md)
     [noise]   mean_error, max_error
     [mission] time_limit
     [[faults]] at, kill
@@ -84,6 +85,9 @@ class PlannerConfig:
     bridge_spread: Positive = 0.05
     domain: Positive = 2.0
     domain_growth: Annotated[float, Meta(ge=1)] = 2.0
+    shape_candidates: Count = 8
+    clearance_levels: Annotated[int, Meta(ge=0)] = 4
+    along_axis: bool = True
     bidirectional: bool = False
     connect_bias: Annotated[float, Meta(ge=0, le=1)] = 0.1
 

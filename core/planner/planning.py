@@ -32,8 +32,9 @@ def rrt_settings(scen: Scenario) -> RRTSettings:
                        goal_tolerance=scen.shape.goal_tolerance,
                        velocity_scale=p.velocity_scale, bridge_bias=p.bridge_bias,
                        bridge_spread=p.bridge_spread, domain=p.domain,
-                       domain_growth=p.domain_growth, bidirectional=p.bidirectional,
-                       connect_bias=p.connect_bias)
+                       domain_growth=p.domain_growth, shape_candidates=p.shape_candidates,
+                       clearance_levels=p.clearance_levels, along_axis=p.along_axis,
+                       bidirectional=p.bidirectional, connect_bias=p.connect_bias)
 
 
 def lower_bound(scen: Scenario) -> float:

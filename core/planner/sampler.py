@@ -17,6 +17,7 @@ import numpy as np
 
 from core.model.collision import CollisionChecker
 from core.planner.rrt_settings import RRTSettings, RRTStats
+from core.planner.shape_choice import ShapeChooser
 
 
 class Sampler:
@@ -25,6 +26,7 @@ class Sampler:
     def __init__(self, checker: CollisionChecker, v_max: np.ndarray, goal_q: np.ndarray,
                  settings: RRTSettings, stats: RRTStats, seed: int | Sequence[int]) -> None:
         self.checker = checker
+        self.chooser = ShapeChooser(checker, settings.shape_candidates, settings.clearance_levels)
         self.v_max = v_max
         self.goal_q = goal_q
         self.goal_v = np.zeros_like(goal_q)
@@ -45,6 +47,8 @@ class Sampler:
     def set_checker(self, checker: CollisionChecker) -> None:
         """New obstacle knowledge: the pooled configurations may collide now."""
         self.checker = checker
+        self.chooser = ShapeChooser(checker, self.settings.shape_candidates,
+                                    self.settings.clearance_levels)
         self.pool = []
 
     def sample(self) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -81,8 +85,9 @@ class Sampler:
         self.stats.refills += 1
         st, ch = self.settings, self.checker
         lo, hi = ch.q_min, ch.q_max
-        qs = self.rng.uniform(lo, hi, size=(st.pool, len(lo)))
-        free = qs[~ch.collides(qs)]
+        qs, ok, tight = self.chooser.choose(self.rng.uniform(lo, hi, size=(st.pool, len(lo))),
+                                            self.rng)
+        free = qs[ok]
         if len(free) == 0:  # nearly no free space: fall back to raw samples
             free = qs
         want = int(round(st.bridge_bias * len(free)))
@@ -95,10 +100,18 @@ class Sampler:
             # checking all three: a third fewer checks on a cluttered map)
             pair = np.flatnonzero(ch.collides(q1))
             pair = pair[ch.collides(q2[pair])] if len(pair) else pair
-            pair = pair[~ch.collides(mid[pair])] if len(pair) else pair
-            bridges = mid[pair[:want]]
+            mid, ok, tight_mid = self.chooser.choose(mid[pair], self.rng)
+            used = ok & (np.cumsum(ok) <= want)
+            bridges, tight_mid = mid[used], tight_mid[used]
             order = self.rng.permutation(len(free))
             free = np.concatenate([free[: len(free) - len(bridges)], bridges])[order]
+        if self.settings.along_axis and self.chooser.active:
+            near = qs[tight]
+            if want:
+                near = np.concatenate([near, bridges[tight_mid]])
+            moved = self.chooser.along(near)
+            free = np.concatenate([free, moved[~ch.collides(moved)]])
+            free = free[self.rng.permutation(len(free))]
         pool = free[::-1]
         self.pool = list(pool)
         if first:
