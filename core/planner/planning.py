@@ -22,6 +22,8 @@ from core.planner.rrt_settings import RRTSettings
 
 # An improvement must beat cost(τ) by more than this (s) to count.
 MIN_IMPROVEMENT = 1e-9
+# shape candidates per coordinate the clearance choice varies (docs/planner.md)
+CANDIDATES_PER_COORDINATE = 8
 
 
 def rrt_settings(scen: Scenario) -> RRTSettings:
@@ -32,9 +34,15 @@ def rrt_settings(scen: Scenario) -> RRTSettings:
                        goal_tolerance=scen.shape.goal_tolerance,
                        velocity_scale=p.velocity_scale, bridge_bias=p.bridge_bias,
                        bridge_spread=p.bridge_spread, domain=p.domain,
-                       domain_growth=p.domain_growth, shape_candidates=p.shape_candidates,
+                       domain_growth=p.domain_growth, shape_candidates=shape_candidates(scen),
                        clearance_levels=p.clearance_levels, along_axis=p.along_axis,
                        bidirectional=p.bidirectional, connect_bias=p.connect_bias)
+
+
+def shape_candidates(scen: Scenario) -> int:
+    """``[planner] shape_candidates``, or its rule: 8 per coordinate the choice varies
+    (``q_C`` and ``θ``), ``8·(n_c + 1)``."""
+    return scen.planner.shape_candidates or CANDIDATES_PER_COORDINATE * (scen.shape.shape.n_c + 1)
 
 
 def lower_bound(scen: Scenario) -> float:
