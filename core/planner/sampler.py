@@ -2,7 +2,9 @@
 
 The goal ``x_f`` with probability ``goal_bias``; else a free configuration from a batch drawn
 and collision-checked at once (uniform rejection sampling, a share of it replaced by bridge-test
-midpoints that land in narrow passages), with a velocity uniform in a band around rest. The
+midpoints that land in narrow passages), with a velocity uniform in a band around rest. Each
+sampled position takes the clearest of a few shapes (:mod:`core.planner.shape_choice`), and a
+sample in a passage also gives its moves along its long axis. The
 first batch of a random stream is kept and reused when the same stream restarts against the
 same obstacles, so a restarted round grows exactly the tree it would have without paying that
 batch twice. Samples outside every node's dynamic domain are rejected later, by the nearest
