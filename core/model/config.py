@@ -85,7 +85,7 @@ class PlannerConfig:
     bridge_spread: Positive = 0.05
     domain: Positive = 2.0
     domain_growth: Annotated[float, Meta(ge=1)] = 2.0
-    shape_candidates: Annotated[int, Meta(ge=0)] = 0  # 0: the rule, 8·(n_c + 1)
+    shape_candidates: Annotated[int, Meta(ge=0)] = 0  # 0: the rule, 16·(n_c + 1)
     clearance_levels: Annotated[int, Meta(ge=0)] = 4
     along_axis: bool = True
     bidirectional: bool = False

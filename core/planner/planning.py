@@ -23,7 +23,7 @@ from core.planner.rrt_settings import RRTSettings
 # An improvement must beat cost(τ) by more than this (s) to count.
 MIN_IMPROVEMENT = 1e-9
 # shape candidates per coordinate the clearance choice varies (docs/planner.md)
-CANDIDATES_PER_COORDINATE = 8
+CANDIDATES_PER_COORDINATE = 16
 
 
 def rrt_settings(scen: Scenario) -> RRTSettings:
@@ -40,8 +40,8 @@ def rrt_settings(scen: Scenario) -> RRTSettings:
 
 
 def shape_candidates(scen: Scenario) -> int:
-    """``[planner] shape_candidates``, or its rule: 8 per coordinate the choice varies
-    (``q_C`` and ``θ``), ``8·(n_c + 1)``."""
+    """``[planner] shape_candidates``, or its rule: 16 per coordinate the choice varies
+    (``q_C`` and ``θ``), ``16·(n_c + 1)``."""
     return scen.planner.shape_candidates or CANDIDATES_PER_COORDINATE * (scen.shape.shape.n_c + 1)
 
 

@@ -27,7 +27,7 @@ class RRTSettings:
     pool: int = 256  # configurations drawn per vectorized rejection-sampling batch
     batch: int = 16  # samples screened together (lines 5–8 vectorized over the batch)
     chunk: int = 8  # most nodes checked per vectorized collision call while extending
-    shape_candidates: int = 16  # (q_C, θ) candidates per sampled position, clearest kept
+    shape_candidates: int = 32  # (q_C, θ) candidates per sampled position, clearest kept
     clearance_levels: int = 4  # clearance levels ρ_min·2^(j−L), j = 1..L, that rank them
     along_axis: bool = True  # passage samples also moved along their long axis
     bidirectional: bool = False  # also grow a goal-rooted tree, joined exactly (connect.py)
