@@ -64,7 +64,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
     commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
     first = next((e for e in commits if e.get("reason") == "first"), {})
     rec = intake.committed()
-    plan = None if rec is None else rec.plan
+    plan = None if rec is None or not first else rec.plan  # (no plan: the team held x_0)
     wall = facts.mission_wall
     return {
         "scenario": scen.name,
@@ -80,6 +80,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "collision_ticks": int(referee.collision_ticks),
         "winding": referee.last.winding if referee.last else None,
         "winding_ticks": int(referee.winding_ticks),
+        "no_plan": not first,  # no plan to the goal within the time limit
         "plan_cost": None if plan is None else plan.cost(),
         "first_plan_wall": first.get("wall"),
         "first_plan_iterations": first.get("iterations"),
