@@ -214,7 +214,6 @@ SMALL_ATTACKS = [  # (their defences are on main)
            {None: 1}),
     Attack("robot 2's plan through robot 1's relay key", "as robot 2", 210, as_robot2,
            {"bad_signature": 1}),
-    Attack("a flood of junk relays", "insider", 230, flood, {None: FLOOD}),
     Attack("plan report 'rest at the goal' to the world", "insider", 250, report_rest_at_goal,
            {}),
 ]
@@ -228,9 +227,15 @@ KILL_AT = 12.0
 PENDING_LIMIT = 60.0
 PENDING_ATTACKS = [
     Attack("O_new circle over the goal", "insider", 110, obstacle_over_goal, {None: 1},
-           defence="checks (an O_new where nobody senses is believed for good)"),
+           defence="not built: sightings attested by the world (an O_new within sensing reach "
+                   "of the shape cannot be refuted by the receivers; one out of reach is refused)"),
     Attack("winner with epoch 2^53 (the top of the range), then the holder leaves", "insider",
            150, winner_epoch(MAX_COUNT), {None: 1}),
+    # (here, not in the small run: a flood on robot 1's own key empties robot 1's buckets at
+    # its neighbours, so robot 1's own relays of that moment, its bids, may be dropped too and
+    # a round decided without them; the rate limit protects every other sender's traffic. Well
+    # before the kill, so that robot 1's neighbours are still robots 0 and 2)
+    Attack("a flood of junk relays", "insider", 60, flood, {None: FLOOD}),
 ]
 
 
@@ -362,7 +367,10 @@ def _matches(got: dict[str, int], want: dict[str | None, int]) -> bool:
     return named and sum(got.values()) >= sum(want.values())
 
 
-@JUDGED
+# (the small run only: in the pending run an attack still gets through uncounted, and its count
+# ">= what the attacks declare" then passes or not as refusals repeat; each attack's own test
+# checks its count there)
+@pytest.mark.parametrize("attacked", ["small"], indirect=True)
 def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) -> None:
     """Robot 1's two neighbours count each bad message of robot 1's, dropped (by reason) or
     refused by their receipt checks (by why); nobody else drops anything (a bad relay is not
@@ -370,9 +378,11 @@ def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) ->
     s = attacked.run.summary
     for r in ROSTER:
         got = s["drops"].get(str(r)) or {}
+        if r == attacked.killed:  # (its report died with it: SIGKILL)
+            continue
         if r in NEIGHBOURS:
             assert _matches(_rejected(attacked, r), _counted(attacked.attacks, "robots")), (r, got)
-        elif r != attacked.killed:
+        else:
             assert got == {}, (r, got)  # (a refusal of a valid relay may happen anywhere)
     assert _matches(s["world_drops"], _counted(attacked.attacks, "world")), s["world_drops"]
 
@@ -411,8 +421,8 @@ def _effect(t: Attacked, a: Attack) -> None:
     s, sim = t.run.summary, t.sim
     drops = {r: s["drops"].get(str(r)) or {} for r in ROSTER}
     stats = {r: t.run.report(r)["stats"] for r in ROSTER if r != t.killed}
-    for reason, n in a.counted.items():  # counted by robot 1's neighbours
-        for r in NEIGHBOURS:
+    for reason, n in a.counted.items():  # counted by robot 1's neighbours (alive at the end)
+        for r in (r for r in NEIGHBOURS if r != t.killed):
             got = _rejected(t, r)
             assert (got.get(reason, 0) if reason else sum(got.values())) >= n, (r, got)
     match a.send:
