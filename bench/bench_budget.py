@@ -5,6 +5,10 @@ budget (``cpu``: each robot's ``planner.round`` s of its own CPU time per round)
 
     python bench/bench_budget.py [--config configs/paper.toml] [--budgets 40,400,4000,cpu]
                                  [--modes single,team] [--seeds 1] [--first-seed S]
+    python bench/bench_budget.py --suite bench/maps [--modes team] [--seeds 1]
+
+``--suite``: issue 16's target per map, the committed cost after 30 s of mission over the map's
+best-known cost (each map's own iteration budget unless ``--budgets`` is given).
 
 Mission time is the lockstep clock: a round grows exactly its budget, whatever it costs, so a
 larger budget dilates wall time, not the mission. The CPU seconds a round took (all robots of
@@ -17,10 +21,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import statistics
 import sys
 import time
+from pathlib import Path
 
 from core.model.config import load
 from core.model.mission import plan_cost
@@ -67,14 +73,44 @@ def run(scen, mode: str, budget: str, seed: int) -> Mission:
     return Mission(at, end, cpu / rounds, s["improvements"], rounds)
 
 
+def suite(directory: Path, modes: list[str], budgets: list[str], seeds: int) -> None:
+    """Item 2's target on every map of ``directory``: the committed plan after AT s of
+    mission over the best-known cost (``best_known.json`` beside the maps, written by
+    ``bench_planner.py --best-known``) and over the lower bound, median over ``seeds``."""
+    known_path = directory / "best_known.json"
+    known = json.loads(known_path.read_text()) if known_path.exists() else {}
+    print(f"committed cost after {AT:.0f} s of mission / best-known cost ({known_path}) and "
+          "/ lower bound, median over seeds")
+    print(f"| map | mode | budget per round | @{AT:.0f} s / best-known | @{AT:.0f} s / LB |"
+          " arrival / LB |")
+    print("|---|---|---|---|---|---|")
+    for path in sorted(directory.glob("*.toml")):
+        scen = load(path)
+        lb, best = lower_bound(scen), known.get(path.stem, math.nan)
+        for mode in modes:
+            for budget in budgets or [str(scen.planner.iterations_per_round)]:
+                ms = [run(scen, mode, budget, scen.seed + i) for i in range(seeds)]
+                at = statistics.median(m.at for m in ms)
+                end = statistics.median(m.end for m in ms)
+                print(f"| {path.stem} | {mode} | {budget} | {at / best:.2f} | {at / lb:.2f} | "
+                      f"{end / lb:.2f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--suite", type=Path, default=None,
+                    help="a directory of maps (bench/maps): the target against best-known")
     ap.add_argument("--config", default="configs/paper.toml")
     ap.add_argument("--budgets", default="40,400,4000,cpu")
     ap.add_argument("--modes", default="single,team")
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--first-seed", type=int, default=None, help="default: the scenario's")
     args = ap.parse_args()
+    if args.suite is not None:  # (budgets: each map's own unless given)
+        given = "--budgets" in sys.argv
+        suite(args.suite, args.modes.split(","), args.budgets.split(",") if given else [],
+              args.seeds)
+        return
     scen = load(args.config)
     lb = lower_bound(scen)
     first = scen.seed if args.first_seed is None else args.first_seed
