@@ -220,20 +220,29 @@ def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
     assert rewired[str(prev)]["new"][1] == nxt and rewired[str(nxt)]["new"][0] == prev
 
 
+def first_estop(scen: Scenario, within: float) -> float:
+    """Mission time of the sim's first e-stop in its first ``within`` s."""
+    events = Simulation(dataclasses.replace(scen, time_limit=within)).run()["events"]
+    return next(e["t"] for e in events if e["kind"] == EventKind.ESTOP)
+
+
 @pytest.mark.timeout(400)
-@pytest.mark.parametrize(("config", "limit"), [("estop.toml", None), ("paper.toml", 30.0)])
+@pytest.mark.parametrize(("config", "cut"), [("estop.toml", False), ("paper.toml", True)])
 def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: str,
-                                       limit: float | None) -> None:
+                                       cut: bool) -> None:
     """Unknown obstacles sensed, relayed and braked for (an e-stop), then planned around: a
-    lockstep run and the sim decide the same (paper.toml: its first 30 s, the e-stop in)."""
+    lockstep run and the sim decide the same (paper.toml: cut three rounds after the sim's
+    first e-stop, so the run is short and the e-stop in)."""
     path = ROOT / "configs" / config
+    scen = load(path)
+    limit = None
+    if cut:
+        limit = round(first_estop(scen, scen.time_limit / 2) + 3 * scen.planner.round, 6)
+        scen = dataclasses.replace(scen, time_limit=limit)
     run = runner.run(*(["--time-limit", str(limit)] if limit else []), config=path,
                      timeout=350)
     assert run.rc == (0 if limit is None else 1), run.stderr[-3000:]
     run.no_timeouts()
-    scen = load(path)
-    if limit is not None:
-        scen = dataclasses.replace(scen, time_limit=limit)
     sim, sim_metrics = sim_of(tmp_path, scen=scen)
     assert_same_as_sim(run, sim, sim_metrics)
     assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
