@@ -33,6 +33,7 @@ from core.model.config import ConfigError, load
 from core.model.mission import mission_draws, team_view, with_robots
 from core.team.robot import REPUBLISH_PERIOD
 from core.wire.messages import PLAN_MAX_BYTES, Ctx, PlanLimits
+from runtime.attestation import robot_attestations
 from runtime.files import write_json
 from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         secured = security(st, len(roster))
         seal = seal_for(st)
+        attest = robot_attestations(st, seal is not None)
     except ValueError as e:
         log.error("%s", e)
         return 2
@@ -128,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         node = RingNode(session, run_id=st.run_id, roster=roster, me=st.id,
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=st.missing_grace,
                         drop_rate=st.drop_rate, drop_seed=seed * 1009 + st.id,
-                        state_wakes=st.clock == "lockstep", seal=seal,
+                        state_wakes=st.clock == "lockstep", seal=seal, attest=attest,
                         ctx=Ctx(roster, PlanLimits.of(scen.shape)),
                         rates=sender_rates(robots=len(roster), dt=scen.world.dt,
                                            round_s=scen.planner.round,

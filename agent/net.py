@@ -39,11 +39,13 @@ from core.wire import codec as wire
 from core.wire import relay as ring_wire
 from core.wire.codec import DropCounter, WireError
 from core.wire.keys import RunKeys
+from core.wire.messages import OBSTACLES, TICK, WORLD
 from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
 from runtime.session import zenoh_config as zenoh_config  # re-exported
 
 if TYPE_CHECKING:
     from core.wire.fields import Ctx
+    from runtime.attestation import Attestations
     from runtime.signing import RelaySeal
 
 __all__ = [
@@ -94,7 +96,10 @@ class RingNode:
     body as its message (:func:`core.wire.messages.read_kind`). Both happen before a relay is
     delivered or forwarded: a forged or invalid relay stops at the first honest robot, dropped,
     counted and logged once per sender and reason. ``rates`` (:func:`agent.inbox.sender_rates`)
-    limit each sender per traffic class.
+    limit each sender per traffic class. ``attest`` (:class:`runtime.attestation.Attestations`,
+    with ``ctx``; None: not checked) keeps the world's attestation of each obstacle its ticks
+    show me, puts them in every ``O_new`` I originate, and drops an ``O_new`` without the
+    world's valid attestation of each of its obstacles (``bad_attestation``).
     """
 
     def __init__(
@@ -119,6 +124,7 @@ class RingNode:
         seal: RelaySeal | None = None,
         ctx: Ctx | None = None,
         rates: dict[str, Rate] | None = None,
+        attest: Attestations | None = None,
     ) -> None:
         check_roster(roster, me)
         if not 0.0 <= drop_rate < 1.0:
@@ -138,6 +144,7 @@ class RingNode:
         self.drops = DropCounter()
         self.seal = seal
         self.ctx = ctx
+        self.attest = attest
         self._logged: set[tuple[int, str]] = set()  # (sender, reason) already logged
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.flood = RelayFlood(len(self.roster))
@@ -217,6 +224,8 @@ class RingNode:
         return self._originate(kind, body, rid)
 
     def _originate(self, kind: str, body: dict[str, Any], to: int | None) -> int:
+        if kind == OBSTACLES and self.attest is not None:  # (the core never sets them)
+            body = {**body, "att": self.attest.of(body.get("obs") or [])}
         seq = self._relay_seq
         signed = ring_wire.signed_part(self.me, self.incarnation, seq, kind, body, to)
         sig = None if self.seal is None else self.seal.sign(signed)
@@ -353,6 +362,7 @@ class RingNode:
         try:
             msg = wire.decode(data, max_bytes=self.max_bytes)
             if tag == "world":
+                self._keep_attestations(msg)
                 self._pending.world.append(msg)
             elif tag == "state":
                 self.membership.on_state(ring_wire.parse_state(rid, msg, t))
@@ -373,8 +383,20 @@ class RingNode:
         if self.ctx is not None:
             from core.wire import messages  # (only a robot that reads bodies loads them)
 
-            messages.read_kind(messages.RELAYS, relay.kind, relay.body, self.ctx)
+            body = messages.read_kind(messages.RELAYS, relay.kind, relay.body, self.ctx)
+            if relay.kind == OBSTACLES and self.attest is not None:
+                assert isinstance(body, messages.ObstaclesMsg)
+                self.attest.check(relay.origin, body.obs, body.att)
         return relay.hops, relay
+
+    def _keep_attestations(self, m: wire.Message) -> None:
+        """The world's tick (only the world may put on ``world/to/<me>``): keep what it
+        attests."""
+        b = m.body
+        if (self.attest is not None and m.kind == TICK and m.sender == WORLD
+                and isinstance(b, dict) and isinstance(b.get("obs"), list)
+                and isinstance(b.get("att"), list)):
+            self.attest.keep(b["obs"], b["att"])
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:
         """A liveliness sample on robot ``rid``'s token key ``key`` (``gone``: a DELETE)."""

@@ -31,7 +31,8 @@ def build_manifest(opts: RunOptions, *, run_id: str, run_dir: Path, robots: int,
         i = ids.get(name)
         if i is None:
             return {}
-        signing = {} if i.sign_key is None else {"sign_key": i.sign_key, "signers": i.signers}
+        signing = {k: v for k, v in (("sign_key", i.sign_key), ("signers", i.signers))
+                   if v is not None}  # (the world: its key only)
         return {"tls_ca": i.ca, "tls_cert": i.cert, "tls_key": i.key, **signing}
 
     mode = "router" if topology == "ring" else "peer"

@@ -38,8 +38,9 @@ def process_name(rid: int | None) -> str:
 @dataclass(frozen=True)
 class Identity:
     """The TLS files of one process: the CA it trusts, its certificate and its private key;
-    a robot's also its relay signing key and every robot's public keys
-    (:mod:`runtime.signing`; None: not made, e.g. for the world)."""
+    a robot's also its relay signing key and every robot's public keys, the world's its
+    sightings' signing key (:mod:`runtime.signing`, :mod:`runtime.attestation`; None: not
+    made)."""
 
     ca: str
     cert: str
@@ -159,8 +160,9 @@ def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
                      signers: str | os.PathLike | None = None) -> dict[str, Identity]:
     """Write ``ca.pem`` and ``<name>.pem``/``<name>.key`` for every name into ``directory``
     (made 0700; keys 0600); ``ca`` None: a fresh CA whose key is never written. With ``sign``,
-    every ``robot<k>`` also gets its relay signing key ``robot<k>.sign.key`` (0600) and its
-    public key goes into ``signers`` (default ``directory/signers.json``, keys already there
+    every ``robot<k>`` also gets its relay signing key ``robot<k>.sign.key`` (0600), the world
+    ``world.sign.key`` (its attestations of sightings), and their public keys go into
+    ``signers`` (default ``directory/signers.json``, keys already there
     kept; :func:`runtime.signing.make_signing_keys`)."""
     from runtime.signing import SIGNERS, make_signing_keys
 
@@ -170,9 +172,9 @@ def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
     ca = ca or new_ca()
     ca_path = write_atomic(d / "ca.pem", _pem(ca[0]))
     hosts = list(hosts)
-    robots = [r for r in map(robot_of, names) if r is not None] if sign else []
+    signing = [robot_of(n) for n in names if n == "world" or robot_of(n) is not None]
     signers_path = Path(signers) if signers is not None else d / SIGNERS
-    sign_keys = make_signing_keys(d, robots, signers=signers_path) if robots else {}
+    sign_keys = make_signing_keys(d, signing, signers=signers_path) if sign and signing else {}
     out = {}
     for name in names:
         cert, key = issue(ca, name, hosts)
@@ -181,7 +183,7 @@ def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
         out[name] = Identity(ca=str(ca_path), cert=str(write_atomic(d / f"{name}.pem", cert)),
                              key=str(write_atomic(d / f"{name}.key", key, mode=0o600)),
                              sign_key=str(sign_keys[rid]) if signed else None,
-                             signers=str(signers_path) if signed else None)
+                             signers=str(signers_path) if signed and rid is not None else None)
     return out
 
 
@@ -215,12 +217,14 @@ def mounted_flags(name: str, at: str = "/tls") -> list[str]:
     rid = robot_of(name)
     if rid is not None:
         flags += ["--sign-key", f"{at}/{sign_key_name(rid)}", "--signers", f"{at}/{SIGNERS}"]
+    elif name == process_name(None):
+        flags += ["--sign-key", f"{at}/{sign_key_name(None)}"]
     return flags
 
 
 def remove_private_keys(directory: str | os.PathLike) -> None:
     """Delete the ``*.key`` files of a run's credentials (the run is over): the TLS keys and
-    the robots' signing keys (``robot<k>.sign.key``)."""
+    the robots' and the world's signing keys (``robot<k>.sign.key``, ``world.sign.key``)."""
     for p in Path(directory).glob("*.key"):
         p.unlink(missing_ok=True)
 

@@ -180,6 +180,10 @@ class ProcessSettings(Struct, kw_only=True):
                                   "world or robot<id>)", extra={"metavar": "PEM"})] | None = None
     tls_key: Annotated[str, Meta(description="this process's private key (PEM)",
                                  extra={"metavar": "PEM"})] | None = None
+    sign_key: Annotated[str, Meta(
+        description="this process's Ed25519 key (PEM): a robot signs every relay it originates "
+                    "(with --signers; required with the TLS files), the world attests every "
+                    "obstacle it shows a robot", extra={"metavar": "PEM"})] | None = None
 
 
 class _AgentOwn(Struct, kw_only=True):
@@ -195,10 +199,6 @@ class _AgentOwn(Struct, kw_only=True):
                           ] = False
     nice: Annotated[int, Meta(ge=0, le=19, description="lower this process's CPU priority by N "
                               "(ringfence run: --agent-nice)", extra={"metavar": "N"})] = 0
-    sign_key: Annotated[str, Meta(
-        description="this robot's Ed25519 key (PEM): it signs every relay it originates "
-                    "(with --signers; required with the TLS files)", extra={"metavar": "PEM"})
-                        ] | None = None
     signers: Annotated[str, Meta(
         description="every robot's public key (JSON, signers.json beside ca.pem): a relay "
                     "whose origin's signature does not check is dropped, never forwarded",

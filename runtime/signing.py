@@ -39,32 +39,40 @@ SIGNATURE_LEN = 64  # bytes of an Ed25519 signature
 DOMAIN = b"ringfence relay v1\0"  # what a relay signature is for (never a valid other message)
 
 
-def sign_key_name(rid: int) -> str:
-    """The file name of robot ``rid``'s signing key."""
-    return f"robot{int(rid)}.sign.key"
+WORLD = "world"  # the world's name in signers.json (its sightings' attestations)
+
+
+def sign_key_name(rid: int | None) -> str:
+    """The file name of robot ``rid``'s signing key (None: the world's)."""
+    return f"{WORLD}.sign.key" if rid is None else f"robot{int(rid)}.sign.key"
 
 
 class SigningError(ValueError):
     """A key or signers file that cannot be used; ``str(err)`` names the file and why."""
 
 
-def make_signing_keys(directory: str | os.PathLike, robots: Iterable[int], *,
-                      signers: str | os.PathLike | None = None) -> dict[int, Path]:
-    """A fresh Ed25519 key per robot, ``robot<k>.sign.key`` (0600) in ``directory``, and their
-    public keys added to ``signers`` (default ``directory/signers.json``; the keys it held
-    already stay, a robot's is replaced). Returns ``{robot: key path}``."""
+def make_signing_keys(directory: str | os.PathLike, robots: Iterable[int | None], *,
+                      signers: str | os.PathLike | None = None) -> dict[int | None, Path]:
+    """A fresh Ed25519 key per robot, ``robot<k>.sign.key`` (0600) in ``directory`` (None in
+    ``robots``: the world's, ``world.sign.key``), and their public keys added to ``signers``
+    (default ``directory/signers.json``; the keys it held already stay, a robot's is
+    replaced). Returns ``{robot: key path}``."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     path = Path(signers) if signers is not None else d / SIGNERS
     public: dict[str, str] = {}
     if path.exists():
         public = {f"robot{r}": k.public_bytes_raw().hex() for r, k in load_signers(path).items()}
+        world = load_world_key(path)
+        if world is not None:
+            public[WORLD] = world.public_bytes_raw().hex()
     out = {}
     for rid in robots:
         key = Ed25519PrivateKey.generate()
         pem = key.private_bytes(ser.Encoding.PEM, ser.PrivateFormat.PKCS8, ser.NoEncryption())
         out[rid] = write_atomic(d / sign_key_name(rid), pem, mode=0o600)
-        public[f"robot{int(rid)}"] = key.public_key().public_bytes_raw().hex()
+        public[WORLD if rid is None else f"robot{int(rid)}"] = (
+            key.public_key().public_bytes_raw().hex())
     write_atomic(path, json.dumps(dict(sorted(public.items())), indent=1).encode())
     return out
 
@@ -80,23 +88,36 @@ def load_signing_key(path: str | os.PathLike) -> Ed25519PrivateKey:
     return key
 
 
-def load_signers(path: str | os.PathLike) -> dict[int, Ed25519PublicKey]:
-    """``{robot: public key}`` from a signers file; raises :class:`SigningError`."""
+def _read_signers(path: str | os.PathLike) -> dict[str | int, Ed25519PublicKey]:
+    """Every key of a signers file: ``WORLD`` or a robot id -> its public key."""
     try:
         raw = json.loads(Path(path).read_bytes())
     except (OSError, ValueError) as e:
         raise SigningError(f"{path}: not a signers file ({e})") from None
     if not isinstance(raw, dict):
-        raise SigningError(f"{path}: not a map of robot<k> to a hex public key")
-    out = {}
+        raise SigningError(f"{path}: not a map of robot<k> (or world) to a hex public key")
+    out: dict[str | int, Ed25519PublicKey] = {}
     for name, hexkey in raw.items():
-        if not (isinstance(name, str) and name.startswith("robot") and name[5:].isdigit()):
-            raise SigningError(f"{path}: {name!r} is not robot<k>")
+        robot = isinstance(name, str) and name.startswith("robot") and name[5:].isdigit()
+        if not (robot or name == WORLD):
+            raise SigningError(f"{path}: {name!r} is not robot<k> or world")
         try:
-            out[int(name[5:])] = Ed25519PublicKey.from_public_bytes(bytes.fromhex(hexkey))
+            key = Ed25519PublicKey.from_public_bytes(bytes.fromhex(hexkey))
         except (TypeError, ValueError) as e:
             raise SigningError(f"{path}: {name}: not a hex Ed25519 public key ({e})") from None
+        out[int(name[5:]) if robot else WORLD] = key
     return out
+
+
+def load_signers(path: str | os.PathLike) -> dict[int, Ed25519PublicKey]:
+    """``{robot: public key}`` from a signers file; raises :class:`SigningError`."""
+    return {r: k for r, k in _read_signers(path).items() if isinstance(r, int)}
+
+
+def load_world_key(path: str | os.PathLike) -> Ed25519PublicKey | None:
+    """The world's public key in a signers file (None: it has none); raises
+    :class:`SigningError`."""
+    return _read_signers(path).get(WORLD)
 
 
 class RelaySeal:

@@ -14,12 +14,14 @@ import pytest
 
 from agent.inbox import Bucket, Inbox, Rate, sender_rates
 from agent.net import RingNode
+from core.model.geometry import circle, polygon
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import DropCounter, DropReason, WireError
 from core.wire.relay import RELAY_KIND, parse_relay, relay_body, signed_part
+from runtime.attestation import Attestations
 from runtime.credentials import make_credentials, remove_private_keys
-from runtime.signing import RelaySeal, load_signers, load_signing_key
+from runtime.signing import RelaySeal, load_signers, load_signing_key, load_world_key
 
 ROSTER = (0, 1, 2, 3, 4)
 RUN = "r-sign"
@@ -32,7 +34,9 @@ def keys(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return {"dir": d, "ids": ids, "signers": load_signers(d / "signers.json"),
             "seal": {r: RelaySeal(RUN, load_signers(d / "signers.json"),
                                   load_signing_key(ids[f"robot{r}"].sign_key or ""))
-                     for r in ROSTER}}
+                     for r in ROSTER},
+            "world": Attestations(RUN, None, load_signing_key(ids["world"].sign_key or "")),
+            "world_key": load_world_key(d / "signers.json")}
 
 
 def _relay(seal: RelaySeal | None, origin: int, inc: str = "inc", seq: int = 0,
@@ -56,13 +60,15 @@ def _reason(seal: RelaySeal, payload: bytes, via: int) -> DropReason | None:
 def test_the_credentials_make_one_private_signing_key_per_robot(keys: dict[str, Any]) -> None:
     d: Path = keys["dir"]
     assert sorted(keys["signers"]) == list(ROSTER)
-    assert keys["ids"]["world"].sign_key is None  # the world relays nothing
+    world = keys["ids"]["world"]  # the world relays nothing: its key attests sightings only
+    assert world.signers is None and stat.S_IMODE(os.stat(world.sign_key).st_mode) == 0o600
     for r in ROSTER:
         ident = keys["ids"][f"robot{r}"]
         assert stat.S_IMODE(os.stat(ident.sign_key).st_mode) == 0o600
         assert keys["seal"][r].matches(r) and not keys["seal"][r].matches((r + 1) % 5)
     pub = json.loads((d / "signers.json").read_text())
-    assert set(pub) == {f"robot{r}" for r in ROSTER} and all(len(v) == 64 for v in pub.values())
+    assert set(pub) == {"world", *(f"robot{r}" for r in ROSTER)}
+    assert all(len(v) == 64 for v in pub.values())
 
 
 def test_a_signed_relay_checks_everywhere_and_each_forgery_has_its_reason(
@@ -256,3 +262,54 @@ def test_hand_started_robots_take_their_keys_as_flags(tmp_path: Path) -> None:
         with pytest.raises(OptionError) as err:
             seal_for(bad)
         assert err.value.flag == flag, (bad, err.value)
+
+
+# ------------------------------------------------------------------ sightings attested by the world
+
+WALL = polygon(7, [[10.0, 0.0], [12.0, 0.0], [12.0, 5.0]], known=False)
+ROCK = circle(8, 30.0, 4.0, 1.5, known=False)
+
+
+def test_only_the_worlds_attestation_of_exactly_that_obstacle_in_this_run_checks(
+        keys: dict[str, Any]) -> None:
+    world, robot = keys["world"], Attestations(RUN, keys["world_key"])
+    att = world.sign([WALL, ROCK])
+    assert world.sign([ROCK]) == att[1:]  # (signed once per obstacle)
+    assert robot.valid(WALL, att[0]) and robot.valid(ROCK, att[1])
+    grown = circle(8, 30.0, 4.0, 3.0)  # a tampered circle under the real one's attestation
+    moved = circle(8, 45.0, 20.0, 1.5)  # a real obstacle's attestation replayed elsewhere
+    assert not robot.valid(grown, att[1]) and not robot.valid(moved, att[1])
+    assert not robot.valid(circle(9, 30.0, 4.0, 1.5), att[1])  # another id
+    assert not robot.valid(ROCK, att[0]) and not robot.valid(ROCK, b"") and not robot.valid(
+        ROCK, None)
+    assert not Attestations("another-run", keys["world_key"]).valid(ROCK, att[1])
+    robot1 = Attestations(RUN, keys["world_key"], None)  # a robot's own key is not the world's
+    assert not robot1.valid(ROCK, keys["seal"][1].sign(b"x"))
+    for obs, atts in (([ROCK], []), ([ROCK, WALL], [att[1], att[1]]), ([moved], [att[1]])):
+        with pytest.raises(WireError) as err:
+            robot.check(1, obs, atts)
+        assert err.value.reason == DropReason.BAD_ATTESTATION
+    robot.check(1, [WALL, ROCK], list(att))
+
+
+def test_an_unattested_o_new_stops_at_the_first_honest_robot(keys: dict[str, Any]) -> None:
+    """Robot 1's shell keeps what the world's tick attests and adds it to its O_new; robot 0
+    delivers and forwards that one, drops robot 1's O_new of an obstacle the world never
+    showed (``bad_attestation``), counted, not forwarded; the core's body stays as it was."""
+    seal, world = keys["seal"], keys["world"]
+    n1, pub1 = _node(1, seal[1], msg.Ctx(ROSTER))
+    n1.attest = Attestations(RUN, keys["world_key"])
+    tick = msg.Tick(3, 0.3, [0.0, 0.0], (ROCK,), 0, world.sign([ROCK])).to_body()
+    n1._inbox._put("world", 1, wire.encode(msg.TICK, tick, sender=msg.WORLD, seq=3))
+    assert len(n1.poll().world) == 1
+    fake = circle(99, 45.0, 22.0, 3.0)
+    for o in (ROCK, fake):
+        n1.relay(msg.OBSTACLES, msg.ObstaclesMsg((o,), 3).to_body())
+    n0, pub0 = _node(0, seal[0], msg.Ctx(ROSTER))
+    n0.attest = Attestations(RUN, keys["world_key"])
+    for p in pub1.put_payloads:
+        n0._inbox._put("relay", 1, p)
+    res = n0.poll()
+    assert [r.body["obs"][0]["id"] for r in res.relays] == [ROCK.id]
+    assert n0.drops.as_dict() == {"bad_attestation": 1}
+    assert len(pub0.put_payloads) == 1  # the attested one went on, the fake did not

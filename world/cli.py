@@ -28,6 +28,7 @@ import zenoh
 
 from core.model.config import ConfigError, load
 from core.model.mission import with_robots
+from runtime.attestation import world_attestations
 from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
 from runtime.manifest import settings_from
@@ -74,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         faults = [] if st.no_config_faults else scenario_faults(scen)
         faults += parse_faults(st.kill, st.freeze)
         secured = security(st, scen.team.robots)
+        attest = world_attestations(st)
     except (ConfigError, ValueError) as e:
         log.error("%s", e)
         return 2
@@ -86,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     viz = world_viz(scen, st.run_id, rrd=st.rrd, url=st.rerun_url)
     with zenoh.open(conf) as session:
         world = World(scen, session, run_id=st.run_id, seed=seed, faults=faults,
-                      opts=server_options(st), out=out, emit=_emit, viz=viz)
+                      opts=server_options(st), out=out, emit=_emit, viz=viz, attest=attest)
 
         def on_term(*_: object) -> None:
             world.terminate = True

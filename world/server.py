@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -40,6 +40,9 @@ from world.sensing import SenseFeed
 from world.summary import RunFacts, progress, world_summary
 from world.truth import WorldSim
 from world.verdict import Verdict
+
+if TYPE_CHECKING:
+    from runtime.attestation import Attestations
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +70,9 @@ class World:
     def __init__(self, scen: Scenario, session: zenoh.Session, *, run_id: str, seed: int,
                  faults: list[FaultSpec], opts: ServerOptions, out: Path,
                  emit: Callable[[dict[str, Any]], None] = lambda _m: None,
-                 viz: WorldViz | None = None) -> None:
+                 viz: WorldViz | None = None, attest: Attestations | None = None) -> None:
         self.viz = viz or WorldViz()  # Rerun logging of the truth (a no-op when off)
+        self.attest = attest  # signs what a tick shows (runtime.attestation; None: unsigned)
         self.scen = scen
         self.keys = RunKeys(run_id)
         self.run_id = run_id
@@ -193,8 +197,9 @@ class World:
             sensed = truth.sense(ring)
             for i, r in enumerate(ring):
                 obs = self.feed.field(self.k, r, sensed.seen[i])
+                att = () if obs is None or self.attest is None else self.attest.sign(obs)
                 self._send(r, msg.TICK, msg.Tick(self.k, self.t, sensed.est[i], obs,
-                                                 self.clock.late_prev).to_body())
+                                                 self.clock.late_prev, att).to_body())
             q, m = truth.judge(ring, plan)
             self.rows.extend(m.rows())
             self.viz.tick(self.t, q, truth.p, ring, m, plan, sensed.seen)

@@ -61,6 +61,7 @@ class DropReason(StrEnum):
     NO_SIGNATURE = "no_signature"  # a relay without its origin's signature
     UNKNOWN_SIGNER = "unknown_signer"  # a relay of an origin with no public key
     BAD_SIGNATURE = "bad_signature"  # a relay whose signature is not its origin's over it
+    BAD_ATTESTATION = "bad_attestation"  # an O_new without the world's attestation of each
 
 
 class WireError(ValueError):

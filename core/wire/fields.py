@@ -206,6 +206,9 @@ else:
     ObstacleField = ObstacleWire
     Vec2 = tuple[Finite, Finite]
 Obstacles = Annotated[tuple[ObstacleField, ...], Meta(max_length=MAX_OBSTACLES)]
+# the world's signature of each obstacle of an ``obs`` field, in its order (runtime.attestation)
+Attestations = Annotated[tuple[Annotated[bytes, Meta(max_length=64)], ...],
+                         Meta(max_length=MAX_OBSTACLES)]
 
 
 def set_plan(body: msgspec.Struct, name: str) -> None:

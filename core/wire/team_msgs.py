@@ -14,6 +14,7 @@ from msgspec import Meta
 
 from core.wire.fields import (
     MAX_ROBOTS,
+    Attestations,
     Body,
     Count,
     CountOrUnset,
@@ -141,11 +142,14 @@ class BidBundle(Body, frozen=True):
 
 class ObstaclesMsg(Body, frozen=True):
     """O_new: obstacles a robot sensed that the team did not know, in its tick ``k`` (applied
-    as a :class:`PlanMsg` tagged ``k`` is)."""
+    as a :class:`PlanMsg` tagged ``k`` is). ``att``: the world's attestation of each of
+    ``obs``, added by the origin's shell from the world's ticks (the core leaves it empty and
+    never reads it); a receiver's shell drops an ``O_new`` without a valid one for each."""
 
     KIND = "obstacles"
     obs: Obstacles
     k: CountOrUnset = -1
+    att: Attestations = ()
 
     def __post_init__(self) -> None:
         set_obstacles(self, "obs")

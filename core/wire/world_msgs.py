@@ -15,6 +15,7 @@ from msgspec import Meta
 from core.wire.codec import DropReason, WireError
 from core.wire.fields import (
     MAX_ROBOTS,
+    Attestations,
     Body,
     Count,
     Ctx,
@@ -53,7 +54,9 @@ class Tick(Body, frozen=True):
     """Tick ``k`` at mission time ``t``: the robot's own noisy position ``p`` and the true
     obstacles within sensing range (None: the same as in the previous tick; the set is sent
     whenever it changes and at least once a second); ``late``: how many robots answered tick
-    ``k − 1`` too late."""
+    ``k − 1`` too late. ``att``: the world's attestation of each obstacle of ``obs``
+    (:mod:`runtime.attestation`; empty in a run without signatures): the robot's shell keeps
+    them for its ``O_new`` relays, the core never reads them."""
 
     KIND = "tick"
     k: Count
@@ -61,6 +64,7 @@ class Tick(Body, frozen=True):
     p: Vec2
     obs: Obstacles | None
     late: Count = 0
+    att: Attestations = ()
 
     def __post_init__(self) -> None:
         set_vector(self, "p", 2)
