@@ -5,9 +5,11 @@ message back and forth over loopback, plain TCP, mutual TLS, and mutual TLS with
 access control in both sessions. End to end (``--only sign``): the Ed25519 signature of a relay
 (:mod:`runtime.signing`) of a typical plan (``bench_wire.a_plan``: 40 segments) and of a
 winner, made by its origin and checked by every robot, and a robot's whole reading of such a
-relay (envelope, signature, body read as its message) signed and unsigned. By hand:
+relay (envelope, signature, body read as its message) signed and unsigned. ``--only attest``:
+the world's attestation of a sighting (:mod:`runtime.attestation`), signed once per obstacle,
+and a robot's check of an ``O_new``. By hand:
 
-    python bench/bench_tls.py [--only transport|sign] [--n 3000] [--bytes 200] [--rounds 3]
+    python bench/bench_tls.py [--only transport|sign|attest] [--n 3000] [--bytes 200] [--rounds 3]
 
 Transport: per mode the median round trip and the CPU of both sessions per message (process
 CPU, every Zenoh thread included, over the messages sent and received: each round trip is two).
@@ -130,6 +132,28 @@ def bench_sign(tmp: Path, rounds: int) -> None:
               f"{read_s:.1f} us signed vs {read_u:.1f} us unsigned (+{read_s - read_u:.1f} us)")
 
 
+def bench_attest(tmp: Path, rounds: int) -> None:
+    """The world's attestation of a sighting (:mod:`runtime.attestation`): signing one
+    obstacle (once per id) and a tick's cached look-up, and a robot's check of an ``O_new``
+    of it, for each unknown obstacle of ``configs/estop.toml``."""
+    from runtime.attestation import Attestations
+    from runtime.signing import load_world_key
+
+    ids = make_credentials(tmp, ["world", "robot1"])
+    key = load_signing_key(ids["world"].sign_key or "")
+    robot = Attestations(RUN, load_world_key(tmp / "signers.json"))
+    scen = load(Path(__file__).parents[1] / "configs" / "estop.toml")
+    for o in (o for o in scen.world.obstacles if not o.known):
+        world = Attestations(RUN, None, key)
+        att = world.sign([o])
+        first = _cpu_us(lambda o=o: Attestations(RUN, None, key).sign([o]), rounds)
+        cached = _cpu_us(lambda o=o, w=world: w.sign([o]), rounds)
+        verify = _cpu_us(lambda o=o, a=att: robot.check(1, [o], a), rounds)
+        print(f"attest {o.kind} {o.id}: the world signs it {first:.1f} us (once per id; a "
+              f"tick's cached look-up {cached:.1f} us), a robot checks an O_new of it "
+              f"{verify:.1f} us")
+
+
 def bench_transport(creds: dict, a: argparse.Namespace) -> None:
     modes = ("plain", "mtls", "mtls+acl")
     out: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
@@ -146,7 +170,7 @@ def bench_transport(creds: dict, a: argparse.Namespace) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", choices=("transport", "sign"), default=None)
+    ap.add_argument("--only", choices=("transport", "sign", "attest"), default=None)
     ap.add_argument("--n", type=int, default=3000, help="round trips per mode and round")
     ap.add_argument("--bytes", type=int, default=200, help="payload size")
     ap.add_argument("--rounds", type=int, default=3)
@@ -154,6 +178,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         if a.only in (None, "sign"):
             bench_sign(Path(tmp) / "sign", a.rounds)
+        if a.only in (None, "attest"):
+            bench_attest(Path(tmp) / "attest", a.rounds)
         if a.only in (None, "transport"):
             bench_transport(make_credentials(Path(tmp), ["world", "robot1"]), a)
 

@@ -7,8 +7,8 @@ sends, what the receivers count). An outsider cannot get through the transport
 session holding robot 1's credentials (its own keys only, its own relay signing key). Two
 lockstep runs, module scoped: ``configs/small.toml``, attacked by every attack whose defence
 is on main (each at its own tick, the team's plan settled by then), and ``configs/estop.toml``
-with the token holder SIGKILLed (the token's epoch at the top of its range, and the attacks
-whose defence is not on main). Each attack's test checks its own effect is absent; the
+with the token holder SIGKILLed (the token's epoch at the top of its range, the fake O_new
+beside the real unknown wall's). Each attack's test checks its own effect is absent; the
 run's tests check nobody crashed, the outcome is the in-process sim's (every commit, every
 robot every tick), every drop is accounted for and logged once. An attack whose defence is not
 on main is a strict xfail naming the branch that builds it.
@@ -219,16 +219,16 @@ SMALL_ATTACKS = [  # (their defences are on main)
 ]
 # The token's epoch at the top of its range matters when the token must be regenerated and the
 # e-stop for the unknown wall committed: a run of ``configs/estop.toml`` with the token holder
-# SIGKILLed at 12 s. With it, the attacks whose defence is not on main: each of them changes
-# the mission (the run is cut at PENDING_LIMIT s of mission time), and their tests are strict
-# xfails naming the defence, so they fail the moment it works: then remove the mark (and move
-# the attack to SMALL_ATTACKS).
+# SIGKILLed at 12 s (the run is cut at PENDING_LIMIT s of mission time). With it, the attacks
+# that matter where a real unknown obstacle is learnt by relay: the fake O_new is refused
+# (bad_attestation) while the wall's attested O_new goes round. An attack whose defence is not
+# on main is a strict xfail naming the defence, so that it fails the moment it works: then
+# remove the mark.
 KILL_AT = 12.0
 PENDING_LIMIT = 60.0
 PENDING_ATTACKS = [
-    Attack("O_new circle over the goal", "insider", 110, obstacle_over_goal, {None: 1},
-           defence="not built: sightings attested by the world (an O_new within sensing reach "
-                   "of the shape cannot be refuted by the receivers; one out of reach is refused)"),
+    Attack("O_new circle over the goal", "insider", 110, obstacle_over_goal,
+           {"bad_attestation": 1}),
     Attack("winner with epoch 2^53 (the top of the range), then the holder leaves", "insider",
            150, winner_epoch(MAX_COUNT), {None: 1}),
     # (here, not in the small run: a flood on robot 1's own key empties robot 1's buckets at
@@ -306,10 +306,6 @@ def _holder_at(scen: Scenario, t: float) -> int:
 
 
 RUNS = ["small", "pending"]
-# the run-wide claims: the pending run's hold once all its attacks' defences work
-JUDGED = pytest.mark.parametrize("attacked", ["small", pytest.param("pending", marks=[
-    pytest.mark.xfail(strict=True, reason=f"defence: {PENDING_ATTACKS[0].defence}")])],
-    indirect=True)
 
 
 @pytest.fixture(params=RUNS)
@@ -336,11 +332,16 @@ def test_nobody_crashed(attacked: Attacked) -> None:
     assert set(attacked.seen["sent"]) == {a.name for a in attacked.attacks}
 
 
-@JUDGED
 def test_the_outcome_is_the_baseline(attacked: Attacked) -> None:
     """The same mission as the in-process sim's (with the same kill): every commit, its author
-    and cost, every robot every tick."""
-    attacked.run.ok()
+    and cost, every robot every tick (the pending run is cut at PENDING_LIMIT s: there it
+    misses the goal as the sim does, by the time limit)."""
+    if attacked.sim["reached_goal"]:
+        attacked.run.ok()
+    else:
+        s = attacked.run.summary
+        assert attacked.run.rc == 1 and s["end_reason"] == "time_limit", attacked.run.stderr[-3000:]
+        assert s["collisions"] == 0 and s["min_clearance"] > 0
     assert_same_as_sim(attacked.run, attacked.sim, attacked.sim_metrics)
 
 
@@ -367,9 +368,9 @@ def _matches(got: dict[str, int], want: dict[str | None, int]) -> bool:
     return named and sum(got.values()) >= sum(want.values())
 
 
-# (the small run only: in the pending run an attack still gets through uncounted, and its count
-# ">= what the attacks declare" then passes or not as refusals repeat; each attack's own test
-# checks its count there)
+# (the small run only: in the pending run robot 1's neighbours change at the kill, and a
+# refusal repeated as the ring rewires makes ">= what the attacks declare" pass or not by
+# chance; each attack's own test checks its count there)
 @pytest.mark.parametrize("attacked", ["small"], indirect=True)
 def test_every_rejection_is_counted_by_the_receivers_only(attacked: Attacked) -> None:
     """Robot 1's two neighbours count each bad message of robot 1's, dropped (by reason) or
