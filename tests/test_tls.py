@@ -213,16 +213,19 @@ def test_compose_links_over_tls_and_mounts_each_service_its_own_key(tmp_path: Pa
     text = out.read_text()
     assert "tcp/" not in text
     for name in ("world", "robot0", "robot1", "robot2"):
-        signing = [] if name == "world" else [f"{name}.sign.key"]  # (its relay signing key)
+        # (its relay signing key; the world's attests its sightings)
         assert sorted(p.name for p in (creds / name).iterdir()) == sorted([
-            "ca.pem", f"{name}.key", f"{name}.pem", *signing, "signers.json"])  # its own keys
+            "ca.pem", f"{name}.key", f"{name}.pem", f"{name}.sign.key", "signers.json"])
         if name != "world":
             assert f'"--sign-key", "/tls/{name}.sign.key", "--signers", "/tls/signers.json"' \
                 in text
+        else:
+            assert '"--sign-key", "/tls/world.sign.key"' in text
         assert f'"./compose-credentials/{name}:/tls:ro"' in text
         assert f'"--tls-cert", "/tls/{name}.pem", "--tls-key", "/tls/{name}.key"' in text
     assert text.count('"--tls-ca", "/tls/ca.pem"') == 4
     cas = {(creds / n / "ca.pem").read_bytes() for n in ("world", "robot0", "robot1", "robot2")}
     assert len(cas) == 1  # one CA for the whole compose run
     signers = {(creds / n / "signers.json").read_bytes() for n in ("world", "robot0", "robot2")}
-    assert len(signers) == 1 and b"robot2" in signers.pop()  # every robot's public key, in each
+    one = signers.pop()
+    assert not signers and b"robot2" in one and b"world" in one  # every public key, in each
