@@ -220,10 +220,14 @@ def test_sigkill_random_robot_equals_sim_and_keys_stay_local(runner: Runner,
     assert rewired[str(prev)]["new"][1] == nxt and rewired[str(nxt)]["new"][0] == prev
 
 
-def first_estop(scen: Scenario, within: float) -> float:
-    """Mission time of the sim's first e-stop in its first ``within`` s."""
-    events = Simulation(dataclasses.replace(scen, time_limit=within)).run()["events"]
-    return next(e["t"] for e in events if e["kind"] == EventKind.ESTOP)
+def first_estop(scen: Scenario) -> float:
+    """Mission time of the sim's first e-stop (the sim stepped only until then)."""
+    sim = Simulation(scen)
+    assert sim.plan_first()
+    while not any(e["kind"] == EventKind.ESTOP for e in sim.events):
+        assert sim.t < scen.time_limit and not sim.at_goal(), "no e-stop in the mission"
+        sim.step()
+    return next(e["t"] for e in sim.events if e["kind"] == EventKind.ESTOP)
 
 
 @pytest.mark.timeout(400)
@@ -237,7 +241,7 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     scen = load(path)
     limit = None
     if cut:
-        limit = round(first_estop(scen, scen.time_limit / 2) + 3 * scen.planner.round, 6)
+        limit = round(first_estop(scen) + 3 * scen.planner.round, 6)
         scen = dataclasses.replace(scen, time_limit=limit)
     run = runner.run(*(["--time-limit", str(limit)] if limit else []), config=path,
                      timeout=350)
