@@ -54,19 +54,25 @@ def run(scen, mode: str, budget: str, seed: int) -> Mission:
     sim = Simulation(scen, seed, noise=False, record=False, team=(mode == "team"),
                      iterations=p.iterations_per_round)
     t0 = time.process_time()
-    sim.plan_first()
+    if not sim.plan_first():  # (stepping needs a plan: say so rather than search on here)
+        print(f"{mode:6s} {budget:>5s} seed {seed}: no first plan within first_plan_budget",
+              file=sys.stderr, flush=True)
+        return Mission(math.inf, math.inf, 0.0, 0, 0)
     c0 = time.process_time()
     at = math.inf
-    while sim.t < scen.time_limit and not sim.at_goal():
+    def arrived() -> bool:  # (no plan yet: the team is still searching)
+        return sim.plan is not None and sim.at_goal()
+
+    while sim.t < scen.time_limit and not arrived():
         sim.step()
-        if math.isinf(at) and sim.t >= AT:
+        if math.isinf(at) and sim.t >= AT and sim.plan is not None:
             at = plan_cost(sim.plan, scen.shape)
     rounds = max(1, int(sim.t / scen.planner.round))
-    end = plan_cost(sim.plan, scen.shape) if sim.at_goal() else math.inf
+    end = plan_cost(sim.plan, scen.shape) if arrived() else math.inf
     if math.isinf(at):  # arrived before AT: the plan it flew
         at = end
     cpu = time.process_time() - c0
-    s = sim.summary(sim.at_goal())
+    s = sim.summary(arrived())
     print(f"{mode:6s} {budget:>5s} seed {seed}: first plan {c0 - t0:.1f} s CPU, mission "
           f"{cpu:.1f} s CPU, cost {at:.1f} @{AT:.0f}s, {end:.1f} at arrival, "
           f"{s['improvements']} improvements", file=sys.stderr, flush=True)
