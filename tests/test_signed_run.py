@@ -22,9 +22,11 @@ from typing import Any
 
 import pytest
 import zenoh
+from hostile import endpoint_of, robot_identity
+from hostile import session as _session
+from hostile import wait_for as _wait_for
 from runs import ROOT, Run, Runner
 from test_run import ROSTER, assert_same_as_sim, sim_of
-from test_tls import _session, _wait_for
 
 from core.wire import codec as wire
 from core.wire import messages as msg
@@ -83,10 +85,8 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Run, di
     seen: dict[str, Any] = {}
     try:
         _wait_for(d / "manifest.json", proc)
-        endpoint = json.loads((d / "manifest.json").read_text())["world"]["listen"][0]
-        cred = d / "credentials"
-        robot1 = Identity(ca=str(cred / "ca.pem"), cert=str(cred / "robot1.pem"),
-                          key=str(cred / "robot1.key"))
+        endpoint = endpoint_of(d)
+        robot1 = robot_identity(d, 1)
         plans: list[wire.Message] = []
 
         def on_relay(s: zenoh.Sample) -> None:
@@ -104,7 +104,7 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Run, di
                 assert time.monotonic() < deadline, "no plan relay heard"
                 assert proc.poll() is None, "the run ended before a plan was heard"
                 time.sleep(0.05)
-            key = str(cred / "robot1.sign.key")
+            key = str(d / "credentials" / "robot1.sign.key")
             forged = [_forged_plan(plans[0], key, run_id, s) for s in range(2)]
             pub = z.declare_publisher(keys.relay(1),
                                       congestion_control=zenoh.CongestionControl.BLOCK)
