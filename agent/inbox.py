@@ -7,8 +7,10 @@ sender of a class its own token bucket (:class:`Bucket`, rates from :func:`sende
 flood on one robot's keys fills neither the queue of the world's ticks nor another robot's
 share: what is over its rate is dropped as ``rate_limited``, what finds its class's queue full
 as ``queue_full``, both counted by reason (the node's :class:`DropCounter`) and by class and
-reason (:attr:`Inbox.class_drops`) before anything is decoded. States may wait aside: a state
-then wakes no waiting :meth:`Inbox.take`.
+reason (:attr:`Inbox.class_drops`) before anything is decoded. A class may split a sender's
+bucket further (``bucket_of``; relays: by the relayed kind, read from the headers alone), so
+that a flood of one kind costs the flooder none of its others (its bids, when it floods plans).
+States may wait aside: a state then wakes no waiting :meth:`Inbox.take`.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ def sender_rates(*, robots: int, dt: float, round_s: float,
       robot's plan once a second (anti-entropy), two copies. A burst holds a round's worth;
     - ``alive``: a token comes and goes a few times (restarts), none per tick.
 
+    Each relayed kind has a bucket of its own at the ``relay`` rate (see :class:`Inbox`).
+
     The world's messages have no rate: only the world may put them (:mod:`runtime.acl`)."""
     ticks = max(1.0, round_s / dt)
     per_round = 1 + 2 * (2 + 3 * robots)
@@ -91,13 +95,17 @@ class Bucket:
 
 class Inbox:
     """Samples waiting for the owner. ``max_queue`` bounds each class's queue; ``rates`` (by
-    class, :func:`sender_rates`; None or a class missing: no limit) each sender's; with
+    class, :func:`sender_rates`; None or a class missing: no limit) each sender's, each of
+    its buckets (``bucket_of`` by class: which of them a payload goes to, None the shared one;
+    the function must not raise and must return few values) at that rate; with
     ``states_aside``, the ``"state"`` samples wake no :meth:`take`. :attr:`ticks`, the world's
     messages queued (a tick each tick, and a few others), refills the buckets."""
 
     def __init__(self, *, max_queue: int, drops: DropCounter, clock: Callable[[], float],
-                 states_aside: bool = False, rates: Mapping[str, Rate] | None = None) -> None:
+                 states_aside: bool = False, rates: Mapping[str, Rate] | None = None,
+                 bucket_of: Mapping[str, Callable[[Any], str | None]] | None = None) -> None:
         self.max_queue = max_queue
+        self.bucket_of = dict(bucket_of or {})  # by class: which of a sender's buckets
         self.drops = drops
         self.clock = clock
         self.rates = dict(rates or {})
@@ -106,17 +114,19 @@ class Inbox:
         self._qs: dict[str, deque[Item]] = {c: deque() for c in CLASSES}
         self._wakes = {c: not (c == "state" and states_aside) for c in CLASSES}
         self._aside = states_aside
-        self._buckets: dict[tuple[str, int], Bucket] = {}
+        self._buckets: dict[tuple[str, int, str | None], Bucket] = {}
         self._cv = threading.Condition()
 
     def _put(self, tag: str, rid: int, data: Any) -> None:
         now = self.clock()
+        split = self.bucket_of.get(tag)
+        sub = None if split is None else split(data)  # (outside the lock: it reads headers)
         with self._cv:
             rate = self.rates.get(tag)
             if rate is not None:
-                bucket = self._buckets.get((tag, rid))
+                bucket = self._buckets.get((tag, rid, sub))
                 if bucket is None:
-                    bucket = self._buckets[(tag, rid)] = Bucket(rate, now, self.ticks)
+                    bucket = self._buckets[(tag, rid, sub)] = Bucket(rate, now, self.ticks)
                 if not bucket.take(now, self.ticks):
                     self._dropped(tag, DropReason.RATE_LIMITED)
                     return

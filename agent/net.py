@@ -39,7 +39,7 @@ from core.wire import codec as wire
 from core.wire import relay as ring_wire
 from core.wire.codec import DropCounter, WireError
 from core.wire.keys import RunKeys
-from core.wire.messages import OBSTACLES, TICK, WORLD
+from core.wire.messages import OBSTACLES, RELAY_KINDS, TICK, WORLD
 from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
 from runtime.session import zenoh_config as zenoh_config  # re-exported
 
@@ -149,8 +149,11 @@ class RingNode:
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.flood = RelayFlood(len(self.roster))
         self._decl = Declarations(session, clock)
+        kinds = frozenset(RELAY_KINDS)
         self._inbox = Inbox(max_queue=max_queue, drops=self.drops, clock=clock,
-                            states_aside=not state_wakes, rates=rates)
+                            states_aside=not state_wakes, rates=rates, bucket_of={
+                                "relay": lambda data: ring_wire.peek_kind(
+                                    data, kinds, max_bytes=self.max_bytes)})
         self._links = ZenohLinks(self._decl, self.keys, self._inbox,
                                  probe_timeout_s=probe_timeout_s)
         self.membership = Membership(
@@ -292,6 +295,9 @@ class RingNode:
     def gap(self) -> list[int]:
         """Robots strictly between me and my current neighbours: the ring skips them."""
         return self.membership.gap()
+
+    def hold_losses(self, on: bool) -> None:
+        self.membership.hold(on)
 
     def token_up(self, rid: int) -> bool:
         """Whether robot ``rid``'s liveliness token answers a get now (a token I saw go does

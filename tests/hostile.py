@@ -159,6 +159,7 @@ class Insider:
     seq: int = 10**6
     attack: str = ""  # the attack being sent
     notes: dict[str, Any] = dataclasses.field(default_factory=dict)  # what attacks noted
+    _seal: Any = None  # robot 1's relay seal, loaded once (False: an unsigned run)
 
     def put(self, key: str, payload: bytes) -> None:
         self.z.put(key, payload, congestion_control=BLOCK)
@@ -172,21 +173,25 @@ class Insider:
               inc: str = FORGED_INC, target: int | None = None) -> None:
         """A relay on robot 1's key: its own (``origin`` 1), or one it says it forwards; signed
         with robot 1's relay key where relays are signed (the insider holds that key too)."""
+        self.put(self.keys.relay(INSIDER), self.relay_payload(kind, body, origin=origin,
+                                                              inc=inc, target=target))
+
+    def relay_payload(self, kind: str, body: dict[str, Any], *, origin: int = INSIDER,
+                      inc: str = FORGED_INC, target: int | None = None) -> bytes:
+        """The bytes of :meth:`relay` (built ahead, a flood goes out as one burst)."""
         self.seq += 1
-        if hasattr(ring, "signed_part"):  # signed relays (issue 18 item 2, branch sign)
-            signed = ring.signed_part(origin, inc, self.seq, kind, body, target)
-            head = ring.relay_body(origin, 0, signed, self._signature(signed))
-        else:
-            head = ring.relay_body(origin, inc, self.seq, 0, kind, body, target)
-        self.put(self.keys.relay(INSIDER), self.envelope(RELAY_KIND, head))
+        signed = ring.signed_part(origin, inc, self.seq, kind, body, target)
+        head = ring.relay_body(origin, 0, signed, self._signature(signed))
+        return self.envelope(RELAY_KIND, head)
 
     def _signature(self, signed: bytes) -> bytes | None:
-        key = self.run_dir / "credentials" / f"robot{INSIDER}.sign.key"
-        if not key.exists():
-            return None
-        from runtime.signing import RelaySeal, load_signing_key
+        if self._seal is None:
+            key = self.run_dir / "credentials" / f"robot{INSIDER}.sign.key"
+            from runtime.signing import RelaySeal, load_signing_key
 
-        return RelaySeal(self.keys.run_id, {}, load_signing_key(key)).sign(signed)
+            self._seal = (RelaySeal(self.keys.run_id, {}, load_signing_key(key))
+                          if key.exists() else False)
+        return self._seal.sign(signed) if self._seal else None
 
     def state(self, body: dict[str, Any], *, inc: str, seq: int) -> None:
         """A state on robot 1's key, its envelope packed by hand (``seq`` may be one the

@@ -175,8 +175,11 @@ def as_robot2(a: Insider) -> None:
 
 
 def flood(a: Insider) -> None:
-    for i in range(FLOOD):
-        a.relay(msg.PLAN, {"junk": i})
+    """Built ahead, sent as one burst (its drain of robot 1's bucket lasts a few ticks)."""
+    burst = [a.relay_payload(msg.PLAN, {"junk": i}) for i in range(FLOOD)]
+    key = a.keys.relay(INSIDER)
+    for payload in burst:
+        a.put(key, payload)
 
 
 def report_rest_at_goal(a: Insider) -> None:
@@ -231,11 +234,12 @@ PENDING_ATTACKS = [
            {"bad_attestation": 1}),
     Attack("winner with epoch 2^53 (the top of the range), then the holder leaves", "insider",
            150, winner_epoch(MAX_COUNT), {None: 1}),
-    # (here, not in the small run: a flood on robot 1's own key empties robot 1's buckets at
-    # its neighbours, so robot 1's own relays of that moment, its bids, may be dropped too and
-    # a round decided without them; the rate limit protects every other sender's traffic. Well
-    # before the kill, so that robot 1's neighbours are still robots 0 and 2)
-    Attack("a flood of junk relays", "insider", 60, flood, {None: FLOOD}),
+    # A flood of plan relays on robot 1's own key empties robot 1's plan bucket at its
+    # neighbours: robot 1's own plan relays of that moment are dropped too (the plans robot 1
+    # forwards reach them the other way round), its bids and winners are not (a bucket per
+    # relayed kind). In the middle of a round (tick 70), well before the kill, so that robot
+    # 1's neighbours are still robots 0 and 2.
+    Attack("a flood of junk relays", "insider", 70, flood, {None: FLOOD}),
 ]
 
 

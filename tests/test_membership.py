@@ -168,6 +168,27 @@ def test_a_deleted_neighbour_is_walked_around_by_both_sides() -> None:
         assert team.new[r] == [added]  # it may have missed relays
         assert ("unlink", 2) in team.ports[r].calls and 2 not in team.ports[r].linked
     assert team.m[0].rewires == [] and team.m[4].rewires == []
+
+
+def test_a_death_seen_while_holding_takes_effect_when_released_with_its_time() -> None:
+    """Lockstep between ticks: the neighbours keep the old ring until they took the next tick;
+    a new token meanwhile is not held, and a release without a held DELETE changes nothing."""
+    team = Team(ROSTER)
+    for r in (1, 3):
+        team.m[r].hold(True)
+    team.clock.t = 5.0
+    team.kill(2)
+    team.settle()
+    team.clock.t = 5.2
+    for r in (1, 3):
+        assert team.m[r].neighbours == (r - 1, r + 1) and team.m[r].rewires == []
+        team.m[r].hold(False)
+        (ev,) = team.m[r].take_rewires()
+        assert (ev.cause, ev.robot, ev.seen_at) == ("delete", 2, 5.0)
+    assert team.ring_is_consistent()
+    team.m[0].hold(True)
+    team.m[0].hold(False)
+    assert team.m[0].rewires == [] and team.m[0].neighbours == (4, 1)
     assert team.ring_is_consistent()
     assert team.m[1].gap() == [2] and team.m[3].gap() == [2]
 

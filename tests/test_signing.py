@@ -19,6 +19,7 @@ from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.codec import DropCounter, DropReason, WireError
 from core.wire.relay import RELAY_KIND, parse_relay, relay_body, signed_part
+from core.wire.relay import peek_kind as ring_peek  # (the bucket a relay goes to)
 from runtime.attestation import Attestations
 from runtime.credentials import make_credentials, remove_private_keys
 from runtime.signing import RelaySeal, load_signers, load_signing_key, load_world_key
@@ -208,6 +209,30 @@ def test_a_flood_from_one_sender_takes_neither_the_ticks_nor_others_states() -> 
     for _ in range(10):
         inbox._put("relay", 1, b"more")
     assert sum(1 for x in inbox.take(0.0, 100) if x[0] == "relay") == 6
+
+
+def test_a_flood_of_one_kind_costs_the_flooder_none_of_its_other_kinds() -> None:
+    """Robot 1 floods plan relays: its bids bundle of that moment still gets through (the
+    relay buckets are per relayed kind, read from the headers); junk that names no relay
+    kind shares one bucket of its own."""
+    drops = DropCounter()
+    kinds = frozenset(msg.RELAY_KINDS)
+    inbox = Inbox(max_queue=100, drops=drops, clock=lambda: 0.0,
+                  rates={"relay": Rate(per_s=0.0, per_tick=0.0, burst=20.0)},
+                  bucket_of={"relay": lambda data: ring_peek(data, kinds)})
+
+    def relay(kind: str, i: int) -> bytes:
+        signed = signed_part(1, "inc", i, kind, {"junk": i}, None)
+        return wire.encode(RELAY_KIND, relay_body(1, 0, signed), sender=1, seq=i)
+
+    for i in range(1000):
+        inbox._put("relay", 1, relay(msg.PLAN, i))
+    for i in range(1000):
+        inbox._put("relay", 1, b"junk%d" % i)
+    inbox._put("relay", 1, relay(msg.BIDS, 5000))
+    taken = [x[2] for x in inbox.take(0.0, 1000)]
+    assert len(taken) == 20 + 20 + 1 and taken[-1] == relay(msg.BIDS, 5000)
+    assert drops.as_dict() == {"rate_limited": 2 * 980}
 
 
 def test_each_class_has_its_own_bounded_queue_and_order_is_kept() -> None:

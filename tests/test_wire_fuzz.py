@@ -294,10 +294,14 @@ HEADS = st.fixed_dictionaries({}, optional={
 def test_state_and_relay_headers_are_dropped_or_in_range(head: Any, kind: str, rid: int,
                                                          sender: Any, seq: Any) -> None:
     """:func:`core.wire.relay.parse_state` and ``parse_relay`` on any header (through the
-    envelope's bytes): WireError, or what they give is in range."""
+    envelope's bytes): WireError, or what they give is in range; ``peek_kind`` (the rate
+    limit's look) never raises, names a relay kind or none, and the kind parse_relay reads."""
+    payload = msgpack.packb({"v": wire.WIRE_VERSION, "k": kind, "s": sender, "n": seq,
+                             "b": head}, use_bin_type=True)
+    peeked = ring.peek_kind(payload, msg.RELAY_KINDS)
+    assert peeked is None or peeked in msg.RELAY_KINDS
     try:
-        m = wire.decode(msgpack.packb({"v": wire.WIRE_VERSION, "k": kind, "s": sender,
-                                       "n": seq, "b": head}, use_bin_type=True))
+        m = wire.decode(payload)
     except WireError:
         return
     try:
@@ -313,6 +317,7 @@ def test_state_and_relay_headers_are_dropped_or_in_range(head: Any, kind: str, r
     except WireError:
         return
     assert r.via == rid == m.sender and kind == ring.RELAY_KIND and r.origin in ROSTER
+    assert peeked == (r.kind if r.kind in msg.RELAY_KINDS else None)
     assert r.seq >= 0 and 1 <= r.hops <= len(ROSTER) + 1 and isinstance(r.body, dict)
     assert 0 < len(r.kind) <= wire.MAX_KIND_LEN and 0 < len(r.incarnation) <= 64
     assert r.target is None or (r.target in ROSTER and r.target != r.origin == rid)

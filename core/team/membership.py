@@ -93,6 +93,8 @@ class Membership:
         self._verify: list[float] = []  # times to re-probe the neighbours after a rewire
         self._next_maintenance = 0.0
         self.implausible = 0  # states refused: their seq jumped further than any sender sends
+        self._holding = False  # (lockstep, between ticks: see hold)
+        self._held: list[tuple[int, str, float]] = []  # DELETEs seen while holding
 
     # ------------------------------------------------------------------------------ queries
 
@@ -165,10 +167,27 @@ class Membership:
                 return
         self.states[st.robot] = st
 
+    def hold(self, on: bool) -> None:
+        """Hold (``on``) the DELETEs of neighbours' tokens until released (``on`` False: the
+        held ones are applied now, in order).
+
+        Lockstep: the world kills a robot between ticks ``k - 1`` and ``k`` and then sends tick
+        ``k``; whether a neighbour sees the death or the tick first is a race. Held between
+        ticks and released once tick ``k`` is taken, the death always takes effect after it
+        (as in the in-process sim): the tick's round end and bids go out on the old ring."""
+        self._holding = on
+        if not on:
+            held, self._held = self._held, []
+            for rid, inc, t in held:
+                self.on_token(rid, inc, True, t)
+
     def on_token(self, rid: int, inc: str, gone: bool, t: float) -> None:
         """Liveliness token ``inc`` of neighbour ``rid`` appeared (or went, at ``t``)."""
         link = self._links.get(rid)
         if link is None:
+            return
+        if gone and self._holding:
+            self._held.append((rid, inc, t))
             return
         if gone:
             self._gone.setdefault(rid, set()).add(inc)

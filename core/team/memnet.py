@@ -125,6 +125,9 @@ class MemNode:
     def token_up(self, rid: int) -> bool:
         return rid in self.net.alive
 
+    def hold_losses(self, on: bool) -> None:
+        """(The sim rewires after every robot took the tick: :meth:`MemNet.rewire`.)"""
+
     def ready(self) -> bool:
         return True
 

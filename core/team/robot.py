@@ -224,6 +224,7 @@ class RobotCore:
         self._phi = float(phi)
         if c.lockstep:  # (my neighbours wait for it before they answer; in realtime it
             self._publish_state(tick.k, self._phi)  # goes out in my tree's window)
+            self.net.hold_losses(False)  # a death seen before this tick: after it, now
         self._tick, self._tick_q, self._tick_qd = tick, q, qd
         self._nb_deadline = c.now() + c.nb_wait()
         self._republish_at = c.now() + REPUBLISH_PERIOD
@@ -267,6 +268,8 @@ class RobotCore:
         c.defer(tick.t, tick.k)
         team.sync(self.nbh.states(self.net.neighbours), self._last_k)
         c.answered(tick.k, c.now(), len(self.roster) - len(team.failed))
+        if c.lockstep:  # (the world kills between ticks: the death counts from the next one)
+            self.net.hold_losses(True)
 
     def _due_round(self) -> None:
         """Realtime: what the last answered tick left for the tree's window, if still to do.

@@ -54,6 +54,11 @@ class Transport(Protocol):
 
     def gap(self) -> list[int]: ...
 
+    def hold_losses(self, on: bool) -> None:
+        """Lockstep, between ticks (``on``): a neighbour's death seen now takes effect once
+        released, after the next tick is taken (:meth:`core.team.membership.Membership.hold`)."""
+        ...
+
     def token_up(self, rid: int) -> bool:
         """Whether robot ``rid``'s liveliness token answers now (the evidence a failure claim
         needs: it is believed only if not)."""

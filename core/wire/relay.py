@@ -17,9 +17,11 @@ and ``robot/<id>/relay``); this module fixes their bodies and checks them, so a 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import msgspec
 
 from core.wire import codec as wire
 from core.wire.codec import DropReason, Message, WireError
@@ -106,6 +108,30 @@ def relay_body(origin: int, hops: int, signed: bytes,
     if signature is not None:
         head["g"] = signature
     return head
+
+
+class _SignedOnly(msgspec.Struct):
+    """Of a relay body, the signed part alone (the rest is skipped, not read)."""
+
+    m: bytes
+
+
+_SIGNED_ONLY = msgspec.msgpack.Decoder(_SignedOnly)
+
+
+def peek_kind(payload: Any, kinds: Collection[str], *,
+              max_bytes: int = wire.DEFAULT_MAX_BYTES) -> str | None:
+    """The relayed kind of a relay envelope if it is one of ``kinds``, else None (never
+    raises): a cheap look at the two headers before anything is checked, for the rate limit of
+    a sender's relays of that kind (nothing in the bodies is read)."""
+    try:
+        kind, _, _, raw = wire.open_envelope(payload, max_bytes=max_bytes)
+        if kind != RELAY_KIND:
+            return None
+        inner, _, _, _ = wire.open_envelope(_SIGNED_ONLY.decode(raw).m, max_bytes=max_bytes)
+    except (WireError, msgspec.DecodeError, msgspec.ValidationError, RecursionError):
+        return None
+    return inner if inner in kinds else None
 
 
 def forward_body(r: RelayMessage) -> dict[str, Any]:
