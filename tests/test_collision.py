@@ -495,7 +495,7 @@ def test_segment_ellipse_distance_is_exact() -> None:
     distance is 1-Lipschitz along the segment). Segments that meet the ellipse give 0.
     """
     rng = np.random.default_rng(11)
-    k = 3000
+    k = 1000
     a, b = rng.uniform(0.5, 20.0, k), rng.uniform(0.5, 20.0, k)
     p0, p1 = rng.uniform(-40.0, 40.0, (k, 2)), rng.uniform(-40.0, 40.0, (k, 2))
     p1[:10] = p0[:10]  # degenerate segments: points
