@@ -22,6 +22,7 @@ from core.model.mission import token_holder
 from ringfence.launcher import Launcher, RunOptions
 from viz import viewer
 from viz.agent_log import ROW_PERIOD
+from viz.columns import FLUSH_PERIOD
 from viz.recording import reachable
 from viz.style import ERR_KINDS
 
@@ -108,9 +109,10 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,
     assert len(rows["/events/world"]) >= 3
     # every robot: its tree (at most every 1 s), its own errors, pose and links (10 Hz), until
     # it died
-    # (a SIGKILLed process loses what it had not sent: up to 1 s of sim_time + 200 ms of wall)
+    # (a SIGKILLed process loses what it had not written: each flush waits for the writes, so
+    # at most its last FLUSH_PERIOD of sim_time; here one more of margin)
     for r in range(ROBOTS):
-        last = 2.0 if r == victim else end
+        last = T_KILL - 2 * FLUSH_PERIOD if r == victim else end
         spans(f"/map/agents/{r}/tree", 0.0, min(last, 3.0), at_least=2)
         assert len(rows[f"/map/agents/{r}/tree"]) <= T_LIMIT + 1
         for path in (f"/map/agents/{r}/pose", f"/map/agents/{r}/links",

@@ -77,10 +77,10 @@ class AgentLog(AgentViz):
                 f"robot {self.rid}: prev {neighbours[0]}, next {neighbours[1]}"))
         for path, v in zip(self._errors, (e_rho, e_drho, e_phi), strict=True):
             b(path, rr.Scalars).add(t, 1, scalars=[float(v)])
-        b.due(t)
         if t >= self._next_tree:
             self._next_tree, self._t = t + self.tree_period, t
             self.tree(planner)
+        b.due(t)  # (after the tree: it is written with the rows)
 
     def tree(self, planner: Any) -> None:
         """The tree as segments ``(M, 2, 2)`` (skipped when it did not change)."""

@@ -2,11 +2,16 @@
 
 A ``log`` call is costly (docs/measured.md) and a tick logs a handful of entities per process,
 every tick. Buffering the rows of ``FLUSH_PERIOD`` s of mission time and sending
-each entity's as one column batch costs about one ``log`` call per entity per flush.
+each entity's as one column batch costs about one ``log`` call per entity per flush. Each
+flush also waits (at most ``FLUSH_WAIT`` s of wall time) until the recording's pipeline has
+written what was logged so far, so a process that is SIGKILLed loses at most the last
+``FLUSH_PERIOD`` s of mission time (in lockstep, mission time runs many times faster than the
+SDK's own batching would write it).
 """
 
 from __future__ import annotations
 
+import logging
 from collections import defaultdict
 from typing import Any
 
@@ -15,7 +20,10 @@ import rerun as rr
 
 from viz.recording import TIMELINE
 
+log = logging.getLogger(__name__)
+
 FLUSH_PERIOD = 1.0  # s of mission time between two flushes (the live view's extra latency)
+FLUSH_WAIT = 0.25  # s of wall time a flush waits at most for the pipeline to write
 _LISTS = {"strips", "labels"}  # fields passed on as lists (ragged or strings)
 
 
@@ -55,6 +63,7 @@ class Batch:
         self.period = period
         self.entities: dict[str, Columns] = {}
         self._next = -np.inf
+        self._slow = False  # a flush timed out once (said once)
 
     def __call__(self, path: str, kind: Any) -> Columns:
         """The buffer of ``path`` (created on first use)."""
@@ -64,10 +73,17 @@ class Batch:
         return col
 
     def due(self, t: float) -> None:
-        """Flush if ``period`` passed since the last flush (call after adding tick ``t``)."""
+        """Flush if ``period`` passed since the last flush (call after adding tick ``t``), and
+        wait (bounded) until the pipeline wrote it."""
         if t >= self._next:
             self._next = t + self.period
             self.flush()
+            try:
+                self.rec.flush(timeout_sec=FLUSH_WAIT)
+            except Exception as err:  # (a slow viewer: what is buffered goes later)
+                if not self._slow:
+                    self._slow = True
+                    log.warning("the recording is slow to write (%s); not waiting for it", err)
 
     def flush(self) -> None:
         for col in self.entities.values():
