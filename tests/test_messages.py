@@ -22,7 +22,7 @@ from core.wire.codec import DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.messages import Ctx, PlanId, PlanLimits
 from ringfence.sim import Simulation
-from world.faults import FaultSpec, scenario_faults
+from runtime.faults import FaultSpec, scenario_faults
 from world.ledger import Ledger
 from world.sensing import Sensor
 

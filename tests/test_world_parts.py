@@ -19,9 +19,9 @@ from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.messages import Cmd, Hello, PlanId
 from ringfence.sim import Simulation
+from runtime.faults import HOLDER, FaultSpec
 from world.answers import Answers, Divergence
 from world.clock import BEHIND_STREAK, Lockstep, Realtime, Wait, clock_of
-from world.faults import HOLDER, FaultSpec
 from world.intake import MAX_EVENTS_PER_ROBOT, Intake
 from world.ledger import Ledger
 from world.membership import Membership

@@ -29,13 +29,13 @@ import zenoh
 from core.model.config import ConfigError, load
 from core.model.mission import with_robots
 from runtime.attestation import world_attestations
+from runtime.faults import scenario_faults
 from runtime.flags import OptionError, add_flags
 from runtime.logs import setup_logging
 from runtime.manifest import settings_from
 from runtime.options import WorldSettings, parse_faults
 from runtime.session import quiet_gc, security, zenoh_config
 from viz.setup import world_viz
-from world.faults import scenario_faults
 from world.server import ServerOptions, World
 
 log = logging.getLogger("world")

@@ -28,9 +28,9 @@ from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.keys import RunKeys
+from runtime.faults import HOLDER, SIGNALS, FaultSpec
 from world.answers import Divergence
 from world.clock import clock_of
-from world.faults import HOLDER, SIGNALS, FaultSpec
 from world.following import followed_plans
 from world.intake import Intake, Note
 from world.ledger import Ledger

@@ -20,7 +20,7 @@ from core.model.geometry import Obstacle
 from core.model.mission import mission_draws
 from core.model.referee import Referee, TickMeasure
 from core.model.trajectory import Plan
-from world.faults import HOLDER, FaultSpec
+from runtime.faults import HOLDER, FaultSpec
 from world.motion import step_robots
 from world.noise import LocalizationNoise
 from world.sensing import Sensor

@@ -215,6 +215,7 @@ class RobotCore:
         if not after:
             team.sense(tick.obs, tick.p)
         if team.plan is None:  # the world only ticks once every robot holds τ; be safe
+            self.net.hold_losses(False)
             self.net.send_world(msg.CMD, msg.Cmd(tick.k, np.zeros(2), None).to_body())
             return
         if c.lockstep:  # (realtime: once the tick is answered, in the tree's window)
