@@ -22,7 +22,7 @@ from core.model.mission import token_holder
 from ringfence.launcher import Launcher, RunOptions
 from viz import viewer
 from viz.agent_log import ROW_PERIOD
-from viz.columns import FLUSH_PERIOD
+from viz.columns import FLUSH_PERIOD, FLUSH_WAIT, Batch
 from viz.recording import reachable
 from viz.style import ERR_KINDS
 
@@ -195,3 +195,25 @@ def _closed() -> int:
     from ringfence.procs import free_port
 
     return free_port()
+
+
+def test_a_flush_waits_for_the_writes_until_one_wait_times_out(caplog: pytest.LogCaptureFixture
+                                                               ) -> None:
+    """Each due flush waits (bounded) for the pipeline; after a wait timed out (a slow live
+    viewer) flushes start and no longer wait, said once."""
+    class Rec:
+        def __init__(self) -> None:
+            self.waits: list[float] = []
+
+        def flush(self, *, timeout_sec: float) -> None:
+            self.waits.append(timeout_sec)
+            if timeout_sec > 0 and len(self.waits) == 2:
+                raise TimeoutError("flush timed out")
+
+    rec = Rec()
+    batch = Batch(rec, period=1.0)  # type: ignore[arg-type]
+    for t in (0.0, 0.5, 1.0, 2.0, 3.0):
+        batch.due(t)
+    assert rec.waits == [FLUSH_WAIT, FLUSH_WAIT, 0.0, 0.0]
+    assert [r.message for r in caplog.records].count(
+        "the recording is slow to write (flush timed out); no longer waiting for it") == 1

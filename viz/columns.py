@@ -63,7 +63,7 @@ class Batch:
         self.period = period
         self.entities: dict[str, Columns] = {}
         self._next = -np.inf
-        self._slow = False  # a flush timed out once (said once)
+        self._slow = False  # a flush's wait timed out (said once; no waits after it)
 
     def __call__(self, path: str, kind: Any) -> Columns:
         """The buffer of ``path`` (created on first use)."""
@@ -78,12 +78,13 @@ class Batch:
         if t >= self._next:
             self._next = t + self.period
             self.flush()
-            try:
-                self.rec.flush(timeout_sec=FLUSH_WAIT)
-            except Exception as err:  # (a slow viewer: what is buffered goes later)
+            try:  # (once a wait timed out, e.g. a slow live viewer: started, not waited for)
+                self.rec.flush(timeout_sec=0.0 if self._slow else FLUSH_WAIT)
+            except Exception as err:
                 if not self._slow:
                     self._slow = True
-                    log.warning("the recording is slow to write (%s); not waiting for it", err)
+                    log.warning("the recording is slow to write (%s); no longer waiting for "
+                                "it", err)
 
     def flush(self) -> None:
         for col in self.entities.values():
