@@ -168,11 +168,13 @@ def test_a_deleted_neighbour_is_walked_around_by_both_sides() -> None:
         assert team.new[r] == [added]  # it may have missed relays
         assert ("unlink", 2) in team.ports[r].calls and 2 not in team.ports[r].linked
     assert team.m[0].rewires == [] and team.m[4].rewires == []
+    assert team.ring_is_consistent()
+    assert team.m[1].gap() == [2] and team.m[3].gap() == [2]
 
 
 def test_a_death_seen_while_holding_takes_effect_when_released_with_its_time() -> None:
-    """Lockstep between ticks: the neighbours keep the old ring until they took the next tick;
-    a new token meanwhile is not held, and a release without a held DELETE changes nothing."""
+    """Lockstep between ticks: the neighbours keep the old ring until they took the next tick,
+    then rewire with the DELETE's own time; a release without a held DELETE changes nothing."""
     team = Team(ROSTER)
     for r in (1, 3):
         team.m[r].hold(True)
@@ -189,8 +191,6 @@ def test_a_death_seen_while_holding_takes_effect_when_released_with_its_time() -
     team.m[0].hold(True)
     team.m[0].hold(False)
     assert team.m[0].rewires == [] and team.m[0].neighbours == (4, 1)
-    assert team.ring_is_consistent()
-    assert team.m[1].gap() == [2] and team.m[3].gap() == [2]
 
 
 def test_a_dead_robot_on_the_way_is_skipped_by_its_probe() -> None:
