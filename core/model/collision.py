@@ -259,86 +259,10 @@ class CollisionChecker:
         return best
 
     def _ellipse_clearance(self, q: np.ndarray, obstacles: Sequence[Obstacle]) -> float | None:
-        """The exact clearance of the ellipse at ``q`` when it is positive, else None.
-
-        In the body frame (centre at the origin, axes ``a, b``):
-
-        * walls: the support function ``h(u) = sqrt(a² (u·e₁)² + b² (u·e₂)²)`` gives the
-          extreme boundary point in each axis direction exactly;
-        * circles: the exact point–ellipse distance of the centre, less the radius;
-        * polygons: when no edge meets the ellipse (each edge tested exactly in the unit-disc
-          frame, where it meets the disc iff its distance to the origin is ``<= 1``) and the
-          centre is not inside, the distance is attained at a vertex (exact point–ellipse
-          distance) or inside an edge, where the ellipse's tangent is parallel to it: the
-          edge's line then lies ``n·p₀ − h(n)`` away (``n`` its unit normal pointing away from
-          the centre), at the foot of the support point ``(a² n_x, b² n_y) / h(n)``, which
-          counts only if that foot falls on the edge. The distance along an edge is convex, so
-          these candidates contain its minimum.
-
-        Anything touching or overlapping (a candidate ``<= 0``) returns None: the caller then
-        measures the overlap by sampling, as before. Scalar Python: a referee evaluates one
-        configuration against a few obstacles, where numpy's per-call overhead dominates.
-        """
-        qc, c, th = self.shape.split(q)
-        a_arr, b_arr = self.shape.axes(qc)
-        a, b = float(a_arr), float(b_arr)
-        cx, cy, ct, st = float(c[0]), float(c[1]), math.cos(float(th)), math.sin(float(th))
-        xmin, ymin, xmax, ymax = self._bounds_t
-        hx, hy = math.hypot(a * ct, b * st), math.hypot(a * st, b * ct)
-        best = min(cx - hx - xmin, xmax - cx - hx, cy - hy - ymin, ymax - cy - hy)
-        if not best > 0.0:
-            return None
-        reach = max(a, b)
-        ia2, ib2 = 1.0 / (a * a), 1.0 / (b * b)
-        prep = self._prepared if obstacles is self.obstacles else _prepare(obstacles)
-        for (ox, oy, orad), o, verts in prep:
-            # broad phase: |C − o_c| − r_o − max(a, b) is a lower bound of the distance to o
-            if math.hypot(cx - ox, cy - oy) - orad - reach >= best:
-                continue
-            if verts is None:  # a circle
-                dx, dy = ox - cx, oy - cy
-                x, y = ct * dx + st * dy, ct * dy - st * dx
-                if x * x * ia2 + y * y * ib2 <= 1.0:
-                    return None
-                best = min(best, point_ellipse_distance_outside(x, y, a, b) - o.radius)
-                if not best > 0.0:
-                    return None
-                continue
-            body = [(ct * (vx - cx) + st * (vy - cy), ct * (vy - cy) - st * (vx - cx))
-                    for vx, vy in verts]
-            inside = False  # even-odd test of the centre (the origin) against the polygon
-            for k, (x0, y0) in enumerate(body):
-                x1, y1 = body[k - 1]
-                if x0 * x0 * ia2 + y0 * y0 * ib2 <= 1.0:
-                    return None  # a vertex inside the ellipse
-                if (y0 > 0.0) != (y1 > 0.0) and 0.0 < x0 + (0.0 - y0) * (x1 - x0) / (y1 - y0):
-                    inside = not inside
-                # the edge against the unit disc (the affine image of the ellipse)
-                u0, w0, du, dw = x0 / a, y0 / b, (x1 - x0) / a, (y1 - y0) / b
-                den = du * du + dw * dw
-                tt = min(1.0, max(0.0, -(u0 * du + w0 * dw) / den)) if den > 0.0 else 0.0
-                if math.hypot(u0 + tt * du, w0 + tt * dw) <= 1.0:
-                    return None  # an edge meets the ellipse
-                d = point_ellipse_distance_outside(x0, y0, a, b)
-                ex, ey = x1 - x0, y1 - y0
-                length = math.hypot(ex, ey)
-                if length > 0.0:
-                    nx, ny = -ey / length, ex / length
-                    s = nx * x0 + ny * y0
-                    if s < 0.0:
-                        nx, ny, s = -nx, -ny, -s
-                    h = math.hypot(a * nx, b * ny)
-                    if s - h > 0.0:
-                        fx, fy = a * a * nx / h, b * b * ny / h
-                        tf = ((fx - x0) * ex + (fy - y0) * ey) / (length * length)
-                        if 0.0 <= tf <= 1.0:
-                            d = min(d, s - h)
-                best = min(best, d)
-            if inside:
-                return None  # the ellipse lies inside the polygon
-            if not best > 0.0:
-                return None
-        return best
+        """The exact clearance of my ellipse at ``q`` when positive (:func:`ellipse_clearance`)."""
+        assert isinstance(self.shape, Ellipse)
+        prep = self._prepared if obstacles is self.obstacles else None
+        return ellipse_clearance(self.shape, q, self._bounds_t, obstacles, prep)
 
     # ---------- sweeps along τ ----------
     def sweep_step(self, vel_bound: np.ndarray) -> np.ndarray:
@@ -380,3 +304,89 @@ class CollisionChecker:
 
     def plan_free(self, plan: Plan, t_from: float | None = None) -> bool:
         return self.first_collision(plan, t_from) is None
+
+
+def ellipse_clearance(shape: Ellipse, q: np.ndarray, bounds: tuple[float, ...],
+                      obstacles: Sequence[Obstacle], prepared: list | None = None
+                      ) -> float | None:
+    """The exact clearance of the ellipse ``shape`` at ``q`` when it is positive, else None
+    (``bounds``: the world's; ``prepared``: :func:`_prepare` of ``obstacles``, if at hand).
+
+    In the body frame (centre at the origin, axes ``a, b``):
+
+    * walls: the support function ``h(u) = sqrt(a² (u·e₁)² + b² (u·e₂)²)`` gives the
+      extreme boundary point in each axis direction exactly;
+    * circles: the exact point–ellipse distance of the centre, less the radius;
+    * polygons: when no edge meets the ellipse (each edge tested exactly in the unit-disc
+      frame, where it meets the disc iff its distance to the origin is ``<= 1``) and the
+      centre is not inside, the distance is attained at a vertex (exact point–ellipse
+      distance) or inside an edge, where the ellipse's tangent is parallel to it: the
+      edge's line then lies ``n·p₀ − h(n)`` away (``n`` its unit normal pointing away from
+      the centre), at the foot of the support point ``(a² n_x, b² n_y) / h(n)``, which
+      counts only if that foot falls on the edge. The distance along an edge is convex, so
+      these candidates contain its minimum.
+
+    Anything touching or overlapping (a candidate ``<= 0``) returns None: the caller then
+    measures the overlap by sampling, as before. Scalar Python: a referee evaluates one
+    configuration against a few obstacles, where numpy's per-call overhead dominates.
+    """
+    qc, c, th = shape.split(q)
+    a_arr, b_arr = shape.axes(qc)
+    a, b = float(a_arr), float(b_arr)
+    cx, cy, ct, st = float(c[0]), float(c[1]), math.cos(float(th)), math.sin(float(th))
+    xmin, ymin, xmax, ymax = bounds
+    hx, hy = math.hypot(a * ct, b * st), math.hypot(a * st, b * ct)
+    best = min(cx - hx - xmin, xmax - cx - hx, cy - hy - ymin, ymax - cy - hy)
+    if not best > 0.0:
+        return None
+    reach = max(a, b)
+    ia2, ib2 = 1.0 / (a * a), 1.0 / (b * b)
+    prep = prepared if prepared is not None else _prepare(obstacles)
+    for (ox, oy, orad), o, verts in prep:
+        # broad phase: |C − o_c| − r_o − max(a, b) is a lower bound of the distance to o
+        if math.hypot(cx - ox, cy - oy) - orad - reach >= best:
+            continue
+        if verts is None:  # a circle
+            dx, dy = ox - cx, oy - cy
+            x, y = ct * dx + st * dy, ct * dy - st * dx
+            if x * x * ia2 + y * y * ib2 <= 1.0:
+                return None
+            best = min(best, point_ellipse_distance_outside(x, y, a, b) - o.radius)
+            if not best > 0.0:
+                return None
+            continue
+        body = [(ct * (vx - cx) + st * (vy - cy), ct * (vy - cy) - st * (vx - cx))
+                for vx, vy in verts]
+        inside = False  # even-odd test of the centre (the origin) against the polygon
+        for k, (x0, y0) in enumerate(body):
+            x1, y1 = body[k - 1]
+            if x0 * x0 * ia2 + y0 * y0 * ib2 <= 1.0:
+                return None  # a vertex inside the ellipse
+            if (y0 > 0.0) != (y1 > 0.0) and 0.0 < x0 + (0.0 - y0) * (x1 - x0) / (y1 - y0):
+                inside = not inside
+            # the edge against the unit disc (the affine image of the ellipse)
+            u0, w0, du, dw = x0 / a, y0 / b, (x1 - x0) / a, (y1 - y0) / b
+            den = du * du + dw * dw
+            tt = min(1.0, max(0.0, -(u0 * du + w0 * dw) / den)) if den > 0.0 else 0.0
+            if math.hypot(u0 + tt * du, w0 + tt * dw) <= 1.0:
+                return None  # an edge meets the ellipse
+            d = point_ellipse_distance_outside(x0, y0, a, b)
+            ex, ey = x1 - x0, y1 - y0
+            length = math.hypot(ex, ey)
+            if length > 0.0:
+                nx, ny = -ey / length, ex / length
+                s = nx * x0 + ny * y0
+                if s < 0.0:
+                    nx, ny, s = -nx, -ny, -s
+                h = math.hypot(a * nx, b * ny)
+                if s - h > 0.0:
+                    fx, fy = a * a * nx / h, b * b * ny / h
+                    tf = ((fx - x0) * ex + (fy - y0) * ey) / (length * length)
+                    if 0.0 <= tf <= 1.0:
+                        d = min(d, s - h)
+            best = min(best, d)
+        if inside:
+            return None  # the ellipse lies inside the polygon
+        if not best > 0.0:
+            return None
+    return best
