@@ -14,7 +14,7 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.team.protocol import Commit, Event, SendBid, SendWinner, TokenState, gap, next_epoch
+from core.team.protocol import Commit, Say, SendBid, SendWinner, TokenState, gap, next_epoch
 from core.team.ring import neighbours
 from core.wire.events import EventKind
 from core.wire.messages import Bid, PlanId, Winner
@@ -33,7 +33,7 @@ class Team:
         self.drop = drop
         self.rnd = 0
         self.commits: list[tuple[int, int, int]] = []  # (robot, epoch, round)
-        self.events: list[tuple[int, Event]] = []
+        self.events: list[tuple[int, Say]] = []
         self.claims: dict[int, set[int]] = {}  # epoch -> robots that held the token in it
 
     def _run(self, queue: list[tuple[int, object]]) -> None:
@@ -50,7 +50,7 @@ class Team:
                     queue += [(o, x) for x in got]
             elif isinstance(a, Commit):
                 self.commits.append((r, self.tok[r].epoch, a.round))
-            elif isinstance(a, Event):
+            elif isinstance(a, Say):
                 self.events.append((r, a))
             self._check()
 
@@ -220,7 +220,7 @@ def test_a_newer_epoch_takes_the_token_from_a_stale_holder() -> None:
     t = TokenState(0, [0, 1, 2], holder=0)
     acts = t.on_winner(Winner(1, 3, 2))
     assert not t.has_token and t.epoch == 1
-    assert any(isinstance(a, Event) and a.kind == EventKind.TOKEN_YIELDED for a in acts)
+    assert any(isinstance(a, Say) and a.kind == EventKind.TOKEN_YIELDED for a in acts)
 
 
 @settings(max_examples=80, deadline=None)

@@ -26,7 +26,7 @@ from core.planner.rounds import RoundPlanner
 from core.team.clock import Lockstep, Realtime
 from core.team.convergecast import Convergecast, TellBids
 from core.team.planbook import PlanBook
-from core.team.protocol import Action, Commit, Event, SendBid, SendWinner, TokenState
+from core.team.protocol import Action, Commit, Say, SendBid, SendWinner, TokenState
 from core.team.receipt import Receipt, Refusal, Refused, out_of_sight, unseen
 from core.team.transport import Transport
 from core.wire import messages as msg
@@ -200,7 +200,7 @@ class Member:
             elif isinstance(a, Commit):
                 self._commit_candidate(a.round)
                 self.maybe_first_plan()  # a regenerated token before the first plan
-            elif isinstance(a, Event):
+            elif isinstance(a, Say):
                 self.event(a.kind, **a.fields)
 
     def expire(self, now: float) -> None:

@@ -46,14 +46,14 @@ class Commit:
 
 
 @dataclass(frozen=True)
-class Event:
-    """Something worth an event line."""
+class Say:
+    """Say something worth an event line (an event ``kind`` with its ``fields``)."""
 
     kind: str
     fields: dict[str, Any]
 
 
-Action = SendBid | SendWinner | Commit | Event
+Action = SendBid | SendWinner | Commit | Say
 
 
 @dataclass
@@ -125,7 +125,7 @@ class TokenState:
         if self._pass is not None and t >= self._pass.next_retry:
             self._pass.next_retry = t + self.retry
             out.append(SendWinner(self._pass.winner))
-            out.append(Event(EventKind.TOKEN_RESENT, {"winner": self._pass.winner.winner,
+            out.append(Say(EventKind.TOKEN_RESENT, {"winner": self._pass.winner.winner,
                                               "epoch": self._pass.winner.epoch}))
         if not self.has_token:
             if base is not None:
@@ -188,7 +188,7 @@ class TokenState:
         winner = min(bids, key=lambda r: (bids[r], r)) if bids else self.me
         w = Winner(col.epoch, col.round, winner)
         self.last = max(self.last, (col.epoch, col.round))
-        out: list[Action] = [SendWinner(w), Event(EventKind.ROUND, {
+        out: list[Action] = [SendWinner(w), Say(EventKind.ROUND, {
             "round": col.round, "epoch": col.epoch, "bids": len(bids),
             "answers": len(col.offers) - 1, "expected": len(col.expected),
             "winner": winner, "cost": bids.get(winner), "timed_out": force})]
@@ -198,7 +198,7 @@ class TokenState:
             return out
         self.holder = winner
         self._pass = _Pass(w, -math.inf)
-        out.append(Event(EventKind.TOKEN_PASSED, {"to": winner, "epoch": col.epoch,
+        out.append(Say(EventKind.TOKEN_PASSED, {"to": winner, "epoch": col.epoch,
                                           "round": col.round}))
         return out
 
@@ -230,11 +230,11 @@ class TokenState:
         self.holder = w.winner
         if w.winner == self.me and not was_mine:
             self._taken.add(key)
-            out.append(Event(EventKind.TOKEN_TAKEN, {"epoch": w.epoch, "round": w.round}))
+            out.append(Say(EventKind.TOKEN_TAKEN, {"epoch": w.epoch, "round": w.round}))
             out.append(Commit(w.round))
         elif was_mine and w.winner != self.me:
             self._collect = None  # a newer epoch took the token from me
-            out.append(Event(EventKind.TOKEN_YIELDED, {"to": w.winner, "epoch": w.epoch}))
+            out.append(Say(EventKind.TOKEN_YIELDED, {"to": w.winner, "epoch": w.epoch}))
         if self._ring_known and w.winner != self.me:  # passed to a robot the ring skipped?
             out += self.check_ring(self._prev, rnd=max(self._rnd, w.round))
         return out
@@ -258,7 +258,7 @@ class TokenState:
         self._pass = None
         w = Winner(self.epoch, self._rnd, self.me)
         self.last = max(self.last, (self.epoch, self._rnd))
-        return [SendWinner(w), Event(EventKind.TOKEN_REGENERATED,
+        return [SendWinner(w), Say(EventKind.TOKEN_REGENERATED,
                                      {"epoch": self.epoch, "lost": lost, "round": self._rnd})]
 
 
