@@ -15,7 +15,7 @@ from core.model.config import Scenario
 from core.planner.rounds import RoundPlanner
 from core.ports import AgentViz
 from core.team.clock import RobotConfig, SystemTime
-from core.team.robot import RobotCore, neighbour_angles
+from core.team.robot import Hooks, RobotCore, neighbour_angles
 from core.wire import messages as msg
 
 __all__ = ["Robot", "RobotConfig", "neighbour_angles"]
@@ -31,10 +31,10 @@ class Robot:
                  cfg: RobotConfig | None = None, viz: AgentViz | None = None) -> None:
         self.node = node
         self.cfg = cfg or RobotConfig()
+        die = (lambda: os.kill(os.getpid(), signal.SIGKILL)) if self.cfg.die_on_win else None
         self.core = RobotCore(scen, node, seed=seed, planner_seed=planner_seed, cfg=self.cfg,
-                              time=SystemTime(), viz=viz or AgentViz(), pid=os.getpid())
-        if self.cfg.die_on_win:
-            self.core.team.on_announced = lambda: os.kill(os.getpid(), signal.SIGKILL)
+                              time=SystemTime(), viz=viz or AgentViz(), pid=os.getpid(),
+                              hooks=Hooks(on_announced=die))
         self.terminate = False
         self.final_report: dict[str, Any] | None = None  # taken when the mission stops
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
@@ -49,7 +49,7 @@ class Robot:
         core = self.core
         while core.stop_reason is None:
             if self.terminate:
-                core.stop_reason = "terminated"
+                core.stop("terminated")
                 break
             core.step(self.node.poll(core.poll_timeout()))
             if core.ticking and self._cpu_first_tick is None:
@@ -61,9 +61,10 @@ class Robot:
             return reason
         self.node.send_world(msg.BYE, {})
         deadline = time.monotonic() + EXIT_WAIT
-        while not core.exit and not self.terminate and time.monotonic() < deadline:
+        exited = core.exit  # (the world's exit may have come with its stop)
+        while not exited and not self.terminate and time.monotonic() < deadline:
             res = self.node.poll(0.05)
-            core.exit = any(m.kind == msg.EXIT and m.sender == msg.WORLD for m in res.world)
+            exited = any(m.kind == msg.EXIT and m.sender == msg.WORLD for m in res.world)
         return reason
 
     def _watchdog(self) -> None:
@@ -73,10 +74,10 @@ class Robot:
             return
         self._next_watchdog = now + WATCHDOG_PERIOD
         if self.cfg.parent_pid is not None and os.getppid() != self.cfg.parent_pid:
-            self.core.stop_reason = "orphaned"
+            self.core.stop("orphaned")
         elif (self.core.ticking
               and now - self.core.last_tick_wall > self.cfg.idle_timeout):
-            self.core.stop_reason = "world_silent"
+            self.core.stop("world_silent")
 
     def report(self) -> dict[str, Any]:
         """Everything worth keeping after the run (written to ``agent-<id>.json``)."""

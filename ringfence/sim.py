@@ -105,7 +105,8 @@ class Simulation:
 
     @next_round.setter
     def next_round(self, t: float) -> None:
-        self.team.next_round = t  # (the single tree only)
+        assert isinstance(self.team, SingleTree), "the single tree only"
+        self.team.rounds_from(t)
 
     @property
     def plans(self) -> list[PlanEntry]:

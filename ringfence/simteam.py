@@ -30,7 +30,7 @@ from core.planner.rounds import RoundPlanner
 from core.team.clock import CPU_CLOCK, RobotConfig, VirtualTime
 from core.team.controller import control, gains_of
 from core.team.memnet import MemNet
-from core.team.robot import RobotCore
+from core.team.robot import Hooks, RobotCore
 from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
@@ -58,8 +58,10 @@ class RobotTeam:
         self.time = VirtualTime()
         self.net = MemNet(self.roster, time=self.time.monotonic)
         view = team_view(scen)
+        self._progress: Callable[[int], None] | None = None  # (while a first plan is searched)
+        hooks = Hooks(planning=self._planning)
         self.cores = {r: RobotCore(view, self.net.nodes[r], seed=seed, planner_seed=planner_seed,
-                                   cfg=cfg or RobotConfig(), time=self.time)
+                                   cfg=cfg or RobotConfig(), time=self.time, hooks=hooks)
                       for r in self.roster}
         self.intake = Intake(scen, self.roster, holder)
         self.clock = Lockstep(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
@@ -97,14 +99,16 @@ class RobotTeam:
 
     def start(self, progress: Callable[[int], None] | None) -> bool:
         """Send ``start``; run until every robot holds the first plan (False: none found)."""
+        self._progress = progress
         for core in self.cores.values():
-            if progress is not None:
-                serve = core.team.service
-                core.team.service = lambda done, s=serve: (s(done), progress(done))
             self.net.to_robot(core.me, msg.START, msg.Start(core.team.holder,
                                                              tuple(self.roster)).to_body(), 0)
         self._run(self._first_plan_everywhere)  # (the holder commits τ, or hold: searching)
         return self._first_plan_everywhere()
+
+    def _planning(self, done: int) -> None:
+        if self._progress is not None:
+            self._progress(done)
 
     def _first_plan_everywhere(self) -> bool:
         return self.intake.committed() is not None  # (every live robot holds it)
@@ -285,6 +289,10 @@ class SingleTree:
             tree = rp.tree
             self.record({"t": t, "kind": EventKind.PLANNING, "iterations": tree.stats.iterations,
                          "nodes": tree.tree.size, "elapsed": t})
+
+    def rounds_from(self, t: float) -> None:
+        """The next round ends at mission time ``t`` (inf: no planning, the plan as it is)."""
+        self.next_round = t
 
     def commands(self, ring: list[int]) -> np.ndarray:
         return np.array([self._w[r] for r in ring]).reshape(-1, 2)

@@ -1,6 +1,6 @@
-"""The receipt checks (core/team/receipt.py, in core/team/member.py): what an authenticated robot
-says is still checked. Each refusal is asserted with its reason, and the honest path next to it
-still adopts. Pure: one robot's decision core over the in-process ring."""
+"""The receipt checks (core/team/receipt.py, applied by the parts of core/team/member.py): what an
+authenticated robot says is still checked. Each refusal is asserted with its reason, and the
+honest path next to it still adopts. Pure: one robot's decision core over the in-process ring."""
 
 from __future__ import annotations
 
@@ -12,12 +12,13 @@ from core.model.geometry import circle
 from core.model.mission import team_view
 from core.model.trajectory import Plan, emergency_stop
 from core.team.clock import RobotConfig, VirtualTime, make_clock
-from core.team.member import Member, RobotStats
+from core.team.member import Member
 from core.team.membership import Membership
 from core.team.memnet import MemNet
 from core.team.protocol import SendWinner
 from core.team.receipt import Refused
 from core.team.robot import RobotCore
+from core.team.stats import RobotStats
 from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
@@ -50,7 +51,7 @@ def _member(plan: Plan | None = None) -> tuple[Member, MemNet, list[tuple[str, d
                event=lambda kind, **f: events.append((kind, f)))
     if plan is not None:
         m.book.adopt(MINE, plan, {}, "improve", 0.0, None)
-    m.t, m.k = 1.0, 20
+    m.take_tick(20, 1.0)
     return m, net, events
 
 
@@ -114,7 +115,7 @@ def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() 
     _send(m, msg.PLAN, body)  # at t = 1 s: no lead explains braking only at 9 s
     assert m.book.id == MINE and _refusals(events) == [(EventKind.PLAN_REFUSED,
                                                           Refused.FAR_SWITCH)]
-    m.t, m.k = 8.0, 160
+    m.take_tick(160, 8.0)
     _send(m, msg.PLAN, body)
     assert m.book.id == PlanId(0, 4, 3) and len(_refusals(events)) == 1
     m, _, events = _member(_tau())  # "estop" that is no braking at all
@@ -227,7 +228,7 @@ def test_a_tick_whose_count_does_not_match_its_time_is_dropped() -> None:
     core = RobotCore(SMALL, MemNet(list(range(5))).nodes[1], seed=SMALL.seed, planner_seed=0)
     forged = msg.Tick(2**40, 1.0, np.array([18.0, 20.0]), None)  # would hide every real tick
     core._guarded(core._on_tick, forged)
-    assert core._last_k == -1 and core.net.drops.as_dict() == {"bad_body": 1}
+    assert core.team.k == -1 and core.net.drops.as_dict() == {"bad_body": 1}
 
 
 def test_a_plan_grown_on_an_older_plan_or_improving_nothing_is_refused() -> None:
@@ -260,7 +261,7 @@ def test_an_obstacle_relay_out_of_sight_of_the_shape_is_refused() -> None:
     robot of the shape senses (a circle over the goal) is refused; one within reach is learnt,
     also where τ was earlier (a sighting told late)."""
     m, _, events = _member(_tau())
-    reach = m._reach
+    reach = m.hearsay.reach
     goal = SMALL.shape.goal[1:3]
     assert np.hypot(*(goal - START[1:3])) > reach + 3.0 + 1.0  # (the test means something)
     over_goal = circle(81, *goal, 3.0)
@@ -271,7 +272,7 @@ def test_an_obstacle_relay_out_of_sight_of_the_shape_is_refused() -> None:
     near_end = circle(83, x0 + 8.0 + reach - 3.0, y0, 2.0)  # in reach once τ is 8 m along
     _send(m, msg.OBSTACLES, msg.ObstaclesMsg((near_end,), 20).to_body())
     assert 83 not in {o.id for o in m.knowledge.obstacles}  # (not yet: τ is at the start)
-    m.t, m.k = 10.0, int(round(10.0 / SMALL.world.dt))
+    m.take_tick(int(round(10.0 / SMALL.world.dt)), 10.0)
     near_start = circle(82, x0 - reach + 3.0, y0, 2.0)  # in reach of τ(0) only: τ moves on +x
     _send(m, msg.OBSTACLES, msg.ObstaclesMsg((near_start, near_end), m.k).to_body())
     assert {82, 83} <= {o.id for o in m.knowledge.obstacles}

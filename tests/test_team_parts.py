@@ -13,9 +13,11 @@ from core.model.trajectory import Plan
 from core.planner.rounds import Candidate
 from core.team.clock import Lockstep, Realtime, RobotConfig, VirtualTime, make_clock
 from core.team.convergecast import Convergecast, TellBids
-from core.team.member import MAX_HELD, Member, RobotStats
+from core.team.member import Member
 from core.team.memnet import MemNet
 from core.team.planbook import PlanBook
+from core.team.relays import MAX_HELD
+from core.team.stats import RobotStats
 from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
 from core.wire.events import EventKind
@@ -201,22 +203,22 @@ def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k()
     sensed = msg.ObstaclesMsg((wall,), 9).to_body()
     learnt = [(EventKind.OBSTACLE_LEARNT, {"obstacles": [wall.id], "via": 3})]
     m, events = _member("lockstep")
-    m.k = 8
+    m.take_tick(8, 8 * ESTOP.world.dt)
     m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
     assert events == [] and wall.id not in {o.id for o in m.knowledge.obstacles}
     m.took_tick()  # (still tick 8)
     assert events == []
-    m.k = 9
+    m.take_tick(9, 9 * ESTOP.world.dt)
     m.took_tick()
     assert events == learnt
     m.took_tick()
     assert events == learnt  # (applied once)
     m, events = _member("lockstep")  # a relay of a tick I took already: at once
-    m.k = 10
+    m.take_tick(10, 10 * ESTOP.world.dt)
     m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
     assert events == learnt
     m, events = _member("realtime")  # realtime: as it comes
-    m.k = 8
+    m.take_tick(8, 8 * ESTOP.world.dt)
     m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
     assert events == learnt
 
@@ -232,6 +234,6 @@ def test_relays_held_for_ticks_to_come_are_bounded() -> None:
     with pytest.raises(WireError) as err:
         m.on_relay(RelayMessage(3, "i", 99, 2, msg.OBSTACLES, body, via=2))
     assert err.value.reason == DropReason.QUEUE_FULL
-    m.k = 5
+    m.take_tick(5, 5 * ESTOP.world.dt)
     m.took_tick()
-    assert events == [] and len(m._held) == MAX_HELD
+    assert events == [] and m.relays.held == MAX_HELD

@@ -125,6 +125,19 @@ class Clock:
         """Planning work done outside the tree's growth (realtime: paid from its credit)."""
         yield
 
+    def take_state(self) -> int | None:
+        """The answered tick whose state is to go now (realtime), once (None: none)."""
+        k, self.state_k = self.state_k, None
+        return k
+
+    def take_round(self) -> float | None:
+        """The mission time of a round still to do (realtime), once, if the tree's window is
+        still open for it (None: none, or not now)."""
+        if self.round_at is None or self.now() >= self.grow_deadline:
+            return None
+        t, self.round_at = self.round_at, None
+        return t
+
 
 class Lockstep(Clock):
     """The world waits for every answer: wait for neighbours and bids, grow by quota.

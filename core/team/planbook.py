@@ -58,9 +58,13 @@ class PlanBook:
 
     # ------------------------------------------------------------------ commit / adopt
 
+    def epoch(self, token: int) -> int:
+        """My token epoch ``token``, or τ's if newer: what counters are checked against."""
+        return max(token, 0 if self.id is None else self.id.epoch)
+
     def next_id(self, epoch: int) -> PlanId:
         """The id of my next commit in token epoch ``epoch`` (or later, if τ's is)."""
-        epoch = max(epoch, 0 if self.id is None else self.id.epoch)
+        epoch = self.epoch(epoch)
         same = self.id is not None and self.id.epoch == epoch
         seq = self.id.seq + 1 if same and self.id is not None else 0
         return PlanId(epoch, seq, self.me)

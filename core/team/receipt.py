@@ -86,8 +86,12 @@ class Receipt:
         self.goal = np.asarray(sc.goal, float)
         self.shape = sc
         self._epoch, self._epoch_at = 0, 0.0  # my epoch as last checked, since when
-        self.plan_at = 0.0  # mission time I adopted my plan (the robot sets it)
+        self.plan_at = 0.0  # mission time I adopted my plan (:meth:`adopted`)
         self._claims: dict[int, float] = {}  # failure claims refused: re-checked until then
+
+    def adopted(self, t: float) -> None:
+        """I adopted a plan at mission time ``t`` (plan ids are checked against the time since)."""
+        self.plan_at = t
 
     def sighting_reach(self, rho_max: float, sensing_range: float, max_error: float,
                        k_rho: float) -> float:

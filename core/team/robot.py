@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,8 +20,10 @@ from core.model.config import Scenario
 from core.model.perimeter import wrap_pos
 from core.team.clock import RobotConfig, TimeSource, make_clock
 from core.team.controller import command, gains_of
-from core.team.member import Member, RobotStats
+from core.team.member import Member
 from core.team.neighbourhood import Neighbourhood, angles
+from core.team.report import robot_report
+from core.team.stats import RobotStats
 from core.team.transport import Transport
 from core.wire import messages as msg
 from core.wire.codec import DropReason, Message, WireError
@@ -32,12 +36,20 @@ REPUBLISH_PERIOD = 0.03  # s, re-send this tick's state while a neighbour still 
 HEARTBEAT_PERIOD = 0.1  # s, state published before the first tick (links get confirmed)
 
 
+@dataclass(frozen=True)
+class Hooks:
+    """What a shell adds to a robot's decisions, given at construction."""
+
+    on_announced: Callable[[], None] | None = None  # announced a round's winner (fault injection)
+    planning: Callable[[int], None] | None = None  # iterations done, during a long first plan
+
+
 class RobotCore:
     """The decision loop of robot ``net.me``: call :meth:`step` with each poll's batch."""
 
     def __init__(self, scen: Scenario, net: Transport, *, seed: int, planner_seed: int,
                  cfg: RobotConfig | None = None, time: TimeSource | None = None,
-                 viz: Any = None, pid: int = 0) -> None:
+                 viz: Any = None, pid: int = 0, hooks: Hooks | None = None) -> None:
         self.viz = viz  # Rerun logging of my view (None: off)
         self.scen, self.net, self.pid = scen, net, pid
         self.me = net.me
@@ -47,18 +59,17 @@ class RobotCore:
         self.shape = scen.shape.shape
         self.gains = gains_of(scen)
         self.stats = RobotStats()
+        hooks = hooks or Hooks()
+        self._planning = hooks.planning
         self.team = Member(scen, net, self.clock, seed=seed, planner_seed=planner_seed,
-                           stats=self.stats, event=self.event)
-        self.team.service = lambda _done: self._backlog.append(self.net.poll(0.0))
+                           stats=self.stats, event=self.event, service=self._service,
+                           on_announced=hooks.on_announced)
         self.nbh = Neighbourhood(self.roster, net.drops)
         self.stop_reason: str | None = None
         self.exit = False  # the world said exit
         self.ticking = False
         self.last_tick_wall = self.clock.now()
-        self._last_k = -1
-        self._tick: msg.Tick | None = None
-        self._tick_q: np.ndarray | None = None
-        self._tick_qd: np.ndarray | None = None
+        self._tick: tuple[msg.Tick, np.ndarray, np.ndarray] | None = None  # (tick, τ(t), τ'(t))
         self._phi = 0.0
         self._state: dict[str, Any] | None = None  # my latest state body
         self._republish_at = 0.0
@@ -86,6 +97,16 @@ class RobotCore:
             self._due_round()  # (realtime: the window is open)
         elif self._can_grow():
             self.stats.iterations += self.clock.grow(self.team.rounds)
+
+    def stop(self, reason: str) -> None:
+        """The shell stops the loop (``terminated``, ``orphaned``, ``world_silent``)."""
+        self.stop_reason = reason
+
+    def _service(self, done: int) -> None:
+        """During a long first plan (``done`` iterations): keep the transport serviced."""
+        self._backlog.append(self.net.poll(0.0))
+        if self._planning is not None:
+            self._planning(done)
 
     def poll_timeout(self) -> float:
         """How long to wait for the next message: a message wakes the loop anyway."""
@@ -176,7 +197,7 @@ class RobotCore:
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD
             self._publish_state(-1, None)
-            self.team.sync(self.nbh.states(self.net.neighbours), self._last_k)
+            self.team.sync(self.nbh.states(self.net.neighbours), self.team.k)
 
     # ------------------------------------------------------------------------------- world
 
@@ -187,9 +208,7 @@ class RobotCore:
             start = msg.read(msg.Start, m.body, self.team.ctx)
             if start.holder != self.team.holder:
                 raise WireError(DropReason.BAD_BODY, "start names another token holder")
-            if not self.team.started:
-                self.team.started = True
-                self.team.maybe_first_plan()
+            self.team.start()
         elif m.kind == msg.STOP:
             self.stop_reason = msg.read(msg.Stop, m.body, self.team.ctx).reason
         elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
@@ -198,7 +217,7 @@ class RobotCore:
             raise WireError(DropReason.UNKNOWN_KIND, m.kind)
 
     def _on_tick(self, tick: msg.Tick) -> None:
-        if tick.k <= self._last_k:
+        if tick.k <= self.team.k:
             return
         if abs(tick.t - tick.k * self.scen.world.dt) > self.scen.world.dt / 2:
             raise WireError(DropReason.BAD_BODY, f"tick {tick.k} at t={tick.t}: not k·dt")
@@ -207,7 +226,7 @@ class RobotCore:
         self._due_round()  # (realtime: my state of the last tick, if its window did not open)
         c, team = self.clock, self.team
         self.ticking = True
-        self._last_k, team.t, team.k = tick.k, tick.t, tick.k
+        team.take_tick(tick.k, tick.t)
         self.last_tick_wall = c.now()
         self.stats.ticks += 1
         c.observe(tick.k, tick.late, self.last_tick_wall)
@@ -226,7 +245,7 @@ class RobotCore:
         if c.lockstep:  # (my neighbours wait for it before they answer; in realtime it
             self._publish_state(tick.k, self._phi)  # goes out in my tree's window)
             self.net.hold_losses(False)  # a death seen before this tick: after it, now
-        self._tick, self._tick_q, self._tick_qd = tick, q, qd
+        self._tick = (tick, q, qd)
         self._nb_deadline = c.now() + c.nb_wait()
         self._republish_at = c.now() + REPUBLISH_PERIOD
         self._try_finish_tick()
@@ -235,8 +254,8 @@ class RobotCore:
 
     def _try_finish_tick(self) -> None:
         """Answer the pending tick once both neighbours' states of it are in (or time is up)."""
-        tick, team, c = self._tick, self.team, self.clock
-        assert tick is not None and team.plan is not None
+        assert self._tick is not None and self.team.plan is not None
+        (tick, q, qd), team, c = self._tick, self.team, self.clock
         nbs = [r for r in dict.fromkeys(self.net.neighbours) if r is not None]
         waiting, latest = self.nbh.waiting(nbs, tick.k)
         now = c.now()
@@ -256,18 +275,18 @@ class RobotCore:
         angle = angles(latest)
         prev, nxt = self.net.neighbours
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
-        cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
-                      self.gains, n=len(self.roster) - len(team.failed))
+        cmd = command(self.shape, tick.p, a_prev, a_next, q, qd, self.gains,
+                      n=len(self.roster) - len(team.failed))
         self.net.send_world(msg.CMD, msg.Cmd(tick.k, cmd.w, team.book.id).to_body())
         if self.viz is not None:
-            self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
+            self.viz.tick(tick.t, tick.p, q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
                           (a_prev, a_next), (prev, nxt), team.rounds.tree)
         self._tick = None
         # (realtime: the round's end, the next root and the bids wait for the tree's window:
         # every robot reaches a boundary on the same tick, and that tick's answers share the
         # cores)
         c.defer(tick.t, tick.k)
-        team.sync(self.nbh.states(self.net.neighbours), self._last_k)
+        team.sync(self.nbh.states(self.net.neighbours), team.k)
         c.answered(tick.k, c.now(), len(self.roster) - len(team.failed))
         if c.lockstep:  # (the world kills between ticks: the death counts from the next one)
             self.net.hold_losses(True)
@@ -280,11 +299,11 @@ class RobotCore:
         the window's end (else the next tick's answer would wait for it: the next tick's
         window ends the same round)."""
         c = self.clock
-        if c.state_k is not None:
-            k, c.state_k = c.state_k, None
+        k = c.take_state()
+        if k is not None:
             self._publish_state(k, self._phi)
-        if c.round_at is not None and c.now() < c.grow_deadline:
-            t, c.round_at = c.round_at, None
+        t = c.take_round()
+        if t is not None:
             with c.on_tree_credit():
                 self.team.round(t)
 
@@ -322,25 +341,7 @@ class RobotCore:
 
     def report(self) -> dict[str, Any]:
         """The robot's side of its report (the shell adds the process and the network)."""
-        team = self.team
-        proto, book, tree = team.proto, team.book, team.rounds.tree
-        return {
-            "robot": self.me,
-            "initial_holder": team.holder == self.me,
-            "token": {"epoch": proto.epoch, "holder": proto.holder, "stale": proto.stale},
-            "stop_reason": self.stop_reason,
-            "plan": None if book.id is None else book.id.to_wire(),
-            "plan_digest": None if book.plan is None else book.plan.digest(),
-            "failed": sorted(team.failed),
-            "stats": {**{k: v for k, v in vars(self.stats).items()
-                         if k not in ("rejected", "refused")},
-                      "rejected": dict(self.stats.rejected),
-                      "refused": {str(k): v for k, v in self.stats.refused.items()},
-                      "tree_backoffs": self.clock.backoffs,  # (realtime: late ticks)
-                      "tree_refills": tree.stats.refills,
-                      "tree_refills_reused": tree.stats.refills_reused},
-            "tree": tree.edge_sample().round(3).tolist(),  # (x, y) edges, for reports
-        }
+        return robot_report(self)
 
 
 def neighbour_angles(phi: float, a_prev: float | None,
