@@ -2,7 +2,9 @@
 sideways, and the functional core imports no process, network or viewer library.
 
 Every ``import`` counts, wherever it stands (module level, inside a function, under
-``TYPE_CHECKING``): a lazy import is still an arrow.
+``TYPE_CHECKING``): a lazy import is still an arrow. Two house rules more: no module or class
+over its size (with a list of the exceptions that only shrinks), and no field of one of our
+parts written from outside the module that owns it.
 """
 
 from __future__ import annotations
@@ -124,3 +126,196 @@ def test_a_planted_sideways_import_and_a_core_zenoh_import_fail(tmp_path: Path) 
     assert any("world/server.py" in v and "world imports agent.net" in v for v in got)
     assert any("core/planner/rounds.py" in v and "the core imports zenoh" in v for v in got)
     assert any("core/wire/keys.py" in v and "core.wire imports core.planner" in v for v in got)
+
+
+# ---------------------------------------------------------------------- sizes
+
+#: The house's sizes (docs/architecture.md, "A module per concept"), in physical lines; a
+#: class's lines are its ``ast`` node's.
+MAX_MODULE, MAX_CLASS = 500, 300
+SIZED = ("core", "agent", "world", "runtime", "viz")
+#: What is over a size and cannot be split now, ``path`` or ``path::Class`` -> its size today.
+#: The list only shrinks: an entry fails once its item grew, shrank (lower the entry) or is gone.
+OVERSIZE: dict[str, int] = {
+    # the Zenoh transport: the typed seam of issue 27 rewrites its decoding (not split here)
+    "agent/net.py::RingNode": 355,
+    # the world's Zenoh loop: issue 27's one world tick moves its tick out (not split here)
+    "world/server.py::World": 310,
+}
+
+
+def sizes(root: Path) -> dict[str, int]:
+    """Lines of every module of the sized packages, and of every class in them."""
+    out = {}
+    for top in SIZED:
+        for path in sorted((root / top).rglob("*.py")):
+            rel = path.relative_to(root).as_posix()
+            text = path.read_text()
+            out[rel] = len(text.splitlines())
+
+            def walk(node: ast.AST, prefix: str, rel: str = rel) -> None:
+                for child in ast.iter_child_nodes(node):
+                    name = prefix
+                    if isinstance(child, ast.ClassDef):
+                        name = f"{prefix}{child.name}"
+                        assert child.end_lineno is not None
+                        out[f"{rel}::{name}"] = child.end_lineno - child.lineno + 1
+                        name += "."
+                    walk(child, name)
+
+            walk(ast.parse(text, rel), "")
+    return out
+
+
+def oversize(root: Path) -> list[str]:
+    """Every module or class over its size and not listed, and every listed one whose size
+    is no longer the listed one."""
+    got, bad = sizes(root), []
+    for item, n in got.items():
+        limit = MAX_CLASS if "::" in item else MAX_MODULE
+        listed = OVERSIZE.get(item)
+        if listed is None:
+            if n > limit:
+                bad.append(f"{item}: {n} lines, over {limit}")
+        elif n > listed:
+            bad.append(f"{item}: {n} lines, listed at {listed}: it grew")
+        elif n < listed:
+            fix = "drop its entry" if n <= limit else f"list it at {n}"
+            bad.append(f"{item}: {n} lines, listed at {listed}: {fix} (the list only shrinks)")
+    bad += [f"{item}: gone, drop its entry" for item in OVERSIZE if item not in got]
+    return bad
+
+
+def test_no_module_or_class_is_over_its_size() -> None:
+    assert oversize(ROOT) == []
+
+
+def test_a_planted_big_class_and_a_shrunk_listed_one_fail(tmp_path: Path) -> None:
+    root = _copy(tmp_path)
+    big = root / "core" / "model" / "big.py"
+    big.write_text("class Big:\n" + "    x = 1\n" * MAX_CLASS)
+    net = root / "agent" / "net.py"
+    net.write_text(net.read_text().replace("\n\n", "\n", 1))  # (before the class)
+    server = root / "world" / "server.py"
+    lines = server.read_text().splitlines(keepends=True)
+    cls = next(i for i, ln in enumerate(lines) if ln.startswith("class World"))
+    doc = next(i for i in range(cls + 1, len(lines)) if not lines[i].strip())
+    server.write_text("".join(lines[:doc] + lines[doc + 1:]))  # one line less in World
+    got = oversize(root)
+    assert f"core/model/big.py::Big: {MAX_CLASS + 1} lines, over {MAX_CLASS}" in got
+    assert not any(v.startswith("agent/net.py") for v in got)  # (the module shrank, not it)
+    assert any(v.startswith("world/server.py::World:") and "only shrinks" in v for v in got)
+
+
+# ---------------------------------------------------------------------- owners
+
+#: Names that hold an instance of one of our classes -> the modules that may write its
+#: attributes. Anywhere else ``x.<name>.<attr> = ...``, or ``<name>.<attr> = ...`` for a local
+#: alias (``team = self.team``) or a variable of that name, writes a field from outside: the
+#: owner calls a method instead (``take_tick``, ``start``) or passes it at construction.
+HOLDERS: dict[str, tuple[str, ...]] = {
+    "team": ("core/team/member.py",),  # Member (and the sim's teams: their own fields only)
+    "core": ("core/team/robot.py",),  # RobotCore
+    "clock": ("core/team/clock.py", "world/clock.py"),
+    "receipt": ("core/team/receipt.py",),
+    "book": ("core/team/planbook.py",),
+    "proto": ("core/team/protocol.py",),
+    "knowledge": ("core/planner/knowledge.py",),
+    "hearsay": ("core/team/hearsay.py",),
+    "refusals": ("core/team/refusals.py",),
+    "relays": ("core/team/relays.py",),
+    "commits": ("core/team/commits.py",),
+    "token": ("core/team/token_rounds.py",),
+    "bidding": ("core/team/bidding.py",),
+    "failures": ("core/team/failures.py",),
+}
+#: In tests, names as common as ``clock`` or ``book`` hold fakes: only these are checked there,
+#: and only reached through an attribute (``m.team.t = ...``, ``sim.core.x = ...``).
+TEST_HOLDERS = ("team", "core")
+
+
+def _targets(node: ast.AST) -> list[ast.expr]:
+    if isinstance(node, ast.Assign):
+        found = list(node.targets)
+    elif isinstance(node, ast.AugAssign | ast.AnnAssign):
+        found = [node.target]
+    else:
+        return []
+    out = []
+    while found:
+        t = found.pop()
+        if isinstance(t, ast.Tuple | ast.List):
+            found += t.elts
+        elif isinstance(t, ast.Starred):
+            found.append(t.value)
+        else:
+            out.append(t)
+    return out
+
+
+def _aliases(scope: ast.AST, holders: dict[str, tuple[str, ...]]) -> dict[str, str]:
+    """``local -> holder`` for ``local = x.<holder>`` (also ``a, b = x.h1, x.h2``) in a scope."""
+    out = {}
+    for node in ast.walk(scope):
+        if not isinstance(node, ast.Assign):
+            continue
+        for target in node.targets:
+            pairs = [(target, node.value)]
+            if isinstance(target, ast.Tuple) and isinstance(node.value, ast.Tuple):
+                pairs = list(zip(target.elts, node.value.elts, strict=False))
+            for name, value in pairs:
+                if (isinstance(name, ast.Name) and isinstance(value, ast.Attribute)
+                        and value.attr in holders):
+                    out[name.id] = value.attr
+    return out
+
+
+def outside_writes(root: Path) -> list[str]:
+    """Every assignment to an attribute of a held instance outside its owner's modules."""
+    files = [(p, False) for top in {p.split(".")[0] for layer in LAYERS for p in layer}
+             for p in sorted((root / top).rglob("*.py"))]
+    files += [(p, True) for p in sorted((root / "tests").glob("*.py"))]
+    bad = set()
+    for path, in_tests in files:
+        rel = path.relative_to(root).as_posix()
+        holders = {h: mods for h, mods in HOLDERS.items()
+                   if rel not in mods and (not in_tests or h in TEST_HOLDERS)}
+        tree = ast.parse(path.read_text(), rel)
+        scopes = [tree, *(n for n in ast.walk(tree)
+                          if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef))]
+        for scope in scopes:
+            aliases = {} if in_tests else _aliases(scope, holders)
+            for node in ast.walk(scope):
+                for t in _targets(node):
+                    if not isinstance(t, ast.Attribute):
+                        continue
+                    v = t.value
+                    held = (v.attr if isinstance(v, ast.Attribute) and v.attr in holders
+                            else None if in_tests or not isinstance(v, ast.Name)
+                            else aliases.get(v.id, v.id if v.id in holders else None))
+                    if held is not None:
+                        bad.add(f"{rel}:{node.lineno}: {ast.unparse(t)} written outside "
+                                f"{', '.join(HOLDERS[held])}")
+    return sorted(bad)
+
+
+def test_no_field_is_written_from_outside_its_owner() -> None:
+    assert outside_writes(ROOT) == []
+
+
+def test_planted_writes_from_outside_fail(tmp_path: Path) -> None:
+    root = _copy(tmp_path)
+    shutil.copytree(ROOT / "tests", root / "tests",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    for rel, code in [
+            ("agent/robot.py", "\n\ndef _f(robot):\n    robot.core.team.t = 1.0\n"),
+            ("ringfence/simteam.py", "\n\ndef _g(core):\n    core.team.service = print\n"),
+            ("core/team/robot.py", "\n\ndef _h(rc):\n    c, team = rc.clock, rc.team\n"
+                                   "    team.k, c.state_k = 3, None\n"),
+            ("tests/test_receipt.py", "\n\ndef _i(sim):\n    sim.team.started = True\n")]:
+        f = root / rel
+        f.write_text(f.read_text() + code)
+    got = "\n".join(outside_writes(root))
+    for write in ("agent/robot.py:", "robot.core.team.t", "core.team.service", "team.k",
+                  "c.state_k", "tests/test_receipt.py:", "sim.team.started"):
+        assert write in got, write
