@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo sim test lint bench clean
+.PHONY: demo sim check test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -22,9 +22,15 @@ sim: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# the fast lane: ruff and the unit tests (no whole-system run), a few minutes
+check: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q tests/unit
+
+# everything: ruff, the unit tests, then the whole-system runs (tests/system)
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_dimt.py

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import psutil
 import pytest
-from runs import Runner
+
+from tests.helpers.runs import Runner
 
 
 @pytest.fixture

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 #: The modules whose compiled code the cache holds: this one, the modules defining kernels and
-#: the helpers they inline. A kernel module not listed here fails ``tests/test_jit.py``.
+#: the helpers they inline. A kernel module not listed here fails ``tests/unit/test_jit.py``.
 KERNEL_MODULES = ("core/model/jit.py", "core/model/geometry.py", "core/model/ellipse_hits.py",
                   "core/model/star_hits.py", "core/model/trajectory.py",
                   "core/planner/dimt_1d.py", "core/planner/dimt.py", "core/planner/nearest.py",

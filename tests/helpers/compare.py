@@ -1,0 +1,112 @@
+"""A lockstep run against the in-process sim of the same scenario (docs/protocol.md,
+"Clocks"): the sim of a scenario with faults, and the assertions that the two decided the same.
+
+Spacing after failures (:func:`assert_uniform`): after ``--settle 10`` s past the goal, every
+survivor's mean ``|e_φ|`` over the last 2 s is below 0.12 rad and its largest below 0.35 rad
+(the gap is 2π/(N−k), over 1.5 rad); what remains is the localization noise."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from core.model.config import Fault, Scenario, load
+from core.wire.events import EventKind
+from ringfence.output import read_metrics, write_metrics
+from ringfence.sim import Simulation
+from tests.helpers.runs import CONFIG, Run
+
+PHI_MEAN_BOUND = 0.12
+PHI_MAX_BOUND = 0.35
+
+SCEN = load(CONFIG)
+
+
+N = SCEN.team.robots
+
+
+ROSTER = list(range(N))
+
+
+def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
+           scen: Scenario = SCEN) -> tuple[dict, Path]:
+    """``ringfence sim`` of a scenario (the small one by default, in-process), with these
+    faults."""
+    sim = Simulation(dataclasses.replace(scen, faults=faults or scen.faults))
+    summary = sim.run(settle=settle)
+    path = tmp / f"sim-{uuid.uuid4().hex[:6]}.csv"
+    write_metrics(path, sim.rows)
+    return summary, path
+
+
+# Events the robots decide (not the transport's or the world's own), with every field but the
+# wall-clock ones: a lockstep run and the sim must have the same, at the same mission times.
+DECIDED = {EventKind.PLAN_COMMITTED, EventKind.ESTOP, EventKind.COLLISION_UNAVOIDABLE,
+           EventKind.OBSTACLE_SENSED, EventKind.OBSTACLE_LEARNT, EventKind.CANDIDATE_DROPPED,
+           EventKind.ROUND,
+           EventKind.TOKEN_PASSED, EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED,
+           EventKind.TOKEN_YIELDED}
+
+
+WALL_FIELDS = {"wall", "iterations", "after_end"}
+
+
+def decided(events: list[dict[str, Any]]) -> list[str]:
+    return sorted(json.dumps({k: v for k, v in e.items() if k not in WALL_FIELDS},
+                             sort_keys=True) for e in events if e["kind"] in DECIDED)
+
+
+def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
+    s = run.summary
+    for key in ("reached_goal", "collisions", "improvements", "estops", "robots_alive",
+                "plan_authors"):
+        assert s[key] == sim[key], key
+    # the same committed plans: ids, authors, costs, switch times
+    commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
+                     for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED)
+    assert [(p["id"], p["id"][2], p["cost"], p["t_switch"]) for p in s["plans"]] == [
+        c[:4] for c in commits]
+    assert decided(s["events"]) == decided(sim["events"])
+    for key in ("mission_time", "plan_cost", "min_clearance"):
+        assert s[key] == pytest.approx(sim[key], abs=1e-9), key
+    assert s["robots"].keys() == sim["robots"].keys()
+    for rid, errs in sim["robots"].items():
+        for name, v in errs.items():
+            assert s["robots"][rid][name] == pytest.approx(v, abs=1e-9), (rid, name)
+    got, want = read_metrics(run.metrics), read_metrics(sim_metrics)
+    assert got == want  # every robot, every tick (the CSV keeps 6 significant digits)
+
+
+def assert_rewired(run: Run, failed: int, *, by: set[int], within: float,
+                   also: set[int] = frozenset()) -> dict[str, Any]:
+    """Robots ``by`` (and maybe ``also``) rewired around ``failed``, within ``within`` s."""
+    rec = next(f for f in run.summary["failures"] if f["robot"] == failed)
+    assert by <= set(map(int, rec["rewired_by"])) <= by | also, rec
+    for item in rec["rewired_by"].values():
+        assert item["cause"] == "delete"
+        assert 0 <= item["latency"] < 0.5
+        assert 0 < item["rewired"] < within, item
+    return rec
+
+
+def assert_uniform(run: Run, survivors: list[int]) -> None:
+    """Survivors spread evenly (see the module docstring for the bound)."""
+    rows = read_metrics(run.metrics)
+    t_end = max(r["t"] for r in rows)
+    last = [r for r in rows if r["t"] > t_end - 2.0]
+    assert {r["robot"] for r in last} == set(survivors)
+    for rid in survivors:
+        e = np.abs([r["e_phi"] for r in last if r["robot"] == rid])
+        assert e.mean() < PHI_MEAN_BOUND and e.max() < PHI_MAX_BOUND, (rid, e.mean(), e.max())
+
+
+def ring_neighbours(alive: list[int], rid: int) -> tuple[int, int]:
+    k = alive.index(rid)
+    return alive[k - 1], alive[(k + 1) % len(alive)]
+
