@@ -312,10 +312,10 @@ def test_planted_writes_from_outside_fail(tmp_path: Path) -> None:
             ("ringfence/simteam.py", "\n\ndef _g(core):\n    core.team.service = print\n"),
             ("core/team/robot.py", "\n\ndef _h(rc):\n    c, team = rc.clock, rc.team\n"
                                    "    team.k, c.state_k = 3, None\n"),
-            ("tests/test_receipt.py", "\n\ndef _i(sim):\n    sim.team.started = True\n")]:
+            ("tests/unit/test_receipt.py", "\n\ndef _i(sim):\n    sim.team.started = True\n")]:
         f = root / rel
         f.write_text(f.read_text() + code)
     got = "\n".join(outside_writes(root))
     for write in ("agent/robot.py:", "robot.core.team.t", "core.team.service", "team.k",
-                  "c.state_k", "tests/test_receipt.py:", "sim.team.started"):
+                  "c.state_k", "tests/unit/test_receipt.py:", "sim.team.started"):
         assert write in got, write
