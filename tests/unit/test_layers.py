@@ -274,7 +274,7 @@ def outside_writes(root: Path) -> list[str]:
     """Every assignment to an attribute of a held instance outside its owner's modules."""
     files = [(p, False) for top in {p.split(".")[0] for layer in LAYERS for p in layer}
              for p in sorted((root / top).rglob("*.py"))]
-    files += [(p, True) for p in sorted((root / "tests").glob("*.py"))]
+    files += [(p, True) for p in sorted((root / "tests").rglob("*.py"))]
     bad = set()
     for path, in_tests in files:
         rel = path.relative_to(root).as_posix()
