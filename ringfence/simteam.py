@@ -3,8 +3,8 @@
 - :class:`RobotTeam` (``--planner team``, the default): the robots' own decision cores
   (:class:`core.team.robot.RobotCore`, as in ``ringfence run``) over the in-process ring
   :class:`core.team.memnet.MemNet`, on a virtual clock; the world's intake
-  (:class:`world.intake.Intake`) takes their messages and its lockstep clock
-  (:class:`world.clock.Lockstep`) says when a tick is complete: the robots run until every live
+  (:class:`world.intake.Intake`) takes their messages and its lockstep tick gate
+  (:class:`world.gate.LockstepGate`) says when a tick is complete: the robots run until every live
   one answered it, holds the plans that switch before the next tick and has nothing left to do.
   Sensing, unknown obstacles, e-stops, the token and the convergecast are the robots'.
 - :class:`SingleTree` (``--planner single``): the fast baseline, one tree planning for the
@@ -35,8 +35,8 @@ from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId
-from world.clock import Lockstep
 from world.following import followed_plans
+from world.gate import LockstepGate
 from world.intake import Intake
 from world.ledger import Ledger
 from world.runfiles import PlanEntry, plans_of
@@ -48,7 +48,7 @@ EPOCH = 100.0  # virtual clock at mission time 0 (the start-up happens before it
 
 class RobotTeam:
     """Every robot's decision core over one :class:`MemNet`, the world's intake and lockstep
-    clock taking their answers; see the module docstring."""
+    tick gate taking their answers; see the module docstring."""
 
     def __init__(self, scen: Scenario, seed: int, planner_seed: int, holder: int,
                  event: Callable[[dict[str, Any]], None], now: Callable[[], float],
@@ -62,7 +62,7 @@ class RobotTeam:
                                    cfg=cfg or RobotConfig(), time=self.time)
                       for r in self.roster}
         self.intake = Intake(scen, self.roster, holder)
-        self.clock = Lockstep(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
+        self.gate = LockstepGate(self.roster, scen.world.dt, tick_deadline=STALL_LIMIT)
         self.k = -1
         self._reasons: dict[tuple[int, ...], str | None] = {}  # plan id -> why committed
 
@@ -112,13 +112,13 @@ class RobotTeam:
     def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
              obs: list[Any]) -> None:
         """Tick ``k``: every live robot gets its position and obstacles; run until the world's
-        lockstep clock has all it waits for and nothing is left to do."""
+        lockstep tick gate has all it waits for and nothing is left to do."""
         self.k = k
         self.time.advance_to(EPOCH + t)
-        self.clock.begin(k, t, self.time.now)
+        self.gate.begin(k, t, self.time.now)
         for i, r in enumerate(ring):
             self.net.to_robot(r, msg.TICK, msg.Tick(k, t, est[i], obs[i],
-                                                    self.clock.late_prev).to_body(), k)
+                                                    self.gate.late_prev).to_body(), k)
         # As in a run, where the world's ticks go out at once: every robot takes its tick
         # before the relays the others send while taking theirs reach it; and after a kill
         # (the world kills, then ticks) before the ring learns of the death.
@@ -147,12 +147,12 @@ class RobotTeam:
     # ------------------------------------------------------------------ scheduling
 
     def _answered(self) -> bool:
-        """The world's lockstep clock: every live robot answered tick k, knows every sensed
+        """The world's lockstep tick gate: every live robot answered tick k, knows every sensed
         obstacle and holds the newest plan."""
         ledger = self.intake.ledger
-        wait = self.clock.next(self.live(), self.intake.answers, ledger, self.time.now, False,
+        wait = self.gate.next(self.live(), self.intake.answers, ledger, self.time.now, False,
                                self.intake.sightings)
-        for kind, fields in self.clock.take_events():
+        for kind, fields in self.gate.take_events():
             self.record({"kind": kind, **fields})
         return wait is None
 
@@ -181,7 +181,7 @@ class RobotTeam:
                 if not self._pending() and done():
                     return
                 if self.time.now - start > STALL_LIMIT:
-                    return  # (the clock said why: tick_deadline, plan_barrier_timeout)
+                    return  # (the gate said why: tick_deadline, plan_barrier_timeout)
                 self.time.advance_to(self.time.now + STALL_STEP)
 
     def _drain(self) -> None:

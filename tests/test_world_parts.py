@@ -1,5 +1,5 @@
 """The world process's pure parts, without Zenoh: the truth step, the sense feed, the
-membership, the answers, the two clocks (with the plan gate) and the intake of messages."""
+roll, the answers, the two tick gates (with the plan gate) and the intake of messages."""
 
 from __future__ import annotations
 
@@ -21,10 +21,10 @@ from core.wire.messages import Cmd, Hello, PlanId
 from ringfence.sim import Simulation
 from runtime.faults import HOLDER, FaultSpec
 from world.answers import Answers, Divergence
-from world.clock import BEHIND_STREAK, Lockstep, Realtime, Wait, clock_of
+from world.gate import BEHIND_STREAK, LockstepGate, RealtimeGate, Wait, gate_of
 from world.intake import MAX_EVENTS_PER_ROBOT, Intake
 from world.ledger import Ledger
-from world.membership import Membership
+from world.roll import Roll
 from world.sensing import SENSE_REFRESH, SenseFeed
 from world.sightings import Sightings
 from world.truth import WorldSim
@@ -132,11 +132,11 @@ def test_sense_feed_sends_changes_and_refreshes_only() -> None:
     assert feed.field(refresh + 1, 0, [o1, o2]) == [o1, o2]  # per robot
 
 
-# ------------------------------------------------------------------------------- membership
+# ------------------------------------------------------------------------------------- roll
 
 
-def test_membership_ready_silent_and_lost() -> None:
-    m = Membership(ROSTER)
+def test_roll_ready_silent_and_lost() -> None:
+    m = Roll(ROSTER)
     assert not m.ready() and m.silent() == ROSTER
     for r in ROSTER[:-1]:
         m.hello(r, Hello(f"i{r}", 100 + r, True, r != 0))
@@ -151,7 +151,7 @@ def test_membership_ready_silent_and_lost() -> None:
     assert m.leave(2) and not m.leave(2)
     assert m.ring() == [0, 1, 3, 4]
     assert not m.token(2, "b", True, ending=False)  # already out
-    fresh = Membership(ROSTER)
+    fresh = Roll(ROSTER)
     fresh.token(1, "a", False, ending=False)
     assert not fresh.token(1, "a", True, ending=False)  # never said hello
     assert not m.all_left()
@@ -198,15 +198,15 @@ def test_divergence_counts_only_disagreement_and_after_the_switch() -> None:
     assert d.summary(0.5) == {"time_s": 2.0, "effective_s": 1.5, "longest_s": 1.0}
 
 
-# ----------------------------------------------------------------------------------- clocks
+# ------------------------------------------------------------------------------ tick gates
 
 
-def lockstep(k: int = 4, t: float = 0.2) -> tuple[Lockstep, Answers, Ledger]:
-    clock = clock_of("lockstep", ROSTER, 0.05, 1.0)
-    assert isinstance(clock, Lockstep)
-    clock.start(100.0)
-    clock.begin(k, t, now=100.0)
-    return clock, Answers(ROSTER), Ledger()
+def lockstep(k: int = 4, t: float = 0.2) -> tuple[LockstepGate, Answers, Ledger]:
+    gate = gate_of("lockstep", ROSTER, 0.05, 1.0)
+    assert isinstance(gate, LockstepGate)
+    gate.start(100.0)
+    gate.begin(k, t, now=100.0)
+    return gate, Answers(ROSTER), Ledger()
 
 
 def answer_all(a: Answers, k: int, pid: PlanId | None = A, ring: list[int] = ROSTER) -> None:
@@ -215,35 +215,35 @@ def answer_all(a: Answers, k: int, pid: PlanId | None = A, ring: list[int] = ROS
 
 
 def test_lockstep_waits_for_every_answer_until_the_deadline() -> None:
-    clock, a, led = lockstep()
+    gate, a, led = lockstep()
     answer_all(a, 4, None, ROSTER[:3])
-    w = clock.next(ROSTER, a, led, now=100.0, stopped=False)
+    w = gate.next(ROSTER, a, led, now=100.0, stopped=False)
     assert w == Wait(0.05, listen=True)
-    assert clock.next(ROSTER, a, led, now=100.98, stopped=False) == Wait(pytest.approx(0.02))
-    assert clock.take_events() == []
+    assert gate.next(ROSTER, a, led, now=100.98, stopped=False) == Wait(pytest.approx(0.02))
+    assert gate.take_events() == []
     answer_all(a, 4, None, [3])
-    assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None  # the deadline
-    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": [4]})]
-    assert clock.late[4] == 1 and clock.late_prev == 1 and clock.late_by_tick == [(4, 1)]
-    clock.begin(5, 0.25, now=102.0)
+    assert gate.next(ROSTER, a, led, now=101.0, stopped=False) is None  # the deadline
+    assert gate.take_events() == [(EventKind.TICK_DEADLINE, {"robots": [4]})]
+    assert gate.late[4] == 1 and gate.late_prev == 1 and gate.late_by_tick == [(4, 1)]
+    gate.begin(5, 0.25, now=102.0)
     answer_all(a, 5, None)
-    assert clock.next(ROSTER, a, led, now=102.0, stopped=False) is None
-    assert clock.late_prev == 0 and clock.late_by_tick == [(4, 1)]
+    assert gate.next(ROSTER, a, led, now=102.0, stopped=False) is None
+    assert gate.late_prev == 0 and gate.late_by_tick == [(4, 1)]
 
 
 def test_lockstep_stop_ends_the_wait_for_answers() -> None:
-    clock, a, led = lockstep()
-    assert clock.next(ROSTER, a, led, now=100.0, stopped=True) is None
-    assert clock.take_events() == [(EventKind.TICK_DEADLINE, {"robots": ROSTER})]
+    gate, a, led = lockstep()
+    assert gate.next(ROSTER, a, led, now=100.0, stopped=True) is None
+    assert gate.take_events() == [(EventKind.TICK_DEADLINE, {"robots": ROSTER})]
 
 
 def test_plan_gate_waits_for_an_unreported_plan_then_forgets_it() -> None:
-    clock, a, led = lockstep()
+    gate, a, led = lockstep()
     report(led, 2, A, 0.0)
     answer_all(a, 4, B)  # every robot follows B, nobody reported it yet
-    assert clock.next(ROSTER, a, led, now=100.5, stopped=True) == Wait(0.05)  # (no stop here)
-    assert clock.next(ROSTER, a, led, now=101.0, stopped=False) is None
-    assert clock.take_events() == [(EventKind.PLAN_UNREPORTED, {"plan": B.to_wire()})]
+    assert gate.next(ROSTER, a, led, now=100.5, stopped=True) == Wait(0.05)  # (no stop here)
+    assert gate.next(ROSTER, a, led, now=101.0, stopped=False) is None
+    assert gate.take_events() == [(EventKind.PLAN_UNREPORTED, {"plan": B.to_wire()})]
     assert B in a.unreported and a.newest_named(ROSTER, led.newest) == A
 
 
@@ -252,27 +252,27 @@ def test_plan_gate_holds_the_next_tick_until_every_robot_holds_the_plan() -> Non
     dt, t = 0.05, 0.2
     for t_switch, gated in ((t + 2 * dt, True), (t + 1.0, True), (t + dt, True),
                             (t - 1.0, True)):
-        clock, a, led = lockstep(t=t)
+        gate, a, led = lockstep(t=t)
         answer_all(a, 4, A)
         report(led, 3, B, t_switch)
         a.holds(3, B)
-        got = clock.next(ROSTER, a, led, now=100.1, stopped=False)
+        got = gate.next(ROSTER, a, led, now=100.1, stopped=False)
         assert (got is not None) == gated, t_switch
         if not gated:
             continue
         for r in (0, 1, 2):
             a.holds(r, B)
-        assert clock.next(ROSTER, a, led, now=100.2, stopped=False) == Wait(0.05)
-        assert clock.next(ROSTER, a, led, now=101.5, stopped=False) is None
-        assert clock.take_events() == [(EventKind.PLAN_BARRIER_TIMEOUT,
-                                        {"plan": B.to_wire(), "robots": [4]})]
-    clock, a, led = lockstep(t=t)
+        assert gate.next(ROSTER, a, led, now=100.2, stopped=False) == Wait(0.05)
+        assert gate.next(ROSTER, a, led, now=101.5, stopped=False) is None
+        assert gate.take_events() == [(EventKind.PLAN_BARRIER_TIMEOUT,
+                                       {"plan": B.to_wire(), "robots": [4]})]
+    gate, a, led = lockstep(t=t)
     answer_all(a, 4, A)
     report(led, 3, B, t)
     for r in ROSTER:
         a.holds(r, B)
-    assert clock.next(ROSTER, a, led, now=100.1, stopped=False) is None
-    assert clock.take_events() == []
+    assert gate.next(ROSTER, a, led, now=100.1, stopped=False) is None
+    assert gate.take_events() == []
 
 
 def test_sightings_know_who_knows_each_sensed_obstacle() -> None:
@@ -290,24 +290,24 @@ def test_sightings_know_who_knows_each_sensed_obstacle() -> None:
 
 
 def test_obstacle_gate_holds_the_next_tick_until_every_live_robot_knows_it() -> None:
-    clock, a, led = lockstep()
+    gate, a, led = lockstep()
     answer_all(a, 4, None)
     s = Sightings()
-    assert clock.next(ROSTER, a, led, now=100.1, stopped=False, sightings=s) is None
-    clock.begin(5, 0.25, now=100.2)
+    assert gate.next(ROSTER, a, led, now=100.1, stopped=False, sightings=s) is None
+    gate.begin(5, 0.25, now=100.2)
     answer_all(a, 5, None)
     s.event(3, {"kind": EventKind.OBSTACLE_SENSED, "t": 0.25, "obstacle": 7})
-    assert clock.next(ROSTER, a, led, now=100.2, stopped=False, sightings=s) == Wait(0.05)
+    assert gate.next(ROSTER, a, led, now=100.2, stopped=False, sightings=s) == Wait(0.05)
     for r in (0, 1, 2):
         s.event(r, {"kind": EventKind.OBSTACLE_LEARNT, "t": 0.25, "obstacles": [7]})
-    assert clock.next(ROSTER, a, led, now=100.3, stopped=False, sightings=s) == Wait(0.05)
-    assert clock.next([0, 1, 2, 3], a, led, now=100.3, stopped=False, sightings=s) is None
-    clock.begin(6, 0.3, now=100.4)  # robot 4 is back in the ring and still does not know
+    assert gate.next(ROSTER, a, led, now=100.3, stopped=False, sightings=s) == Wait(0.05)
+    assert gate.next([0, 1, 2, 3], a, led, now=100.3, stopped=False, sightings=s) is None
+    gate.begin(6, 0.3, now=100.4)  # robot 4 is back in the ring and still does not know
     answer_all(a, 6, None)
-    assert clock.next(ROSTER, a, led, now=101.5, stopped=False, sightings=s) is None
-    assert clock.take_events() == [(EventKind.OBSTACLE_GATE_TIMEOUT,
-                                    {"robots": [4], "obstacles": [7]})]
-    realtime = clock_of("realtime", ROSTER, 0.05, 1.0)
+    assert gate.next(ROSTER, a, led, now=101.5, stopped=False, sightings=s) is None
+    assert gate.take_events() == [(EventKind.OBSTACLE_GATE_TIMEOUT,
+                                   {"robots": [4], "obstacles": [7]})]
+    realtime = gate_of("realtime", ROSTER, 0.05, 1.0)
     realtime.start(100.0)
     realtime.begin(0, 0.0, now=100.0)
     answer_all(a, 0, None)
@@ -326,44 +326,44 @@ def test_intake_feeds_the_sightings_from_the_robots_events() -> None:
 
 
 def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
-    clock = clock_of("realtime", ROSTER, 0.05, 1.0)
-    assert isinstance(clock, Realtime)
+    gate = gate_of("realtime", ROSTER, 0.05, 1.0)
+    assert isinstance(gate, RealtimeGate)
     a, led = Answers(ROSTER), Ledger()
-    clock.start(10.0)
-    clock.begin(0, 0.0, now=10.01)
-    assert clock.next(ROSTER, a, led, now=10.01, stopped=False) == Wait(
+    gate.start(10.0)
+    gate.begin(0, 0.0, now=10.01)
+    assert gate.next(ROSTER, a, led, now=10.01, stopped=False) == Wait(
         pytest.approx(0.04), listen=False)
-    assert clock.next(ROSTER, a, led, now=10.05, stopped=False) == Wait(0.0, listen=True)
+    assert gate.next(ROSTER, a, led, now=10.05, stopped=False) == Wait(0.0, listen=True)
     answer_all(a, 0, A, ROSTER[1:])
-    assert clock.next(ROSTER, a, led, now=10.05, stopped=False) is None
-    assert clock.late_prev == 1 and clock.late[0] == 1 and clock.overruns == 0
+    assert gate.next(ROSTER, a, led, now=10.05, stopped=False) is None
+    assert gate.late_prev == 1 and gate.late[0] == 1 and gate.overruns == 0
     for k in range(1, BEHIND_STREAK + 2):
         late_start = 10.0 + (k + 1) * 0.05 + 0.001  # after the tick's end: an overrun
-        clock.begin(k, k * 0.05, now=late_start)
+        gate.begin(k, k * 0.05, now=late_start)
         answer_all(a, k, A, ROSTER[1:] if k < BEHIND_STREAK else ROSTER)
-        while (w := clock.next(ROSTER, a, led, now=late_start, stopped=False)):
+        while (w := gate.next(ROSTER, a, led, now=late_start, stopped=False)):
             assert w.seconds == 0.0
-    assert clock.overruns == BEHIND_STREAK + 1
+    assert gate.overruns == BEHIND_STREAK + 1
     streak = {"robot": 0, "ticks": BEHIND_STREAK}
-    assert clock.take_events() == [(EventKind.ROBOT_BEHIND, streak),
-                                   (EventKind.ROBOT_CAUGHT_UP, streak)]
-    assert clock.late[0] == BEHIND_STREAK and clock.streak[0] == 0
+    assert gate.take_events() == [(EventKind.ROBOT_BEHIND, streak),
+                                  (EventKind.ROBOT_CAUGHT_UP, streak)]
+    assert gate.late[0] == BEHIND_STREAK and gate.streak[0] == 0
 
 
-def test_settle_before_tick_zero_is_the_realtime_clocks_only() -> None:
+def test_settle_before_tick_zero_is_the_realtime_gates_only() -> None:
     led = Ledger()
     report(led, 2, A, 0.0)
     rec = led.newest_record
     rec.adopted[2] = (1.0, 0)
     rec.everywhere_at = 1.3
-    assert clock_of("lockstep", ROSTER, 0.05, 1.0).settle(rec, 1.0) == 0.0
-    rt = clock_of("realtime", ROSTER, 0.05, 1.0)
+    assert gate_of("lockstep", ROSTER, 0.05, 1.0).settle(rec, 1.0) == 0.0
+    rt = gate_of("realtime", ROSTER, 0.05, 1.0)
     assert rt.settle(rec, 1.0) == pytest.approx(0.3)
     assert rt.settle(rec, 0.2) == pytest.approx(0.2)
     rec.everywhere_at = 1.01
     assert rt.settle(rec, 1.0) == pytest.approx(0.1)
     with pytest.raises(ValueError):
-        clock_of("sundial", ROSTER, 0.05, 1.0)
+        gate_of("sundial", ROSTER, 0.05, 1.0)
 
 
 # ----------------------------------------------------------------------------------- intake
@@ -375,7 +375,7 @@ def test_intake_reports_events_hellos_and_failures() -> None:
     for r in ROSTER:
         it.handle(r, message(msg.HELLO, msg.Hello(f"i{r}", 10 + r, True,
                                                    False).to_body(), r), **now)
-    assert it.members.ready()
+    assert it.roll.ready()
     plan = rest()
     notes = []
     for r in ROSTER:
@@ -402,7 +402,7 @@ def test_intake_reports_events_hellos_and_failures() -> None:
     it.alive(3, "z", False, 0.2)
     assert [n.ev["kind"] for n in it.alive(3, "z", True, 0.2)] == [EventKind.ROBOT_LOST]
     it.handle(0, message(msg.BYE, {}, 0), **now)
-    assert it.members[0].bye
+    assert it.roll[0].bye
     with pytest.raises(WireError):
         it.handle(0, message("nonsense", {}, 0), **now)
 
@@ -425,7 +425,7 @@ def test_the_pure_parts_import_no_zenoh() -> None:
     import subprocess
     import sys
 
-    parts = "world.truth, world.clock, world.intake, world.summary, world.sensing"
+    parts = "world.truth, world.gate, world.intake, world.summary, world.sensing"
     code = (f"import sys, {parts}; bad = [m for m in sys.modules if m.split('.')[0] in "
             "('zenoh', 'agent', 'ringfence')]; print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

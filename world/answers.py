@@ -1,8 +1,8 @@
 """The robots' answers to the ticks: each robot's held velocity command, the plan it followed
 and the newest plan it holds, and the referee of plan agreement (:class:`Divergence`).
 
-Pure state: the world's loop feeds it the commands and plan reports that arrive, the clocks
-(:mod:`world.clock`) read it to decide what a tick still waits for.
+Pure state: the world's loop feeds it the commands and plan reports that arrive, the tick gates
+(:mod:`world.gate`) read it to decide what a tick still waits for.
 """
 
 from __future__ import annotations

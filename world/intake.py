@@ -1,5 +1,5 @@
 """What the world learns from the robots: their messages and liveliness, applied to the
-membership, the answers and the ledger.
+roll (:mod:`world.roll`), the answers and the ledger.
 
 Pure: the world process hands each sample here with the current tick; it is decoded, its
 sender checked and applied, and what comes back are the events to record (the world's own, and
@@ -22,7 +22,7 @@ from core.wire.events import EventKind
 from core.wire.messages import PlanLimits
 from world.answers import Answers
 from world.ledger import Ledger, PlanRecord
-from world.membership import Membership
+from world.roll import Roll
 from world.sightings import Sightings
 
 MAX_EVENTS_PER_ROBOT = 5000
@@ -44,7 +44,7 @@ class Intake:
     def __init__(self, scen: Scenario, roster: list[int], holder: int) -> None:
         self.roster = list(roster)
         self.limits = PlanLimits.of(scen.shape)
-        self.members = Membership(roster)
+        self.roll = Roll(roster)  # who is in the team, as the world sees it
         self.ledger = Ledger()
         self.answers = Answers(roster, self.ledger.doubted)
         self.sightings = Sightings()  # who knows which sensed obstacle
@@ -55,7 +55,7 @@ class Intake:
         self.robot_drops: dict[int, Counter[str]] = {r: Counter() for r in roster}
 
     def ring(self) -> list[int]:
-        return self.members.ring()
+        return self.roll.ring()
 
     def committed(self) -> PlanRecord | None:
         """The committed plan τ as the live robots show it: the newest plan, not doubted,
@@ -79,7 +79,7 @@ class Intake:
         """A sample on robot ``rid``'s key (None: a key of no robot), decoded and applied as
         :meth:`handle` does. Raises :class:`WireError` as it does (count it with
         :meth:`dropped`)."""
-        if rid is None or rid not in self.members:
+        if rid is None or rid not in self.roll:
             self.drops.add("unknown_robot")
             return []
         m = wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES)
@@ -98,30 +98,30 @@ class Intake:
         much."""
         if m.kind == msg.CMD:
             cmd = msg.read(msg.Cmd, m.body, msg.Ctx(self.roster))
-            if self.members[rid].live:
+            if self.roll[rid].live:
                 self.answers.command(rid, cmd, k)
         elif m.kind == msg.PLAN_REPORT:
             return self._report(rid, m.body, t, now)
         elif m.kind == msg.EVENT:
             return self._robot_event(rid, m.body, t)
         elif m.kind == msg.HELLO:
-            self.members.hello(rid, msg.read(msg.Hello, m.body, msg.Ctx(self.roster)))
+            self.roll.hello(rid, msg.read(msg.Hello, m.body, msg.Ctx(self.roster)))
         elif m.kind == msg.BYE:
-            self.members.bye(rid)
+            self.roll.bye(rid)
         else:
             raise WireError(DropReason.UNKNOWN_KIND, m.kind)
         return []
 
     def alive(self, rid: int, token: str, gone: bool, t: float) -> list[Note]:
         """A liveliness token of ``rid`` appeared or vanished."""
-        if self.members.token(rid, token, gone, ending=self.ending):
+        if self.roll.token(rid, token, gone, ending=self.ending):
             return self.fail(rid, "lost", t, None)
         return []
 
     def fail(self, rid: int, kind: str, t: float, at: float | None) -> list[Note]:
         """Robot ``rid`` leaves the ring (``kind`` as in :data:`FAILED`; ``at``: wall time of
         the world's signal): no more ticks, its true position stays put."""
-        if not self.members.leave(rid):
+        if not self.roll.leave(rid):
             return []
         self.answers.stop(rid)
         self.ledger.failure(rid, kind, t, at)
@@ -161,7 +161,7 @@ class Intake:
             return
         if ev["kind"] in (EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED):
             who = ev["robot_from"]
-        elif ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") in self.members:
+        elif ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") in self.roll:
             who = ev["to"]
         else:
             return

@@ -1,7 +1,7 @@
 """The world process of a distributed run: simulator and referee (``python -m world``).
 
 A loop over pure parts: :class:`~world.truth.WorldSim` (the truth and the referee),
-:mod:`world.clock` (how a tick's answers are gathered) and :class:`~world.intake.Intake` (what
+:mod:`world.gate` (how a tick's answers are gathered) and :class:`~world.intake.Intake` (what
 the robots tell); this shell holds the Zenoh session, the faults' signals and the output. It
 never imports robot code. The protocol is told in docs/protocol.md.
 """
@@ -30,8 +30,8 @@ from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from runtime.faults import HOLDER, SIGNALS, FaultSpec
 from world.answers import Divergence
-from world.clock import clock_of
 from world.following import followed_plans
+from world.gate import gate_of
 from world.intake import Intake, Note
 from world.ledger import Ledger
 from world.output import write_metrics, write_summary
@@ -86,7 +86,7 @@ class World:
                                               if f.robot in self.roster or f.robot == HOLDER])
         self.intake = Intake(scen, self.roster, self.holder)
         self.ledger: Ledger = self.intake.ledger  # plans, failures and events, as reported
-        self.clock = clock_of(opts.clock, self.roster, scen.world.dt, opts.tick_deadline)
+        self.gate = gate_of(opts.clock, self.roster, scen.world.dt, opts.tick_deadline)
         self.feed = SenseFeed()
         self.divergence = Divergence()
         self.verdict = Verdict(scen, self.truth, self.roster)  # the goal, judged from the truth
@@ -133,15 +133,15 @@ class World:
 
     def _startup(self) -> str | None:
         """Wait for hellos, send start, wait for the first plan; None when motion can start."""
-        opts, members = self.opts, self.intake.members
+        opts, roll = self.opts, self.intake.roll
         deadline = time.monotonic() + opts.startup_timeout
-        while not members.ready():
+        while not roll.ready():
             if self.terminate or time.monotonic() > deadline:
                 break
             self._pump(0.05)
         if self.terminate:
             return "terminated"
-        for r in members.silent():
+        for r in roll.silent():
             self._fail(r, "missing", None)
         if not self.ring():
             return "no_robots"
@@ -163,7 +163,7 @@ class World:
                 return "no_first_plan"
             if time.monotonic() >= next_start:
                 next_start = time.monotonic() + 0.3
-                for r in members.unstarted():
+                for r in roll.unstarted():
                     self._send(r, msg.START, msg.Start(self.holder, tuple(self.roster)).to_body())
             self._pump(0.02)
             self._progress(phase="planning")
@@ -173,9 +173,9 @@ class World:
         return None
 
     def _settle(self) -> None:
-        """Wait as the clock asks before tick 0 (realtime: while the first plan's copies are
+        """Wait as the tick gate asks before tick 0 (realtime: while the first plan's copies are
         still going round the ring)."""
-        until = time.monotonic() + self.clock.settle(self.ledger.newest_record,
+        until = time.monotonic() + self.gate.settle(self.ledger.newest_record,
                                                      self.scen.planner.round)
         while time.monotonic() < until and not self.terminate:
             self._pump(max(0.0, min(0.02, until - time.monotonic())))
@@ -185,7 +185,7 @@ class World:
         limit = self.opts.time_limit or self.scen.time_limit
         self._mission_wall0 = time.monotonic()
         self._mission_cpu0 = time.process_time()
-        self.clock.start(self._mission_wall0)
+        self.gate.start(self._mission_wall0)
         while True:
             self._apply_faults()
             ring = self.ring()
@@ -199,7 +199,7 @@ class World:
                 obs = self.feed.field(self.k, r, sensed.seen[i])
                 att = () if obs is None or self.attest is None else self.attest.sign(obs)
                 self._send(r, msg.TICK, msg.Tick(self.k, self.t, sensed.est[i], obs,
-                                                 self.clock.late_prev, att).to_body())
+                                                 self.gate.late_prev, att).to_body())
             q, m = truth.judge(ring, plan)
             self.rows.extend(m.rows())
             self.viz.tick(self.t, q, truth.p, ring, m, plan, sensed.seen)
@@ -225,17 +225,17 @@ class World:
                 return "time_limit"
 
     def _collect(self) -> None:
-        """Gather the answers of tick k, waiting as the clock says (:mod:`world.clock`)."""
-        clock, answers = self.clock, self.intake.answers
-        clock.begin(self.k, self.t, time.monotonic())
-        while (w := clock.next(self.ring(), answers, self.ledger, time.monotonic(),
+        """Gather the answers of tick k, waiting as the tick gate says (:mod:`world.gate`)."""
+        gate, answers = self.gate, self.intake.answers
+        gate.begin(self.k, self.t, time.monotonic())
+        while (w := gate.next(self.ring(), answers, self.ledger, time.monotonic(),
                                self.terminate, self.intake.sightings)) is not None:
-            self._clock_events()
+            self._gate_events()
             if w.listen:
                 self._pump(w.seconds)
             else:
                 time.sleep(w.seconds)  # (the answers wait in the queue)
-        self._clock_events()
+        self._gate_events()
 
     def _finish(self, reason: str) -> dict[str, Any]:
         """Tell every robot to stop, wait briefly for their byes, write the outputs."""
@@ -245,7 +245,7 @@ class World:
             self._send(r, msg.STOP, {"reason": reason})
         deadline = time.monotonic() + 3.0
         while time.monotonic() < deadline:
-            if self.intake.members.all_left():
+            if self.intake.roll.all_left():
                 break
             self._pump(0.05)
         for r in self.roster:  # nobody leaves before everyone took its final report
@@ -278,7 +278,7 @@ class World:
 
     def _on_alive(self, key: str, gone: bool) -> None:
         parsed = self.keys.parse_alive(key)
-        if parsed is None or parsed[0] not in self.intake.members:
+        if parsed is None or parsed[0] not in self.intake.roll:
             return
         self._notes(self.intake.alive(parsed[0], parsed[1], gone, self.t))
 
@@ -297,7 +297,7 @@ class World:
 
     def _apply_faults(self) -> None:
         for f in self.truth.due_faults(self.intake.token[1]):
-            if not self.intake.members[f.robot].live or len(self.ring()) <= 1:
+            if not self.intake.roll[f.robot].live or len(self.ring()) <= 1:
                 self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why="not live")
                 continue
             pid = self._pid_of(f.robot)
@@ -320,7 +320,7 @@ class World:
             except (OSError, ValueError, KeyError, TypeError):
                 self._pids = None
         pid = (self._pids or {}).get(rid)
-        return pid if pid is not None and pid == self.intake.members[rid].pid else None
+        return pid if pid is not None and pid == self.intake.roll[rid].pid else None
 
     def _fail(self, rid: int, kind: str, at: float | None) -> None:
         self._notes(self.intake.fail(rid, kind, self.t, at))
@@ -333,8 +333,8 @@ class World:
     def _event(self, kind: str, **fields: Any) -> None:
         self._notes([Note({"t": self.t, "kind": kind, **fields})])
 
-    def _clock_events(self) -> None:
-        for kind, fields in self.clock.take_events():
+    def _gate_events(self) -> None:
+        for kind, fields in self.gate.take_events():
             self._event(kind, **fields)
 
     def _notes(self, notes: list[Note]) -> None:
@@ -373,4 +373,4 @@ class World:
             mission_cpu_s=(time.process_time() - self._mission_cpu0
                            if self._mission_cpu0 is not None else None))
         return world_summary(self.scen, reason, facts, self.truth.referee, self.intake,
-                             self.clock, self.divergence, self.verdict)
+                             self.gate, self.divergence, self.verdict)

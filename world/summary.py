@@ -14,7 +14,7 @@ from core.model.referee import Referee
 from core.model.trajectory import Plan
 from core.wire.events import EventKind
 from world.answers import Divergence
-from world.clock import Clock
+from world.gate import TickGate
 from world.intake import Intake
 from world.ledger import token_summary
 from world.verdict import Verdict
@@ -56,7 +56,7 @@ def progress(phase: str, scen: Scenario, plan: Plan | None, t: float, referee: R
 
 
 def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee,
-                  intake: Intake, clock: Clock, divergence: Divergence,
+                  intake: Intake, gate: TickGate, divergence: Divergence,
                   verdict: Verdict) -> dict[str, Any]:
     """The summary written to ``world-summary.json``."""
     ledger = intake.ledger
@@ -98,11 +98,11 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         "ticks": facts.ticks,
         "mission_wall": wall,
         "realtime_factor": (facts.t / wall) if wall else None,
-        "world_overruns": clock.overruns,
+        "world_overruns": gate.overruns,
         "world_cpu_s": facts.cpu_s,
         "world_mission_cpu_s": facts.mission_cpu_s,
-        "late_ticks": {str(r): n for r, n in clock.late.items()},
-        "late_by_tick": [list(x) for x in clock.late_by_tick],
+        "late_ticks": {str(r): n for r, n in gate.late.items()},
+        "late_by_tick": [list(x) for x in gate.late_by_tick],
         "failures": [f.summary() for f in ledger.failures.values()],
         "plans": ledger.plans_summary(),
         "plan_conflicts": ledger.conflicts,

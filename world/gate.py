@@ -1,15 +1,17 @@
-"""How the world gathers a tick's answers: one strategy object per clock.
+"""How the world gathers a tick's answers: one tick gate per ``--clock`` (how a robot keeps time
+is another thing, its clock: :mod:`core.team.clock`).
 
-``lockstep`` waits until every live robot answered tick ``k`` (or ``tick_deadline`` passes, so
-a dead or frozen robot never stalls it), then until every live robot knows every obstacle
-sensed so far (the obstacle gate) and holds the newest plan (the plan gate; not a doubted
-one, and a plan it timed out on once is not waited for again): what a robot sent
-while taking tick ``k`` has reached every robot before tick ``k + 1``, as in the sim.
-``realtime`` ticks every ``dt`` of wall time and counts the robots that fall behind; it sleeps
-through the tick and takes the answers at its end, not one wake-up per answer.
+``lockstep`` (:class:`LockstepGate`) waits until every live robot answered tick ``k`` (or
+``tick_deadline`` passes, so a dead or frozen robot never stalls it), then until every live
+robot knows every obstacle sensed so far (the obstacle gate) and holds the newest plan (the plan
+gate; not a doubted one, and a plan it timed out on once is not waited for again): what a robot
+sent while taking tick ``k`` has reached every robot before tick ``k + 1``, as in the sim.
+``realtime`` (:class:`RealtimeGate`) ticks every ``dt`` of wall time and counts the robots that
+fall behind; it sleeps through the tick and takes the answers at its end, not one wake-up per
+answer.
 
 Pure state: given what has arrived (:class:`~world.answers.Answers`, the ledger's plans) and
-the wall time, :meth:`Clock.next` says how long to wait and whether to handle arrivals while
+the wall time, :meth:`TickGate.next` says how long to wait and whether to handle arrivals while
 waiting, or ``None`` when the tick may go on; the events it raises wait in :attr:`events`.
 """
 
@@ -38,8 +40,8 @@ class Wait:
     listen: bool = True
 
 
-class Clock(ABC):
-    """One run's clock: :meth:`start` once, then per tick :meth:`begin` and :meth:`next` until
+class TickGate(ABC):
+    """One run's tick gate: :meth:`start` once, then per tick :meth:`begin` and :meth:`next` until
     it returns None."""
 
     def __init__(self, roster: list[int], dt: float) -> None:
@@ -87,7 +89,7 @@ class Clock(ABC):
             self.late_by_tick.append((self.k, len(late)))
 
 
-class Lockstep(Clock):
+class LockstepGate(TickGate):
     """Every answer (up to ``tick_deadline``), then the obstacle and the plan gates, within the
     same deadline."""
 
@@ -169,7 +171,7 @@ class Lockstep(Clock):
         return None
 
 
-class Realtime(Clock):
+class RealtimeGate(TickGate):
     """Tick ``k`` ends at wall time ``wall0 + (k + 1)·dt``; robots late then are counted."""
 
     def __init__(self, roster: list[int], dt: float) -> None:
@@ -216,10 +218,10 @@ class Realtime(Clock):
         return min(max(2 * self.dt, rec.spread() or 0.0), round_s)
 
 
-def clock_of(name: str, roster: list[int], dt: float, tick_deadline: float) -> Clock:
-    """The clock named on the command line (``lockstep`` or ``realtime``)."""
-    if name == "lockstep":
-        return Lockstep(roster, dt, tick_deadline)
-    if name == "realtime":
-        return Realtime(roster, dt)
-    raise ValueError(f"unknown clock {name!r}")
+def gate_of(clock: str, roster: list[int], dt: float, tick_deadline: float) -> TickGate:
+    """The gate of the clock named on the command line (``--clock lockstep`` or ``realtime``)."""
+    if clock == "lockstep":
+        return LockstepGate(roster, dt, tick_deadline)
+    if clock == "realtime":
+        return RealtimeGate(roster, dt)
+    raise ValueError(f"unknown clock {clock!r}")

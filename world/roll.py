@@ -1,4 +1,6 @@
-"""Who is in the team, as the world sees it: hellos, liveliness tokens, byes and failures.
+"""The world's roll of the robots: who said hello, who is live, who left (hellos, liveliness
+tokens, byes and failures). A robot's own view of its ring is another thing, its membership
+(:mod:`core.team.membership`).
 
 Pure state, fed by the world process's loop: a robot joins with its ``hello`` (incarnation,
 pid, both ring links confirmed), holds one or more liveliness tokens while its process lives,
@@ -14,8 +16,8 @@ from core.wire.messages import Hello
 
 
 @dataclass
-class Member:
-    """What the world knows of one robot's presence."""
+class RollEntry:
+    """What the world knows of one robot's presence: its line of the roll."""
 
     rid: int
     inc: str | None = None  # incarnation, from its hello
@@ -27,50 +29,50 @@ class Member:
     bye: bool = False
 
 
-class Membership:
-    """The roster's members; the ring is the live ones in roster order."""
+class Roll:
+    """The roll of the roster's robots; the ring is the live ones in roster order."""
 
     def __init__(self, roster: list[int]) -> None:
         self.roster = list(roster)
-        self.members = {r: Member(r) for r in self.roster}
+        self.entries = {r: RollEntry(r) for r in self.roster}
 
-    def __getitem__(self, rid: int) -> Member:
-        return self.members[rid]
+    def __getitem__(self, rid: int) -> RollEntry:
+        return self.entries[rid]
 
     def __contains__(self, rid: object) -> bool:
-        return rid in self.members
+        return rid in self.entries
 
     def ring(self) -> list[int]:
         """Live robots in ring (roster) order."""
-        return [r for r in self.roster if self.members[r].live]
+        return [r for r in self.roster if self.entries[r].live]
 
     def ready(self) -> bool:
         """Every robot said hello with both ring links confirmed."""
-        return all(m.inc and m.linked for m in self.members.values())
+        return all(m.inc and m.linked for m in self.entries.values())
 
     def silent(self) -> list[int]:
         """Robots that never said hello."""
-        return [r for r in self.roster if self.members[r].inc is None]
+        return [r for r in self.roster if self.entries[r].inc is None]
 
     def unstarted(self) -> list[int]:
         """Live robots that have not confirmed ``start`` yet."""
-        return [r for r in self.ring() if not self.members[r].started]
+        return [r for r in self.ring() if not self.entries[r].started]
 
     def all_left(self) -> bool:
         """Every live robot that joined has said bye."""
-        return all(m.bye for m in self.members.values() if m.live and m.inc)
+        return all(m.bye for m in self.entries.values() if m.live and m.inc)
 
     def hello(self, rid: int, h: Hello) -> None:
-        m = self.members[rid]
+        m = self.entries[rid]
         m.inc, m.pid, m.linked, m.started = h.inc, h.pid, h.linked, h.started
 
     def bye(self, rid: int) -> None:
-        self.members[rid].bye = True
+        self.entries[rid].bye = True
 
     def token(self, rid: int, token: str, gone: bool, *, ending: bool) -> bool:
         """A liveliness token of ``rid`` appeared or vanished; True when that makes it lost (its
         last token vanished while it was live, joined, and the mission not ending)."""
-        m = self.members[rid]
+        m = self.entries[rid]
         if not gone:
             m.tokens.add(token)
             return False
@@ -79,7 +81,7 @@ class Membership:
 
     def leave(self, rid: int) -> bool:
         """``rid`` leaves the ring; False if it had already left."""
-        m = self.members[rid]
+        m = self.entries[rid]
         if not m.live:
             return False
         m.live = False
