@@ -337,11 +337,10 @@ class Launcher:
             remove_private_keys(self.credentials_dir)
 
     def _summary(self) -> dict[str, Any]:
-        """The world's summary + lower bound, robot reports, drops, processes."""
+        """The world's summary, robot reports, drops, processes."""
         summary = results.world_summary(self.run_dir, {
             "scenario": self.scen.name, "clock": self.opts.clock, "run_id": self.run_id,
-            "seed": self.seed})
-        summary["lower_bound"] = lower_bound(self.scen)
+            "seed": self.seed, "lower_bound": lower_bound(self.scen)})  # (no world summary)
         if self.timed_out:
             summary["end_reason"] = "wall_limit"
             summary["reached_goal"] = False

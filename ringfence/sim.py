@@ -1,12 +1,13 @@
 """In-process simulation: the world of a lockstep ``ringfence run`` and its team in one loop.
 
-It is the fast path for tests and batch runs. The world part is the world process's own pure
-parts: the truth (:class:`world.truth.WorldSim`: the same draws, noise in ring order, sensing,
-referee, RK4 integration of the held commands), the obstacle field each tick carries
-(:class:`world.sensing.SenseFeed`), scripted kills. The team is one of
-:mod:`ringfence.simteam`'s: by default the robots' own decision cores over an in-process ring
-(so sensing, unknown obstacles, e-stops and the convergecast are theirs, and a lockstep run of
-one seed commits the same plans), or ``team=False``: one tree for the whole team.
+It is the fast path for tests and batch runs. The world part is the world process's own tick
+pipeline (:class:`world.tick.WorldTick`: scripted kills, the truth with the same draws, noise in
+ring order, sensing, referee and RK4 integration of the held commands, the obstacle field each
+tick carries, the verdict) and its summary (:func:`world.summary.mission_summary`). The team is
+one of :mod:`ringfence.simteam`'s, the pipeline's port: by default the robots' own decision
+cores over an in-process ring (so sensing, unknown obstacles, e-stops and the convergecast are
+theirs, and a lockstep run of one seed commits the same plans), or ``team=False``: one tree for
+the whole team.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ from core.planner.planning import first_plan, lower_bound, rrt_settings
 from core.team.controller import gains_of
 from core.wire.events import EventKind
 from ringfence.simteam import RobotTeam, SingleTree
-from world.ledger import token_summary
+from runtime.faults import scenario_faults
 from world.runfiles import PlanEntry
-from world.sensing import SenseFeed
+from world.summary import mission_summary
+from world.tick import WorldTick
 from world.truth import WorldSim
 from world.verdict import Verdict
 
@@ -55,15 +57,11 @@ class Simulation:
         self.seed = scen.seed if seed is None else seed
         draws = mission_draws(scen, self.seed)
         self.rng_noise = np.random.default_rng(draws.noise_seed)
-        self.truth = WorldSim(scen, draws.positions.copy(), self.rng_noise, noise=noise)
-        self.feed = SenseFeed()
+        self.truth = WorldSim(scen, draws.positions.copy(), self.rng_noise, noise=noise,
+                              faults=scenario_faults(scen))
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(self.seed, self.roster)
-        self.alive = list(self.roster)
         self.events: list[dict] = []
-        self.rows: list[tuple] = []
-        self.record = record
-        self.faults = sorted(scen.faults, key=lambda f: f.at)
         self.team: RobotTeam | SingleTree
         if team and plan is None:
             self.team = RobotTeam(scen, self.seed, draws.planner_seed, self.holder,
@@ -72,7 +70,8 @@ class Simulation:
             self.team = SingleTree(scen, self.holder, draws.planner_seed, self._event,
                                    iterations, plan)
         self.planner = self.team.planner
-        self.verdict = Verdict(scen, self.truth, self.roster)  # the goal, judged from the truth
+        self.world_tick = WorldTick(scen, self.truth, self.team, self._event, rows=record)
+        self.verdict: Verdict = self.world_tick.verdict  # the goal, judged from the truth
 
     @property
     def t(self) -> float:
@@ -90,6 +89,16 @@ class Simulation:
     @property
     def referee(self) -> Referee:
         return self.truth.referee
+
+    @property
+    def alive(self) -> list[int]:
+        """The live robots, in ring order."""
+        return self.team.ring()
+
+    @property
+    def rows(self) -> list[tuple]:
+        """The referee's rows, per live robot per tick (metrics.csv; none if not ``record``)."""
+        return self.world_tick.rows
 
     def _event(self, ev: dict[str, Any]) -> None:
         self.events.append({"t": self.t, **ev})
@@ -117,30 +126,8 @@ class Simulation:
         return self.team.start(progress)
 
     def step(self) -> None:
-        """Tick ``k`` as the lockstep world plays it (see ``world.server``)."""
-        while self.faults and self.faults[0].at <= self.t + 1e-9:
-            f = self.faults.pop(0)
-            if f.kill in self.alive and len(self.alive) > 1:
-                self.alive.remove(f.kill)
-                self.team.kill(f.kill)
-                self._event({"kind": EventKind.ROBOT_FAILED, "robot": f.kill})
-        ring = list(self.alive)
-        sensed = self.truth.sense(ring)
-        obs = [self.feed.field(self.k, r, sensed.seen[i]) for i, r in enumerate(ring)]
-        plan, pid = self.plan, self.team.plan_id
-        assert plan is not None and pid is not None
-        q, m = self.truth.judge(ring, plan)
-        if self.record:
-            self.rows.extend(m.rows())
-        self.team.tick(self.k, self.t, ring, sensed.est, obs)
-        ring = list(self.alive)
-        for ev in self.verdict.answered(ring, self.team.followed(ring, self.k), self.team.ledger,
-                                        {pid: (q, m.clearance)}):
-            self._event(ev)
-        self.truth.advance(ring, self.team.commands(ring))
-        assert self.plan is not None
-        for ev in self.verdict.moved(ring, self.plan):
-            self._event(ev)
+        """Tick ``k`` as the lockstep world plays it (:meth:`world.tick.WorldTick.step`)."""
+        self.world_tick.step()
 
     def at_goal(self) -> bool:
         """Whether the committed plan is at the goal now (the plan's fact, not the goal: the
@@ -152,49 +139,20 @@ class Simulation:
         """Plan, then step until the goal is reached (plus ``settle`` s) or the time limit."""
         if self.plan is None and not self.plan_first():
             return self.summary(False)
-        reached_at = None
-        while self.t < self.scen.time_limit:
-            self.step()
-            if progress:
-                progress(self.t, self)
-            reached_at = self.verdict.reached_at
-            if reached_at is not None and self.t >= reached_at + settle - 1e-9:
-                break
+        self.world_tick.play(self.scen.time_limit, settle,
+                             (lambda: None) if progress is None else lambda: progress(self.t, self))
+        reached_at = self.verdict.reached_at
         self.team.stop("goal" if reached_at is not None else "time_limit")
         return self.summary(reached_at is not None, reached_at)
 
     def summary(self, reached: bool, reached_at: float | None = None) -> dict:
-        evs = self.events
-        commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
-        first = next((e for e in commits if e.get("reason") == "first"), {})
-        plan = self.plan if first else None  # (no plan: the team held x_0 until the end)
-        return {
-            "scenario": self.scen.name,
-            "mode": "sim",
-            "seed": self.seed,
-            "reached_goal": bool(reached),
-            "mission_time": reached_at if reached_at is not None else self.t,
-            "min_clearance": float(self.referee.min_clearance),
-            "collisions": int(self.referee.collisions),
-            "collision_ticks": int(self.referee.collision_ticks),
-            "winding": self.referee.last.winding if self.referee.last else None,
-            "winding_ticks": int(self.referee.winding_ticks),
-            "no_plan": not first,  # no plan to the goal within the time limit
-            "plan_cost": None if plan is None else plan.cost(),
-            "lower_bound": lower_bound(self.scen),
-            "first_plan_wall": first.get("wall"),
-            "first_plan_iterations": first.get("iterations"),
-            "improvements": sum(1 for e in commits if e.get("reason") == "improve"),
-            "estops": sum(1 for e in commits if e.get("reason") == "estop"),
-            "plan_authors": sorted({e["author"] for e in commits
-                                    if e.get("reason") == "improve"}),
-            "token": token_summary(evs, self.holder),
-            "robots_alive": len(self.alive),
-            "robots": self.referee.final_errors(),
-            **self.verdict.summary(),
-            **self.referee.safety(evs),
-            "events": evs + self.referee.events,
-        }
+        """The mission's summary (:func:`world.summary.mission_summary`; nothing only the sim
+        has but its ``mode``)."""
+        return mission_summary(
+            self.scen, "sim", seed=self.seed, holder=self.holder, reached=bool(reached),
+            mission_time=reached_at if reached_at is not None else self.t, plan=self.plan,
+            alive=len(self.alive), referee=self.referee, verdict=self.verdict,
+            events=self.events)
 
     @property
     def first_plan_wall(self) -> float:

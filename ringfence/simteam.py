@@ -1,4 +1,6 @@
-"""The planning teams ``ringfence sim`` can fly with (:class:`ringfence.sim.Simulation`).
+"""The planning teams ``ringfence sim`` can fly with (:class:`ringfence.sim.Simulation`): each is
+the sim's port of the world's tick pipeline (:class:`world.tick.TickPort`, the in-process half
+both share in :class:`InProcess`: a fault kills at once).
 
 - :class:`RobotTeam` (``--planner team``, the default): the robots' own decision cores
   (:class:`core.team.robot.RobotCore`, as in ``ringfence run``) over the in-process ring
@@ -9,7 +11,8 @@
   Sensing, unknown obstacles, e-stops, the token and the convergecast are the robots'.
 - :class:`SingleTree` (``--planner single``): the fast baseline, one tree planning for the
   whole team over a perfect network (it knows every obstacle), the controller run for all
-  robots at once.
+  robots at once. It answers a tick as it goes out, for every robot, and reports no plans (no
+  intake: what it follows is its own plan).
 """
 
 from __future__ import annotations
@@ -35,18 +38,39 @@ from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId
-from world.following import followed_plans
+from runtime.faults import FaultSpec
 from world.gate import LockstepGate
 from world.intake import Intake
-from world.ledger import Ledger
 from world.runfiles import PlanEntry, plans_of
+from world.tick import IntakeView
 
 STALL_STEP = 0.01  # s of virtual time the clock moves on when every robot waits
 STALL_LIMIT = 5.0  # s of virtual time a tick may stall before the world goes on (a deadline)
 EPOCH = 100.0  # virtual clock at mission time 0 (the start-up happens before it)
 
 
-class RobotTeam:
+class InProcess:
+    """The sim's half of the tick port, the same for both teams: a fault kills the robot at
+    once (event ``robot_failed``), one that cannot be applied is skipped without a word, and
+    nothing stops a mission early."""
+
+    record: Callable[[dict[str, Any]], None]
+
+    def kill(self, rid: int) -> None:
+        raise NotImplementedError
+
+    def fault(self, f: FaultSpec) -> None:
+        self.kill(f.robot)
+        self.record({"kind": EventKind.ROBOT_FAILED, "robot": f.robot})
+
+    def fault_skipped(self, f: FaultSpec, why: str) -> None:
+        """(the sim says nothing)"""
+
+    def stopped(self) -> bool:
+        return False
+
+
+class RobotTeam(IntakeView, InProcess):
     """Every robot's decision core over one :class:`MemNet`, the world's intake and lockstep
     tick gate taking their answers; see the module docstring."""
 
@@ -78,23 +102,6 @@ class RobotTeam:
         rec = self.intake.committed()
         return None if rec is None else rec.plan
 
-    @property
-    def plan_id(self) -> PlanId | None:
-        rec = self.intake.committed()
-        return None if rec is None else rec.id
-
-    @property
-    def ledger(self) -> Ledger:
-        """The plans the robots reported, as the world's referee holds them."""
-        return self.intake.ledger
-
-    def followed(self, ring: list[int], k: int) -> dict[int, tuple[PlanId, Plan]]:
-        """The plan each live robot's command named for tick ``k`` (as the world sees it)."""
-        return followed_plans(self.intake.answers, self.intake.ledger, ring, k)
-
-    def live(self) -> list[int]:
-        return self.intake.ring()
-
     def start(self, progress: Callable[[int], None] | None) -> bool:
         """Send ``start``; run until every robot holds the first plan (False: none found)."""
         for core in self.cores.values():
@@ -109,16 +116,20 @@ class RobotTeam:
     def _first_plan_everywhere(self) -> bool:
         return self.intake.committed() is not None  # (every live robot holds it)
 
-    def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
+    def send(self, k: int, t: float, ring: list[int], est: np.ndarray,
              obs: list[Any]) -> None:
-        """Tick ``k``: every live robot gets its position and obstacles; run until the world's
-        lockstep tick gate has all it waits for and nothing is left to do."""
+        """Tick ``k``: every live robot gets its position and obstacles (at virtual time
+        ``EPOCH + t``)."""
         self.k = k
         self.time.advance_to(EPOCH + t)
         self.gate.begin(k, t, self.time.now)
         for i, r in enumerate(ring):
             self.net.to_robot(r, msg.TICK, msg.Tick(k, t, est[i], obs[i],
                                                     self.gate.late_prev).to_body(), k)
+
+    def collect(self, k: int, t: float, ring: list[int]) -> None:
+        """Run the robots until the world's lockstep tick gate has all it waits for and nothing
+        is left to do."""
         # As in a run, where the world's ticks go out at once: every robot takes its tick
         # before the relays the others send while taking theirs reach it; and after a kill
         # (the world kills, then ticks) before the ring learns of the death.
@@ -129,9 +140,6 @@ class RobotTeam:
             self.net.rewire()
         self._run(self._answered)
 
-    def commands(self, ring: list[int]) -> np.ndarray:
-        return self.intake.answers.commands(ring)
-
     def kill(self, rid: int) -> None:
         self.intake.fail(rid, "kill", self.mission_t(), None)
         self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)
@@ -139,7 +147,7 @@ class RobotTeam:
     def stop(self, reason: str) -> None:
         """The mission is over: every robot is told (and takes its final state)."""
         self.intake.ending = True
-        for r in self.live():
+        for r in self.ring():
             self.net.to_robot(r, msg.STOP, {"reason": reason}, self.k + 1)
             self.cores[r].step(self.net.nodes[r].poll())
         self._drain()
@@ -150,14 +158,14 @@ class RobotTeam:
         """The world's lockstep tick gate: every live robot answered tick k, knows every sensed
         obstacle and holds the newest plan."""
         ledger = self.intake.ledger
-        wait = self.gate.next(self.live(), self.intake.answers, ledger, self.time.now, False,
+        wait = self.gate.next(self.ring(), self.intake.answers, ledger, self.time.now, False,
                                self.intake.sightings)
         for kind, fields in self.gate.take_events():
             self.record({"kind": kind, **fields})
         return wait is None
 
     def _pending(self) -> bool:
-        return any(self.net.nodes[r].pending() for r in self.live())
+        return any(self.net.nodes[r].pending() for r in self.ring())
 
     def _run(self, done: Callable[[], bool]) -> None:
         """Step the live robots in ring order until ``done`` and nothing is left to do;
@@ -166,7 +174,7 @@ class RobotTeam:
         while True:
             sent = self.net.sent
             busy = False
-            for r in self.live():
+            for r in self.ring():
                 node, core = self.net.nodes[r], self.cores[r]
                 if node.pending() or core.busy():
                     busy = True
@@ -175,7 +183,7 @@ class RobotTeam:
             if not busy and not self._pending() and done():
                 return
             if self.net.sent == sent and not self._pending():
-                for r in self.live():  # nothing moves: let the clock run (the time-outs)
+                for r in self.ring():  # nothing moves: let the clock run (the time-outs)
                     self.cores[r].step(self.net.nodes[r].poll())
                 self._drain()
                 if not self._pending() and done():
@@ -206,7 +214,7 @@ class RobotTeam:
                 for e in plans_of(self.intake.ledger)]
 
 
-class SingleTree:
+class SingleTree(InProcess):
     """One tree for the team (``iterations`` per round), perfect network; see the module
     docstring."""
 
@@ -228,6 +236,7 @@ class SingleTree:
         self.entries: list[PlanEntry] = []
         self._w: dict[int, np.ndarray] = {}
         self.ledger = None  # (no plan reports: one tree, the whole team follows its plan)
+        self.alive = list(range(scen.team.robots))
 
     def start(self, progress: Callable[[int], None] | None) -> bool:
         """The first plan, or (budget out) ``hold`` at x_0 and keep searching round by round."""
@@ -243,8 +252,19 @@ class SingleTree:
                      "wall": wall})
         return True
 
-    def tick(self, k: int, t: float, ring: list[int], est: np.ndarray,
+    def ring(self) -> list[int]:
+        return list(self.alive)
+
+    def holder_now(self) -> int:
+        return self.holder
+
+    def committed(self) -> tuple[PlanId, Plan]:
+        assert self.plan is not None
+        return self.plan_id, self.plan
+
+    def send(self, k: int, t: float, ring: list[int], est: np.ndarray,
              obs: list[Any]) -> None:
+        """The tick answered at once: the round if one ends now, every robot's command."""
         if t + 1e-9 >= self.next_round:
             self._round(t)
             self.next_round += self.scen.planner.round
@@ -255,6 +275,9 @@ class SingleTree:
         cmd = control(shape, est, np.roll(phi, 1), np.roll(phi, -1), q, qd, self.gains,
                       n=len(ring))
         self._w = dict(zip(ring, np.asarray(cmd.w).reshape(-1, 2), strict=True))
+
+    def collect(self, k: int, t: float, ring: list[int]) -> None:
+        """(answered as it went out)"""
 
     def _round(self, t: float) -> None:
         """End the round (commit τ* if cheaper), start the next on τ, grow it all at once."""
@@ -295,6 +318,7 @@ class SingleTree:
         return {r: (self.plan_id, self.plan) for r in ring}
 
     def kill(self, rid: int) -> None:
+        self.alive.remove(rid)
         self._w.pop(rid, None)
 
     def stop(self, reason: str) -> None:

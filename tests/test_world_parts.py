@@ -425,7 +425,7 @@ def test_the_pure_parts_import_no_zenoh() -> None:
     import subprocess
     import sys
 
-    parts = "world.truth, world.gate, world.intake, world.summary, world.sensing"
+    parts = "world.tick, world.truth, world.gate, world.intake, world.summary, world.sensing"
     code = (f"import sys, {parts}; bad = [m for m in sys.modules if m.split('.')[0] in "
             "('zenoh', 'agent', 'ringfence')]; print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

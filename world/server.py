@@ -1,8 +1,10 @@
 """The world process of a distributed run: simulator and referee (``python -m world``).
 
-A loop over pure parts: :class:`~world.truth.WorldSim` (the truth and the referee),
-:mod:`world.gate` (how a tick's answers are gathered) and :class:`~world.intake.Intake` (what
-the robots tell); this shell holds the Zenoh session, the faults' signals and the output. It
+A shell over pure parts: the tick pipeline it shares with ``ringfence sim``
+(:class:`~world.tick.WorldTick`: the truth, the referee, the verdict), :mod:`world.gate` (how a
+tick's answers are gathered) and :class:`~world.intake.Intake` (what the robots tell). This shell
+is the pipeline's :class:`~world.tick.TickPort` over Zenoh: it holds the session, sends the
+ticks, gathers their answers on the wall clock, signals the faults, and writes the outputs. It
 never imports robot code. The protocol is told in docs/protocol.md.
 """
 
@@ -18,9 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import zenoh
 
 from core.model.config import Scenario
+from core.model.geometry import Obstacle
 from core.model.mission import token_holder
 from core.ports import WorldViz
 from core.wire import codec as wire
@@ -28,18 +32,15 @@ from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.keys import RunKeys
-from runtime.faults import HOLDER, SIGNALS, FaultSpec
+from runtime.faults import SIGNALS, FaultSpec
 from world.answers import Divergence
-from world.following import followed_plans
 from world.gate import gate_of
 from world.intake import Intake, Note
-from world.ledger import Ledger
 from world.output import write_metrics, write_summary
 from world.runfiles import plans_of, write_plans
-from world.sensing import SenseFeed
 from world.summary import RunFacts, progress, world_summary
+from world.tick import IntakeView, WorldTick
 from world.truth import WorldSim
-from world.verdict import Verdict
 
 if TYPE_CHECKING:
     from runtime.attestation import Attestations
@@ -64,8 +65,10 @@ class ServerOptions:
     parent_pid: int | None = None
 
 
-class World:
-    """One run's world over a Zenoh session; :meth:`run` plays the mission, returns the summary."""
+class World(IntakeView):
+    """One run's world over a Zenoh session; :meth:`run` plays the mission, returns the summary.
+    It is the tick pipeline's port (:class:`~world.tick.TickPort`): what the robots answered is
+    read from its intake (:class:`~world.tick.IntakeView`)."""
 
     def __init__(self, scen: Scenario, session: zenoh.Session, *, run_id: str, seed: int,
                  faults: list[FaultSpec], opts: ServerOptions, out: Path,
@@ -82,15 +85,11 @@ class World:
         self.emit = emit
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(seed, self.roster)
-        self.truth = WorldSim.of(scen, seed, [f for f in faults
-                                              if f.robot in self.roster or f.robot == HOLDER])
-        self.intake = Intake(scen, self.roster, self.holder)
-        self.ledger: Ledger = self.intake.ledger  # plans, failures and events, as reported
+        self.truth = WorldSim.of(scen, seed, faults)
+        self.intake = Intake(scen, self.roster, self.holder)  # its ledger: the run's record
         self.gate = gate_of(opts.clock, self.roster, scen.world.dt, opts.tick_deadline)
-        self.feed = SenseFeed()
         self.divergence = Divergence()
-        self.verdict = Verdict(scen, self.truth, self.roster)  # the goal, judged from the truth
-        self.rows: list[tuple] = []
+        self.world_tick = WorldTick(scen, self.truth, self, self._own, viz=self.viz)
         self.terminate = False
         self._pids: dict[int, int] | None = None
         self._q: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
@@ -117,10 +116,6 @@ class World:
     @property
     def k(self) -> int:
         return self.truth.k
-
-    def ring(self) -> list[int]:
-        """Live robots in ring (roster) order."""
-        return self.intake.ring()
 
     # ------------------------------------------------------------------------------- phases
 
@@ -181,61 +176,15 @@ class World:
             self._pump(max(0.0, min(0.02, until - time.monotonic())))
 
     def _mission(self) -> str:
-        truth, intake = self.truth, self.intake
-        limit = self.opts.time_limit or self.scen.time_limit
+        """Tick (:class:`~world.tick.WorldTick`) to the goal (+ settle) or the time limit."""
         self._mission_wall0 = time.monotonic()
         self._mission_cpu0 = time.process_time()
         self.gate.start(self._mission_wall0)
-        while True:
-            self._apply_faults()
-            ring = self.ring()
-            if not ring:
-                return "no_robots"
-            rec = intake.committed()
-            assert rec is not None
-            plan = rec.plan
-            sensed = truth.sense(ring)
-            for i, r in enumerate(ring):
-                obs = self.feed.field(self.k, r, sensed.seen[i])
-                att = () if obs is None or self.attest is None else self.attest.sign(obs)
-                self._send(r, msg.TICK, msg.Tick(self.k, self.t, sensed.est[i], obs,
-                                                 self.gate.late_prev, att).to_body())
-            q, m = truth.judge(ring, plan)
-            self.rows.extend(m.rows())
-            self.viz.tick(self.t, q, truth.p, ring, m, plan, sensed.seen)
-            self._collect()
-            self.divergence.tick(self.t, intake.answers.followed(ring, self.k),
-                                 self.ledger.plans)
-            ring = self.ring()
-            self._notes([Note(ev) for ev in self.verdict.answered(
-                ring, followed_plans(intake.answers, self.ledger, ring, self.k), self.ledger,
-                {rec.id: (q, m.clearance)})])
-            if self.terminate:
-                return "terminated"
-            truth.advance(ring, intake.answers.commands(ring))
-            rec = intake.committed()
-            assert rec is not None
-            self._notes([Note(ev) for ev in self.verdict.moved(ring, rec.plan)])
-            self._progress(phase="mission")
-            reached = self.verdict.reached_at
-            if reached is not None and self.t >= reached + self.opts.settle - 1e-9:
-                return "goal"
-            if self.t >= limit:
-                self._event(EventKind.TIME_LIMIT)
-                return "time_limit"
-
-    def _collect(self) -> None:
-        """Gather the answers of tick k, waiting as the tick gate says (:mod:`world.gate`)."""
-        gate, answers = self.gate, self.intake.answers
-        gate.begin(self.k, self.t, time.monotonic())
-        while (w := gate.next(self.ring(), answers, self.ledger, time.monotonic(),
-                               self.terminate, self.intake.sightings)) is not None:
-            self._gate_events()
-            if w.listen:
-                self._pump(w.seconds)
-            else:
-                time.sleep(w.seconds)  # (the answers wait in the queue)
-        self._gate_events()
+        reason = self.world_tick.play(self.opts.time_limit or self.scen.time_limit,
+                                      self.opts.settle, lambda: self._progress(phase="mission"))
+        if reason == "time_limit":
+            self._event(EventKind.TIME_LIMIT)
+        return reason
 
     def _finish(self, reason: str) -> dict[str, Any]:
         """Tell every robot to stop, wait briefly for their byes, write the outputs."""
@@ -252,9 +201,53 @@ class World:
             self._send(r, msg.EXIT, {})
         summary = self.summary(reason)
         write_summary(self.out / "world-summary.json", summary)
-        write_metrics(self.out / "metrics.csv", self.rows)
+        write_metrics(self.out / "metrics.csv", self.world_tick.rows)
         write_plans(self.out / "plans.json", self.scen, plans_of(self.ledger))
         return summary
+
+    # ------------------------------------------------------------ the tick port, over Zenoh
+
+    def send(self, k: int, t: float, ring: list[int], est: np.ndarray,
+             obs: list[list[Obstacle] | None]) -> None:
+        """Tick ``k`` to each live robot, what it shows signed (``attest``)."""
+        for i, r in enumerate(ring):
+            att = () if obs[i] is None or self.attest is None else self.attest.sign(obs[i])
+            self._send(r, msg.TICK, msg.Tick(k, t, est[i], obs[i], self.gate.late_prev,
+                                             att).to_body())
+
+    def collect(self, k: int, t: float, ring: list[int]) -> None:
+        """Gather the answers of tick k, waiting as the tick gate says (:mod:`world.gate`); then
+        whether the robots that answered followed one plan (:class:`Divergence`)."""
+        gate, answers = self.gate, self.intake.answers
+        gate.begin(k, t, time.monotonic())
+        while (w := gate.next(self.ring(), answers, self.ledger, time.monotonic(),
+                              self.terminate, self.intake.sightings)) is not None:
+            self._gate_events()
+            if w.listen:
+                self._pump(w.seconds)
+            else:
+                time.sleep(w.seconds)  # (the answers wait in the queue)
+        self._gate_events()
+        self.divergence.tick(t, answers.followed(ring, k), self.ledger.plans)
+
+    def stopped(self) -> bool:
+        return self.terminate
+
+    def fault(self, f: FaultSpec) -> None:
+        """The fault's signal to the robot's pid (SIGKILL, SIGSTOP); it leaves the ring now."""
+        pid = self._pid_of(f.robot)
+        if pid is None:
+            self.fault_skipped(f, "pid unknown")
+            return
+        at = time.monotonic()
+        try:
+            os.kill(pid, SIGNALS[f.kind])
+        except ProcessLookupError:
+            pass
+        self._fail(f.robot, f.kind, at)
+
+    def fault_skipped(self, f: FaultSpec, why: str) -> None:
+        self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why=why)
 
     # ------------------------------------------------------------------------------- inputs
 
@@ -295,22 +288,6 @@ class World:
 
     # ------------------------------------------------------------------------------- faults
 
-    def _apply_faults(self) -> None:
-        for f in self.truth.due_faults(self.intake.token[1]):
-            if not self.intake.roll[f.robot].live or len(self.ring()) <= 1:
-                self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why="not live")
-                continue
-            pid = self._pid_of(f.robot)
-            if pid is None:
-                self._event(EventKind.FAULT_SKIPPED, robot=f.robot, fault=f.kind, why="pid unknown")
-                continue
-            at = time.monotonic()
-            try:
-                os.kill(pid, SIGNALS[f.kind])
-            except ProcessLookupError:
-                pass
-            self._fail(f.robot, f.kind, at)
-
     def _pid_of(self, rid: int) -> int | None:
         """The launcher's pid for ``rid`` if the robot reported the same pid in its hello."""
         if self._pids is None and self.opts.pids_file is not None:
@@ -331,7 +308,11 @@ class World:
         self._pubs[rid].put(wire.encode(kind, body, sender=msg.WORLD, seq=self.k))
 
     def _event(self, kind: str, **fields: Any) -> None:
-        self._notes([Note({"t": self.t, "kind": kind, **fields})])
+        self._own({"t": self.t, "kind": kind, **fields})
+
+    def _own(self, ev: dict[str, Any]) -> None:
+        """One of the world's own events."""
+        self._notes([Note(ev)])
 
     def _gate_events(self) -> None:
         for kind, fields in self.gate.take_events():
@@ -366,11 +347,12 @@ class World:
     def summary(self, reason: str) -> dict[str, Any]:
         """The summary of ``ringfence sim`` plus what only a distributed run has."""
         wall = (time.monotonic() - self._mission_wall0) if self._mission_wall0 else None
+        verdict = self.world_tick.verdict
         facts = RunFacts(
             run_id=self.run_id, seed=self.seed, clock=self.opts.clock, holder=self.holder,
-            t=self.t, ticks=self.k, reached_at=self.verdict.reached_at, mission_wall=wall,
+            t=self.t, ticks=self.k, reached_at=verdict.reached_at, mission_wall=wall,
             cpu_s=time.process_time(),
             mission_cpu_s=(time.process_time() - self._mission_cpu0
                            if self._mission_cpu0 is not None else None))
         return world_summary(self.scen, reason, facts, self.truth.referee, self.intake,
-                             self.gate, self.divergence, self.verdict)
+                             self.gate, self.divergence, verdict)

@@ -1,5 +1,6 @@
-"""The world's summary of a distributed run: the summary of ``ringfence sim`` plus what only a
-distributed run has (the token, plan spread and agreement, late answers, failures, drops)."""
+"""The summary of a mission: one builder for the fields of both shells (:func:`mission_summary`,
+``ringfence sim``'s summary), and the world process's, which adds what only a distributed run
+has (:func:`world_summary`); the progress lines of a run (:func:`progress`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from core.model.config import Scenario
 from core.model.referee import Referee
 from core.model.trajectory import Plan
+from core.planner.planning import lower_bound
 from core.wire.events import EventKind
 from world.answers import Divergence
 from world.gate import TickGate
@@ -55,59 +57,83 @@ def progress(phase: str, scen: Scenario, plan: Plan | None, t: float, referee: R
             "wall": wall}
 
 
-def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee,
-                  intake: Intake, gate: TickGate, divergence: Divergence,
-                  verdict: Verdict) -> dict[str, Any]:
-    """The summary written to ``world-summary.json``."""
-    ledger = intake.ledger
-    evs = ledger.events
-    commits = [e for e in evs if e["kind"] == EventKind.PLAN_COMMITTED]
+def mission_summary(scen: Scenario, mode: str, *, seed: int, holder: int, reached: bool,
+                    mission_time: float, plan: Plan | None, alive: int, referee: Referee,
+                    verdict: Verdict, events: list[dict[str, Any]],
+                    extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The summary of one mission, the same for ``ringfence sim`` and a distributed run: the
+    outcome (goal, mission time, the referee's figures, the verdict), the committed plans (from
+    the ``plan_committed`` events; ``plan``: the committed plan now), the token, the survivors'
+    errors, every event. ``extra``: the fields only the shell has, before the safety figures and
+    the events."""
+    commits = [e for e in events if e["kind"] == EventKind.PLAN_COMMITTED]
     first = next((e for e in commits if e.get("reason") == "first"), {})
-    rec = intake.committed()
-    plan = None if rec is None or not first else rec.plan  # (no plan: the team held x_0)
-    wall = facts.mission_wall
     return {
         "scenario": scen.name,
-        "mode": "run",
-        "clock": facts.clock,
-        "run_id": facts.run_id,
-        "seed": facts.seed,
-        "reached_goal": facts.reached_at is not None,
-        "end_reason": reason,
-        "mission_time": facts.reached_at if facts.reached_at is not None else facts.t,
+        "mode": mode,
+        "seed": seed,
+        "reached_goal": reached,
+        "mission_time": mission_time,
         "min_clearance": finite(referee.min_clearance),
         "collisions": int(referee.collisions),
         "collision_ticks": int(referee.collision_ticks),
         "winding": referee.last.winding if referee.last else None,
         "winding_ticks": int(referee.winding_ticks),
         "no_plan": not first,  # no plan to the goal within the time limit
-        "plan_cost": None if plan is None else plan.cost(),
+        "plan_cost": None if plan is None or not first else plan.cost(),  # (else: held x_0)
+        "lower_bound": lower_bound(scen),
         "first_plan_wall": first.get("wall"),
         "first_plan_iterations": first.get("iterations"),
         "improvements": sum(1 for e in commits if e.get("reason") == "improve"),
         "estops": sum(1 for e in commits if e.get("reason") == "estop"),
-        "plan_authors": sorted({e["robot_from"] for e in commits
-                                if e.get("reason") == "improve" and "robot_from" in e}),
-        "rounds": sum(1 for e in evs if e["kind"] == EventKind.ROUND),
-        "token": token_summary(evs, facts.holder),
-        "divergence": divergence.summary(scen.world.dt),
-        "robots_alive": len(intake.ring()),
+        # the robots that won an improvement: who committed it, as received (the single tree,
+        # which sends nothing: its author)
+        "plan_authors": sorted({e.get("robot_from", e.get("author")) for e in commits
+                                if e.get("reason") == "improve"}),
+        "token": token_summary(events, holder),
+        "robots_alive": alive,
         "robots": referee.final_errors(),
         **verdict.summary(),
-        "token_holder": facts.holder,
-        "ticks": facts.ticks,
-        "mission_wall": wall,
-        "realtime_factor": (facts.t / wall) if wall else None,
-        "world_overruns": gate.overruns,
-        "world_cpu_s": facts.cpu_s,
-        "world_mission_cpu_s": facts.mission_cpu_s,
-        "late_ticks": {str(r): n for r, n in gate.late.items()},
-        "late_by_tick": [list(x) for x in gate.late_by_tick],
-        "failures": [f.summary() for f in ledger.failures.values()],
-        "plans": ledger.plans_summary(),
-        "plan_conflicts": ledger.conflicts,
-        "world_drops": intake.drops.as_dict(),
-        "world_drops_by_robot": {str(r): dict(c) for r, c in intake.robot_drops.items() if c},
-        **referee.safety(evs),
-        "events": evs + referee.events,
+        **(extra or {}),
+        **referee.safety(events),
+        "events": events + referee.events,
     }
+
+
+def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee,
+                  intake: Intake, gate: TickGate, divergence: Divergence,
+                  verdict: Verdict) -> dict[str, Any]:
+    """The summary written to ``world-summary.json``: :func:`mission_summary` and what only a
+    distributed run has (its id and clock, why it ended, the rounds, plan agreement, wall and
+    CPU time, late answers, failures, the plans' spread, drops)."""
+    ledger = intake.ledger
+    evs = ledger.events
+    rec = intake.committed()
+    wall = facts.mission_wall
+    reached = facts.reached_at is not None
+    return mission_summary(
+        scen, "run", seed=facts.seed, holder=facts.holder, reached=reached,
+        mission_time=facts.reached_at if reached else facts.t,
+        plan=None if rec is None else rec.plan, alive=len(intake.ring()), referee=referee,
+        verdict=verdict, events=evs, extra={
+            "clock": facts.clock,
+            "run_id": facts.run_id,
+            "end_reason": reason,
+            "rounds": sum(1 for e in evs if e["kind"] == EventKind.ROUND),
+            "divergence": divergence.summary(scen.world.dt),
+            "token_holder": facts.holder,
+            "ticks": facts.ticks,
+            "mission_wall": wall,
+            "realtime_factor": (facts.t / wall) if wall else None,
+            "world_overruns": gate.overruns,
+            "world_cpu_s": facts.cpu_s,
+            "world_mission_cpu_s": facts.mission_cpu_s,
+            "late_ticks": {str(r): n for r, n in gate.late.items()},
+            "late_by_tick": [list(x) for x in gate.late_by_tick],
+            "failures": [f.summary() for f in ledger.failures.values()],
+            "plans": ledger.plans_summary(),
+            "plan_conflicts": ledger.conflicts,
+            "world_drops": intake.drops.as_dict(),
+            "world_drops_by_robot": {str(r): dict(c) for r, c in intake.robot_drops.items()
+                                     if c},
+        })

@@ -1,10 +1,10 @@
 """The truth of a mission, stepped tick by tick: true positions, noise, sensing, motion, referee.
 
-Pure (no processes, no clocks): the world process drives it between its messages, and the
-in-process sim can drive it the same way, so both draw the same noise in the same order and
-integrate the same motion. A tick is two halves around the robots' answers: :meth:`observe`
-(what each robot is told, :meth:`sense`, and what the referee measures, :meth:`judge`) and
-:meth:`advance` (the held commands integrated over ``dt``).
+Pure (no processes, no clocks): both shells drive it through the one tick pipeline
+(:class:`world.tick.WorldTick`), so both draw the same noise in the same order and integrate
+the same motion. A tick is two halves around the robots' answers: :meth:`observe` (what each
+robot is told, :meth:`sense`, and what the referee measures, :meth:`judge`) and :meth:`advance`
+(the held commands integrated over ``dt``).
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ class TickOut:
 
 
 class WorldSim:
-    """One mission's truth. Robots not in the ring passed in keep their last position."""
+    """One mission's truth. Robots not in the ring passed in keep their last position; the
+    scripted ``faults`` of robots not in the team are dropped."""
 
     def __init__(self, scen: Scenario, positions: np.ndarray, noise_rng: np.random.Generator,
                  *, noise: bool = True, faults: Iterable[FaultSpec] = ()) -> None:
@@ -60,7 +61,8 @@ class WorldSim:
                                         sc.margin, sc.q_min, sc.q_max)
         self.referee = Referee(sc.shape, self.checker, robot_radius=scen.robot_radius)
         self.sensor = Sensor(scen.world.obstacles, scen.world.sensing_range)
-        self.faults = sorted(faults)
+        self.faults = sorted(f for f in faults
+                             if f.robot == HOLDER or 0 <= f.robot < scen.team.robots)
         self.t = 0.0
         self.k = 0
 
