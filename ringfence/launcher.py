@@ -338,7 +338,7 @@ class Launcher:
 
     def _summary(self) -> dict[str, Any]:
         """The world's summary, robot reports, drops, processes."""
-        summary = results.world_summary(self.run_dir, {
+        summary = results.read_world_summary(self.run_dir, {
             "scenario": self.scen.name, "clock": self.opts.clock, "run_id": self.run_id,
             "seed": self.seed, "lower_bound": lower_bound(self.scen)})  # (no world summary)
         if self.timed_out:

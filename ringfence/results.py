@@ -15,7 +15,7 @@ from world.ledger import undeclared_kinds
 BULKY = ("declared_keys", "queried_keys", "tree")
 
 
-def world_summary(run_dir: Path, fallback: dict[str, Any]) -> dict[str, Any]:
+def read_world_summary(run_dir: Path, fallback: dict[str, Any]) -> dict[str, Any]:
     """The world's ``world-summary.json``, or ``fallback`` plus the empty fields."""
     try:
         summary: dict[str, Any] = json.loads((run_dir / "world-summary.json").read_text())
