@@ -13,6 +13,8 @@ import ast
 import shutil
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 #: Top to bottom. A module may import its own package and any package of a lower layer; the
@@ -139,8 +141,6 @@ SIZED = ("core", "agent", "world", "runtime", "viz")
 OVERSIZE: dict[str, int] = {
     # the Zenoh transport: the typed seam of issue 27 rewrites its decoding (not split here)
     "agent/net.py::RingNode": 355,
-    # the world's Zenoh loop: issue 27's one world tick moves its tick out (not split here)
-    "world/server.py::World": 310,
 }
 
 
@@ -190,21 +190,17 @@ def test_no_module_or_class_is_over_its_size() -> None:
     assert oversize(ROOT) == []
 
 
-def test_a_planted_big_class_and_a_shrunk_listed_one_fail(tmp_path: Path) -> None:
+def test_a_planted_big_class_and_a_shrunk_listed_one_fail(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     root = _copy(tmp_path)
     big = root / "core" / "model" / "big.py"
     big.write_text("class Big:\n" + "    x = 1\n" * MAX_CLASS)
-    net = root / "agent" / "net.py"
-    net.write_text(net.read_text().replace("\n\n", "\n", 1))  # (before the class)
-    server = root / "world" / "server.py"
-    lines = server.read_text().splitlines(keepends=True)
-    cls = next(i for i, ln in enumerate(lines) if ln.startswith("class World"))
-    doc = next(i for i in range(cls + 1, len(lines)) if not lines[i].strip())
-    server.write_text("".join(lines[:doc] + lines[doc + 1:]))  # one line less in World
+    small = root / "core" / "model" / "small.py"  # listed as big once, shrunk since
+    small.write_text("class Small:\n" + "    x = 1\n" * (MAX_CLASS + 5))
+    monkeypatch.setitem(OVERSIZE, "core/model/small.py::Small", MAX_CLASS + 10)
     got = oversize(root)
     assert f"core/model/big.py::Big: {MAX_CLASS + 1} lines, over {MAX_CLASS}" in got
-    assert not any(v.startswith("agent/net.py") for v in got)  # (the module shrank, not it)
-    assert any(v.startswith("world/server.py::World:") and "only shrinks" in v for v in got)
+    assert any(v.startswith("core/model/small.py::Small:") and "only shrinks" in v for v in got)
 
 
 # ---------------------------------------------------------------------- owners

@@ -22,7 +22,7 @@ from world.summary import RunFacts, world_summary
 from world.tick import WorldTick
 from world.truth import WorldSim
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SMALL = load(ROOT / "configs" / "small.toml")
 PID = PlanId(0, 0, 2)
 
