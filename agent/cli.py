@@ -57,8 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def robot_config(s: Any) -> RobotConfig:
     """The robot's view of its settings."""
-    return RobotConfig(clock=s.clock, nb_wait=s.nb_wait, switch_lead=s.switch_lead,
-                       parent_pid=s.parent_pid, die_on_win=s.die_on_win)
+    return RobotConfig(clock=s.clock, state_wait=s.state_wait, bundle_wait=s.bundle_wait,
+                       bid_wait=s.bid_wait, winner_wait=s.winner_wait,
+                       switch_lead=s.switch_lead, parent_pid=s.parent_pid,
+                       die_on_win=s.die_on_win)
 
 
 AUTOGROUP = Path("/proc/self/autogroup")

@@ -2,7 +2,7 @@
 field of a msgspec Struct (its constraints and help in ``Annotated[..., Meta(...)]``), and the
 argparse flags, the conversion and the errors all follow from that declaration.
 
-A field ``nb_wait`` is the flag ``--nb-wait``; ``bool`` is a switch, ``list[X]`` a repeatable
+A field ``state_wait`` is the flag ``--state-wait``; ``bool`` is a switch, ``list[X]`` a repeatable
 flag, ``Literal[...]`` a choice, ``X | None`` an optional value. ``Meta(extra=...)`` may name a
 ``metavar``, or say ``cli=False`` for a field with no flag. Bad values are named by flag, in
 the words of :func:`core.model.validation.explain`.

@@ -79,10 +79,20 @@ class RunOptions(Struct, forbid_unknown_fields=True):
         ge=1, description="Zenoh lease of every process (ms): a frozen one is "
                                          "noticed after about this long")] = 1000
     tick_deadline: Annotated[float, Meta(
-        gt=0, le=FINITE, description="lockstep: longest wait for a tick's answers (wall s)")] = 1.0
-    nb_wait: Annotated[float, Meta(
-        gt=0, le=FINITE, description="lockstep: longest wait of a robot for its neighbours' state "
-                                  "(wall s)")] = 0.5
+        gt=0, le=FINITE, description="lockstep failsafe: longest wait of the world for a tick's "
+                                     "answers and gates (wall s; each firing is counted)")] = 10.0
+    state_wait: Annotated[float, Meta(
+        gt=0, le=FINITE, description="lockstep failsafe: longest wait of a robot for its "
+                                     "neighbours' states of a tick (wall s)")] = 2.0
+    bundle_wait: Annotated[float, Meta(
+        gt=0, le=FINITE, description="lockstep failsafe: longest wait of a robot for the bids "
+                                     "behind it (wall s)")] = 2.0
+    bid_wait: Annotated[float, Meta(
+        gt=0, le=FINITE, description="lockstep failsafe: longest wait of the token holder for "
+                                     "a round's bids (wall s)")] = 4.0
+    winner_wait: Annotated[float, Meta(
+        gt=0, le=FINITE, description="lockstep failsafe: longest wait of the token holder for "
+                                     "the winner's plan (wall s)")] = 4.0
     drop_rate: Annotated[float, Meta(
         ge=0, lt=1, description="drop a fraction P of relay messages at the sender (tests the "
                                 "anti-entropy path)", extra={"metavar": "P"})] = 0.0
@@ -219,7 +229,8 @@ class _WorldOwn(Struct, kw_only=True):
 
 #: The run options each process takes, as they are (the rest is the launcher's own).
 SHARED = ("config", "robots", "seed", "clock", "lease_ms", "zenoh_config", "multicast")
-AGENT_TAKES = (*SHARED, "nb_wait", "drop_rate", "unsigned")
+WAITS = ("state_wait", "bundle_wait", "bid_wait", "winner_wait")  # a robot's failsafes
+AGENT_TAKES = (*SHARED, *WAITS, "drop_rate", "unsigned")
 WORLD_TAKES = (*SHARED, "kill", "freeze", "settle", "time_limit", "tick_deadline")
 
 

@@ -1,9 +1,11 @@
 """The robot's clock as a strategy: one object per clock instead of ``if lockstep`` branches.
 
-- :class:`Lockstep`: the world waits for every answer, so a robot waits (bounded) for its
-  neighbours' states of the same tick and for the round's bids, ends a round when it takes the
-  boundary tick and grows one tick's share of the round's iterations after each answer: the
-  outcome does not depend on scheduling.
+- :class:`Lockstep`: the world waits for every answer, so a robot waits for its neighbours'
+  states of the same tick and for the round's bids, ends a round when it takes the boundary
+  tick and grows one tick's share of the round's iterations after each answer: the outcome
+  does not depend on scheduling. Every wait is closed by a message (a state, a bid, a plan) or
+  by a death the ring sees; the wall-clock waits of :class:`RobotConfig` are failsafes only
+  (a frozen robot), each firing counted.
 - :class:`Realtime`: the world ticks every ``dt`` of wall time; nobody waits. The round's end,
   the state and the tree's growth wait for the tree's window at the end of the tick period
   (:class:`core.team.pacing.TickPhase`), the tree grows on a CPU credit
@@ -28,7 +30,7 @@ from core.team.pacing import CPU_SHARE, GROW_FRACTION, TickPhase, Yield, grow_sh
 
 BID_WAIT_ROUNDS = 0.25  # realtime: the holder waits this many rounds for the bids
 CPU_CLOCK = time.thread_time  # a CPU budget is real CPU time, even on a virtual clock
-BUNDLE_WAIT = 0.5  # of that wait (lockstep: of --nb-wait): a robot's wait for the bids behind it
+BUNDLE_WAIT = 0.5  # realtime: of the bid wait, a robot's wait for the bids behind it
 
 
 class TimeSource(Protocol):
@@ -67,7 +69,12 @@ class RobotConfig:
     """Run-time knobs of one robot (the scenario holds the rest)."""
 
     clock: str = "lockstep"  # "lockstep" | "realtime"
-    nb_wait: float = 0.5  # lockstep: longest wait (s) for a neighbour's state of this tick
+    # lockstep failsafes (wall s; each closes a wait a message closes in a healthy team, and
+    # each firing is counted in RobotStats.failsafes: docs/protocol.md, "Clocks")
+    state_wait: float = 2.0  # for my neighbours' states of this tick
+    bundle_wait: float = 2.0  # for the bids of the robot behind me
+    bid_wait: float = 4.0  # (the token holder) for a round's bids
+    winner_wait: float = 4.0  # (the token holder) for the winner's τ_new
     switch_lead: float = 0.0  # extra time (s) added to the measured lead of a switch
     grow_fraction: float = GROW_FRACTION  # realtime: most of a tick the tree may grow for
     cpu_share: float = CPU_SHARE  # realtime: share f of the machine the team's trees may use
@@ -105,11 +112,20 @@ class Clock:
     def now(self) -> float:
         return self.time.monotonic()
 
+    def state_wait(self) -> float:
+        """How long a robot waits for its neighbours' states of a tick (s, wall)."""
+        raise NotImplementedError
+
     def bundle_wait(self) -> float:
         """How long a robot holds its bid for the bids of the robot behind it (s, wall)."""
-        return BUNDLE_WAIT * self.bid_wait()
+        raise NotImplementedError
 
     def bid_wait(self) -> float:
+        """How long the token holder waits for a round's bids (s, wall)."""
+        raise NotImplementedError
+
+    def winner_wait(self) -> float:
+        """How long the token holder waits for the winner's τ_new before it answers (s)."""
         raise NotImplementedError
 
     def lead(self, latencies: list[float]) -> float:
@@ -157,11 +173,17 @@ class Lockstep(Clock):
         self.cpu_share = (p.round / max(1, round(p.round / self.dt))
                           if p.budget == "cpu" else None)  # CPU s per tick
 
-    def nb_wait(self) -> float:
-        return self.cfg.nb_wait
+    def state_wait(self) -> float:
+        return self.cfg.state_wait
+
+    def bundle_wait(self) -> float:
+        return self.cfg.bundle_wait
 
     def bid_wait(self) -> float:
-        return self.cfg.nb_wait
+        return self.cfg.bid_wait
+
+    def winner_wait(self) -> float:
+        return self.cfg.winner_wait
 
     def measured_lead(self, latencies: list[float]) -> float:
         return 2 * self.dt  # the world holds a switch tick until every robot has the plan
@@ -209,11 +231,17 @@ class Realtime(Clock):
         """The round's end, the next root (and the bids) and the state wait for the window."""
         self.round_at, self.state_k = t, k
 
-    def nb_wait(self) -> float:
+    def state_wait(self) -> float:
         return 0.0
+
+    def bundle_wait(self) -> float:
+        return BUNDLE_WAIT * self.bid_wait()
 
     def bid_wait(self) -> float:
         return BID_WAIT_ROUNDS * self.scen.planner.round
+
+    def winner_wait(self) -> float:
+        return 0.0  # (nobody answers later for a winner: only a lockstep holder waits)
 
     def measured_lead(self, latencies: list[float]) -> float:
         if latencies:

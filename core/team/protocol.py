@@ -171,8 +171,18 @@ class TokenState:
         ok = bid.cost is not None and bid.base == col.base
         col.offers[sender] = bid.cost if ok else None
 
+    def lost(self, robots: Iterable[int]) -> list[Action]:
+        """``robots`` left the team: the round I decide waits for their bids no more (it is
+        decided once the others' are in: a death closes the wait, not a clock)."""
+        col = self._collect
+        if col is None:
+            return []
+        col.expected -= set(robots)
+        return self.decide()
+
     def expire(self, now: float) -> list[Action]:
-        """Decide the collected round if its deadline (caller's clock) has passed."""
+        """Decide the collected round if its deadline (caller's clock) has passed: in lockstep
+        a failsafe (a frozen robot), in realtime the bid wait."""
         col = self._collect
         if col is not None and now >= col.deadline:
             return self.decide(force=True)
