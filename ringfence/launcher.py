@@ -63,6 +63,7 @@ from runtime.manifest import MANIFEST, write_manifest
 from runtime.options import RunOptions, check_team, validated
 from runtime.session import TOPOLOGIES, Endpoints, check_tls_endpoints, ring_endpoints
 from world.output import write_summary
+from world.summary import failsafes
 
 __all__ = ["Launcher", "RunOptions", "agent_nice", "choose_topology"]
 log = logging.getLogger("ringfence")
@@ -349,6 +350,8 @@ class Launcher:
             summary["error"] = self.error
             summary["reached_goal"] = False
         summary.update(results.agent_reports(self.run_dir, list(self.agents)))
+        summary["failsafes"] = failsafes(summary.get("events") or [], [
+            (a or {}).get("stats", {}).get("failsafes") for a in summary["agents"].values()])
         summary["processes"] = {
             "world": None if self.world is None else self.world.pid,
             "robots": {str(r): c.pid for r, c in self.agents.items()},

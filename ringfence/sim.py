@@ -28,7 +28,7 @@ from core.wire.events import EventKind
 from ringfence.simteam import RobotTeam, SingleTree
 from runtime.faults import scenario_faults
 from world.runfiles import PlanEntry
-from world.summary import mission_summary
+from world.summary import failsafes, mission_summary
 from world.tick import WorldTick
 from world.truth import WorldSim
 from world.verdict import Verdict
@@ -153,7 +153,7 @@ class Simulation:
             self.scen, "sim", seed=self.seed, holder=self.holder, reached=bool(reached),
             mission_time=reached_at if reached_at is not None else self.t, plan=self.plan,
             alive=len(self.alive), referee=self.referee, verdict=self.verdict,
-            events=self.events)
+            events=self.events, extra={"failsafes": failsafes(self.events, self.team.failsafes())})
 
     @property
     def first_plan_wall(self) -> float:

@@ -34,6 +34,7 @@ from core.team.clock import CPU_CLOCK, RobotConfig, VirtualTime
 from core.team.controller import control, gains_of
 from core.team.memnet import MemNet
 from core.team.robot import Hooks, RobotCore
+from core.team.stats import FAILSAFES
 from core.wire import messages as msg
 from core.wire.codec import WireError
 from core.wire.events import EventKind
@@ -45,7 +46,9 @@ from world.runfiles import PlanEntry, plans_of
 from world.tick import IntakeView
 
 STALL_STEP = 0.01  # s of virtual time the clock moves on when every robot waits
-STALL_LIMIT = 5.0  # s of virtual time a tick may stall before the world goes on (a deadline)
+# s of virtual time a tick may stall before the world goes on: the world's tick_deadline (a
+# failsafe, counted), longer than any robot's failsafe wait (core.team.clock.RobotConfig)
+STALL_LIMIT = 10.0
 EPOCH = 100.0  # virtual clock at mission time 0 (the start-up happens before it)
 
 
@@ -68,6 +71,11 @@ class InProcess:
 
     def stopped(self) -> bool:
         return False
+
+    def failsafes(self) -> list[dict[str, int] | None]:
+        """Each robot's lockstep failsafes that fired (none: the single tree waits for
+        nothing)."""
+        return []
 
 
 class RobotTeam(IntakeView, InProcess):
@@ -147,6 +155,10 @@ class RobotTeam(IntakeView, InProcess):
     def kill(self, rid: int) -> None:
         self.intake.fail(rid, "kill", self.mission_t(), None)
         self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)
+
+    def failsafes(self) -> list[dict[str, int] | None]:
+        return [{name: c.stats.failsafes[name] for name in FAILSAFES}
+                for c in self.cores.values()]
 
     def stop(self, reason: str) -> None:
         """The mission is over: every robot is told (and takes its final state)."""

@@ -57,7 +57,7 @@ class ServerOptions:
     clock: str = "lockstep"
     settle: float = 0.0  # keep running this long after the goal (s of mission time)
     time_limit: float | None = None  # mission time limit (default: the scenario's)
-    tick_deadline: float = 1.0  # lockstep: longest wait (wall s) for a tick's answers
+    tick_deadline: float = 10.0  # lockstep failsafe: longest wait (wall s) for a tick (counted)
     startup_timeout: float = 60.0  # wall s to wait for every robot's hello
     plan_timeout: float = 600.0  # wall s to wait for the first plan, from the last progress
     pids_file: Path | None = None  # {"robots": {"<id>": pid}} written by the launcher

@@ -137,3 +137,26 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
             "world_drops_by_robot": {str(r): dict(c) for r, c in intake.robot_drops.items()
                                      if c},
         })
+
+
+#: The world's lockstep failsafes, by the event each firing raises (:mod:`world.gate`).
+WORLD_FAILSAFES = {EventKind.TICK_DEADLINE: "tick_deadline",
+                   EventKind.OBSTACLE_GATE_TIMEOUT: "obstacle_gate",
+                   EventKind.PLAN_BARRIER_TIMEOUT: "plan_gate"}
+
+
+def failsafes(events: list[dict[str, Any]],
+              robots: list[dict[str, int] | None]) -> dict[str, int]:
+    """How often each lockstep failsafe fired: the world's (from its events) and the robots'
+    (``robots``: each robot's own counts, as its report says; None: no report). In a healthy
+    team every wait ends by a message or a death, so a run equal to its sim has all zero."""
+    out = dict.fromkeys(WORLD_FAILSAFES.values(), 0)
+    for e in events:
+        name = WORLD_FAILSAFES.get(e.get("kind"))
+        if name is not None:
+            out[name] += 1
+    for counts in robots:
+        for name, n in (counts or {}).items():
+            out[name] = out.get(name, 0) + int(n)
+    return out
+

@@ -53,9 +53,16 @@ class Bidding:
                                        self._deadline()))
 
     def expire(self, now: float) -> None:
-        """Bundles that waited long enough go on."""
+        """Bundles that waited long enough go on (lockstep: a failsafe, counted)."""
         self._tell(self.cast.expire(now, self.cx.net.neighbours))
         self.cx.stats.bundle_timeouts = self.cast.timeouts
+        if self.cx.clock.lockstep:
+            self.cx.stats.failsafes["bundle_wait"] = self.cast.timeouts
+
+    def rewired(self, gone: set[int]) -> None:
+        """The ring routes around ``gone``: what I told them goes to their replacements
+        (:meth:`Convergecast.rewired`)."""
+        self._tell(self.cast.rewired(self.cx.net.neighbours, gone))
 
     def _deadline(self) -> float:
         clock = self.cx.clock

@@ -5,6 +5,7 @@ adopted, the e-stop rule, and anti-entropy's re-relays of ``τ``."""
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import Any
 
 from core.model.trajectory import Plan
@@ -33,6 +34,7 @@ class Commits:
         self._checker = knowledge.checker  # O as of my last tick: plans are checked on it
         self._recheck: tuple[str, dict[str, Any]] | None = None  # τ changed by relay
         self._unavoidable: PlanId | None = None  # the plan collision_unavoidable was told for
+        self.refused: Counter[int] = Counter()  # plans refused, by author
 
     def hold_knowledge(self) -> None:
         """``O`` as it is now: the plans relayed until my next tick are checked against it."""
@@ -65,16 +67,18 @@ class Commits:
                  reason=reason, improvement=improvement, t_switch=t_switch, **info)
         self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason, base=book.id)
 
-    def commit_candidate(self, rnd: int) -> None:
-        """Commit my τ* of round ``rnd`` (I won it) if it still applies."""
+    def commit_candidate(self, rnd: int) -> bool:
+        """Commit my τ* of round ``rnd`` (I won it) if it still applies; whether I did."""
         cx = self.cx
         cand, why = self.book.take(rnd, cx.tick.t, cx.scen.world.dt, self.knowledge.checker)
         if cand is None:
             if why != "none":
                 cx.event(EventKind.CANDIDATE_DROPPED, round=rnd, why=why)
-            return
+            return False
         reason = "first" if self.book.reason == "hold" else "improve"
+        before = self.book.id
         self.commit(cand.plan, reason, t_switch=cand.t_switch, round=rnd)
+        return self.book.id != before
 
     def on_plan(self, r: Any, body: msg.PlanMsg) -> None:
         """A relayed plan: adopted if newer than mine and it passes my checks."""
@@ -82,6 +86,7 @@ class Commits:
             return
         bad = self._plan_refusal(body)
         if bad is not None:
+            self.refused[body.id.author] += 1  # (a holder waiting for it waits no more)
             self.refusals.refuse(msg.PLAN, bad, body.id, plan=body.id.to_wire(),
                                  author=body.id.author, reason=body.reason)
             return

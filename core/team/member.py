@@ -80,7 +80,7 @@ class Member:
                                  on_announced=on_announced)
         self.relays = Relays(cx, RelayHandlers(
             plan=self.commits.on_plan, obstacles=self._on_obstacles,
-            failure=self.failures.on_claim, bids=self.bidding.on_bundle,
+            failure=self._on_failure_claim, bids=self.bidding.on_bundle,
             winner=self.token.on_winner))
 
     @property
@@ -125,9 +125,13 @@ class Member:
         self.token.round(t)
 
     def expire(self, now: float) -> None:
-        """Time-outs: bundles that waited long enough go on; the holder decides its round."""
+        """Time-outs: bundles that waited long enough go on; the holder decides its round (in
+        lockstep both are failsafes, counted: a message or a death ends those waits)."""
         self.bidding.expire(now)
-        self.do(self.proto.expire(now))
+        acts = self.proto.expire(now)
+        if acts and self.clock.lockstep:
+            self.stats.failsafes["bid_wait"] += 1
+        self.do(acts)
 
     def protocol_busy(self, now: float) -> bool:
         """Lockstep: the holder is deciding a round, or waits for its winner's τ_new."""
@@ -148,7 +152,19 @@ class Member:
     def on_failure(self, ev: Any) -> None:
         """A neighbour is gone (or back): relay ``failure``, then re-check my ring gap."""
         self.failures.on_rewire(ev)
+        self._lost()
         self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))
+
+    def _on_failure_claim(self, f: msg.Failure, origin: int) -> None:
+        self.failures.on_claim(f, origin)
+        self._lost()
+
+    def _lost(self) -> None:
+        """Robots I hold for failed: the round I decide waits for their bids no more, and what
+        I told one of them goes to the neighbour that took its place (a death, not a clock,
+        ends those waits)."""
+        self.bidding.rewired(self.failures.failed)
+        self.do(self.proto.lost(self.failures.failed))
 
     def do(self, actions: list[Action]) -> None:
         """Carry out what the token protocol asks."""
@@ -158,7 +174,8 @@ class Member:
             elif isinstance(a, SendWinner):
                 self.token.send_winner(a.winner)
             elif isinstance(a, Commit):
-                self.commits.commit_candidate(a.round)
+                if not self.commits.commit_candidate(a.round) and a.taken:
+                    self.token.decline(a.round)
                 self.token.maybe_first_plan()  # a regenerated token before the first plan
             elif isinstance(a, Say):
                 self.cx.event(a.kind, **a.fields)
@@ -179,6 +196,7 @@ class Member:
                 self.stats.obstacles_forgotten += len(gone)
                 cx.event(EventKind.OBSTACLE_FORGOTTEN, obstacles=[o.id for o in gone])
         self.failures.recheck()
+        self._lost()
         fresh = [] if obs is None else self.rounds.learn(obs)
         self.hearsay.sensed(obs or ())
         self.commits.hold_knowledge()

@@ -40,9 +40,12 @@ class SendWinner:
 
 @dataclass(frozen=True)
 class Commit:
-    """Commit my improvement τ* of ``round`` (as holder, or as the announced winner)."""
+    """Commit my improvement τ* of ``round`` (as holder, or as the announced winner:
+    ``taken``, the token passed to me; with nothing to commit I say so, a ``winner`` of my own,
+    so the holder that passed it waits no more)."""
 
     round: int
+    taken: bool = False
 
 
 @dataclass(frozen=True)
@@ -241,7 +244,7 @@ class TokenState:
         if w.winner == self.me and not was_mine:
             self._taken.add(key)
             out.append(Say(EventKind.TOKEN_TAKEN, {"epoch": w.epoch, "round": w.round}))
-            out.append(Commit(w.round))
+            out.append(Commit(w.round, taken=True))
         elif was_mine and w.winner != self.me:
             self._collect = None  # a newer epoch took the token from me
             out.append(Say(EventKind.TOKEN_YIELDED, {"to": w.winner, "epoch": w.epoch}))

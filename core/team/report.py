@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from core.team.stats import FAILSAFES
+
 if TYPE_CHECKING:
     from core.team.robot import RobotCore
 
@@ -21,7 +23,9 @@ def robot_report(core: RobotCore) -> dict[str, Any]:
         "plan": None if book.id is None else book.id.to_wire(),
         "plan_digest": None if book.plan is None else book.plan.digest(),
         "failed": sorted(team.failed),
-        "stats": {**{k: v for k, v in vars(stats).items() if k not in ("rejected", "refused")},
+        "stats": {**{k: v for k, v in vars(stats).items()
+                     if k not in ("rejected", "refused", "failsafes")},
+                  "failsafes": {name: stats.failsafes[name] for name in FAILSAFES},
                   "rejected": dict(stats.rejected),
                   "refused": {str(k): v for k, v in stats.refused.items()},
                   "tree_backoffs": core.clock.backoffs,  # (realtime: late ticks)

@@ -246,7 +246,7 @@ class RobotCore:
             self._publish_state(tick.k, self._phi)  # goes out in my tree's window)
             self.net.hold_losses(False)  # a death seen before this tick: after it, now
         self._tick = (tick, q, qd)
-        self._nb_deadline = c.now() + c.nb_wait()
+        self._nb_deadline = c.now() + c.state_wait()
         self._republish_at = c.now() + REPUBLISH_PERIOD
         self._try_finish_tick()
         if after:  # realtime, once the tick is answered (an e-stop switches at t_k + dt at
@@ -271,6 +271,7 @@ class RobotCore:
         self.nbh.timed_out(waiting, latest)
         self.stats.nb_timeouts += len(waiting)
         if waiting and c.lockstep:  # (in realtime nobody waits: not worth an event)
+            self.stats.failsafes["state_wait"] += 1  # (a death rewires: a frozen neighbour)
             self.event(EventKind.NB_TIMEOUT, robots=waiting, k=tick.k)
         angle = angles(latest)
         prev, nxt = self.net.neighbours

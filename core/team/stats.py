@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 class RobotStats:
     ticks: int = 0
     skipped_ticks: int = 0
-    nb_timeouts: int = 0
+    nb_timeouts: int = 0  # neighbours' states a tick went on without (lockstep: a failsafe)
     plans_adopted: int = 0
     plans_late: int = 0
     commits: int = 0
@@ -25,3 +25,10 @@ class RobotStats:
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
     refused: Counter[str] = field(default_factory=Counter)  # receipt checks failed, by why
     obstacles_forgotten: int = 0  # learnt by relay, then not seen where my sensing covers
+    # lockstep: the wall-clock failsafes that fired, by name (FAILSAFES); a healthy team's
+    # waits all end by a message or a death, so a run equal to the sim has none
+    failsafes: Counter[str] = field(default_factory=Counter)
+
+
+#: A lockstep robot's failsafe waits (:class:`core.team.clock.RobotConfig`), as counted.
+FAILSAFES = ("state_wait", "bundle_wait", "bid_wait", "winner_wait")

@@ -5,6 +5,7 @@ being decided still holds the tick (docs/protocol.md, "Winners and the token")."
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from core.model.trajectory import Plan
 from core.planner.planning import first_plan
@@ -23,6 +24,19 @@ from core.wire.events import EventKind
 from core.wire.messages import PlanId
 
 
+@dataclass(frozen=True)
+class _Await:
+    """The winner of (``epoch``, ``round``) I passed the token to, on plan ``base``, having
+    refused ``refused`` of its plans so far; wall-clock failsafe ``deadline``."""
+
+    winner: int
+    epoch: int
+    round: int
+    base: PlanId | None
+    refused: int
+    deadline: float
+
+
 class TokenRounds:
     """Robot ``cx.me``'s rounds; ``do`` carries out the token protocol's actions, ``service``
     keeps the transport serviced during a long first plan, ``on_announced`` (fault injection)
@@ -39,7 +53,7 @@ class TokenRounds:
         self.lead, self.do, self.service, self.on_announced = lead, do, service, on_announced
         self.started = False  # the world said start
         self._next_round = 0.0
-        self._await: tuple[int, PlanId | None, float] | None = None  # (winner, base, deadline)
+        self._await: _Await | None = None  # (lockstep) the winner whose τ_new holds my tick
 
     def start(self) -> None:
         """The world's ``start`` (once): the first plan, if I hold the token."""
@@ -118,7 +132,14 @@ class TokenRounds:
         cx.net.relay(msg.WINNER, body)
         if winner.winner != cx.me:
             self.proto.arm_retry(cx.tick.t or 0.0)
-            self._await = (winner.winner, self.book.id, cx.clock.now() + cx.clock.cfg.nb_wait)
+            self._await = _Await(winner.winner, winner.epoch, winner.round, self.book.id,
+                                 self.commits.refused[winner.winner],
+                                 cx.clock.now() + cx.clock.winner_wait())
+
+    def decline(self, rnd: int) -> None:
+        """The token passed to me with round ``rnd`` and I have nothing to commit: say so (my
+        own ``winner`` of it), so the holder that passed it waits for my τ_new no more."""
+        self.send_winner(msg.Winner(self.proto.epoch, rnd, self.cx.me))
 
     def on_winner(self, w: msg.Winner, origin: int) -> None:
         """A relayed winner: checked, then the token protocol's (it re-checks my ring gap for
@@ -132,16 +153,25 @@ class TokenRounds:
         if self.on_announced is not None and w.winner == cx.me and not self.proto.has_token:
             self.on_announced()  # before committing: the token dies with me
         self.lead.winner_heard(w.round, w.epoch == self.proto.epoch)
+        a = self._await
+        if (a is not None and origin == a.winner == w.winner
+                and (w.epoch, w.round) >= (a.epoch, a.round)):
+            self._await = None  # it took the token and has nothing to commit
         self.do(self.proto.on_winner(w))
 
     def busy(self, now: float) -> bool:
-        """Lockstep: the holder is deciding a round, or waits for its winner's τ_new."""
+        """Lockstep: the holder is deciding a round, or waits for its winner's τ_new: until it
+        holds a newer plan, the winner died, declined (its own ``winner``) or sent a plan I
+        refused; ``winner_wait`` is a failsafe (a frozen winner), counted."""
         if self.proto.collecting:
             return True
-        if self._await is not None:
-            winner, base, deadline = self._await
-            if now < deadline and winner not in self.failures.failed and self.book.id == base:
-                return True
+        a = self._await
+        if a is not None:
+            if (a.winner not in self.failures.failed and self.book.id == a.base
+                    and self.commits.refused[a.winner] == a.refused):
+                if now < a.deadline:
+                    return True
+                self.cx.stats.failsafes["winner_wait"] += 1
             self._await = None
         return False
 

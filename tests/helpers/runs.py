@@ -19,8 +19,6 @@ from core.wire.events import EventKind
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "small.toml"
-# bounded waits, generous for a loaded machine; a run that hit one shows it in its counters
-WAITS = ["--nb-wait", "2", "--tick-deadline", "5"]
 
 
 @dataclasses.dataclass
@@ -67,7 +65,7 @@ class Runner:
         d = self.tmp / run_id
         return [sys.executable, "-m", "ringfence.cli", "run", str(config), "--headless",
                 "--run-id", run_id, "--run-dir", str(d), "--summary-json",
-                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *WAITS, *args], d
+                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *args], d
 
     def run(self, *args: str, config: Path = CONFIG, timeout: float = 100) -> Run:
         run_id = self.new_id()

@@ -209,7 +209,7 @@ def test_kill_robot_container_ring_rewires_and_mission_completes(image: str,
                             tls=creds / "world")
         agents = {r: cluster.run(f"agent{r}", "agent", *common, "--id", str(r),
                                  "--connect", "tls/world:7447", "--listen", "tls/0.0.0.0:7447",
-                                 *mounted_flags(f"robot{r}"), "--nb-wait", "2",
+                                 *mounted_flags(f"robot{r}"),
                                  tls=creds / f"robot{r}")
                   for r in ROSTER}
 

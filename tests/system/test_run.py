@@ -13,8 +13,9 @@ robot cores over an in-process ring): the tests assert the same mission time and
 (1e-9), every metrics row, every committed plan (id, author, cost, switch time) and every event
 the robots decide equal, with and without SIGKILLs (a random robot; the token holder) and over
 the shipped configs (unknown obstacles sensed and braked for: ``estop.toml``, ``paper.toml``).
-(Waits are bounded: ``--nb-wait 2 --tick-deadline 5`` here; a run that hit one is reported by
-the ``nb_timeouts`` / ``tick_deadline`` counters the test checks first.)
+(Waits end by a message or a death; the wall-clock failsafes, at their defaults, fire only for
+a frozen robot: the run and the sim each report the ones that fired, ``failsafes``, and the
+comparison asserts there were none.)
 
 Spacing after failures: after ``--settle 10`` s past the goal, every survivor's mean ``|e_φ|``
 over the last 2 s is below 0.12 rad and its largest below 0.35 rad (the gap is 2π/(N−k), over

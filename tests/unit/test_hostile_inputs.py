@@ -1,9 +1,10 @@
 """The edge inputs of issue 18 item 5 that no other test gives to the command line itself:
 ``--kill-on-win 99``, ``robots = 10000`` and ``dt = 1e9``. Exit 2, one error naming the flag,
 or the file and field, and why; no traceback, nothing started. (The others: a non-UTF-8 config
-and a directory as config ``tests/unit/test_config.py``; ``--kill 99@5``, ``--time-limit -5`` and
-``nan``, ``--nb-wait -1``, ``--tick-deadline 0`` ``tests/unit/test_options.py``, which also runs the
-command as a process; an unwritable ``--summary-json`` ``tests/unit/test_tls_inputs.py``.)"""
+and a directory as config ``tests/unit/test_config.py``; ``--kill 99@5``, ``--time-limit -5``
+and ``nan``, ``--state-wait -1``, ``--tick-deadline 0`` ``tests/unit/test_options.py``, which
+also runs the command as a process; an unwritable ``--summary-json``
+``tests/unit/test_tls_inputs.py``.)"""
 
 from __future__ import annotations
 

@@ -41,12 +41,12 @@ def run_options(*argv: str) -> RunOptions:
 def test_defaults_are_the_structs_and_flags_set_fields() -> None:
     o = run_options()
     assert o == RunOptions(CONFIG)  # a flag not given is the field's own default
-    assert (o.nb_wait, o.tick_deadline, o.lease_ms, o.clock, o.viewer) == (
-        0.5, 1.0, 1000, "lockstep", "auto")
-    o = run_options("--nb-wait", "2", "--kill", "1@3", "--kill", "holder@4.5", "--multicast",
+    assert (o.state_wait, o.bundle_wait, o.bid_wait, o.winner_wait, o.tick_deadline,
+            o.lease_ms, o.clock, o.viewer) == (2.0, 2.0, 4.0, 4.0, 10.0, 1000, "lockstep", "auto")
+    o = run_options("--state-wait", "2.5", "--kill", "1@3", "--kill", "holder@4.5", "--multicast",
                     "--clock", "realtime", "--kill-on-win", "2")
-    assert (o.nb_wait, o.kill, o.multicast, o.clock, o.kill_on_win) == (
-        2.0, ["1@3", "holder@4.5"], True, "realtime", [2])
+    assert (o.state_wait, o.kill, o.multicast, o.clock, o.kill_on_win) == (
+        2.5, ["1@3", "holder@4.5"], True, "realtime", [2])
     assert o.faults() == [FaultSpec(3.0, 1, "kill"), FaultSpec(4.5, -1, "kill")]
 
 
@@ -54,7 +54,7 @@ def test_defaults_are_the_structs_and_flags_set_fields() -> None:
     (["--time-limit", "-5"], "--time-limit", "must be > 0"),
     (["--time-limit", "nan"], "--time-limit", "must be > 0, got nan"),
     (["--time-limit", "inf"], "--time-limit", "must be finite"),
-    (["--nb-wait", "-1"], "--nb-wait", "must be > 0"),
+    (["--bid-wait", "-1"], "--bid-wait", "must be > 0"),
     (["--tick-deadline", "0"], "--tick-deadline", "must be > 0"),
     (["--drop-rate", "1"], "--drop-rate", "must be < 1"),
     (["--lease-ms", "0"], "--lease-ms", "must be >= 1"),
@@ -81,9 +81,9 @@ def test_options_naming_robots_must_name_robots_of_the_team() -> None:
 
 
 def test_a_struct_built_in_code_is_checked_too() -> None:
-    with pytest.raises(OptionError, match="--nb-wait: must be > 0"):
-        validated(RunOptions(CONFIG, nb_wait=-1.0))
-    assert validated(RunOptions(CONFIG, nb_wait=3)).nb_wait == 3.0
+    with pytest.raises(OptionError, match="--winner-wait: must be > 0"):
+        validated(RunOptions(CONFIG, winner_wait=-1.0))
+    assert validated(RunOptions(CONFIG, state_wait=3)).state_wait == 3.0
 
 
 def test_the_processes_take_the_run_options_as_declared_there() -> None:
@@ -100,7 +100,7 @@ def test_the_processes_take_the_run_options_as_declared_there() -> None:
 def _manifest(tmp_path: Path):
     from ringfence.manifest import build_manifest
 
-    opts = run_options("--nb-wait", "2", "--tick-deadline", "5", "--kill", "1@3",
+    opts = run_options("--bundle-wait", "2.5", "--tick-deadline", "5", "--kill", "1@3",
                        "--kill-on-win", "2", "--lease-ms", "700")
     eps = {r: Endpoints(listen=[f"unixsock-stream//x/{r}.sock"], connect=["w"]) for r in range(5)}
     m = build_manifest(opts, run_id="r1", run_dir=tmp_path, robots=5, seed=9, topology="ring",
@@ -119,8 +119,8 @@ def test_the_manifest_hands_each_process_its_settings(tmp_path: Path) -> None:
         "r1", 5, 9, 5.0, ["1@3"], 700, "router")
     assert w.pids_file == str(tmp_path / "pids.json") and w.rrd == "/rrd/world"
     a2 = back.agent(2)
-    assert (a2.id, a2.nb_wait, a2.die_on_win, a2.nice, a2.lease_ms, a2.out) == (
-        2, 2.0, True, 3, 700, str(tmp_path))
+    assert (a2.id, a2.bundle_wait, a2.die_on_win, a2.nice, a2.lease_ms, a2.out) == (
+        2, 2.5, True, 3, 700, str(tmp_path))
     assert a2.listen == ["unixsock-stream//x/2.sock"] and not back.agent(1).die_on_win
     with pytest.raises(ValueError, match="robot 7 is not in this run"):
         back.agent(7)
@@ -130,20 +130,20 @@ def test_flags_given_with_the_manifest_override_it(tmp_path: Path) -> None:
     from agent.cli import build_parser, robot_config
 
     path, _ = _manifest(tmp_path)
-    args = build_parser().parse_args(["--manifest", str(path), "--id", "3", "--nb-wait", "4"])
+    args = build_parser().parse_args(["--manifest", str(path), "--id", "3", "--winner-wait", "4"])
     st = settings_from(AgentSettings, args, lambda m: m.agent(args.id))
-    assert (st.id, st.nb_wait, st.run_id) == (3, 4.0, "r1")
+    assert (st.id, st.winner_wait, st.bundle_wait, st.run_id) == (3, 4.0, 2.5, "r1")
     cfg = robot_config(st)  # the robot's view of its settings
-    assert (cfg.clock, cfg.nb_wait, cfg.die_on_win, cfg.parent_pid) == (
-        "lockstep", 4.0, False, st.parent_pid)
+    assert (cfg.clock, cfg.winner_wait, cfg.bundle_wait, cfg.die_on_win, cfg.parent_pid) == (
+        "lockstep", 4.0, 2.5, False, st.parent_pid)
 
 
 def test_a_bad_manifest_is_refused_naming_the_file(tmp_path: Path) -> None:
     path, m = _manifest(tmp_path)
     data = json.loads(path.read_text())
-    data["agents"][0]["nb_wait"] = -1
+    data["agents"][0]["state_wait"] = -1
     path.write_text(json.dumps(data))
-    with pytest.raises(ManifestError, match=r"manifest.json: not a run manifest .*nb_wait"):
+    with pytest.raises(ManifestError, match=r"manifest.json: not a run manifest .*state_wait"):
         read_manifest(path)
     with pytest.raises(ManifestError, match="cannot read it"):
         read_manifest(tmp_path / "none.json")
@@ -158,7 +158,7 @@ def test_ringfence_run_refuses_bad_options_in_one_line() -> None:
     """Exit 2 naming the flag and why, before any process starts (no traceback)."""
     for argv, flag in ((["--time-limit", "-5"], "--time-limit"),
                        (["--time-limit", "nan"], "--time-limit"),
-                       (["--kill", "99@5"], "--kill"), (["--nb-wait", "-1"], "--nb-wait"),
+                       (["--kill", "99@5"], "--kill"), (["--state-wait", "-1"], "--state-wait"),
                        (["--tick-deadline", "0"], "--tick-deadline")):
         p = _cli("ringfence.cli", "run", CONFIG, "--headless", "--viewer", "none", *argv)
         assert p.returncode == 2, p.stderr
@@ -168,7 +168,8 @@ def test_ringfence_run_refuses_bad_options_in_one_line() -> None:
 
 
 def test_the_processes_help_lists_their_flags() -> None:
-    for module, flags in (("agent", ("--manifest", "--id", "--nb-wait", "--connect")),
+    for module, flags in (("agent", ("--manifest", "--id", "--state-wait", "--bid-wait",
+                                     "--connect")),
                           ("world", ("--manifest", "--tick-deadline", "--startup-timeout"))):
         p = _cli(module, "--help")
         assert p.returncode == 0 and all(f in p.stdout for f in flags), p.stdout

@@ -122,21 +122,22 @@ def test_a_neighbour_that_lags_behind_my_plan_gets_it_again_not_every_tick() -> 
 
 
 def test_lockstep_grows_one_chunk_per_answered_tick_and_leads_by_two_ticks() -> None:
-    c = make_clock(SMALL, RobotConfig(clock="lockstep", nb_wait=2.0, switch_lead=0.01),
+    c = make_clock(SMALL, RobotConfig(clock="lockstep", state_wait=2.0, bundle_wait=1.0,
+                                      bid_wait=3.0, winner_wait=3.5, switch_lead=0.01),
                    VirtualTime())
     assert isinstance(c, Lockstep) and c.relays_first
     assert not c.can_grow(0.0)
     c.answered(3, 0.0, team=5)
     assert c.can_grow(0.0)
     assert c.lead([5.0]) == pytest.approx(2 * SMALL.world.dt + 0.01)  # not measured
-    assert c.nb_wait() == 2.0 and c.bundle_wait() == 1.0
+    assert (c.state_wait(), c.bundle_wait(), c.bid_wait(), c.winner_wait()) == (2.0, 1.0, 3.0, 3.5)
     assert not c.window_work(0.0) and c.backoffs == 0
 
 
 def test_realtime_grows_in_its_window_on_a_credit_and_leads_by_the_round_trips() -> None:
     vt = VirtualTime(100.0)
     c = make_clock(SMALL, RobotConfig(clock="realtime", cores=2), vt)
-    assert isinstance(c, Realtime) and not c.relays_first and c.nb_wait() == 0.0
+    assert isinstance(c, Realtime) and not c.relays_first and c.state_wait() == 0.0
     dt = SMALL.world.dt
     c.observe(0, 0, 100.0)  # tick 0 taken at 100.0: tick 1 due at 100.0 + dt
     c.answered(0, 100.001, team=5)
