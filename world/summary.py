@@ -14,7 +14,7 @@ from core.model.config import Scenario
 from core.model.referee import Referee
 from core.model.trajectory import Plan
 from core.planner.planning import lower_bound
-from core.wire.events import EventKind
+from core.wire.events import ROBOT_FAILSAFES, EventKind
 from world.answers import Divergence
 from world.gate import TickGate
 from world.intake import Intake
@@ -116,6 +116,7 @@ def world_summary(scen: Scenario, reason: str, facts: RunFacts, referee: Referee
         mission_time=facts.reached_at if reached else facts.t,
         plan=None if rec is None else rec.plan, alive=len(intake.ring()), referee=referee,
         verdict=verdict, events=evs, extra={
+            "failsafes": failsafes(evs, []),  # (the world's; the launcher adds the robots')
             "clock": facts.clock,
             "run_id": facts.run_id,
             "end_reason": reason,
@@ -150,7 +151,7 @@ def failsafes(events: list[dict[str, Any]],
     """How often each lockstep failsafe fired: the world's (from its events) and the robots'
     (``robots``: each robot's own counts, as its report says; None: no report). In a healthy
     team every wait ends by a message or a death, so a run equal to its sim has all zero."""
-    out = dict.fromkeys(WORLD_FAILSAFES.values(), 0)
+    out = dict.fromkeys((*WORLD_FAILSAFES.values(), *ROBOT_FAILSAFES), 0)
     for e in events:
         name = WORLD_FAILSAFES.get(e.get("kind"))
         if name is not None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
+from core.wire.events import ROBOT_FAILSAFES
+
 
 @dataclass
 class RobotStats:
@@ -29,6 +31,4 @@ class RobotStats:
     # waits all end by a message or a death, so a run equal to the sim has none
     failsafes: Counter[str] = field(default_factory=Counter)
 
-
-#: A lockstep robot's failsafe waits (:class:`core.team.clock.RobotConfig`), as counted.
-FAILSAFES = ("state_wait", "bundle_wait", "bid_wait", "winner_wait")
+FAILSAFES = ROBOT_FAILSAFES  # (declared with the event kinds: the reports carry them)

@@ -73,3 +73,10 @@ FAILURE_KINDS = frozenset({EventKind.ROBOT_KILLED, EventKind.ROBOT_FROZEN, Event
 def declared(kind: object) -> bool:
     """Whether ``kind`` names a declared event kind."""
     return isinstance(kind, str) and kind in EventKind._value2member_map_
+
+
+#: A lockstep robot's failsafe waits (``core.team.clock.RobotConfig``), by the name its
+#: report's ``stats.failsafes`` counts each firing under (the summaries' ``failsafes`` add the
+#: world's, ``world.summary.WORLD_FAILSAFES``).
+ROBOT_FAILSAFES = ("state_wait", "bundle_wait", "bid_wait", "winner_wait")
+

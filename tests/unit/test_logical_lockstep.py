@@ -104,4 +104,4 @@ def test_failsafes_count_the_worlds_events_and_the_robots_own() -> None:
               {"kind": EventKind.ROUND}]
     got = failsafes(events, [{"state_wait": 2, "bid_wait": 0}, None, {"state_wait": 1}])
     assert got == {"tick_deadline": 1, "obstacle_gate": 0, "plan_gate": 1, "state_wait": 3,
-                   "bid_wait": 0}
+                   "bundle_wait": 0, "bid_wait": 0, "winner_wait": 0}

@@ -154,7 +154,7 @@ def test_a_lost_winner_is_resent_until_the_token_moves_on() -> None:
               if isinstance(a, SendWinner)]
     assert resend == [SendWinner(Winner(0, 1, 1))]
     w = TokenState(1, [0, 1, 2], holder=0)
-    assert Commit(1) in w.on_winner(Winner(0, 1, 1))
+    assert Commit(1, taken=True) in w.on_winner(Winner(0, 1, 1))
     assert w.on_winner(Winner(0, 1, 1)) == []  # a second copy is not a second token
     h.on_winner(Winner(0, 4, 1))  # the new holder's heartbeat: the pass is acknowledged
     assert [a for a in h.end_round(9, BASE, None, 50.0, [0, 1, 2], t=9.0, deadline=0.0)
