@@ -62,8 +62,16 @@ def decided(events: list[dict[str, Any]]) -> list[str]:
                              sort_keys=True) for e in events if e["kind"] in DECIDED)
 
 
+def assert_no_failsafe(summary: dict[str, Any], what: str) -> None:
+    """No wall-clock failsafe fired (each wait ended by a message or a death): named, if any."""
+    fired = {k: v for k, v in summary["failsafes"].items() if v}
+    assert not fired, f"{what}: failsafes fired: {fired}"
+
+
 def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
     s = run.summary
+    assert_no_failsafe(sim, "the sim")
+    assert_no_failsafe(s, "the run")
     for key in ("reached_goal", "collisions", "improvements", "estops", "robots_alive",
                 "plan_authors"):
         assert s[key] == sim[key], key
