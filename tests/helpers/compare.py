@@ -7,6 +7,7 @@ survivor's mean ``|e_φ|`` over the last 2 s is below 0.12 rad and its largest b
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import uuid
@@ -37,12 +38,20 @@ ROSTER = list(range(N))
 def sim_of(tmp: Path, faults: tuple[Fault, ...] = (), settle: float = 0.0,
            scen: Scenario = SCEN) -> tuple[dict, Path]:
     """``ringfence sim`` of a scenario (the small one by default, in-process), with these
-    faults."""
-    sim = Simulation(dataclasses.replace(scen, faults=faults or scen.faults))
-    summary = sim.run(settle=settle)
+    faults. The sim is deterministic: one test session runs each distinct case once (several
+    real runs of the small mission compare with the same sim), every caller gets a copy."""
+    scen = dataclasses.replace(scen, faults=faults or scen.faults)
+    key = (repr(scen), settle)
+    if key not in _SIMS:
+        sim = Simulation(scen)
+        _SIMS[key] = (sim.run(settle=settle), list(sim.rows))
+    summary, rows = _SIMS[key]
     path = tmp / f"sim-{uuid.uuid4().hex[:6]}.csv"
-    write_metrics(path, sim.rows)
-    return summary, path
+    write_metrics(path, rows)
+    return copy.deepcopy(summary), path
+
+
+_SIMS: dict[tuple[str, float], tuple[dict, list[tuple]]] = {}
 
 
 # Events the robots decide (not the transport's or the world's own), with every field but the

@@ -61,15 +61,20 @@ class Runner:
         self.run_ids.append(rid)
         return rid
 
-    def command(self, run_id: str, *args: str, config: Path = CONFIG) -> tuple[list[str], Path]:
+    def command(self, run_id: str, *args: str, config: Path = CONFIG,
+                viewer: str | None = "none") -> tuple[list[str], Path]:
+        """The command of a run; Rerun off (``viewer``) unless asked, or a ``--viewer`` given:
+        only tests/system/test_viz.py checks the recording, and it costs every process."""
         d = self.tmp / run_id
+        rerun = [] if viewer is None or "--viewer" in args else ["--viewer", viewer]
         return [sys.executable, "-m", "ringfence.cli", "run", str(config), "--headless",
                 "--run-id", run_id, "--run-dir", str(d), "--summary-json",
-                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *args], d
+                str(d / "summary.json"), "--metrics", str(d / "out.csv"), *rerun, *args], d
 
-    def run(self, *args: str, config: Path = CONFIG, timeout: float = 100) -> Run:
+    def run(self, *args: str, config: Path = CONFIG, timeout: float = 100,
+            viewer: str | None = "none") -> Run:
         run_id = self.new_id()
-        cmd, d = self.command(run_id, *args, config=config)
+        cmd, d = self.command(run_id, *args, config=config, viewer=viewer)
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
         summary = json.loads((d / "summary.json").read_text())
         return Run(proc.returncode, summary, d, d / "out.csv", proc.stderr)

@@ -19,9 +19,9 @@ from core.wire import messages as msg
 from core.wire.events import EventKind
 from core.wire.keys import RunKeys
 from core.wire.messages import PlanId
-from ringfence.sim import Simulation
 from runtime.credentials import Identity
 from runtime.session import zenoh_config
+from tests.helpers.compare import sim_of
 from tests.helpers.runs import CONFIG, ROOT, Run, Runner
 
 SCEN = load(CONFIG)
@@ -30,9 +30,9 @@ GOAL = np.asarray(SCEN.shape.goal, float)
 
 
 @pytest.fixture(scope="module")
-def sim() -> dict:
+def sim(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """``ringfence sim`` of small.toml: the unattacked outcome (a lockstep run equals it)."""
-    return Simulation(SCEN).run()
+    return sim_of(tmp_path_factory.mktemp("sim"))[0]
 
 
 def test_the_sim_reaches_the_goal_when_the_plan_does_and_the_robots_ring_it(sim: dict) -> None:

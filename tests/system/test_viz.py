@@ -74,7 +74,7 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,
     no_display(monkeypatch)  # the default (auto) then saves <run dir>/recording.rrd
     victim = next(r for r in range(ROBOTS) if r != token_holder(3, list(range(ROBOTS))))
     run = runner.run("--robots", str(ROBOTS), "--time-limit", str(T_LIMIT),
-                     "--kill", f"{victim}@{T_KILL}")
+                     "--kill", f"{victim}@{T_KILL}", viewer=None)  # (the default: auto)
     s = run.summary
     assert s["end_reason"] == "time_limit", run.stderr[-3000:]
     assert s["viewer"] == "save" and "no display" in run.stderr
