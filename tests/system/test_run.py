@@ -191,6 +191,9 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     run = runner.run(*(["--time-limit", str(limit)] if limit else []), config=path,
                      timeout=350)
     assert run.rc == (0 if limit is None else 1), run.stderr[-3000:]
+    if limit is not None:  # a mission that fails (its time limit) exits 1, saying why
+        assert not run.summary["reached_goal"]
+        assert run.summary["end_reason"] == "time_limit"
     run.no_timeouts()
     sim, sim_metrics = sim_of(tmp_path, scen=scen)
     assert_same_as_sim(run, sim, sim_metrics)
@@ -461,12 +464,6 @@ def _robot_frozen(run_id: str) -> bool:
         if run_id in cmd and "agent" in cmd and p.info["status"] == psutil.STATUS_STOPPED:
             return True
     return False
-
-
-def test_mission_that_fails_exits_nonzero(runner: Runner) -> None:
-    run = runner.run("--time-limit", "5")
-    assert run.rc == 1
-    assert not run.summary["reached_goal"] and run.summary["end_reason"] == "time_limit"
 
 
 def test_wall_clock_limit_ends_everything(runner: Runner) -> None:
