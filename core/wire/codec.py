@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from itertools import repeat
-from typing import Any
+from typing import Annotated, Any
 
 import msgspec
 import numpy as np
@@ -154,7 +154,7 @@ def ext_hook(code: int, data: memoryview) -> Any:
     return unpack_array(data)
 
 
-def _default(obj: Any) -> Any:
+def encode_default(obj: Any) -> Any:
     """The encoder's fallback for numpy values."""
     if isinstance(obj, np.ndarray):
         return pack_array(obj)
@@ -309,22 +309,56 @@ class _Envelope(msgspec.Struct, forbid_unknown_fields=True):
     b: msgspec.Raw
 
 
-_ENCODER = msgspec.msgpack.Encoder(enc_hook=_default)
+class _Checked(msgspec.Struct, forbid_unknown_fields=True):
+    """The envelope of a well-formed payload, its header checked by msgspec itself (the fast
+    way; a payload it refuses is looked at again as an :class:`_Envelope` for the reason)."""
+
+    v: int
+    k: Annotated[str, msgspec.Meta(min_length=1, max_length=MAX_KIND_LEN)]
+    s: int
+    n: Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
+    b: msgspec.Raw
+
+
+_ENCODER = msgspec.msgpack.Encoder(enc_hook=encode_default)
 _ENVELOPE = msgspec.msgpack.Decoder(_Envelope, ext_hook=ext_hook)
+_CHECKED = msgspec.msgpack.Decoder(_Checked, ext_hook=ext_hook)
 _ENVELOPE_KEYS = frozenset(_Envelope.__struct_fields__)
 _ANY = msgspec.msgpack.Decoder(ext_hook=ext_hook)  # (a plain body: maps, lists, arrays)
 
 
-def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> bytes:
-    """Pack one envelope. Raises ValueError/TypeError on input that ``decode`` would drop."""
-    str_field(kind, max_len=MAX_KIND_LEN, name="kind")
-    int_field(sender, name="sender")
-    int_field(seq, lo=0, hi=MAX_COUNT, name="seq")
+class _Packed(msgspec.Struct):
+    """An envelope to write, its body already packed (the same bytes as :func:`encode`'s)."""
+
+    v: int
+    k: str
+    s: int
+    n: int
+    b: msgspec.Raw
+
+
+def encode_body(body: Mapping[str, Any]) -> bytes:
+    """The bytes of one envelope's body. Raises ValueError/TypeError on a body ``decode`` would
+    drop."""
     if not isinstance(body, Mapping):
         raise TypeError("body must be a mapping")
     body = dict(body)
     _check_tree(body)
-    return _ENCODER.encode({"v": WIRE_VERSION, "k": kind, "s": sender, "n": seq, "b": body})
+    return _ENCODER.encode(body)
+
+
+def pack(kind: str, body: bytes, *, sender: int, seq: int) -> bytes:
+    """One envelope around a body already packed (:func:`encode_body`, or a typed header's
+    bytes): the bytes :func:`encode` makes of the same body."""
+    str_field(kind, max_len=MAX_KIND_LEN, name="kind")
+    int_field(sender, name="sender")
+    int_field(seq, lo=0, hi=MAX_COUNT, name="seq")
+    return _ENCODER.encode(_Packed(WIRE_VERSION, kind, sender, seq, msgspec.Raw(body)))
+
+
+def encode(kind: str, body: Mapping[str, Any], *, sender: int, seq: int) -> bytes:
+    """Pack one envelope. Raises ValueError/TypeError on input that ``decode`` would drop."""
+    return pack(kind, encode_body(body), sender=sender, seq=seq)
 
 
 def _malformed(exc: Exception) -> WireError:
@@ -350,6 +384,13 @@ def open_envelope(payload: Any, *,
     """``(kind, sender, seq, raw body)`` of one envelope, for a typed reader of the body;
     raises :class:`WireError` like :func:`decode`."""
     _sized(payload, max_bytes)
+    try:
+        ok = _CHECKED.decode(payload)
+    except (msgspec.ValidationError, msgspec.DecodeError, RecursionError):
+        pass  # (why: below)
+    else:
+        if ok.v == WIRE_VERSION:
+            return ok.k, ok.s, ok.n, ok.b
     try:
         env = _ENVELOPE.decode(payload)
     except msgspec.ValidationError as exc:  # not a map, or not exactly the envelope keys

@@ -12,6 +12,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
+import msgspec
+import numpy as np
+
 from core.wire import codec
 from core.wire.codec import DropReason, Message, WireError
 from core.wire.fields import (
@@ -103,6 +106,29 @@ def decode(payload: Any, table: Mapping[str, type[Body]], ctx: Ctx, *,
     return Message(kind, sender, seq, read_kind(table, kind, raw, ctx))
 
 
+def _wire_form(obj: Any) -> Any:
+    """The body encoder's fallback: numpy values as ``Body.to_body`` has them."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return codec.encode_default(obj)  # (numpy scalars)
+
+
+_BODY = msgspec.msgpack.Encoder(enc_hook=_wire_form)
+#: bodies holding a plan or obstacles (dataclasses msgspec would write field by field): these
+#: go by their plain form (their bulk, a plan's arrays, is bytes already)
+_MODEL_VALUES = (PlanMsg, PlanReport, Tick, ObstaclesMsg)
+
+
+def pack_body(body: Body) -> bytes:
+    """The bytes of ``body`` as an envelope's: those of ``codec.encode_body(body.to_body())``,
+    most of them encoded straight from the struct (no walk of a plain tree). Its values are
+    not checked here: every receiver reads every field against its declared range (a NaN is
+    dropped there, as ``nonfinite``)."""
+    if isinstance(body, _MODEL_VALUES):
+        return codec.encode_body(body.to_body())
+    return _BODY.encode(body)
+
+
 def encode(body: Body, *, sender: int, seq: int) -> bytes:
     """One envelope of ``body`` under its kind."""
-    return codec.encode(body.KIND, body.to_body(), sender=sender, seq=seq)
+    return codec.pack(body.KIND, pack_body(body), sender=sender, seq=seq)
