@@ -28,6 +28,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
+import msgspec
 import zenoh
 
 from agent.inbox import Inbox, Item, Rate
@@ -38,13 +39,23 @@ from core.team.transport import PollResult  # (what a poll hands back: the robot
 from core.wire import codec as wire
 from core.wire import relay as ring_wire
 from core.wire.codec import DropCounter, WireError
+from core.wire.fields import Body, Ctx
 from core.wire.keys import RunKeys
-from core.wire.messages import OBSTACLES, RELAY_KINDS, TICK, WORLD
-from core.wire.relay import RELAY_KIND, STATE_KIND, NeighbourState, RelayMessage
+from core.wire.messages import RELAYS, TO_ROBOT, WORLD, ObstaclesMsg, Tick
+from core.wire.messages import decode as read_world
+from core.wire.messages import pack_body as msg_bytes
+from core.wire.relay import (
+    RELAY_KIND,
+    STATE_KIND,
+    NeighbourState,
+    RelayMessage,
+    RelayReader,
+)
 from runtime.session import zenoh_config as zenoh_config  # re-exported
 
 if TYPE_CHECKING:
-    from core.wire.fields import Ctx
+    from collections.abc import Mapping
+
     from runtime.attestation import Attestations
     from runtime.signing import RelaySeal
 
@@ -92,8 +103,10 @@ class RingNode:
     becomes current after the start, and for a neighbour seen with a new incarnation: both may
     have missed relays.
     ``seal`` (:class:`runtime.signing.RelaySeal`; None: an unsigned run) signs my relays and
-    checks every relay's origin signature; ``ctx`` (None: not checked here) reads every relay's
-    body as its message (:func:`core.wire.messages.read_kind`). Both happen before a relay is
+    checks every relay's origin signature; every relay's body is read as its kind's struct of
+    ``relays`` (default :data:`core.wire.messages.RELAYS`) and every state's as a
+    :class:`~core.wire.team_msgs.State`, with ``ctx`` (default: the roster, no plan limits).
+    All of it happens once per relay (:class:`core.wire.relay.RelayReader`), before it is
     delivered or forwarded: a forged or invalid relay stops at the first honest robot, dropped,
     counted and logged once per sender and reason. ``rates`` (:func:`agent.inbox.sender_rates`)
     limit each sender per traffic class. ``attest`` (:class:`runtime.attestation.Attestations`,
@@ -125,6 +138,7 @@ class RingNode:
         ctx: Ctx | None = None,
         rates: dict[str, Rate] | None = None,
         attest: Attestations | None = None,
+        relays: Mapping[str, type[Body]] = RELAYS,
     ) -> None:
         check_roster(roster, me)
         if not 0.0 <= drop_rate < 1.0:
@@ -143,13 +157,16 @@ class RingNode:
         self.injected_drops = 0  # relay publications dropped on purpose (--drop-rate)
         self.drops = DropCounter()
         self.seal = seal
-        self.ctx = ctx
+        self.ctx = ctx or Ctx(self.roster)
         self.attest = attest
+        self.reader = RelayReader(self.roster, me, self.ctx, table=relays, max_bytes=max_bytes,
+                                  check=None if seal is None else seal.check,
+                                  vet=self._vet)
         self._logged: set[tuple[int, str]] = set()  # (sender, reason) already logged
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.flood = RelayFlood(len(self.roster))
         self._decl = Declarations(session, clock)
-        kinds = frozenset(RELAY_KINDS)
+        kinds = frozenset(relays)
         self._inbox = Inbox(max_queue=max_queue, drops=self.drops, clock=clock,
                             states_aside=not state_wakes, rates=rates, bucket_of={
                                 "relay": lambda data: ring_wire.peek_kind(
@@ -210,40 +227,44 @@ class RingNode:
 
     # ----------------------------------------------------------------------------- sending
 
-    def publish_state(self, body: dict[str, Any]) -> None:
+    def publish_state(self, state: Body) -> None:
         """Publish my per-tick state (read by my two neighbours)."""
-        self._put("state", STATE_KIND,
-                  ring_wire.state_body(self.incarnation, (self.prev, self.next), body))
+        self._send("state", ring_wire.state_payload(self.me, self._next_seq(), self.incarnation,
+                                                    (self.prev, self.next), state))
 
-    def relay(self, kind: str, body: dict[str, Any]) -> int:
+    def relay(self, body: Body) -> int:
         """Originate a team-wide message; returns its relay seq."""
-        return self._originate(kind, body, None)
+        return self._originate(body, None)
 
-    def tell(self, rid: int, kind: str, body: dict[str, Any]) -> int:
+    def tell(self, rid: int, body: Body) -> int:
         """A message for my neighbour ``rid`` only, on my relay key: it delivers it, nobody
         forwards it. Returns its relay seq."""
         if rid == self.me or not self.membership.linked(rid):
             raise ValueError(f"robot {rid} is not a neighbour of robot {self.me}")
-        return self._originate(kind, body, rid)
+        return self._originate(body, rid)
 
-    def _originate(self, kind: str, body: dict[str, Any], to: int | None) -> int:
-        if kind == OBSTACLES and self.attest is not None:  # (the core never sets them)
-            body = {**body, "att": self.attest.of(body.get("obs") or [])}
+    def _originate(self, body: Body, to: int | None) -> int:
         seq = self._relay_seq
-        signed = ring_wire.signed_part(self.me, self.incarnation, seq, kind, body, to)
+        if isinstance(body, ObstaclesMsg) and self.attest is not None:  # (the core never
+            body = msgspec.structs.replace(body, att=self.attest.of(body.obs))  # sets them)
+        signed = ring_wire.signed_part(self.me, self.incarnation, seq, body.KIND, body, to)
         sig = None if self.seal is None else self.seal.sign(signed)
-        self._put("relay", RELAY_KIND, ring_wire.relay_body(self.me, 0, signed, sig))
+        self._send("relay", ring_wire.relay_payload(self.me, self._next_seq(), self.me, 0,
+                                                    signed, sig))
         self._relay_seq += 1
         self.flood.originated((self.me, self.incarnation), seq)
         return seq
 
-    def send_world(self, kind: str, body: dict[str, Any]) -> None:
+    def send_world(self, body: Body) -> None:
         """Publish to the world on ``world/from/<me>``."""
-        self._put("world", kind, body)
+        self._send("world", wire.pack(body.KIND, msg_bytes(body), sender=self.me,
+                                      seq=self._next_seq()))
 
-    def _put(self, pub: str, kind: str, body: dict[str, Any]) -> None:
-        payload = wire.encode(kind, body, sender=self.me, seq=self._seq)
+    def _next_seq(self) -> int:
         self._seq += 1
+        return self._seq - 1
+
+    def _send(self, pub: str, payload: bytes) -> None:
         if pub == "relay" and self.drop_rate and self._drop_rng.random() < self.drop_rate:
             self.injected_drops += 1  # message-loss injection: lost at the sender
             return
@@ -366,14 +387,19 @@ class RingNode:
             self._on_alive(rid, data[0], data[1], t)
             return
         try:
-            msg = wire.decode(data, max_bytes=self.max_bytes)
             if tag == "world":
+                msg = read_world(data, TO_ROBOT, self.ctx, max_bytes=self.max_bytes)
                 self._keep_attestations(msg)
                 self._pending.world.append(msg)
             elif tag == "state":
-                self.membership.on_state(ring_wire.parse_state(rid, msg, t))
+                self.membership.on_state(ring_wire.parse_state(
+                    rid, data, t, self.ctx, max_bytes=self.max_bytes))
             else:
-                relays.append(self._checked_relay(rid, msg))
+                relay = self.reader.read(rid, data)
+                if relay is None:
+                    self.traffic["rx relay for another"] += 1  # (my neighbour's other one's)
+                else:
+                    relays.append((relay.hops, relay))
         except WireError as err:
             self.drops.add(err.reason)
             if (rid, err.reason) not in self._logged:
@@ -381,28 +407,19 @@ class RingNode:
                 log.warning("robot %s: dropped a %s from robot %s (%s; further ones are "
                             "only counted)", self.me, tag, rid, err)
 
-    def _checked_relay(self, rid: int, msg: wire.Message) -> tuple[int, RelayMessage]:
-        """A relay from neighbour ``rid``, its origin's signature and its body checked (raises
-        WireError): nothing else reaches delivery or forwarding."""
-        relay = ring_wire.parse_relay(rid, msg, self.roster, max_bytes=self.max_bytes,
-                                      check=None if self.seal is None else self.seal.check)
-        if self.ctx is not None:
-            from core.wire import messages  # (only a robot that reads bodies loads them)
-
-            body = messages.read_kind(messages.RELAYS, relay.kind, relay.body, self.ctx)
-            if relay.kind == OBSTACLES and self.attest is not None:
-                assert isinstance(body, messages.ObstaclesMsg)
-                self.attest.check(relay.origin, body.obs, body.att)
-        return relay.hops, relay
+    def _vet(self, origin: int, body: Any) -> None:
+        """A relay's body once read: an ``O_new`` carries the world's attestation of each of
+        its obstacles (raises WireError ``bad_attestation``)."""
+        if isinstance(body, ObstaclesMsg) and self.attest is not None:
+            self.attest.check(origin, body.obs, body.att)
 
     def _keep_attestations(self, m: wire.Message) -> None:
         """The world's tick (only the world may put on ``world/to/<me>``): keep what it
         attests."""
         b = m.body
-        if (self.attest is not None and m.kind == TICK and m.sender == WORLD
-                and isinstance(b, dict) and isinstance(b.get("obs"), list)
-                and isinstance(b.get("att"), list)):
-            self.attest.keep(b["obs"], b["att"])
+        if (self.attest is not None and isinstance(b, Tick) and m.sender == WORLD
+                and b.obs is not None):
+            self.attest.keep(b.obs, b.att)
 
     def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:
         """A liveliness sample on robot ``rid``'s token key ``key`` (``gone``: a DELETE)."""
@@ -414,9 +431,6 @@ class RingNode:
         """Deliver and forward a relay the first time it is seen, forward a duplicate that came
         the short way (:class:`core.team.ring.RelayFlood`); one told to a neighbour is delivered
         by that one only, never forwarded."""
-        if r.target is not None and r.target != self.me:
-            self.traffic["rx relay for another"] += 1  # (my neighbour's other neighbour's)
-            return
         deliver, forward = self.flood.receive((r.origin, r.incarnation), r.seq, r.hops)
         if deliver:
             self.traffic["rx relay " + r.kind] += 1
@@ -426,4 +440,4 @@ class RingNode:
             if forward:
                 self.traffic["tx relay shorter"] += 1  # (RelayFlood: the short way's copy)
         if forward and r.target is None:
-            self._put("relay", RELAY_KIND, ring_wire.forward_body(r))
+            self._send("relay", ring_wire.forward_payload(r, self.me, self._next_seq()))

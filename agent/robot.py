@@ -59,7 +59,7 @@ class Robot:
         self.final_report = self.report()
         if reason in ("orphaned", "terminated", "world_silent"):
             return reason
-        self.node.send_world(msg.BYE, {})
+        self.node.send_world(msg.Bye())
         deadline = time.monotonic() + EXIT_WAIT
         while not core.exit and not self.terminate and time.monotonic() < deadline:
             res = self.node.poll(0.05)

@@ -119,9 +119,8 @@ def bench_sign(tmp: Path, rounds: int) -> None:
                     for s, g in (("signed", sig), ("unsigned", None))}
 
         def read(payload: bytes, signed_run: bool) -> object:
-            r = parse_relay(1, wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES), roster,
-                            check=check if signed_run else None, max_bytes=msg.PLAN_MAX_BYTES)
-            return msg.read_kind(msg.RELAYS, r.kind, r.body, ctx)
+            return parse_relay(1, payload, ctx, check=check if signed_run else None,
+                               max_bytes=msg.PLAN_MAX_BYTES).msg
 
         sign_us = _cpu_us(lambda b=signed: seal.sign(b), rounds)
         verify_us = _cpu_us(lambda b=signed, g=sig: check(2, b, g), rounds)

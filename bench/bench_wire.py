@@ -2,10 +2,11 @@
 
     PYTHONPATH=. python bench/bench_wire.py
 
-``plain``: a struct's plain body over the plain codec, then read (what the processes call: the
-ring's relay envelope, unsigned (signing costs: ``bench/bench_tls.py --only sign``), decoded
-plainly, its signed part parsed, its body read by ``msg.read``); ``typed``: the message
-structs read straight from the bytes. (A revision before the structs: run its own copy.)
+``ring``: what the processes do, the ring's relay envelope (unsigned; signing costs:
+``bench/bench_tls.py --only sign``) and state envelope built and read by
+:mod:`core.wire.relay` (the reader's memory of relays off: every copy read); ``typed``: the
+bare message structs read straight from the bytes, no ring envelope. (A revision before the
+typed seam of 2026-12-25: run its own copy.)
 Times are this process's CPU time (the best of 7), so other programs on the machine matter less.
 """
 
@@ -19,7 +20,6 @@ import numpy as np
 
 from core.model.config import load
 from core.model.trajectory import Plan
-from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire import relay
 
@@ -43,17 +43,17 @@ def main() -> None:
     ctx = msg.Ctx(ROSTER, limits)
     pm = msg.PlanMsg(pid, plan.digest(), None, 0.0, plan.cost(), "first", plan)
 
-    def plan_plain() -> object:
-        signed = relay.signed_part(2, "abc", 5, msg.PLAN, pm.to_body())
-        env = wire.encode(relay.RELAY_KIND, relay.relay_body(2, 0, signed), sender=2, seq=9)
-        r = relay.parse_relay(2, wire.decode(env, max_bytes=msg.PLAN_MAX_BYTES), ROSTER,
-                              max_bytes=msg.PLAN_MAX_BYTES)
-        return msg.read(msg.PlanMsg, r.body, ctx)
+    reader = relay.RelayReader(ROSTER, 1, ctx, max_bytes=msg.PLAN_MAX_BYTES, memory=0)
 
-    def state_plain() -> object:
-        head = {"nb": [1, 3], "i": "abc", "b": msg.State(17, 1.25, pid).to_body()}
-        return msg.read(msg.State, wire.decode(wire.encode("state", head, sender=2, seq=9))
-                        .body["b"], ctx)
+    def plan_ring() -> object:
+        signed = relay.signed_part(2, "abc", 5, msg.PLAN, pm)
+        r = reader.read(2, relay.relay_payload(2, 9, 2, 0, signed))
+        assert r is not None
+        return r.msg
+
+    def state_ring() -> object:
+        payload = relay.state_payload(2, 9, "abc", (1, 3), msg.State(17, 1.25, pid))
+        return relay.parse_state(2, payload, 0.0, ctx).state
 
     states = {"state": msg.State}
 
@@ -65,7 +65,7 @@ def main() -> None:
         return msg.decode(msg.encode(msg.State(17, 1.25, pid), sender=2, seq=9), states,
                           ctx).body
 
-    cases = [("plain plan", plan_plain, 2000), ("plain state", state_plain, 20000),
+    cases = [("ring plan", plan_ring, 2000), ("ring state", state_ring, 20000),
              ("typed plan", plan_typed, 2000), ("typed state", state_typed, 20000)]
     for name, f, n in cases:
         best = min(timeit.Timer(f, timer=time.process_time).repeat(number=n, repeat=7)) / n

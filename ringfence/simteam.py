@@ -56,8 +56,9 @@ class RobotTeam:
         self.scen, self.record, self.mission_t = scen, event, now
         self.roster = list(range(scen.team.robots))
         self.time = VirtualTime()
-        self.net = MemNet(self.roster, time=self.time.monotonic)
         view = team_view(scen)
+        self.net = MemNet(self.roster, time=self.time.monotonic,
+                          ctx=msg.Ctx(self.roster, msg.PlanLimits.of(view.shape)))
         self.cores = {r: RobotCore(view, self.net.nodes[r], seed=seed, planner_seed=planner_seed,
                                    cfg=cfg or RobotConfig(), time=self.time)
                       for r in self.roster}

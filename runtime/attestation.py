@@ -98,17 +98,17 @@ class Attestations:
         for o, a in zip(obstacles, atts, strict=True):
             self._store[o.id] = a
 
-    def keep(self, obstacles: Sequence[dict[str, Any]], atts: Sequence[Any]) -> None:
-        """The world's tick told me these (wire forms; on ``world/to/<me>``, which only the
-        world may put on): keep each one's attestation by id."""
+    def keep(self, obstacles: Sequence[Obstacle], atts: Sequence[Any]) -> None:
+        """The world's tick told me these (on ``world/to/<me>``, which only the world may put
+        on): keep each one's attestation by id."""
         for o, a in zip(obstacles, atts, strict=False):
-            if isinstance(o, dict) and isinstance(a, bytes):
-                self._store[o.get("id")] = a
+            if isinstance(a, bytes):
+                self._store[o.id] = a
 
-    def of(self, obstacles: Sequence[dict[str, Any]]) -> list[bytes]:
-        """The attestations kept for these obstacles (wire forms), in order (an empty one for
-        an obstacle I hold none of: the receivers will drop the relay)."""
-        return [self._store.get(o.get("id"), b"") for o in obstacles]
+    def of(self, obstacles: Sequence[Obstacle]) -> tuple[bytes, ...]:
+        """The attestations kept for these obstacles, in order (an empty one for an obstacle I
+        hold none of: the receivers will drop the relay)."""
+        return tuple(self._store.get(o.id, b"") for o in obstacles)
 
 
 def world_attestations(st: Any) -> Attestations | None:

@@ -4,11 +4,13 @@
 
 Opens its own Zenoh session (listening on ``tcp/127.0.0.1:0``, connecting to ``--connect``),
 runs a :class:`agent.net.RingNode`, publishes a state at ``--state-hz`` and prints one JSON
-object per line on stdout (``{"ev": ...}``). Commands arrive as JSON lines on stdin:
+object per line on stdout (``{"ev": ...}``). Besides the team's relayed kinds, the node reads
+one of its own, ``test`` (:class:`Tagged`). Commands arrive as JSON lines on stdin:
 
-- ``{"cmd": "relay", "kind": K, "body": {...}[, "to": ID]}`` -> originate a relay (with
-  ``to``: tell neighbour ``ID`` only, ``RingNode.tell``), prints ``sent``;
-- ``{"cmd": "world", "kind": K, "body": {...}}`` -> publish on ``world/from/<me>``;
+- ``{"cmd": "relay", "kind": K, "body": {...}[, "to": ID]}`` -> originate a relay of kind K
+  (default ``test``; with ``to``: tell neighbour ``ID`` only, ``RingNode.tell``), prints
+  ``sent``;
+- ``{"cmd": "world", "body": {...}}`` -> publish a ``test`` message on ``world/from/<me>``;
 - ``{"cmd": "report"}`` -> prints ``report`` (drops, declared keys, neighbours, rewires, relay
   hops, traffic);
 - ``{"cmd": "quit"}`` or end of stdin -> clean shutdown, prints ``bye``.
@@ -25,9 +27,22 @@ import threading
 import time
 from typing import Any
 
+import msgspec
 import zenoh
 
 from agent.net import RewireEvent, RingNode, zenoh_config
+from core.wire import messages as msg
+from core.wire.fields import Body, Ctx
+
+
+class Tagged(Body, frozen=True):
+    """The test's own relayed message: a tag to find it by."""
+
+    KIND = "test"
+    tag: str = ""
+
+
+RELAYS = {**msg.RELAYS, Tagged.KIND: Tagged}
 
 
 def emit(ev: str, **fields: Any) -> None:
@@ -82,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     with zenoh.open(conf) as session:
         appeared: list[int] = []
         node = RingNode(session, run_id=args.run_id, roster=roster, me=args.id,
-                        on_new_neighbour=appeared.append)
+                        on_new_neighbour=appeared.append, relays=RELAYS)
         with node:
             emit("started", id=args.id, inc=node.incarnation, nb=list(node.neighbours))
             ok = node.wait_ready(args.ready_timeout)
@@ -106,18 +121,18 @@ def loop(
     while not stop.is_set():
         now = time.monotonic()
         if now >= next_state:
-            node.publish_state({"tick": tick, "phi": 0.1 * tick})
+            node.publish_state(msg.State(tick, 0.1 * (tick % 20), None))
             tick += 1
             next_state = now + period
         res = node.poll(timeout=min(0.005, max(0.0, next_state - time.monotonic())))
         for r in res.relays:
-            emit("relay", origin=r.origin, seq=r.seq, hops=r.hops, kind=r.kind, body=r.body,
-                 via=r.via, inc=r.incarnation)
+            emit("relay", origin=r.origin, seq=r.seq, hops=r.hops, kind=r.kind,
+                 body=msgspec.to_builtins(r.msg), via=r.via, inc=r.incarnation)
         for e in res.rewires:
             emit("rewire", **rewire_dict(e))
             linked = False
         for m in res.world:
-            emit("world", kind=m.kind, sender=m.sender, body=m.body)
+            emit("world", kind=m.kind, sender=m.sender, body=msgspec.to_builtins(m.body))
         while appeared:
             emit("new_neighbour", robot=appeared.pop(0))
         if not linked and node.ready() and node.confirmed():
@@ -137,12 +152,12 @@ def run_command(node: RingNode, cmd: dict[str, Any]) -> None:
     """Execute one stdin command."""
     what = cmd.get("cmd")
     if what == "relay":
-        kind, body = cmd.get("kind", "test"), cmd.get("body", {})
-        seq = (node.relay(kind, body) if cmd.get("to") is None
-               else node.tell(cmd["to"], kind, body))
+        body = msg.read_kind(RELAYS, cmd.get("kind", "test"), cmd.get("body", {}),
+                             Ctx(node.roster))
+        seq = node.relay(body) if cmd.get("to") is None else node.tell(cmd["to"], body)
         emit("sent", seq=seq)
     elif what == "world":
-        node.send_world(cmd.get("kind", "test"), cmd.get("body", {}))
+        node.send_world(Tagged(**cmd.get("body", {})))
         emit("world_sent")
     elif what == "report":
         emit(

@@ -36,6 +36,7 @@ from core.wire import codec as wire
 from core.wire.codec import DropCounter, DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.keys import RunKeys
+from core.wire.messages import Failure, State
 from runtime.session import CHORDS, ring_endpoints
 
 PEER = Path(__file__).with_name("ring_peer.py")
@@ -125,6 +126,14 @@ BAD_PAYLOADS: list[tuple[str, bytes, DropReason]] = [
     ("ext_code", msgpack.packb(_env(b={"a": msgpack.ExtType(9, b"")})), DropReason.BAD_ARRAY),
     ("too_large", b"\x00" * (wire.DEFAULT_MAX_BYTES + 1), DropReason.TOO_LARGE),
 ]
+
+
+#: where a robot's state or relay key gives another reason than the plain decoder: the ring's
+#: envelopes are read straight as their structs (``core.wire.relay``), the kind first (these
+#: are ``state`` envelopes: on the relay key, the wrong kind), then the header, which holds no
+#: unknown key (``x``, ``a``) and no body that is not a map: (on the state key, on the relay key)
+RING_REASONS = {name: (DropReason.BAD_BODY, DropReason.UNKNOWN_KIND)
+                for name in ("body_list", "nan", "deep_inf", "ext", "ext_code")}
 
 
 @pytest.mark.parametrize(("name", "payload", "reason"), BAD_PAYLOADS,
@@ -480,11 +489,11 @@ def test_e_declared_keys_name_only_me_neighbours_world(
     while not to3.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.01)
     time.sleep(0.2)  # the subscriber declaration above also needs to reach the robots
-    to3.put(wire.encode("cmd", {"go": 1}, sender=-1, seq=0))
+    to3.put(wire.encode("stop", {"reason": "go"}, sender=-1, seq=0))
     w = c.peers[3].wait(lambda e: e["ev"] == "world", 3, "world message")
-    assert (w["kind"], w["sender"], w["body"]) == ("cmd", -1, {"go": 1})
+    assert (w["kind"], w["sender"], w["body"]) == ("stop", -1, {"reason": "go"})
     for p in c.peers:
-        p.send(cmd="world", kind="hello", body={"id": p.rid})
+        p.send(cmd="world", body={"tag": f"robot {p.rid}"})
     heard = {}
     while len(heard) < c.n:
         key, raw = inbox.get(timeout=3)
@@ -547,22 +556,29 @@ def test_f_malformed_payloads_are_dropped_and_counted(
         assert time.monotonic() < deadline
         time.sleep(0.01)
     time.sleep(0.2)
-    injected = [(name, payload, reason) for name, payload, reason in BAD_PAYLOADS]
+    injected = [(name, payload, *RING_REASONS.get(name, (reason, reason)))
+                for name, payload, reason in BAD_PAYLOADS]
     injected += [
         ("wrong_sender", wire.encode("state", {"nb": [], "b": {}}, sender=3, seq=0),
-         DropReason.WRONG_SENDER),
-        ("wrong_kind", wire.encode("hello", {}, sender=1, seq=0), DropReason.UNKNOWN_KIND),
+         DropReason.WRONG_SENDER, DropReason.WRONG_SENDER),
+        ("wrong_kind", wire.encode("hello", {}, sender=1, seq=0), DropReason.UNKNOWN_KIND,
+         DropReason.UNKNOWN_KIND),
     ]
     expect: Counter[str] = Counter()
-    for _name, payload, reason in injected:
+    for _name, payload, on_state, on_relay in injected:
         pubs["state"].put(payload)
         pubs["relay"].put(payload)
-        expect[reason.value] += 2
+        expect[on_state.value] += 1
+        expect[on_relay.value] += 1
+    signed = wire.encode("failure", {"i": "x", "b": {"robot": 3, "cause": "delete"}},
+                         sender=1, seq=0)
     bad_relays = [
         ({"o": 1}, DropReason.BAD_BODY),
-        ({"o": 1, "i": "x", "q": 0, "h": 99, "k": "t", "b": {}}, DropReason.BAD_FIELD),
-        ({"o": 42, "i": "x", "q": 0, "h": 0, "k": "t", "b": {}}, DropReason.BAD_BODY),
-        ({"o": 1, "i": "x", "q": 0, "h": 0, "k": "t", "b": [1]}, DropReason.BAD_BODY),
+        ({"o": 1, "h": 99, "m": signed}, DropReason.BAD_FIELD),
+        ({"o": 42, "h": 0, "m": signed}, DropReason.BAD_BODY),
+        ({"o": 1, "h": 0, "m": wire.encode("failure", {"i": "x", "b": [1]}, sender=1, seq=0)},
+         DropReason.BAD_BODY),
+        ({"o": 1, "i": "x", "h": 0, "m": signed}, DropReason.BAD_BODY),  # (an unknown key)
     ]
     for body, reason in bad_relays:
         pubs["relay"].put(wire.encode("relay", body, sender=1, seq=0))
@@ -624,7 +640,7 @@ def test_lone_robot_drops_missing_neighbours_in_process() -> None:
             assert node.neighbours == (None, None)
             assert [e.cause for e in node.rewires] == ["missing"]
             assert node.rewires[0].new == (None, None)
-            node.relay("x", {"a": 1})  # nobody listens; must not fail
+            node.relay(Failure(1, "delete"))  # nobody listens; must not fail
             res = node.poll()
             assert res.relays == [] and res.states == {}
             active = {d.key for d in node.declared_keys if d.op == "declare"} - {
@@ -648,15 +664,15 @@ def test_states_aside_wake_no_poll_but_reach_the_next() -> None:
         with quiet, loud:
             assert quiet.wait_ready(10) and loud.wait_ready(10)
             quiet.poll(0.2)  # (whatever else was pending)
-            quiet.publish_state({"x": 1})
+            quiet.publish_state(State(1, 0.0, None))
             t0 = time.monotonic()
             got = loud.poll(10.0)
-            assert time.monotonic() - t0 < 8 and got.states[0].body == {"x": 1}
-            loud.publish_state({"x": 2})
+            assert time.monotonic() - t0 < 8 and got.states[0].state == State(1, 0.0, None)
+            loud.publish_state(State(2, 0.0, None))
             t0 = time.monotonic()
             got = quiet.poll(0.5)
             assert time.monotonic() - t0 >= 0.45  # not woken by the state ...
-            assert got.states[1].body == {"x": 2}  # ... but it was taken
+            assert got.states[1].state == State(2, 0.0, None)  # ... but it was taken
 
 
 def test_a_token_seen_gone_is_not_wired_back_in() -> None:

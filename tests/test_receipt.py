@@ -23,7 +23,7 @@ from core.wire.codec import WireError
 from core.wire.events import EventKind
 from core.wire.fields import MAX_COUNT, MAX_SEND_RATE
 from core.wire.messages import PlanId
-from core.wire.relay import NeighbourState, RelayMessage
+from core.wire.relay import NeighbourState, parse_relay, relay_payload, signed_part
 
 SMALL = team_view(load("configs/small.toml"))
 START = SMALL.shape.start
@@ -55,7 +55,10 @@ def _member(plan: Plan | None = None) -> tuple[Member, MemNet, list[tuple[str, d
 
 
 def _send(m: Member, kind: str, body: dict, origin: int = 3) -> None:
-    m.on_relay(RelayMessage(origin, "i", 0, 2, kind, body, via=2))
+    """``body`` relayed by ``origin`` through robot 2, read as the transport reads it (a body
+    it drops raises here)."""
+    part = signed_part(origin, "i", 0, kind, body)
+    m.on_relay(parse_relay(2, relay_payload(2, 0, origin, 1, part), m.ctx))
 
 
 def _plan_msg(plan: Plan, pid: PlanId = THEIRS, *, base: PlanId | None = MINE,
@@ -102,8 +105,8 @@ def test_a_plan_into_a_known_obstacle_is_refused_and_the_obstacle_told() -> None
     (ev,) = [f for k, f in events if k == EventKind.PLAN_REFUSED]
     assert ev["why"] == Refused.BLOCKED and ev["blocking"] == [post.id]
     (told,) = net.nodes[3].poll().relays
-    assert told.kind == msg.OBSTACLES and told.body["obs"] == [post.to_wire()]  # the author
-    # learns it
+    told_obs = [o.to_wire() for o in told.msg.obs]
+    assert told.kind == msg.OBSTACLES and told_obs == [post.to_wire()]  # the author learns it
 
 
 def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() -> None:

@@ -26,6 +26,7 @@ from runtime.signing import RelaySeal, load_signers, load_signing_key, load_worl
 
 ROSTER = (0, 1, 2, 3, 4)
 RUN = "r-sign"
+CTX = msg.Ctx(ROSTER)
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +53,7 @@ def _relay(seal: RelaySeal | None, origin: int, inc: str = "inc", seq: int = 0,
 
 def _reason(seal: RelaySeal, payload: bytes, via: int) -> DropReason | None:
     try:
-        parse_relay(via, wire.decode(payload), ROSTER, check=seal.check)
+        parse_relay(via, payload, CTX, check=seal.check)
     except WireError as err:
         return err.reason
     return None
@@ -78,7 +79,7 @@ def test_a_signed_relay_checks_everywhere_and_each_forgery_has_its_reason(
     good = _relay(seal[2], 2)
     assert _reason(seal[0], good, via=2) is None
     # forwarded by robot 3 with another hop count: the signature still holds
-    r = parse_relay(2, wire.decode(good), ROSTER, check=seal[3].check)
+    r = parse_relay(2, good, CTX, check=seal[3].check)
     fwd = wire.encode(RELAY_KIND, relay_body(r.origin, r.hops, r.signed, r.signature),
                       sender=3, seq=1)
     assert _reason(seal[4], fwd, via=3) is None
@@ -164,15 +165,15 @@ def test_a_forged_or_invalid_relay_stops_at_the_first_honest_robot(
     node.poll()
     assert node.drops["bad_signature"] == 2
     assert len([r for r in caplog.records if "dropped a relay from robot 1" in r.message]) == 3
-    fwd = parse_relay(0, wire.decode(pub.put_payloads[0]), ROSTER, check=seal[4].check)
+    fwd = parse_relay(0, pub.put_payloads[0], CTX, check=seal[4].check)
     assert (fwd.origin, fwd.seq, fwd.hops) == (1, 2, 2)  # (the 2nd publication)
 
 
 def test_an_unsigned_run_neither_signs_nor_checks() -> None:
     node, pub = _node(0, None, None)
-    node._inbox._put("relay", 1, _relay(None, 1, kind="test", body={"x": 1}))
-    assert [r.kind for r in node.poll().relays] == ["test"]
-    node.relay("test", {"y": 2})
+    node._inbox._put("relay", 1, _relay(None, 1))
+    assert [r.kind for r in node.poll().relays] == [msg.WINNER]
+    node.relay(msg.Failure(3, "delete"))
     out = wire.decode(pub.put_payloads[-1])
     assert "g" not in out.body
 
@@ -329,12 +330,12 @@ def test_an_unattested_o_new_stops_at_the_first_honest_robot(keys: dict[str, Any
     assert len(n1.poll().world) == 1
     fake = circle(99, 45.0, 22.0, 3.0)
     for o in (ROCK, fake):
-        n1.relay(msg.OBSTACLES, msg.ObstaclesMsg((o,), 3).to_body())
+        n1.relay(msg.ObstaclesMsg((o,), 3))
     n0, pub0 = _node(0, seal[0], msg.Ctx(ROSTER))
     n0.attest = Attestations(RUN, keys["world_key"])
     for p in pub1.put_payloads:
         n0._inbox._put("relay", 1, p)
     res = n0.poll()
-    assert [r.body["obs"][0]["id"] for r in res.relays] == [ROCK.id]
+    assert [r.msg.obs[0].id for r in res.relays] == [ROCK.id]
     assert n0.drops.as_dict() == {"bad_attestation": 1}
     assert len(pub0.put_payloads) == 1  # the attested one went on, the fake did not

@@ -20,7 +20,7 @@ from core.wire import messages as msg
 from core.wire.codec import DropReason, WireError
 from core.wire.events import EventKind
 from core.wire.messages import PlanId, State
-from core.wire.relay import RelayMessage
+from core.wire.relay import parse_relay, relay_payload, signed_part
 
 SMALL = load("configs/small.toml")
 ESTOP = load("configs/estop.toml")
@@ -159,19 +159,21 @@ def test_memnet_relays_to_everyone_tells_a_neighbour_and_rewires_on_a_kill() -> 
     net = MemNet(list(range(5)))
     nodes = net.nodes
     assert nodes[0].neighbours == (4, 1)
-    nodes[0].relay("failure", {"robot": 3, "cause": "delete"})
+    nodes[0].relay(msg.Failure(3, "delete"))
     got = {r: nodes[r].poll().relays for r in range(1, 5)}
     assert all(len(v) == 1 and v[0].origin == 0 for v in got.values())
     assert {r: (v[0].hops, v[0].via) for r, v in got.items()} == {
         1: (1, 0), 2: (2, 1), 3: (2, 4), 4: (1, 0)}
     assert nodes[0].poll().relays == []  # not back to its origin
+    bundle = msg.BidBundle(1, ((0, msg.Bid(0, 0, PlanId(0, 0, 0), None, None, None)),))
     with pytest.raises(ValueError):
-        nodes[0].tell(2, "bids", {"to": 0, "bids": []})
-    nodes[0].tell(1, "bids", {"to": 1, "bids": []})
+        nodes[0].tell(2, bundle)
+    nodes[0].tell(1, bundle)
     (told,) = nodes[1].poll().relays
-    assert told.target == 1 and told.via == 0
-    nodes[1].publish_state({"k": 3, "phi": 0.5, "plan": None})
+    assert told.target == 1 and told.via == 0 and told.msg == bundle
+    nodes[1].publish_state(State(3, 0.5, None))
     assert set(nodes[0].poll().states) == {1} and 1 not in nodes[3].poll().states
+    assert nodes[0].poll().states[1].state == State(3, 0.5, None)
     net.kill(1)
     (ev,) = nodes[0].poll().rewires
     assert (ev.cause, ev.robot, ev.old, ev.new) == ("delete", 1, (4, 1), (4, 2))
@@ -194,6 +196,12 @@ def _member(clock: str) -> tuple[Member, list[tuple[str, dict]]]:
     return m, events
 
 
+def _relay(m: Member, body: dict, seq: int = 0) -> None:
+    """An ``O_new`` of robot 3's through robot 2, read as the transport reads it."""
+    part = signed_part(3, "i", seq, msg.OBSTACLES, body)
+    m.on_relay(parse_relay(2, relay_payload(2, 0, 3, 1, part), m.ctx))
+
+
 def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k() -> None:
     """The sim's rule, in a run whatever the timing: every robot takes tick k before a relay
     sent while taking it reaches it."""
@@ -202,7 +210,7 @@ def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k()
     learnt = [(EventKind.OBSTACLE_LEARNT, {"obstacles": [wall.id], "via": 3})]
     m, events = _member("lockstep")
     m.k = 8
-    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    _relay(m, sensed)
     assert events == [] and wall.id not in {o.id for o in m.knowledge.obstacles}
     m.took_tick()  # (still tick 8)
     assert events == []
@@ -213,11 +221,11 @@ def test_a_lockstep_member_applies_a_relay_of_tick_k_only_after_its_own_tick_k()
     assert events == learnt  # (applied once)
     m, events = _member("lockstep")  # a relay of a tick I took already: at once
     m.k = 10
-    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    _relay(m, sensed)
     assert events == learnt
     m, events = _member("realtime")  # realtime: as it comes
     m.k = 8
-    m.on_relay(RelayMessage(3, "i", 0, 2, msg.OBSTACLES, sensed, via=2))
+    _relay(m, sensed)
     assert events == learnt
 
 
@@ -228,9 +236,9 @@ def test_relays_held_for_ticks_to_come_are_bounded() -> None:
     m, events = _member("lockstep")
     for i in range(MAX_HELD):
         body = msg.ObstaclesMsg((wall,), 10**9 + i).to_body()
-        m.on_relay(RelayMessage(3, "i", i, 2, msg.OBSTACLES, body, via=2))
+        _relay(m, body, i)
     with pytest.raises(WireError) as err:
-        m.on_relay(RelayMessage(3, "i", 99, 2, msg.OBSTACLES, body, via=2))
+        _relay(m, body, 99)
     assert err.value.reason == DropReason.QUEUE_FULL
     m.k = 5
     m.took_tick()

@@ -280,11 +280,20 @@ def test_states_out_of_range_are_never_accepted(k: int, phi: float | None, epoch
 
 # ------------------------------------------------------------- the ring's headers and keys
 
+# signed parts: of every relayed kind (and a tick), from any origin, any target, any incarnation
+SIGNED = st.builds(
+    lambda origin, kind, target, inc, seq: msgpack.packb(
+        {"v": wire.WIRE_VERSION, "k": kind, "s": origin, "n": seq,
+         "b": {"i": inc, "b": BASELINES[msg.RELAYS.get(kind, msg.Tick)],
+               **({} if target is None else {"t": target})}}, use_bin_type=True),
+    st.sampled_from(ROSTER) | EDGE_INTS, st.sampled_from([*sorted(msg.RELAY_KINDS), "tick"]),
+    st.none() | st.sampled_from(ROSTER) | EDGE_INTS, st.just("inc") | st.text(max_size=70)
+    | TREES, st.just(0) | EDGE_INTS)
 HEADS = st.fixed_dictionaries({}, optional={
     "nb": TREES | st.lists(EDGE_INTS, max_size=3), "i": TREES | st.text(max_size=70),
     "b": TREES | st.just(BASELINES[msg.State]), "o": EDGE_INTS | st.sampled_from(ROSTER),
-    "q": EDGE_INTS, "h": EDGE_INTS | st.sampled_from(ROSTER), "k": TREES | st.sampled_from(
-        sorted(msg.RELAY_KINDS)), "t": EDGE_INTS | st.sampled_from(ROSTER) | st.none()})
+    "h": EDGE_INTS | st.sampled_from(ROSTER), "m": SIGNED | st.binary(max_size=40) | TREES,
+    "g": st.none() | st.binary(max_size=70) | TREES})
 
 
 @FUZZ
@@ -293,32 +302,29 @@ HEADS = st.fixed_dictionaries({}, optional={
        seq=EDGE_INTS)
 def test_state_and_relay_headers_are_dropped_or_in_range(head: Any, kind: str, rid: int,
                                                          sender: Any, seq: Any) -> None:
-    """:func:`core.wire.relay.parse_state` and ``parse_relay`` on any header (through the
-    envelope's bytes): WireError, or what they give is in range; ``peek_kind`` (the rate
-    limit's look) never raises, names a relay kind or none, and the kind parse_relay reads."""
+    """:func:`core.wire.relay.parse_state` and ``parse_relay`` on any header (the envelope's
+    bytes): WireError, or what they give is in range; ``peek_kind`` (the rate limit's look)
+    never raises, names a relay kind or none, and the kind parse_relay reads."""
     payload = msgpack.packb({"v": wire.WIRE_VERSION, "k": kind, "s": sender, "n": seq,
                              "b": head}, use_bin_type=True)
     peeked = ring.peek_kind(payload, msg.RELAY_KINDS)
     assert peeked is None or peeked in msg.RELAY_KINDS
     try:
-        m = wire.decode(payload)
-    except WireError:
-        return
-    try:
-        st_ = ring.parse_state(rid, m, 0.0)
+        st_ = ring.parse_state(rid, payload, 0.0, CTX)
     except WireError:
         pass
     else:
-        assert st_.robot == rid == m.sender and kind == ring.STATE_KIND
+        assert st_.robot == rid == sender and kind == ring.STATE_KIND
         assert len(st_.neighbours) <= 2 and 0 < len(st_.incarnation) <= 64
-        assert isinstance(st_.body, dict)
+        assert isinstance(st_.state, msg.State) and in_range(st_.state)
     try:
-        r = ring.parse_relay(rid, m, ROSTER)
+        r = ring.parse_relay(rid, payload, CTX)
     except WireError:
         return
-    assert r.via == rid == m.sender and kind == ring.RELAY_KIND and r.origin in ROSTER
+    assert r.via == rid == sender and kind == ring.RELAY_KIND and r.origin in ROSTER
     assert peeked == (r.kind if r.kind in msg.RELAY_KINDS else None)
-    assert r.seq >= 0 and 1 <= r.hops <= len(ROSTER) + 1 and isinstance(r.body, dict)
+    assert r.seq >= 0 and 1 <= r.hops <= len(ROSTER) + 1 and r.kind in msg.RELAYS
+    assert isinstance(r.msg, msg.RELAYS[r.kind]) and in_range(r.msg)
     assert 0 < len(r.kind) <= wire.MAX_KIND_LEN and 0 < len(r.incarnation) <= 64
     assert r.target is None or (r.target in ROSTER and r.target != r.origin == rid)
 

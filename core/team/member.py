@@ -188,11 +188,11 @@ class Member:
                                               self.net.neighbours, self._bundle_deadline()))
             elif isinstance(a, SendWinner):
                 try:  # (what I say goes through the checks the others apply)
-                    body = msg.read(msg.Winner, a.winner.to_body(), self.ctx).to_body()
+                    body = msg.read(msg.Winner, a.winner.to_body(), self.ctx)
                 except WireError as err:
                     self.event(EventKind.SEND_REFUSED, message=msg.WINNER, why=str(err)[:120])
                     continue
-                self.net.relay(msg.WINNER, body)
+                self.net.relay(body)
                 if a.winner.winner != self.me:
                     self.proto.arm_retry(self.t or 0.0)
                     self._await = (a.winner.winner, self.book.id,
@@ -258,30 +258,30 @@ class Member:
         if reason not in msg.PLAN_REASONS:
             raise ValueError(f"reason {reason!r}")
         body = msg.PlanMsg(pid, plan.digest(), self.book.id, float(t_switch), plan.cost(),
-                           reason, plan, self.k).to_body()
+                           reason, plan, self.k)
         try:  # what the others will check: a plan they would drop is never committed
-            msg.read(msg.PlanMsg, body, self.ctx)
+            msg.read(msg.PlanMsg, body.to_body(), self.ctx)
         except WireError as err:
             self.event(EventKind.PLAN_INVALID, plan=pid.to_wire(), reason=reason,
                        why=str(err)[:120])
             return
         old = None if self.plan is None else self.rounds.cost(self.plan)
         improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
-        self.net.relay(msg.PLAN, body)
+        self.net.relay(body)
         self.stats.commits += 1
         self.event(EventKind.PLAN_COMMITTED, plan=pid.to_wire(), author=self.me, cost=plan.cost(),
                    reason=reason, improvement=improvement, t_switch=t_switch, **info)
         self._adopt(pid, plan, body, hops=0, t_switch=t_switch, reason=reason,
                     base=self.book.id)
 
-    def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
+    def _adopt(self, pid: PlanId, plan: Plan, body: msg.PlanMsg, *, hops: int,
                t_switch: float, reason: str, base: PlanId | None) -> None:
         self.book.adopt(pid, plan, body, reason, t_switch, base)
         self.receipt.plan_at = self.t or 0.0
         self.stats.plans_adopted += 1
         report = msg.PlanReport(pid, plan, float(t_switch), float(self.clock.now()), int(hops),
                                 plan.digest())
-        self.net.send_world(msg.PLAN_REPORT, report.to_body())
+        self.net.send_world(report)
         if self.t is not None and t_switch < self.t - 1e-9:
             self.stats.plans_late += 1
             self.event(EventKind.PLAN_LATE, plan=pid.to_wire(), late=self.t - t_switch)
@@ -305,7 +305,7 @@ class Member:
             self._by_relay.pop(o.id, None)  # (sensed myself: no longer only hearsay)
         self._checker = self.knowledge.checker
         if fresh:
-            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh), self.k).to_body())
+            self.net.relay(msg.ObstaclesMsg(tuple(fresh), self.k))
         for o in fresh:
             self.stats.obstacles_sensed += 1
             self.event(EventKind.OBSTACLE_SENSED, obstacle=o.id, relayed=True)
@@ -337,13 +337,13 @@ class Member:
         for _ in range(self.book.resends(states, self.clock.now(), my_k)):
             self.stats.resends += 1
             assert self.book.body is not None
-            self.net.relay(msg.PLAN, self.book.body)
+            self.net.relay(self.book.body)
 
     # ------------------------------------------------------------------ relays
 
     def on_relay(self, r: Any) -> None:
         if r.kind in (msg.PLAN, msg.OBSTACLES):
-            body = msg.read(msg.RELAYS[r.kind], r.body, self.ctx)
+            body = r.msg
             assert isinstance(body, msg.PlanMsg | msg.ObstaclesMsg)
             if self.clock.lockstep and body.k > self.k:
                 if len(self._held) >= MAX_HELD:  # (no lockstep robot runs that far ahead)
@@ -352,11 +352,11 @@ class Member:
             else:
                 self._apply(r, body)
         elif r.kind == msg.FAILURE:
-            self._on_failure_claim(msg.read(msg.Failure, r.body, self.ctx), r.origin)
+            self._on_failure_claim(r.msg, r.origin)
         elif r.kind == msg.BIDS:
             self._on_bids(r)
         elif r.kind == msg.WINNER:
-            w = msg.read(msg.Winner, r.body, self.ctx)
+            w = r.msg
             bad = self._epoch_refusal(w.epoch, w.round)
             if bad is not None:
                 self._refuse(msg.WINNER, bad, (w.epoch, w.round), via=r.origin)
@@ -389,7 +389,7 @@ class Member:
                     self._refuse(msg.PLAN, bad, body.id, plan=body.id.to_wire(),
                                  author=body.id.author, reason=body.reason)
                     return
-                self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
+                self._adopt(body.id, body.plan, body, hops=r.hops, t_switch=body.t_switch,
                             reason=body.reason, base=body.base)
             return
         obs = [o for o in body.obs
@@ -453,7 +453,7 @@ class Member:
                 and t >= self._told_obs.get(o.id, -math.inf) + self.scen.planner.round]
         if tell:  # (at most once a round each: forged plans cannot make me flood the ring)
             self._told_obs.update((o.id, t) for o in tell)
-            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(tell), self.k).to_body())
+            self.net.relay(msg.ObstaclesMsg(tuple(tell), self.k))
 
     def _centres_until(self, k: int) -> np.ndarray:
         """The shape's centre along my ``τ`` from its start to tick ``k`` (my tick if unset),
@@ -473,7 +473,7 @@ class Member:
     def _on_bids(self, r: Any) -> None:
         """A bundle from the neighbour behind me: every bid in it is for the holder and for
         the robots on the way (they learn the newest winner from it); then it goes on."""
-        bundle = msg.read(msg.BidBundle, r.body, self.ctx)
+        bundle = r.msg
         bids = {}
         for sender, bid in bundle.bids:
             bad = self.receipt.bid(bid, self.plan, self.book.id, self._epoch(), self.t)
@@ -506,7 +506,7 @@ class Member:
         for tb in tells:
             with contextlib.suppress(ValueError):  # (a rewire took it away just now)
                 bundle = msg.BidBundle(tb.to, tuple(tb.bids.items()))
-                self.net.tell(tb.nb, msg.BIDS, bundle.to_body())
+                self.net.tell(tb.nb, bundle)
 
     def on_failure(self, ev: Any) -> None:
         """A neighbour is gone (or back): relay ``failure`` for it and any the walk skipped."""
@@ -515,7 +515,7 @@ class Member:
             for rid in dict.fromkeys([ev.robot, *self.net.gap()]):
                 if rid not in self.failed:
                     self.failed.add(rid)
-                    self.net.relay(msg.FAILURE, msg.Failure(rid, ev.cause).to_body())
+                    self.net.relay(msg.Failure(rid, ev.cause))
         else:
             self.failed.discard(ev.robot)
         self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))

@@ -1,9 +1,9 @@
-"""What a robot knows of its two ring neighbours' states, pure: parsed once, checked once.
+"""What a robot knows of its two ring neighbours' states, pure.
 
-A neighbour's latest state (its angle ``φ``, its tick and its plan id) is parsed when it
-changes (a bad one is counted and read as none). For a tick's answer, a neighbour is waited
-for until its state of that tick is in, unless it timed out before and stayed silent since
-(a stale neighbour is not waited for again until it speaks).
+A neighbour's latest state (its angle ``φ``, its tick and its plan id) comes read and checked
+by the transport (:func:`core.wire.relay.parse_state`: a bad one never gets here). For a tick's
+answer, a neighbour is waited for until its state of that tick is in, unless it timed out
+before and stayed silent since (a stale neighbour is not waited for again until it speaks).
 """
 
 from __future__ import annotations
@@ -12,20 +12,16 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from core.wire import messages as msg
-from core.wire.codec import DropCounter, WireError
 
-Latest = tuple[int, msg.State | None]  # (state seq, parsed state or None if bad)
+Latest = tuple[int, msg.State | None]  # (state seq, its state)
 
 
 class Neighbourhood:
     """The neighbours' latest states as one robot reads them."""
 
-    def __init__(self, roster: Sequence[int], drops: DropCounter) -> None:
+    def __init__(self, roster: Sequence[int]) -> None:
         self.roster = list(roster)
-        self._ctx = msg.Ctx(self.roster)
-        self.drops = drops
         self._last: dict[int, Any] = {}  # neighbour -> its latest NeighbourState
-        self._parsed: dict[int, tuple[int, str, msg.State | None]] = {}
         self._stale: dict[int, int | None] = {}  # neighbour -> state seq when it timed out
         self._confirmed: set[int] = set()
 
@@ -34,20 +30,9 @@ class Neighbourhood:
         self._last = states
 
     def latest(self, rid: int) -> Latest | None:
-        """``(seq, parsed state or None if bad)`` of a neighbour's latest state, cached."""
+        """``(seq, state)`` of a neighbour's latest state."""
         ns = self._last.get(rid)
-        if ns is None:
-            return None
-        cached = self._parsed.get(rid)
-        if cached is not None and cached[0] == ns.seq and cached[1] == ns.incarnation:
-            return ns.seq, cached[2]
-        try:
-            st: msg.State | None = msg.read(msg.State, ns.body, self._ctx)
-        except WireError as err:
-            self.drops.add(err.reason)
-            st = None
-        self._parsed[rid] = (ns.seq, ns.incarnation, st)
-        return ns.seq, st
+        return None if ns is None else (ns.seq, ns.state)
 
     def states(self, nbs: Iterable[int | None]) -> dict[int, msg.State]:
         """The current neighbours' latest valid states."""

@@ -17,7 +17,7 @@ from core.model.collision import CollisionChecker
 from core.model.trajectory import Plan, emergency_stop
 from core.planner.knowledge import Knowledge
 from core.planner.rounds import Candidate, blocked, estop_switch
-from core.wire.messages import PlanId, State
+from core.wire.messages import PlanId, PlanMsg, State
 
 RESEND_AFTER = 0.3  # s a neighbour must lag behind my plan before I relay it again (no ticks)
 RESEND_PERIOD = 1.0  # s between two such re-relays (no ticks)
@@ -46,7 +46,7 @@ class PlanBook:
         self.me = me
         self.plan: Plan | None = None
         self.id: PlanId | None = None
-        self.body: dict[str, Any] | None = None  # the relayed message of τ (re-relayed as is)
+        self.body: PlanMsg | None = None  # the relayed message of τ (re-relayed as is)
         self.reason: str | None = None
         self.t_switch = math.inf  # when τ took over from its base (an e-stop: it brakes then)
         self.base: PlanId | None = None  # the plan τ equals before t_switch
@@ -69,7 +69,7 @@ class PlanBook:
         """Whether a relayed plan ``pid`` replaces mine (newer id wins)."""
         return self.id is None or pid > self.id
 
-    def adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], reason: str,
+    def adopt(self, pid: PlanId, plan: Plan, body: PlanMsg, reason: str,
               t_switch: float = math.inf, base: PlanId | None = None) -> None:
         """Follow ``pid``. If it replaces a sibling e-stop (one on the same base) that brakes
         earlier than ``pid`` leaves the base, remember when: :meth:`check_blocked` brakes by

@@ -50,7 +50,7 @@ class RobotCore:
         self.team = Member(scen, net, self.clock, seed=seed, planner_seed=planner_seed,
                            stats=self.stats, event=self.event)
         self.team.service = lambda _done: self._backlog.append(self.net.poll(0.0))
-        self.nbh = Neighbourhood(self.roster, net.drops)
+        self.nbh = Neighbourhood(self.roster)
         self.stop_reason: str | None = None
         self.exit = False  # the world said exit
         self.ticking = False
@@ -60,7 +60,7 @@ class RobotCore:
         self._tick_q: np.ndarray | None = None
         self._tick_qd: np.ndarray | None = None
         self._phi = 0.0
-        self._state: dict[str, Any] | None = None  # my latest state body
+        self._state: msg.State | None = None  # my latest state
         self._republish_at = 0.0
         self._nb_deadline = 0.0
         self._next_hello = 0.0
@@ -153,7 +153,7 @@ class RobotCore:
             self.net.publish_state(self._state)
 
     def _publish_state(self, k: int, phi: float | None) -> None:
-        self._state = msg.State(k, None if phi is None else float(phi), self.team.book.id).to_body()
+        self._state = msg.State(k, None if phi is None else float(phi), self.team.book.id)
         self.net.publish_state(self._state)
 
     def _housekeeping(self) -> None:
@@ -171,8 +171,8 @@ class RobotCore:
         if now >= self._next_hello:
             self._next_hello = now + HELLO_PERIOD
             linked = self.net.ready() and self.net.confirmed()
-            self.net.send_world(msg.HELLO, msg.Hello(
-                self.net.incarnation, self.pid, linked, self.team.started).to_body())
+            self.net.send_world(msg.Hello(self.net.incarnation, self.pid, linked,
+                                          self.team.started))
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD
             self._publish_state(-1, None)
@@ -182,16 +182,16 @@ class RobotCore:
 
     def _on_world(self, m: Any, ticks: list[msg.Tick]) -> None:
         if m.kind == msg.TICK:
-            ticks.append(msg.read(msg.Tick, m.body, self.team.ctx))
+            ticks.append(m.body)
         elif m.kind == msg.START:
-            start = msg.read(msg.Start, m.body, self.team.ctx)
+            start = m.body
             if start.holder != self.team.holder:
                 raise WireError(DropReason.BAD_BODY, "start names another token holder")
             if not self.team.started:
                 self.team.started = True
                 self.team.maybe_first_plan()
         elif m.kind == msg.STOP:
-            self.stop_reason = msg.read(msg.Stop, m.body, self.team.ctx).reason
+            self.stop_reason = m.body.reason
         elif m.kind == msg.EXIT:  # (normally after stop; the world never sends it alone)
             self.stop_reason, self.exit = self.stop_reason or "exit", True
         else:
@@ -216,7 +216,7 @@ class RobotCore:
             team.sense(tick.obs, tick.p)
         if team.plan is None:  # the world only ticks once every robot holds τ; be safe
             self.net.hold_losses(False)
-            self.net.send_world(msg.CMD, msg.Cmd(tick.k, np.zeros(2), None).to_body())
+            self.net.send_world(msg.Cmd(tick.k, np.zeros(2), None))
             return
         if c.lockstep:  # (realtime: once the tick is answered, in the tree's window)
             team.round(tick.t)
@@ -258,7 +258,7 @@ class RobotCore:
         a_prev, a_next = neighbour_angles(self._phi, angle.get(prev), angle.get(nxt))
         cmd = command(self.shape, tick.p, a_prev, a_next, self._tick_q, self._tick_qd,
                       self.gains, n=len(self.roster) - len(team.failed))
-        self.net.send_world(msg.CMD, msg.Cmd(tick.k, cmd.w, team.book.id).to_body())
+        self.net.send_world(msg.Cmd(tick.k, cmd.w, team.book.id))
         if self.viz is not None:
             self.viz.tick(tick.t, tick.p, self._tick_q, cmd.e_rho, cmd.e_drho, cmd.e_phi,
                           (a_prev, a_next), (prev, nxt), team.rounds.tree)
@@ -316,7 +316,7 @@ class RobotCore:
 
     def event(self, kind: str, **fields: Any) -> None:
         t = -1.0 if self.team.t is None else self.team.t
-        self.net.send_world(msg.EVENT, msg.Event(kind, float(t), fields).to_body())
+        self.net.send_world(msg.Event(kind, float(t), fields))
         if self.viz is not None:
             self.viz.event(kind, t, fields)
 

@@ -3,7 +3,9 @@
 :class:`Transport` is what :class:`core.team.robot.RobotCore` needs of a network; the Zenoh
 ``agent.net.RingNode`` is one, the in-process :class:`core.team.memnet.MemNode` another. What
 a poll hands back (:class:`PollResult`: relays, states, world messages, rewires) is plain
-data, the same as ``agent.net``'s.
+data, the same as ``agent.net``'s: a relay (:class:`~core.wire.relay.RelayMessage`) and a
+neighbour's state (:class:`~core.wire.relay.NeighbourState`) hold their message struct, read
+once by the transport with its ``Ctx``; the core hands the transport structs, which it encodes.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any, Protocol
 
 from core.team.membership import RewireEvent
 from core.wire.codec import DropCounter, Message
+from core.wire.fields import Body
 from core.wire.relay import NeighbourState, RelayMessage
 
 __all__ = ["NeighbourState", "PollResult", "RelayMessage", "RewireEvent", "Transport"]
@@ -42,13 +45,13 @@ class Transport(Protocol):
     @property
     def prev(self) -> int | None: ...
 
-    def publish_state(self, body: dict[str, Any]) -> None: ...
+    def publish_state(self, state: Body) -> None: ...
 
-    def relay(self, kind: str, body: dict[str, Any]) -> int: ...
+    def relay(self, body: Body) -> int: ...
 
-    def tell(self, rid: int, kind: str, body: dict[str, Any]) -> int: ...
+    def tell(self, rid: int, body: Body) -> int: ...
 
-    def send_world(self, kind: str, body: dict[str, Any]) -> None: ...
+    def send_world(self, body: Body) -> None: ...
 
     def poll(self, timeout: float = 0.0) -> Any: ...
 
