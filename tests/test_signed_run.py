@@ -25,9 +25,10 @@ import zenoh
 from hostile import endpoint_of, robot_identity
 from hostile import session as _session
 from hostile import wait_for as _wait_for
-from runs import ROOT, Run, Runner
+from runs import CONFIG, ROOT, Run, Runner
 from test_run import ROSTER, assert_same_as_sim, sim_of
 
+from core.model.config import load
 from core.wire import codec as wire
 from core.wire import messages as msg
 from core.wire.keys import RunKeys
@@ -38,6 +39,7 @@ from runtime.signing import load_signing_key
 FLOOD = 2000  # junk relays on robot 1's key
 SETTLE = 0.0  # (the attack takes a second or two, from the first plan on, of a 30 s mission)
 FORGED_EPOCH = 2**40  # the forged plan's id: newer than any real one
+CTX = msg.Ctx(ROSTER, msg.PlanLimits.of(load(CONFIG).shape))  # (how a robot reads a relay)
 
 
 def _linked(endpoint: str, identity: Identity, proc: subprocess.Popen[str]) -> zenoh.Session:
@@ -52,12 +54,13 @@ def _linked(endpoint: str, identity: Identity, proc: subprocess.Popen[str]) -> z
         time.sleep(0.2)
 
 
-def _forged_plan(captured: wire.Message, key_path: str, run_id: str, seq: int) -> bytes:
-    """A real plan relay made robot 2's, with a newer id, signed with robot 1's key."""
+def _forged_plan(captured: tuple[int, bytes], key_path: str, run_id: str, seq: int) -> bytes:
+    """A real plan relay (``(its sender, its payload)``) made robot 2's, with a newer id,
+    signed with robot 1's key."""
     from runtime.signing import RelaySeal
 
-    r = parse_relay(captured.sender, captured, ROSTER)
-    body = {**r.body, "id": [FORGED_EPOCH, seq, 2]}
+    r = parse_relay(*captured, CTX, max_bytes=msg.PLAN_MAX_BYTES)
+    body = {**r.msg.to_body(), "id": [FORGED_EPOCH, seq, 2]}
     signed = signed_part(2, "forged", seq, msg.PLAN, body)
     sig = RelaySeal(run_id, {}, load_signing_key(key_path)).sign(signed)
     return wire.encode(RELAY_KIND, relay_body(2, 0, signed, sig), sender=1, seq=10**6 + seq)
@@ -87,18 +90,22 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Run, di
         _wait_for(d / "manifest.json", proc)
         endpoint = endpoint_of(d)
         robot1 = robot_identity(d, 1)
-        plans: list[wire.Message] = []
+        plans: list[tuple[int, bytes]] = []
 
-        def on_relay(s: zenoh.Sample) -> None:
-            m = wire.try_decode(s.payload.to_bytes(), max_bytes=msg.PLAN_MAX_BYTES)
-            if m is not None and not plans and m.sender != 1:
-                r = parse_relay(m.sender, m, ROSTER)
-                if r.kind == msg.PLAN and r.target is None:
-                    plans.append(m)
+        def on_relay(rid: int, s: zenoh.Sample) -> None:
+            payload = s.payload.to_bytes()
+            if plans:
+                return
+            try:
+                r = parse_relay(rid, payload, CTX, max_bytes=msg.PLAN_MAX_BYTES)
+            except wire.WireError:
+                return
+            if r.kind == msg.PLAN and r.target is None:
+                plans.append((rid, payload))
 
         with _linked(endpoint, robot1, proc) as listen, _linked(endpoint, robot1, proc) as z:
             for r in (0, 2):  # (one key each: the ring's routers pass on no wildcard)
-                listen.declare_subscriber(keys.relay(r), on_relay)
+                listen.declare_subscriber(keys.relay(r), lambda s, r=r: on_relay(r, s))
             deadline = time.monotonic() + 90
             while not plans:
                 assert time.monotonic() < deadline, "no plan relay heard"
