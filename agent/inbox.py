@@ -1,12 +1,13 @@
 """The queues between Zenoh's callback threads and the node's own thread.
 
 Zenoh callbacks only enqueue ``(tag, robot, data, received)``; the owner takes the items in its
-own thread (:meth:`Inbox.take`), oldest first. Each traffic class (:data:`CLASSES`: the world's
-messages, the neighbours' states, their relays, liveliness) has its own bounded queue, and each
-sender of a class its own token bucket (:class:`Bucket`, rates from :func:`sender_rates`), so a
-flood on one robot's keys fills neither the queue of the world's ticks nor another robot's
-share: what is over its rate is dropped as ``rate_limited``, what finds its class's queue full
-as ``queue_full``, both counted by reason (the node's :class:`DropCounter`) and by class and
+own thread (:meth:`Inbox.take`), in the order they came (one queue: a take pops its head).
+Each traffic class (:data:`CLASSES`: the world's messages, the neighbours' states, their relays,
+liveliness) has its own bound on the items it has waiting, and each sender of a class its own
+token bucket (:class:`Bucket`, rates from :func:`sender_rates`), so a flood on one robot's keys
+takes neither the room of the world's ticks nor another robot's share: what is over its rate is
+dropped as ``rate_limited``, what finds its class's room full as ``queue_full``, both counted
+by reason (the node's :class:`DropCounter`) and by class and
 reason (:attr:`Inbox.class_drops`) before anything is decoded. A class may split a sender's
 bucket further (``bucket_of``; relays: by the relayed kind, read from the headers alone), so
 that a flood of one kind costs the flooder none of its others (its bids, when it floods plans).
@@ -94,7 +95,7 @@ class Bucket:
 
 
 class Inbox:
-    """Samples waiting for the owner. ``max_queue`` bounds each class's queue; ``rates`` (by
+    """Samples waiting for the owner. ``max_queue`` bounds each class's items waiting; ``rates`` (by
     class, :func:`sender_rates`; None or a class missing: no limit) each sender's, each of
     its buckets (``bucket_of`` by class: which of them a payload goes to, None the shared one;
     the function must not raise and must return few values) at that rate; with
@@ -111,8 +112,9 @@ class Inbox:
         self.rates = dict(rates or {})
         self.ticks = 0
         self.class_drops: Counter[str] = Counter()  # "<class> <reason>" -> samples
-        self._qs: dict[str, deque[Item]] = {c: deque() for c in CLASSES}
-        self._wakes = {c: not (c == "state" and states_aside) for c in CLASSES}
+        self._queued: Counter[str] = Counter()  # items waiting, per class (each one bounded)
+        self._q: deque[Item] = deque()  # the items that wake a take, in the order they came
+        self._states: deque[Item] = deque()  # with states_aside: the states, waking none
         self._aside = states_aside
         self._buckets: dict[tuple[str, int, str | None], Bucket] = {}
         self._cv = threading.Condition()
@@ -130,14 +132,16 @@ class Inbox:
                 if not bucket.take(now, self.ticks):
                     self._dropped(tag, DropReason.RATE_LIMITED)
                     return
-            q = self._qs[tag]
-            if len(q) >= self.max_queue:
+            if self._queued[tag] >= self.max_queue:
                 self._dropped(tag, DropReason.QUEUE_FULL)
                 return
-            q.append((tag, rid, data, now))
+            self._queued[tag] += 1
             if tag == "world":
                 self.ticks += 1  # (about one a tick: the buckets' clock; only the world puts them)
-            if self._wakes[tag]:
+            if self._aside and tag == "state":
+                self._states.append((tag, rid, data, now))
+            else:
+                self._q.append((tag, rid, data, now))
                 self._cv.notify()
 
     def _dropped(self, tag: str, reason: DropReason) -> None:
@@ -163,30 +167,31 @@ class Inbox:
         return cb
 
     def _waiting(self) -> bool:
-        return any(self._qs[c] for c in CLASSES if self._wakes[c])
+        return bool(self._q)
 
     def _oldest(self) -> Item | None:
-        """Pop the item that arrived first among the queues that wake a take."""
+        """Pop the item that came first among those that wake a take."""
         with self._cv:
-            heads = [q for c, q in self._qs.items() if q and self._wakes[c]]
-            if not heads:
+            if not self._q:
                 return None
-            return min(heads, key=lambda q: q[0][3]).popleft()
+            item = self._q.popleft()
+            self._queued[item[0]] -= 1
+            return item
 
     def take(self, block_s: float, max_batch: int) -> Iterator[Item]:
         """The queued items, waiting up to ``block_s`` for the first: the states aside first (a
-        tick that wakes me uses them), then up to ``max_batch`` of the other queues in the
-        order they arrived, each fetched only once the one before was handled (so what that
-        handling queued may follow)."""
+        tick that wakes me uses them), then up to ``max_batch`` of the others in the order they
+        came, each fetched only once the one before was handled (so what that handling queued
+        may follow)."""
         if block_s > 0:
             with self._cv:
                 if not self._waiting():
                     self._cv.wait_for(self._waiting, timeout=block_s)
-        if self._aside:
+        if self._aside and self._states:
             with self._cv:
-                states = list(self._qs["state"])[:max_batch]
-                for _ in states:
-                    self._qs["state"].popleft()
+                states = [self._states.popleft()
+                          for _ in range(min(max_batch, len(self._states)))]
+                self._queued["state"] -= len(states)
             yield from states
         for _ in range(max_batch):
             item = self._oldest()
