@@ -45,6 +45,11 @@ from viz.setup import agent_viz
 
 log = logging.getLogger("agent")
 
+#: a directory: profile the robot's loop there (``agent-<id>.prof``, cProfile of the main
+#: thread's CPU time, not its wall time: a busy host does not blur it); every robot's, or
+#: only robot ``$RINGFENCE_PROFILE_ROBOT``'s
+PROFILE_ENV = "RINGFENCE_PROFILE"
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agent", description=__doc__,
@@ -143,12 +148,32 @@ def main(argv: list[str] | None = None) -> int:
 
         signal.signal(signal.SIGTERM, on_term)
         signal.signal(signal.SIGINT, on_term)
-        with node:
+        with node, _profiled(st.id):
             reason = robot.run()
         write_json(out / f"agent-{st.id}.json", robot.final_report or robot.report(), indent=1,
                    allow_nan=True)
     viz.close()
     return 0 if reason not in ("orphaned", "world_silent") else 1
+
+
+@contextlib.contextmanager
+def _profiled(rid: int) -> Any:
+    """Profile what runs inside (:data:`PROFILE_ENV`; else nothing)."""
+    where = os.environ.get(PROFILE_ENV)
+    only = os.environ.get("RINGFENCE_PROFILE_ROBOT")
+    if not where or (only is not None and only != str(rid)):
+        yield
+        return
+    import cProfile
+    import time
+
+    prof = cProfile.Profile(time.thread_time)
+    prof.enable()
+    try:
+        yield
+    finally:
+        prof.disable()
+        prof.dump_stats(str(Path(where) / f"agent-{rid}.prof"))
 
 
 if __name__ == "__main__":
