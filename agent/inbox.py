@@ -16,6 +16,8 @@ States may wait aside: a state then wakes no waiting :meth:`Inbox.take`.
 
 from __future__ import annotations
 
+import contextlib
+import queue
 import threading
 from collections import Counter, deque
 from collections.abc import Callable, Iterator, Mapping
@@ -116,14 +118,16 @@ class Inbox:
         self._q: deque[Item] = deque()  # the items that wake a take, in the order they came
         self._states: deque[Item] = deque()  # with states_aside: the states, waking none
         self._aside = states_aside
+        self.more_states: Callable[[], Iterator[Item]] | None = None  # states queued elsewhere
         self._buckets: dict[tuple[str, int, str | None], Bucket] = {}
-        self._cv = threading.Condition()
+        self._lock = threading.Lock()
+        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # a token per waking item
 
     def _put(self, tag: str, rid: int, data: Any) -> None:
         now = self.clock()
         split = self.bucket_of.get(tag)
         sub = None if split is None else split(data)  # (outside the lock: it reads headers)
-        with self._cv:
+        with self._lock:
             rate = self.rates.get(tag)
             if rate is not None:
                 bucket = self._buckets.get((tag, rid, sub))
@@ -140,9 +144,9 @@ class Inbox:
                 self.ticks += 1  # (about one a tick: the buckets' clock; only the world puts them)
             if self._aside and tag == "state":
                 self._states.append((tag, rid, data, now))
-            else:
-                self._q.append((tag, rid, data, now))
-                self._cv.notify()
+                return
+            self._q.append((tag, rid, data, now))
+        self._wake.put(None)  # (after the item: a take woken by it finds it)
 
     def _dropped(self, tag: str, reason: DropReason) -> None:
         self.drops.add(reason)
@@ -166,12 +170,21 @@ class Inbox:
 
         return cb
 
-    def _waiting(self) -> bool:
-        return bool(self._q)
+    def _wait(self, block_s: float) -> None:
+        """Until an item that wakes a take is queued (at most ``block_s``): the tokens of
+        the items taken already are dropped first."""
+        if self._q:
+            return
+        with contextlib.suppress(queue.Empty):
+            while True:
+                self._wake.get_nowait()
+        if not self._q:
+            with contextlib.suppress(queue.Empty):
+                self._wake.get(timeout=block_s)
 
     def _oldest(self) -> Item | None:
         """Pop the item that came first among those that wake a take."""
-        with self._cv:
+        with self._lock:
             if not self._q:
                 return None
             item = self._q.popleft()
@@ -184,15 +197,15 @@ class Inbox:
         came, each fetched only once the one before was handled (so what that handling queued
         may follow)."""
         if block_s > 0:
-            with self._cv:
-                if not self._waiting():
-                    self._cv.wait_for(self._waiting, timeout=block_s)
+            self._wait(block_s)
         if self._aside and self._states:
-            with self._cv:
+            with self._lock:
                 states = [self._states.popleft()
                           for _ in range(min(max_batch, len(self._states)))]
                 self._queued["state"] -= len(states)
             yield from states
+        if self.more_states is not None:  # (a Zenoh ring channel's: agent.links)
+            yield from self.more_states()
         for _ in range(max_batch):
             item = self._oldest()
             if item is None:

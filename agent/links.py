@@ -5,18 +5,21 @@
 neighbours' and the world's. :class:`ZenohLinks` is the
 :class:`core.team.membership.LinkPort` over a session: a link on neighbour ``n`` is a subscriber
 on ``robot/<n>/state`` and ``robot/<n>/relay`` and a liveliness subscriber on ``alive/<n>/*``;
-a probe is a liveliness get on that one robot's ``alive/<n>/*``, never on all robots.
+a probe is a liveliness get on that one robot's ``alive/<n>/*``, never on all robots. With
+``state_ring`` (the states that wake nobody: realtime) a neighbour's states wait in a Zenoh ring
+channel of that many, the newest kept, instead of a Python callback each: the owner takes them
+(:meth:`ZenohLinks.take_states`) when it polls, and a flood of them costs it nothing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import zenoh
 
-from agent.inbox import Inbox
+from agent.inbox import Inbox, Item
 from core.wire.keys import RunKeys
 
 
@@ -45,8 +48,8 @@ class Declarations:
         """A publisher on ``key``."""
         return self._made("publisher", self.session.declare_publisher(key, **options), key)
 
-    def subscriber(self, key: str, cb: Callable[[zenoh.Sample], None]) -> Declared:
-        """A subscriber on ``key``."""
+    def subscriber(self, key: str, cb: Callable[[zenoh.Sample], None] | Any) -> Declared:
+        """A subscriber on ``key`` (``cb``: a callback or a Zenoh handler)."""
         return self._made("subscriber", self.session.declare_subscriber(key, cb), key)
 
     def token(self, key: str) -> Declared:
@@ -79,26 +82,43 @@ class ZenohLinks:
     """Subscriptions on my neighbours and liveliness probes of one robot at a time."""
 
     def __init__(self, decl: Declarations, keys: RunKeys, inbox: Inbox, *,
-                 probe_timeout_s: float) -> None:
+                 probe_timeout_s: float, state_ring: int | None = None) -> None:
         self.decl = decl
         self.keys = keys
         self.inbox = inbox
         self.probe_timeout_s = probe_timeout_s
+        self.state_ring = state_ring
         self.queried: list[tuple[float, str]] = []  # (node clock, key) of every probe
         self._held: dict[int, list[Declared]] = {}
+        self._rings: dict[int, Any] = {}  # neighbour -> its state subscriber (a ring channel)
 
     def link(self, rid: int) -> None:
-        """Subscribe to ``rid``'s state, relays and tokens (samples go to the inbox)."""
+        """Subscribe to ``rid``'s state, relays and tokens (samples go to the inbox, states to
+        a ring channel with ``state_ring``)."""
         k, inbox = self.keys, self.inbox
-        held = [self.decl.subscriber(key, inbox.data_callback(tag, rid))
-                for tag, key in (("state", k.state(rid)), ("relay", k.relay(rid)))]
+        if self.state_ring is None:
+            state = self.decl.subscriber(k.state(rid), inbox.data_callback("state", rid))
+        else:
+            state = self.decl.subscriber(k.state(rid),
+                                         zenoh.handlers.RingChannel(self.state_ring))
+            self._rings[rid] = state[1]
+        held = [state, self.decl.subscriber(k.relay(rid), inbox.data_callback("relay", rid))]
         held.append(self.decl.liveliness_subscriber(k.alive_any(rid), inbox.alive_callback(rid)))
         self._held[rid] = held
 
     def unlink(self, rid: int) -> None:
         """Undeclare what :meth:`link` declared."""
+        self._rings.pop(rid, None)
         for declared in self._held.pop(rid):
             self.decl.undeclare(declared)
+
+    def take_states(self) -> Iterator[Item]:
+        """The states waiting in the ring channels (oldest first, per neighbour), as inbox
+        items received now."""
+        now = self.decl.clock()
+        for rid, sub in list(self._rings.items()):
+            while (sample := sub.try_recv()) is not None:
+                yield "state", rid, sample.payload.to_bytes(), now
 
     def probe(self, rid: int) -> set[str]:
         """Incarnations of ``rid`` whose token answers a liveliness get now."""

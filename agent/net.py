@@ -77,6 +77,8 @@ _PUB_OPTIONS: dict[str, dict[str, Any]] = {
 
 log = logging.getLogger("agent.net")
 
+STATE_RING = 4  # a neighbour's states kept (the newest) while nobody waits for them
+
 
 def new_incarnation() -> str:
     """A fresh incarnation id (a restart under the same robot id gets a new one)."""
@@ -94,9 +96,11 @@ class RingNode:
     Every ``maintenance_s`` the node probes the robots inside its gaps (a robot that (re)appears
     there is wired back in), and with ``missing_grace_s`` drops a neighbour whose token never
     showed up in that time.
-    With ``state_wakes`` off, a neighbour's state does not wake a waiting :meth:`poll`: it is
-    queued aside and taken at the next poll that something else (a tick, a relay) wakes
-    (``realtime``, where nobody waits for a state: two wake-ups fewer per robot per tick).
+    With ``state_wakes`` off, a neighbour's state does not wake a waiting :meth:`poll`: it
+    waits in a Zenoh ring channel (the newest :data:`STATE_RING`, no Python callback, no
+    rate bucket needed: a flood only overwrites it) and is taken at the next poll that
+    something else (a tick, a relay) wakes (``realtime``, where nobody waits for a state: two
+    wake-ups and two callbacks fewer per robot per tick).
     ``drop_rate`` drops that fraction of my relay publications (originated or forwarded) at the
     sender, seeded by ``drop_seed``: message-loss injection for the anti-entropy path.
     ``on_new_neighbour(rid)`` is called (in the owner's thread) for every neighbour that
@@ -172,7 +176,10 @@ class RingNode:
                                 "relay": lambda data: ring_wire.peek_kind(
                                     data, kinds, max_bytes=self.max_bytes)})
         self._links = ZenohLinks(self._decl, self.keys, self._inbox,
-                                 probe_timeout_s=probe_timeout_s)
+                                 probe_timeout_s=probe_timeout_s,
+                                 state_ring=None if state_wakes else STATE_RING)
+        if not state_wakes:
+            self._inbox.more_states = self._links.take_states
         self.membership = Membership(
             self.roster, me, self._links, clock=clock, maintenance_s=maintenance_s,
             missing_grace_s=missing_grace_s, on_new_neighbour=self._new_neighbour)
