@@ -54,6 +54,20 @@ class StateHead(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     b: msgspec.Raw  # a :class:`~core.wire.team_msgs.State`
 
 
+class _StateHeadWire(StateHead, frozen=True):
+    b: State  # (read along with the header)
+
+
+class _StateWire(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A whole state envelope as one struct (a good one's fast way: one decode)."""
+
+    v: int
+    k: str
+    s: int
+    n: Count
+    b: _StateHeadWire
+
+
 class RelayHead(msgspec.Struct, frozen=True, forbid_unknown_fields=True, omit_defaults=True):
     """The body of a relay envelope: origin, hops so far, the signed part and its signature."""
 
@@ -101,6 +115,7 @@ class NeighbourState:
 
 
 _ENC = msgspec.msgpack.Encoder()
+_STATE_WIRE = msgspec.msgpack.Decoder(_StateWire)
 
 
 def _open(rid: int, payload: Any, kind: str, max_bytes: int) -> tuple[int, msgspec.Raw]:
@@ -135,6 +150,14 @@ def parse_state(rid: int, payload: Any, received: float, ctx: Ctx, *,
                 max_bytes: int = wire.DEFAULT_MAX_BYTES) -> NeighbourState:
     """A state envelope from neighbour ``rid``, its state read with ``ctx``; raises
     WireError."""
+    if isinstance(payload, bytes) and len(payload) <= max_bytes:
+        try:
+            w = _STATE_WIRE.decode(payload)
+        except (msgspec.ValidationError, msgspec.DecodeError, RecursionError):
+            pass  # (why: the slow way, below)
+        else:
+            if w.v == wire.WIRE_VERSION and w.k == STATE_KIND and w.s == rid:
+                return NeighbourState(rid, w.b.i, w.n, w.b.b.validate(ctx), w.b.nb, received)
     seq, raw = _open(rid, payload, STATE_KIND, max_bytes)
     head = decode_body(StateHead, raw)
     return NeighbourState(rid, head.i, seq, read(State, head.b, ctx), head.nb, received)
