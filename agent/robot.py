@@ -38,6 +38,7 @@ class Robot:
         self.terminate = False
         self.final_report: dict[str, Any] | None = None  # taken when the mission stops
         self._cpu_first_tick: float | None = None  # process CPU time at the first tick
+        self._loop_first_tick = 0.0  # this (the loop's) thread's CPU time then
         self._next_watchdog = 0.0
 
     @property
@@ -54,6 +55,7 @@ class Robot:
             core.step(self.node.poll(core.poll_timeout()))
             if core.ticking and self._cpu_first_tick is None:
                 self._cpu_first_tick = time.process_time()
+                self._loop_first_tick = time.thread_time()
             self._watchdog()
         reason = core.stop_reason
         self.final_report = self.report()
@@ -87,6 +89,9 @@ class Robot:
             "cpu_s": time.process_time(),
             "mission_cpu_s": (None if self._cpu_first_tick is None
                               else time.process_time() - self._cpu_first_tick),
+            # (of it, the loop's thread: the rest is Zenoh's threads and their callbacks)
+            "mission_loop_cpu_s": (None if self._cpu_first_tick is None
+                                   else time.thread_time() - self._loop_first_tick),
             "neighbours": list(n.neighbours),
             "drops": n.drops.as_dict(), "injected_drops": n.injected_drops,
             "class_drops": n.class_drops,  # (dropped before decoding, by class and reason)

@@ -137,6 +137,8 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
     behind = sum(1 for e in s["events"] if e["kind"] == EventKind.ROBOT_BEHIND)
     agents = [a for a in s["agents"].values() if a]
     tick_robots = [a["mission_cpu_s"] for a in agents if a.get("mission_cpu_s") is not None]
+    loop_robots = [a["mission_loop_cpu_s"] for a in agents
+                   if a.get("mission_loop_cpu_s") is not None]
     iters = [a["stats"]["iterations"] for a in agents]
     ms = 1e3 / s["ticks"]
     world_tick = s.get("world_mission_cpu_s")
@@ -145,8 +147,9 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
           f"{s['ticks']} ticks; real-time factor {s['realtime_factor']:.3f}; goal "
           f"{s['reached_goal']}; CPU per tick: world "
           f"{'n/a' if world_tick is None else f'{ms * world_tick:.2f} ms'}, robots "
-          f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each; "
-          f"RRT iterations per robot: median {statistics.median(iters) if iters else 0:.0f}")
+          f"{f'{ms * statistics.mean(tick_robots):.2f} ms' if tick_robots else 'n/a'} each"
+          f"{f' (loop thread {ms * statistics.mean(loop_robots):.2f} ms)' if loop_robots else ''};"
+          f" RRT iterations per robot: median {statistics.median(iters) if iters else 0:.0f}")
     traffic: dict[str, int] = {}
     for a in agents:
         for k, v in a.get("traffic", {}).items():
@@ -169,7 +172,9 @@ def bench_realtime30(config: str, tmp: Path) -> Figures:
         f"{k} {v / total:.2f}" for k, v in sorted(traffic.items()) if v / total >= 0.005))
     return {"late answers %": 100 * late / total, "robot_behind": behind,
             "world overruns": s["world_overruns"],
-            "world CPU ms/tick": ms * world_tick if world_tick is not None else float("nan")}
+            "world CPU ms/tick": ms * world_tick if world_tick is not None else float("nan"),
+            "robot CPU ms/tick": ms * statistics.mean(tick_robots) if tick_robots
+            else float("nan")}
 
 
 BENCHES = {
