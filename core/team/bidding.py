@@ -72,4 +72,4 @@ class Bidding:
         for tb in tells:
             with contextlib.suppress(ValueError):  # (a rewire took it away just now)
                 bundle = msg.BidBundle(tb.to, tuple(tb.bids.items()))
-                self.cx.net.tell(tb.nb, msg.BIDS, bundle.to_body())
+                self.cx.net.tell(tb.nb, bundle)

@@ -52,16 +52,16 @@ class Commits:
         if reason not in msg.PLAN_REASONS:
             raise ValueError(f"reason {reason!r}")
         body = msg.PlanMsg(pid, plan.digest(), book.id, float(t_switch), plan.cost(),
-                           reason, plan, cx.tick.k).to_body()
+                           reason, plan, cx.tick.k)
         try:  # what the others will check: a plan they would drop is never committed
-            msg.read(msg.PlanMsg, body, cx.wire)
+            msg.read(msg.PlanMsg, body.to_body(), cx.wire)
         except WireError as err:
             cx.event(EventKind.PLAN_INVALID, plan=pid.to_wire(), reason=reason,
                      why=str(err)[:120])
             return
         old = None if book.plan is None else self.rounds.cost(book.plan)
         improvement = None if old is None or not math.isfinite(old) else old - plan.cost()
-        cx.net.relay(msg.PLAN, body)
+        cx.net.relay(body)
         cx.stats.commits += 1
         cx.event(EventKind.PLAN_COMMITTED, plan=pid.to_wire(), author=cx.me, cost=plan.cost(),
                  reason=reason, improvement=improvement, t_switch=t_switch, **info)
@@ -90,7 +90,7 @@ class Commits:
             self.refusals.refuse(msg.PLAN, bad, body.id, plan=body.id.to_wire(),
                                  author=body.id.author, reason=body.reason)
             return
-        self._adopt(body.id, body.plan, r.body, hops=r.hops, t_switch=body.t_switch,
+        self._adopt(body.id, body.plan, body, hops=r.hops, t_switch=body.t_switch,
                     reason=body.reason, base=body.base)
 
     def check_blocked(self, why: str, **info: Any) -> None:
@@ -120,7 +120,7 @@ class Commits:
         for _ in range(self.book.resends(states, cx.clock.now(), my_k)):
             cx.stats.resends += 1
             assert self.book.body is not None
-            cx.net.relay(msg.PLAN, self.book.body)
+            cx.net.relay(self.book.body)
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
                t_switch: float, reason: str, base: PlanId | None) -> None:
@@ -130,7 +130,7 @@ class Commits:
         cx.stats.plans_adopted += 1
         report = msg.PlanReport(pid, plan, float(t_switch), float(cx.clock.now()), int(hops),
                                 plan.digest())
-        cx.net.send_world(msg.PLAN_REPORT, report.to_body())
+        cx.net.send_world(report)
         if t is not None and t_switch < t - 1e-9:
             cx.stats.plans_late += 1
             cx.event(EventKind.PLAN_LATE, plan=pid.to_wire(), late=t - t_switch)

@@ -43,6 +43,6 @@ class Failures:
             for rid in dict.fromkeys([ev.robot, *net.gap()]):
                 if rid not in self.failed:
                     self.failed.add(rid)
-                    net.relay(msg.FAILURE, msg.Failure(rid, ev.cause).to_body())
+                    net.relay(msg.Failure(rid, ev.cause))
         else:
             self.failed.discard(ev.robot)

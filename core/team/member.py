@@ -201,7 +201,7 @@ class Member:
         self.hearsay.sensed(obs or ())
         self.commits.hold_knowledge()
         if fresh:
-            self.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(fresh), self.k).to_body())
+            self.net.relay(msg.ObstaclesMsg(tuple(fresh), self.k))
         for o in fresh:
             self.stats.obstacles_sensed += 1
             cx.event(EventKind.OBSTACLE_SENSED, obstacle=o.id, relayed=True)

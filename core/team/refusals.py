@@ -44,4 +44,4 @@ class Refusals:
                 and t >= self._told_obs.get(o.id, -math.inf) + cx.scen.planner.round]
         if tell:  # (at most once a round each: forged plans cannot make me flood the ring)
             self._told_obs.update((o.id, t) for o in tell)
-            cx.net.relay(msg.OBSTACLES, msg.ObstaclesMsg(tuple(tell), cx.tick.k).to_body())
+            cx.net.relay(msg.ObstaclesMsg(tuple(tell), cx.tick.k))

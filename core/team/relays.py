@@ -41,7 +41,7 @@ class Relays:
         """A relay of the team (a bad one raises :class:`WireError`: dropped and counted)."""
         cx, on = self.cx, self.handlers
         if r.kind in (msg.PLAN, msg.OBSTACLES):
-            body = msg.read(msg.RELAYS[r.kind], r.body, cx.wire)
+            body = r.msg  # (read once, as its kind's struct, by the transport)
             assert isinstance(body, msg.PlanMsg | msg.ObstaclesMsg)
             if cx.clock.lockstep and body.k > cx.tick.k:
                 if len(self._held) >= MAX_HELD:  # (no lockstep robot runs that far ahead)
@@ -50,11 +50,11 @@ class Relays:
             else:
                 self._apply(r, body)
         elif r.kind == msg.FAILURE:
-            on.failure(msg.read(msg.Failure, r.body, cx.wire), r.origin)
+            on.failure(r.msg, r.origin)
         elif r.kind == msg.BIDS:
-            on.bids(msg.read(msg.BidBundle, r.body, cx.wire), r.via)
+            on.bids(r.msg, r.via)
         elif r.kind == msg.WINNER:
-            on.winner(msg.read(msg.Winner, r.body, cx.wire), r.origin)
+            on.winner(r.msg, r.origin)
         else:
             raise WireError(DropReason.UNKNOWN_KIND, r.kind)
 

@@ -125,11 +125,11 @@ class TokenRounds:
         me, wait for its ``τ_new``."""
         cx = self.cx
         try:  # (what I say goes through the checks the others apply)
-            body = msg.read(msg.Winner, winner.to_body(), cx.wire).to_body()
+            body = msg.read(msg.Winner, winner.to_body(), cx.wire)
         except WireError as err:
             cx.event(EventKind.SEND_REFUSED, message=msg.WINNER, why=str(err)[:120])
             return
-        cx.net.relay(msg.WINNER, body)
+        cx.net.relay(body)
         if winner.winner != cx.me:
             self.proto.arm_retry(cx.tick.t or 0.0)
             self._await = _Await(winner.winner, winner.epoch, winner.round, self.book.id,
