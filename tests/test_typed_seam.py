@@ -64,6 +64,8 @@ def _messages() -> list[msg.Body]:
             msg.Winner(1, 4, 3), msg.ObstaclesMsg((circle(3, 1.0, 2.0, 3.0),), 4),
             msg.Failure(3, "delete"), msg.State(5, 1.25, PID),
             msg.Cmd(7, np.array([0.5, -1.0]), PID),
+            msg.Tick(7, 0.35, np.array([1.0, 2.0]), None, 1),
+            msg.Tick(8, 0.4, np.array([1.0, 2.0]), (circle(3, 1.0, 2.0, 3.0),), 0, (b"a" * 64,)),
             msg.Event("rewire", 1.0, {"robot": np.int64(2), "new": [1, None]})]
 
 

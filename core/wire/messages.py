@@ -124,8 +124,8 @@ def pack_body(body: Body) -> bytes:
     most of them encoded straight from the struct (no walk of a plain tree). Its values are
     not checked here: every receiver reads every field against its declared range (a NaN is
     dropped there, as ``nonfinite``)."""
-    if isinstance(body, _MODEL_VALUES):
-        return codec.encode_body(body.to_body())
+    if isinstance(body, _MODEL_VALUES) and not (type(body) is Tick and body.obs is None):
+        return codec.encode_body(body.to_body())  # (a tick without obstacles: most of them)
     return _BODY.encode(body)
 
 
