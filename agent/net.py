@@ -9,9 +9,11 @@ it) and talks only to its two current ring neighbours:
   two neighbours ``n`` only, and to ``world/to/<me>``. Never a wildcard over robots.
 
 Zenoh callbacks only enqueue (:mod:`agent.inbox`); everything is processed in the owner's thread
-by :meth:`RingNode.poll`. Who the neighbours are, and the rewiring when one fails or a robot
-(re)appears in a gap, is :class:`core.team.membership.Membership`'s decision over the links of
-:mod:`agent.links`; the state and relay envelopes are :mod:`core.wire.relay`'s.
+by :meth:`RingNode.poll` (its receive path: :mod:`agent.receive`). Who the neighbours are, and
+the rewiring when one fails or a robot (re)appears in a gap, is
+:class:`core.team.membership.Membership`'s decision over the links of :mod:`agent.links`; the
+state and relay envelopes are :mod:`core.wire.relay`'s, built and read there, and the core
+hands the node message structs and gets them back.
 
 Team-wide messages (:meth:`RingNode.relay`) are flooded along the ring
 (:class:`core.team.ring.RelayFlood`); readiness and link confirmation are as told in
@@ -20,7 +22,6 @@ docs/protocol.md ("Keys", "The relay").
 
 from __future__ import annotations
 
-import logging
 import random
 import time
 import uuid
@@ -31,18 +32,18 @@ from typing import TYPE_CHECKING, Any
 import msgspec
 import zenoh
 
-from agent.inbox import Inbox, Item, Rate
+from agent.inbox import Inbox, Rate
 from agent.links import Declarations, Declared, KeyDeclaration, ZenohLinks
+from agent.receive import Receiving
 from core.team.membership import VERIFY_AFTER_S, Membership, RewireEvent
 from core.team.ring import RelayFlood, check_roster
 from core.team.transport import PollResult  # (what a poll hands back: the robot's port)
 from core.wire import codec as wire
 from core.wire import relay as ring_wire
-from core.wire.codec import DropCounter, WireError
+from core.wire.codec import DropCounter
 from core.wire.fields import Body, Ctx
 from core.wire.keys import RunKeys
-from core.wire.messages import RELAYS, TO_ROBOT, WORLD, ObstaclesMsg, Tick
-from core.wire.messages import decode as read_world
+from core.wire.messages import RELAYS, ObstaclesMsg
 from core.wire.messages import pack_body as msg_bytes
 from core.wire.relay import (
     RELAY_KIND,
@@ -75,8 +76,6 @@ _PUB_OPTIONS: dict[str, dict[str, Any]] = {
 }
 
 
-log = logging.getLogger("agent.net")
-
 STATE_RING = 4  # a neighbour's states kept (the newest) while nobody waits for them
 
 
@@ -85,7 +84,7 @@ def new_incarnation() -> str:
     return uuid.uuid4().hex[:12]
 
 
-class RingNode:
+class RingNode(Receiving):
     """One robot's ring transport over an open Zenoh session. Use from one thread.
 
     ``run_id`` scopes every key; ``roster`` is the ring order and ``me`` my id in it;
@@ -372,79 +371,3 @@ class RingNode:
     def _new_neighbour(self, rid: int) -> None:
         if self.on_new_neighbour is not None:
             self.on_new_neighbour(rid)
-
-    def _pump(self, block_s: float) -> None:
-        """Handle up to ``max_batch`` queued samples; then deliver relays, fewest hops first.
-
-        Copies of one relay that arrive in the same batch by both ways round the ring are thus
-        delivered (and their hop count reported) by the shortest way.
-        """
-        relays: list[tuple[int, RelayMessage]] = []
-        for item in self._inbox.take(block_s, self.max_batch):
-            self._handle(item, relays)
-        relays.sort(key=lambda x: x[0])
-        for _, msg in relays:
-            self._deliver_relay(msg)
-        self.membership.housekeep()
-
-    def _handle(self, item: Item, relays: list[tuple[int, RelayMessage]]) -> None:
-        tag, rid, data, t = item
-        self.traffic["rx " + tag] += 1
-        if tag == "alive":
-            self._on_alive(rid, data[0], data[1], t)
-            return
-        try:
-            if tag == "world":
-                msg = read_world(data, TO_ROBOT, self.ctx, max_bytes=self.max_bytes)
-                self._keep_attestations(msg)
-                self._pending.world.append(msg)
-            elif tag == "state":
-                self.membership.on_state(ring_wire.parse_state(
-                    rid, data, t, self.ctx, max_bytes=self.max_bytes))
-            else:
-                relay = self.reader.read(rid, data)
-                if relay is None:
-                    self.traffic["rx relay for another"] += 1  # (my neighbour's other one's)
-                else:
-                    relays.append((relay.hops, relay))
-        except WireError as err:
-            self.drops.add(err.reason)
-            if (rid, err.reason) not in self._logged:
-                self._logged.add((rid, err.reason))
-                log.warning("robot %s: dropped a %s from robot %s (%s; further ones are "
-                            "only counted)", self.me, tag, rid, err)
-
-    def _vet(self, origin: int, body: Any) -> None:
-        """A relay's body once read: an ``O_new`` carries the world's attestation of each of
-        its obstacles (raises WireError ``bad_attestation``)."""
-        if isinstance(body, ObstaclesMsg) and self.attest is not None:
-            self.attest.check(origin, body.obs, body.att)
-
-    def _keep_attestations(self, m: wire.Message) -> None:
-        """The world's tick (only the world may put on ``world/to/<me>``): keep what it
-        attests."""
-        b = m.body
-        if (self.attest is not None and isinstance(b, Tick) and m.sender == WORLD
-                and b.obs is not None):
-            self.attest.keep(b.obs, b.att)
-
-    def _on_alive(self, rid: int, key: str, gone: bool, t: float) -> None:
-        """A liveliness sample on robot ``rid``'s token key ``key`` (``gone``: a DELETE)."""
-        parsed = self.keys.parse_alive(key)
-        if parsed is not None and parsed[0] == rid:
-            self.membership.on_token(rid, parsed[1], gone, t)
-
-    def _deliver_relay(self, r: RelayMessage) -> None:
-        """Deliver and forward a relay the first time it is seen, forward a duplicate that came
-        the short way (:class:`core.team.ring.RelayFlood`); one told to a neighbour is delivered
-        by that one only, never forwarded."""
-        deliver, forward = self.flood.receive((r.origin, r.incarnation), r.seq, r.hops)
-        if deliver:
-            self.traffic["rx relay " + r.kind] += 1
-            self._pending.relays.append(r)
-        else:
-            self.traffic["rx relay seen"] += 1
-            if forward:
-                self.traffic["tx relay shorter"] += 1  # (RelayFlood: the short way's copy)
-        if forward and r.target is None:
-            self._send("relay", ring_wire.forward_payload(r, self.me, self._next_seq()))
