@@ -139,8 +139,6 @@ SIZED = ("core", "agent", "world", "runtime", "viz")
 #: What is over a size and cannot be split now, ``path`` or ``path::Class`` -> its size today.
 #: The list only shrinks: an entry fails once its item grew, shrank (lower the entry) or is gone.
 OVERSIZE: dict[str, int] = {
-    # the Zenoh transport: the typed seam of issue 27 rewrites its decoding (not split here)
-    "agent/net.py::RingNode": 355,
 }
 
 
