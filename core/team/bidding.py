@@ -62,7 +62,14 @@ class Bidding:
     def rewired(self, gone: set[int]) -> None:
         """The ring routes around ``gone``: what I told them goes to their replacements
         (:meth:`Convergecast.rewired`)."""
-        self._tell(self.cast.rewired(self.cx.net.neighbours, gone))
+        net = self.cx.net
+        self._tell(self.cast.rewired(net.neighbours, gone, net.link_confirmed))
+
+    def relink(self) -> None:
+        """Bundles told again once the new neighbour is wired to me
+        (:meth:`Convergecast.retell`)."""
+        net = self.cx.net
+        self._tell(self.cast.retell(net.neighbours, net.link_confirmed))
 
     def _deadline(self) -> float:
         clock = self.cx.clock

@@ -14,7 +14,7 @@ same way. The deadline a bundle carries is a failsafe (a frozen neighbour), coun
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from core.team.ring import on_way
@@ -56,6 +56,8 @@ class Convergecast:
         self.bid_round = -1  # the last round I bid in
         self.timeouts = 0  # bundles that went on without the bids behind them (a failsafe)
         self.retold = 0  # bundles told again after the neighbour they went to died
+        self._retell: list[tuple[int, TellBids]] = []  # (round, tell) for a neighbour not yet
+        # wired to me (its subscription to my keys may not be up yet: told once it is)
 
     def behind(self, to: int, nbs: Neighbours) -> int | None:
         """My neighbour whose way to robot ``to`` passes through me, if any."""
@@ -118,13 +120,15 @@ class Convergecast:
             out += self._pass(rnd, b.to, b.bids, nbs)
         return out
 
-    def rewired(self, nbs: Neighbours, gone: set[int]) -> list[TellBids]:
+    def rewired(self, nbs: Neighbours, gone: set[int],
+                wired: Callable[[int], bool] = lambda _nb: True) -> list[TellBids]:
         """The ring routes around ``gone`` now (my neighbours are ``nbs``): what I told a
         robot of ``gone`` is told again, to the neighbour that took its place; a bundle I hold
         for the bids of a robot of ``gone`` waits for the new neighbour behind me (whose
         bundle, told to the dead robot, comes again the same way), or goes on when nobody's
         bids come through me any more. Bundles for a holder of ``gone`` are dropped: its
-        token is regenerated in a new epoch, and the round with it."""
+        token is regenerated in a new epoch, and the round with it. A bundle for a neighbour
+        not yet ``wired`` to me (its state does not name me yet) waits for :meth:`retell`."""
         out: list[TellBids] = []
         for rnd in sorted(self._told):
             lost = [tb for tb in self._told[rnd] if tb.nb in gone]
@@ -132,7 +136,8 @@ class Convergecast:
             for tb in lost:
                 if tb.to not in gone:
                     self.retold += 1
-                    out += self._pass(rnd, tb.to, tb.bids, nbs)
+                    self._retell.append((rnd, tb))
+        out += self.retell(nbs, wired)
         for rnd in sorted(self._bundles):
             b = self._bundles[rnd]
             if b.to in gone:
@@ -145,3 +150,23 @@ class Convergecast:
                 else:
                     b.behind = behind
         return out
+
+    def retell(self, nbs: Neighbours, wired: Callable[[int], bool]) -> list[TellBids]:
+        """The bundles :meth:`rewired` holds for the neighbour that took a dead one's place,
+        told once that neighbour is wired to me (its state names me)."""
+        out: list[TellBids] = []
+        keep: list[tuple[int, TellBids]] = []
+        for rnd, tb in self._retell:
+            if rnd < self.bid_round - 1:
+                continue  # (long decided)
+            nb = next((n for n in nbs if n is not None
+                       and (n == tb.to or on_way(self.roster, self.me, tb.to, n))), None)
+            if nb is None:
+                continue
+            if wired(nb):
+                out += self._pass(rnd, tb.to, tb.bids, nbs)
+            else:
+                keep.append((rnd, tb))
+        self._retell = keep
+        return out
+

@@ -124,6 +124,10 @@ class Member:
         """A round's boundary: :meth:`TokenRounds.round`."""
         self.token.round(t)
 
+    def relink(self) -> None:
+        """Each turn of the loop: the bundles that wait for a new neighbour to be wired to me."""
+        self.bidding.relink()
+
     def expire(self, now: float) -> None:
         """Time-outs: bundles that waited long enough go on; the holder decides its round (in
         lockstep both are failsafes, counted: a message or a death ends those waits)."""

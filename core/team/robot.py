@@ -90,6 +90,7 @@ class RobotCore:
             self._republish()
         self._housekeeping()
         now = self.clock.now()
+        self.team.relink()
         self.team.expire(now)
         if self._tick is not None:
             self._try_finish_tick()

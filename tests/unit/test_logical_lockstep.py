@@ -105,3 +105,13 @@ def test_failsafes_count_the_worlds_events_and_the_robots_own() -> None:
     got = failsafes(events, [{"state_wait": 2, "bid_wait": 0}, None, {"state_wait": 1}])
     assert got == {"tick_deadline": 1, "obstacle_gate": 0, "plan_gate": 1, "state_wait": 3,
                    "bundle_wait": 0, "bid_wait": 0, "winner_wait": 0}
+
+
+def test_a_bundle_told_again_waits_until_the_new_neighbour_is_wired_to_me() -> None:
+    """(Its subscription to my keys may not be up yet: a bundle told then would be lost.)"""
+    cc = Convergecast(3, R7)
+    cc.send(5, 0, {"me": 3}, (2, 4), deadline=NEVER)
+    assert cc.rewired((1, 4), {2}, wired=lambda nb: False) == []
+    assert cc.retell((1, 4), lambda nb: False) == []
+    assert cc.retell((1, 4), lambda nb: nb == 1) == [TellBids(1, 0, {3: {"me": 3}})]
+    assert cc.retell((1, 4), lambda nb: True) == []  # (once)
