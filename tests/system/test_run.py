@@ -347,7 +347,8 @@ def inject(z: zenoh.Session, keys: RunKeys,
     """Once every robot is up, put bad messages on robot 1's keys and world/from/1 (``z``
     holds robot 1's identity: world/to/0 is not its to put on, test_tls.py; ``sign_key`` is
     robot 1's: its bad plan is signed, so only its body is wrong)."""
-    from core.wire.relay import relay_body, signed_part
+    from core.wire import messages as msg
+    from core.wire.relay import RelayReader, parse_state, relay_body, signed_part
     from runtime.signing import RelaySeal, load_signing_key
 
     deadline = time.monotonic() + 120  # start-up: a loaded machine can take long
@@ -369,14 +370,21 @@ def inject(z: zenoh.Session, keys: RunKeys,
         time.sleep(0.01)
     time.sleep(0.3)
     expect: Counter[str] = Counter()
+    # the reason each is dropped for, as a robot's receive path reads robot 1's keys (the
+    # typed headers name some reasons otherwise than the bare envelope decoder)
+    ctx = msg.Ctx(ROSTER, msg.PlanLimits.of(SCEN.shape))
+    reader = RelayReader(ROSTER, 0, ctx, max_bytes=PLAN_MAX_BYTES)
+    reads = (lambda p: parse_state(1, p, 0.0, ctx, max_bytes=PLAN_MAX_BYTES),
+             lambda p: reader.read(1, p))
     for _name, payload, _reason in BAD_PAYLOADS:
         pubs["state"].put(payload)
         pubs["relay"].put(payload)
-        try:  # robots accept plans, so their size bound is larger than the default
-            wire.decode(payload, max_bytes=PLAN_MAX_BYTES)
-            raise AssertionError("a bad payload decodes")
-        except wire.WireError as err:
-            expect[err.reason.value] += 2
+        for read in reads:
+            try:  # robots accept plans, so their size bound is larger than the default
+                read(payload)
+                raise AssertionError("a bad payload is read")
+            except wire.WireError as err:
+                expect[err.reason.value] += 1
     # a well-formed relay carrying a plan that breaks the limits (and its digest)
     plan_body = {"id": [99, 99, 1], "digest": "0" * 16, "base": None, "t_switch": 0.0,
                  "cost": 1.0, "reason": "improve",
