@@ -121,7 +121,7 @@ class Inbox:
         self.more_states: Callable[[], Iterator[Item]] | None = None  # states queued elsewhere
         self._buckets: dict[tuple[str, int, str | None], Bucket] = {}
         self._lock = threading.Lock()
-        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # a token per waking item
+        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # at most one token waiting
 
     def _put(self, tag: str, rid: int, data: Any) -> None:
         now = self.clock()
@@ -146,7 +146,8 @@ class Inbox:
                 self._states.append((tag, rid, data, now))
                 return
             self._q.append((tag, rid, data, now))
-        self._wake.put(None)  # (after the item: a take woken by it finds it)
+        if self._wake.empty():  # (after the item: a take woken by it, or one that drops a
+            self._wake.put(None)  # stale token, finds it)
 
     def _dropped(self, tag: str, reason: DropReason) -> None:
         self.drops.add(reason)
@@ -171,8 +172,8 @@ class Inbox:
         return cb
 
     def _wait(self, block_s: float) -> None:
-        """Until an item that wakes a take is queued (at most ``block_s``): the tokens of
-        the items taken already are dropped first."""
+        """Until an item that wakes a take is queued (at most ``block_s``): a token left by
+        items taken already is dropped first."""
         if self._q:
             return
         with contextlib.suppress(queue.Empty):
