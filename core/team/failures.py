@@ -30,10 +30,13 @@ class Failures:
         self.refusals.refuse(msg.FAILURE, Refusal(Refused.NO_EVIDENCE, "its token is up"),
                              (f.robot, origin), robot=f.robot, via=origin)
 
-    def recheck(self) -> None:
-        """At my tick: the claims refused before, believed once the token is gone for me."""
+    def recheck(self) -> bool:
+        """At my tick: the claims refused before, believed once the token is gone for me;
+        whether any was."""
         cx = self.cx
+        before = len(self.failed)
         self.failed.update(self.receipt.recheck_claims(cx.tick.t, self.failed, cx.net.token_up))
+        return len(self.failed) > before
 
     def on_rewire(self, ev: Any) -> None:
         """A neighbour is gone (or back): relay ``failure`` for it and any the walk skipped."""

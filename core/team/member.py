@@ -160,8 +160,10 @@ class Member:
         self.do(self.proto.check_ring(self.net.prev, rnd=max(0, self.rounds.rnd)))
 
     def _on_failure_claim(self, f: msg.Failure, origin: int) -> None:
+        before = len(self.failures.failed)
         self.failures.on_claim(f, origin)
-        self._lost()
+        if len(self.failures.failed) > before:
+            self._lost()
 
     def _lost(self) -> None:
         """Robots I hold for failed: the round I decide waits for their bids no more, and what
@@ -199,8 +201,8 @@ class Member:
                 self.rounds.forget([o.id for o in gone])
                 self.stats.obstacles_forgotten += len(gone)
                 cx.event(EventKind.OBSTACLE_FORGOTTEN, obstacles=[o.id for o in gone])
-        self.failures.recheck()
-        self._lost()
+        if self.failures.recheck():
+            self._lost()
         fresh = [] if obs is None else self.rounds.learn(obs)
         self.hearsay.sensed(obs or ())
         self.commits.hold_knowledge()
