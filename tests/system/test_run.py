@@ -132,9 +132,13 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     assert s["token"]["conflicts"] == 0 and s["token"]["regenerations"] == 0
     assert s["divergence"]["effective_s"] == 0.0
     assert all(p["adopted_by"] == N and p["spread"] < 1.0 for p in s["plans"])
-    # every robot heard a copy of every relay within floor(N/2) hops (RelayFlood)
-    fewest = [int(h) for a in s["agents"].values() for h in a["relay_hops"]["fewest"]]
-    assert fewest and max(fewest) <= N // 2
+    # every robot heard a copy of every relay within floor(N/2) hops (RelayFlood), but for at
+    # most one: a relay of the last moments, whose short-way copy was still in flight (or not
+    # yet forwarded by a neighbour that stopped first) when the mission stopped
+    for a in s["agents"].values():
+        fewest = {int(h): k for h, k in a["relay_hops"]["fewest"].items()}
+        assert sum(fewest.values()) > 10 and min(fewest) == 1, fewest
+        assert sum(k for h, k in fewest.items() if h > N // 2) <= 1, fewest
     final = {tuple(run.report(r)["plan"]) for r in ROSTER}
     assert final == {tuple(s["plans"][-1]["id"])}
     assert run.metrics.read_text().splitlines()[0] == ",".join(METRICS_HEADER)
