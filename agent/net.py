@@ -315,6 +315,11 @@ class RingNode(Receiving):
         """Whether neighbour ``rid``'s latest state lists me among its neighbours."""
         return self.membership.link_confirmed(rid)
 
+    def neighbours_of(self, rid: int) -> tuple[int, ...] | None:
+        """Neighbour ``rid``'s own neighbours, as its latest state says (None: no state yet)."""
+        st = self.membership.states.get(rid)
+        return None if st is None else st.neighbours
+
     def confirmed(self) -> bool:
         """Both current neighbours have told (via their state) that they are wired to me."""
         return self.membership.confirmed()

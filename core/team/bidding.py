@@ -25,7 +25,7 @@ class Bidding:
                  do: Callable[[list[Action]], None]) -> None:
         self.cx, self.book, self.proto, self.receipt = cx, book, proto, receipt
         self.refusals, self.do = refusals, do
-        self.cast = Convergecast(cx.me, roster)
+        self.cast = Convergecast(cx.me, roster, cx.net.neighbours_of)
 
     def send(self, a: SendBid) -> None:
         """My bid, toward the holder it is for (none named: nobody to send it to)."""

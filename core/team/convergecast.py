@@ -47,9 +47,12 @@ class _Bundle:
 class Convergecast:
     """The bundles robot ``me`` holds, by round."""
 
-    def __init__(self, me: int, roster: Sequence[int]) -> None:
+    def __init__(self, me: int, roster: Sequence[int],
+                 nbs_of: Callable[[int], Sequence[int] | None] = lambda _rid: None) -> None:
         self.me = me
         self.roster = list(roster)
+        self.nbs_of = nbs_of  # a neighbour's own neighbours, as its latest state says (None:
+        # unknown): one wired to the holder tells it straight, not through me
         self._bundles: dict[int, _Bundle] = {}
         self._told: dict[int, list[TellBids]] = {}  # round -> bundles I told (told again if
         # their neighbour dies before the round is decided: :meth:`rewired`)
@@ -63,21 +66,25 @@ class Convergecast:
         """My neighbour whose way to robot ``to`` passes through me, if any."""
         for nb in nbs:
             if nb is not None and nb != to and on_way(self.roster, nb, to, self.me):
-                return nb
+                theirs = self.nbs_of(nb)
+                if theirs is None or to not in theirs:
+                    return nb
         return None
 
     def _pass(self, rnd: int | None, to: int, bids: Bodies, nbs: Neighbours) -> list[TellBids]:
-        """To my neighbour toward holder ``to`` (the holder itself, at the end); remembered
-        by round, for :meth:`rewired`."""
-        for nb in nbs:
-            if nb is not None and (nb == to or on_way(self.roster, self.me, to, nb)):
-                tell = TellBids(nb, to, bids)
-                if rnd is not None:
-                    self._told.setdefault(rnd, []).append(tell)
-                    for old in [r for r in self._told if r < rnd - 1]:
-                        del self._told[old]  # (a round is decided within its tick)
-                return [tell]
-        return []
+        """To my neighbour toward holder ``to`` (the holder itself when it is my neighbour,
+        whichever way the roster's arc goes: the dead robots between us carry nothing);
+        remembered by round, for :meth:`rewired`."""
+        way = [to] if to in nbs else [nb for nb in nbs if nb is not None
+                                      and on_way(self.roster, self.me, to, nb)]
+        if not way:
+            return []
+        tell = TellBids(way[0], to, bids)
+        if rnd is not None:
+            self._told.setdefault(rnd, []).append(tell)
+            for old in [r for r in self._told if r < rnd - 1]:
+                del self._told[old]  # (a round is decided within its tick)
+        return [tell]
 
     def send(self, rnd: int, to: int, mine: Bid, nbs: Neighbours,
              deadline: float) -> list[TellBids]:
@@ -153,8 +160,14 @@ class Convergecast:
 
     def retell(self, nbs: Neighbours, wired: Callable[[int], bool]) -> list[TellBids]:
         """The bundles :meth:`rewired` holds for the neighbour that took a dead one's place,
-        told once that neighbour is wired to me (its state names me)."""
+        told once that neighbour is wired to me (its state names me); and my bundles held for
+        a neighbour whose state now says it tells the holder straight: on they go."""
         out: list[TellBids] = []
+        for rnd in sorted(self._bundles):
+            b = self._bundles[rnd]
+            if self.me in b.bids and self.behind(b.to, nbs) is None:
+                del self._bundles[rnd]
+                out += self._pass(rnd, b.to, b.bids, nbs)
         keep: list[tuple[int, TellBids]] = []
         for rnd, tb in self._retell:
             if rnd < self.bid_round - 1:

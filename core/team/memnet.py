@@ -172,6 +172,10 @@ class MemNode:
     def link_confirmed(self, rid: int) -> bool:
         return True
 
+    def neighbours_of(self, rid: int) -> tuple[int, ...] | None:
+        st = self.net.states.get(rid)
+        return None if st is None else st.neighbours
+
 
 class MemNet:
     """The ring of ``roster`` in one process; ``time`` reads the clock events are stamped on."""

@@ -129,7 +129,10 @@ def test_kill_the_winner_when_it_is_announced(runner: Runner) -> None:
 
 
 def test_message_loss_converges_on_one_plan(runner: Runner) -> None:
-    run = runner.run("--drop-rate", "0.1", config=SMALL, timeout=300)
+    # lost bids and bundles end their waits by the failsafes (lockstep): shorter ones here, so
+    # the ~20 lost ones cost ~20 s, not ~60 (the bid wait outlasts the bundles' waits on the way)
+    run = runner.run("--drop-rate", "0.1", "--bundle-wait", "0.5", "--bid-wait", "1.5",
+                     config=SMALL, timeout=300)
     run.ok()
     s = run.summary
     injected = sum(a["injected_drops"] for a in s["agents"].values())
@@ -140,6 +143,7 @@ def test_message_loss_converges_on_one_plan(runner: Runner) -> None:
     assert div["longest_s"] <= 1.0 and div["effective_s"] <= 3.0, div
     assert s["improvements"] >= 1
     assert_one_token_per_epoch(run)
+    assert s["failsafes"]["bundle_wait"] + s["failsafes"]["bid_wait"] > 0  # (the losses' cost)
 
 
 def test_frozen_holder_is_replaced_and_its_old_epoch_ignored(runner: Runner) -> None:

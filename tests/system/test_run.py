@@ -61,6 +61,7 @@ from tests.helpers.compare import (
     ROSTER,
     SCEN,
     N,
+    assert_no_failsafe,
     assert_rewired,
     assert_same_as_sim,
     assert_uniform,
@@ -273,8 +274,11 @@ def test_sigkill_token_holder_and_sensing(runner: Runner, tmp_path: Path) -> Non
 
 def test_sigkill_two_adjacent_robots(runner: Runner) -> None:
     a, b = 1, 2
-    run = runner.run("--kill", f"{a}@12", "--kill", f"{b}@12", "--settle", "10")
+    run = runner.run("--kill", f"{a}@12", "--kill", f"{b}@12", "--settle", "4")
     run.ok()
+    # every wait ended by a message or a death: a robot wired to the holder tells it its bids
+    # straight, so its other neighbour does not wait for them (a bundle_wait each round before)
+    assert_no_failsafe(run.summary, "two adjacent kills")
     survivors = [r for r in ROSTER if r not in (a, b)]
     before, after = a - 1, b + 1
     # The two signals are microseconds apart, but on a busy machine either side may first wire
@@ -297,7 +301,7 @@ def test_sigkill_two_adjacent_robots(runner: Runner) -> None:
 
 def test_sigstop_detected_by_the_lease(runner: Runner) -> None:
     victim = 3
-    run = runner.run("--freeze", f"{victim}@6", "--settle", "10")
+    run = runner.run("--freeze", f"{victim}@6", "--settle", "4")
     run.ok()
     rec = assert_rewired(run, victim, by=set(ring_neighbours(ROSTER, victim)), within=3.0)
     assert rec["kind"] == "freeze"

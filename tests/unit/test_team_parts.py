@@ -65,6 +65,27 @@ def test_nobody_behind_me_my_bid_goes_at_once_and_old_rounds_pass_through() -> N
     assert cc.on_bundle(0, {3: {}}, {2}, 3, (3, 5), deadline=1.0) == [TellBids(5, 0, {3: {}})]
 
 
+def test_a_neighbour_wired_to_the_holder_tells_it_straight_so_nobody_waits_for_it() -> None:
+    # roster 0..4, robots 1 and 2 dead, holder 0: the ring is 0-3-4. Robot 3's roster arc to 0
+    # runs 3, 4, 0, but 0 is its neighbour now: it tells 0 straight, so robot 4 (on that arc)
+    # must not hold its bid for a bundle of 3 that never comes through it.
+    R5 = list(range(5))
+    three = Convergecast(3, R5)
+    assert three.send(7, 0, {"me": 3}, (0, 4), deadline=1.0) == [TellBids(0, 0, {3: {"me": 3}})]
+    states = {3: (0, 4)}
+    four = Convergecast(4, R5, states.get)
+    assert four.behind(0, (3, 0)) is None
+    assert four.send(7, 0, {"me": 4}, (3, 0), deadline=1.0) == [TellBids(0, 0, {4: {"me": 4}})]
+    # robot 3's state still names its old neighbours: robot 4 holds its bid, and sends it on
+    # as soon as the new state says 3 is wired to the holder (no deadline)
+    states[3] = (2, 4)
+    assert four.send(8, 0, {"me": 4}, (3, 0), deadline=1.0) == []
+    assert four.retell((3, 0), lambda _nb: True) == []
+    states[3] = (0, 4)
+    assert four.retell((3, 0), lambda _nb: True) == [TellBids(0, 0, {4: {"me": 4}})]
+    assert four.expire(100.0, (3, 0)) == [] and four.timeouts == 0
+
+
 # ---------------------------------------------------------------------- plan book
 
 
