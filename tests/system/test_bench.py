@@ -14,6 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "bench" / "bench_run.py"
+SHORT = ROOT / "tests" / "data" / "short.toml"
 
 pytestmark = pytest.mark.skipif(not (ROOT / ".git").exists() or shutil.which("git") is None,
                                 reason="not a git checkout (or no git)")
@@ -39,7 +40,8 @@ def test_an_unknown_revision_is_refused_by_name_and_leaves_no_worktree() -> None
 def test_against_head_runs_both_sides_and_prints_their_medians() -> None:
     before = worktrees()
     p = subprocess.run([sys.executable, str(BENCH), "--only", "lockstep", "--against", "HEAD",
-                        "--pairs", "1"], capture_output=True, text=True, timeout=540)
+                        "--pairs", "1", "--config", str(SHORT)],  # (the machinery, not a figure)
+                       capture_output=True, text=True, timeout=540)
     assert p.returncode == 0, p.stderr[-2000:]
     out = p.stdout
     assert "--- pair 1/1, base (HEAD)" in out and "--- pair 1/1, head (this code)" in out
