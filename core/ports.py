@@ -29,6 +29,10 @@ class WorldViz:
         (indexed by robot id), live ``ring``, the referee's errors, the committed plan ``τ``,
         and the true obstacles each live robot senses (same order as ``ring``)."""
 
+    def watch(self, t: float, now: Any, intruders: dict[str, np.ndarray]) -> None:
+        """The boundary's watch at ``t`` (:class:`world.watch.WatchNow`: the samples and the
+        time since each was watched) and the intruders by state (``(k, 2)`` positions)."""
+
     def event(self, ev: dict[str, Any]) -> None:
         """An event of the run (the world's or a robot's, as the ledger records it)."""
 

@@ -20,6 +20,8 @@ OBSTACLES_UNKNOWN = "map/obstacles/unknown"  # not yet sensed by any robot
 OBSTACLES_SENSED = "map/obstacles/sensed"
 PLAN_CENTRE = "map/plan/centre"  # the centre C of τ over the plan
 PLAN_OUTLINES = "map/plan/outlines"
+WATCH = "map/watch"  # the boundary's samples, coloured by the time since each was watched
+INTRUDERS = "map/intruders"  # under way, detected, breached
 TRUTH = "truth"
 ERR_KINDS = ("e_rho", "e_drho", "e_phi")
 EVENTS = "events"
@@ -31,6 +33,7 @@ BLUE = (60, 140, 255)
 GREEN = (60, 220, 100)
 PURPLE = (190, 110, 255)
 GOLD = (255, 215, 0)
+DARK_RED = (160, 0, 0)
 TREE = (120, 200, 255, 70)
 
 

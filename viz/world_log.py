@@ -6,7 +6,10 @@ obstacles not yet sensed and those sensed by some robot (distinct colours), the 
 boundary ``Φ(φ, τ(t))``, the true robot positions (one ``Points2D``), the referee's
 ``e_ρ, e_δρ, e_φ`` per robot id (NaN once it left the ring) and the clearance; trails every
 few ticks. Events as ``TextLog``. Per-tick rows are buffered and sent as columns
-(:mod:`viz.columns`): a few ``send_columns`` calls per second of mission time.
+(:mod:`viz.columns`): a few ``send_columns`` calls per second of mission time. Every few
+ticks: the boundary's samples coloured by the time since each was watched (green: now, red: an
+ideal refresh time or more, :mod:`world.watch`) and the intruders (orange under way, green
+detected, dark red breached).
 """
 
 from __future__ import annotations
@@ -123,6 +126,25 @@ class WorldLog(WorldViz):
         outlines = style.closed(self.shape.boundary(qk, phi=self._phi))
         self.rec.log(style.PLAN_OUTLINES, rr.LineStrips2D(outlines, colors=[(*style.PURPLE, 90)],
                                                           radii=0.1))
+
+    @safe
+    def watch(self, t: float, now: Any, intruders: dict[str, np.ndarray]) -> None:
+        if self._ticks % TRAIL_EVERY:
+            return
+        rec = self.rec
+        rec.set_time(TIMELINE, duration=t)
+        scale = now.ideal if np.isfinite(now.ideal) and now.ideal > 0 else max(now.age_max, 1.0)
+        f = np.clip(now.age / scale, 0.0, 1.0)[:, None]
+        colours = (1 - f) * np.array(style.GREEN) + f * np.array(style.RED[:3])
+        rec.log(style.WATCH, rr.Points2D(now.points, colors=colours.astype(np.uint8),
+                                         radii=0.3))
+        pts, cols = [], []
+        for state, colour in (("moving", style.ORANGE), ("detected", style.GREEN),
+                              ("breached", style.DARK_RED)):
+            pts.append(intruders[state])
+            cols += [colour] * len(intruders[state])
+        if cols:
+            rec.log(style.INTRUDERS, rr.Points2D(np.concatenate(pts), colors=cols, radii=0.7))
 
     @safe
     def tick(self, t: float, q: np.ndarray, p: np.ndarray, ring: list[int],

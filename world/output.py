@@ -14,8 +14,11 @@ from typing import IO
 
 from runtime.files import write_atomic, write_json
 
-# x, y: the robot's true position (the referee's truth, not the noisy estimate it was sent)
-METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
+# x, y: the robot's true position (the referee's truth, not the noisy estimate it was sent);
+# the tick's boundary watch (the same on every robot's row, world.watch): the longest a
+# boundary sample has gone unwatched, the widest unwatched arc (m), the ideal refresh time
+METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y",
+                  "watch_age_max", "unwatched_arc", "watch_ideal")
 
 
 def _clean(x):

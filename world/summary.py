@@ -93,7 +93,7 @@ def mission_summary(scen: Scenario, mode: str, *, seed: int, holder: int, reache
         "token": token_summary(events, holder),
         "robots_alive": alive,
         "robots": referee.final_errors(),
-        **verdict.summary(),
+        **verdict.summary(events),
         **(extra or {}),
         **referee.safety(events),
         "events": events + referee.events,

@@ -151,9 +151,13 @@ class WorldTick:
         obs = [self.feed.field(truth.k, r, sensed.seen[i]) for i, r in enumerate(ring)]
         port.send(truth.k, truth.t, ring, sensed.est, obs)
         q, m = truth.judge(ring, plan)
+        watch, caught = self.verdict.watched(ring, q)
+        self._record(caught)
         if self.keep_rows:
-            self.rows.extend(m.rows())
+            extra = (watch.age_max, watch.arc, watch.ideal)
+            self.rows.extend(r + extra for r in m.rows())
         self.viz.tick(truth.t, q, truth.p, ring, m, plan, sensed.seen)
+        self.viz.watch(truth.t, watch, self.verdict.intruders.positions())
         port.collect(truth.k, truth.t, ring)
         ring = port.ring()
         self._record(self.verdict.answered(ring, port.followed(ring, truth.k), port.ledger,

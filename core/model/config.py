@@ -15,7 +15,7 @@ Schema (extend it, do not rename)::
     [[world.obstacles]]  polygon = [[x, y], ...] | circle = [x, y, r], known = true|false
     [shape]   kind, area (fixed-area kinds), fourier + vary (star), start, goal, q_min, q_max,
               v_max, a_max (per dimension of q), margin, goal_tolerance
-    [team]    robots, v_max, omega, k_rho, k_phi, robot_radius
+    [team]    robots, v_max, omega, k_rho, k_phi, robot_radius, watch_radius
     [planner] step (Δt), round, goal_bias, iterations_per_round, budget, first_plan_budget,
               max_nodes, velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
               shape_candidates, clearance_levels, along_axis, bidirectional, connect_bias
@@ -23,6 +23,7 @@ Schema (extend it, do not rename)::
     [noise]   mean_error, max_error
     [mission] time_limit
     [[faults]] at, kill
+    [[intruders]] start = [x, y], at, speed, target = [x, y], strategy (docs/watch.md)
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class TeamConfig:
     k_rho: Positive
     k_phi: Positive
     robot_radius: NonNegative | None = None  # m, for the referee's contacts (None: derived)
+    watch_radius: Positive | None = None  # m, what a robot watches (None: derived)
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,20 @@ class Fault:
     kill: Annotated[int, Meta(ge=0)]
 
 
+@dataclass(frozen=True)
+class Intruder:
+    """Someone who tries to cross the fence (docs/watch.md): from ``start`` at mission time
+    ``at``, at ``speed``, straight toward ``target`` (None: the shape's centre when it starts)
+    or, ``widest_gap``, toward the middle of the widest arc the fence leaves unwatched then; on
+    past it along the same line. The world moves it and judges it; the robots never know."""
+
+    start: tuple[float, float]
+    speed: Positive
+    at: NonNegative = 0.0
+    target: tuple[float, float] | None = None
+    strategy: Literal["straight", "widest_gap"] = "straight"
+
+
 def _table(part: type) -> Any:
     """The TOML table of a frozen dataclass part: its fields, types, bounds and defaults, and
     no other key (so a part is declared once, as the dataclass)."""
@@ -122,8 +138,8 @@ def _table(part: type) -> Any:
                              forbid_unknown_fields=True, frozen=True, module=__name__)
 
 
-TeamTable, PlannerTable, NoiseTable, FaultTable = map(
-    _table, (TeamConfig, PlannerConfig, NoiseConfig, Fault))
+TeamTable, PlannerTable, NoiseTable, FaultTable, IntruderTable = map(
+    _table, (TeamConfig, PlannerConfig, NoiseConfig, Fault, Intruder))
 
 
 # ---------------------------------------------------------- the tables the rest is built of
@@ -178,6 +194,8 @@ class ScenarioFile(Struct, forbid_unknown_fields=True, frozen=True):
     mission: MissionTable = MissionTable()
     faults: Annotated[list[FaultTable], Meta(  # type: ignore[valid-type]
         extra={"expect": "an array of tables ([[faults]])"})] = []
+    intruders: Annotated[list[IntruderTable], Meta(  # type: ignore[valid-type]
+        extra={"expect": "an array of tables ([[intruders]])"})] = []
 
 
 # ------------------------------------------------------------------------ the built parts
@@ -216,6 +234,7 @@ class Scenario:
     time_limit: float
     faults: tuple[Fault, ...] = field(default_factory=tuple)
     path: str = "<memory>"
+    intruders: tuple[Intruder, ...] = field(default_factory=tuple)
 
     @property
     def known_obstacles(self) -> tuple[Obstacle, ...]:
@@ -234,7 +253,22 @@ class Scenario:
         return ROBOT_SPACING_FRACTION * 2.0 * math.pi * rho_min / self.team.robots
 
 
+    @property
+    def watch_radius(self) -> float:
+        """How far a robot watches (m; docs/watch.md): ``team.watch_radius``, else a quarter of
+        the team's spacing round the smallest shape it may escort, ``0.25 · 2π ρ_min / N``, so
+        evenly spread robots watch half of that boundary at any time and leave gaps between
+        them (what a refresh time measures)."""
+        if self.team.watch_radius is not None:
+            return float(self.team.watch_radius)
+        sc = self.shape
+        n_c = sc.shape.n_c
+        rho_min = float(sc.shape.radius_lower_bound(sc.q_min[:n_c], sc.q_max[:n_c]))
+        return WATCH_SPACING_FRACTION * 2.0 * math.pi * rho_min / self.team.robots
+
+
 ROBOT_SPACING_FRACTION = 0.1  # a robot's default radius, of the spacing at the least radius
+WATCH_SPACING_FRACTION = 0.25  # a robot's default watch radius, of that spacing
 
 
 # -------------------------------------------------------------------------- load and check
@@ -290,9 +324,17 @@ def parse(data: dict, path: str = "<memory>") -> Scenario:
         if fault.kill >= team.robots:
             raise c.fail(f"faults[{i}].kill", f"must be <= {team.robots - 1} (a team of "
                          f"{team.robots}), got {fault.kill}")
+    intruders = tuple(Intruder(**msgspec.structs.asdict(x)) for x in f.intruders)
+    x0, y0, x1, y1 = world.bounds
+    for i, intr in enumerate(intruders):
+        if not (x0 <= intr.start[0] <= x1 and y0 <= intr.start[1] <= y1):
+            raise c.fail(f"intruders[{i}].start", f"{list(intr.start)} lies outside "
+                         f"world.bounds {list(world.bounds)}")
+        if intr.target is not None and intr.target == intr.start:
+            raise c.fail(f"intruders[{i}].target", "equals start: no direction to go")
     scen = Scenario(f.name or Path(path).stem, f.seed, world, shape, team,
                     PlannerConfig(**msgspec.structs.asdict(f.planner)), noise,
-                    f.mission.time_limit, faults, path)
+                    f.mission.time_limit, faults, path, intruders)
     c.free(scen)
     return scen
 

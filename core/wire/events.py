@@ -37,6 +37,8 @@ class EventKind(StrEnum):
     ROBOT_MISSING = "robot_missing"  # a robot's token never appeared
     COLLISION = "collision"  # the referee: the true shape touches an obstacle or the bounds
     CONTACT = "contact"  # the referee: a true robot touches an obstacle or another robot
+    INTRUDER_DETECTED = "intruder_detected"  # the referee: a robot came within watch of one
+    INTRUDER_BREACHED = "intruder_breached"  # the referee: one crossed the boundary unseen
     # --- the in-process sim
     ROBOT_FAILED = "robot_failed"  # the sim removed a robot (a scenario fault)
     # --- a robot: planning and plans

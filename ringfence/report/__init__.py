@@ -92,10 +92,11 @@ def make_report(run_dir: str | Path, out: str | Path | None = None,
         from ringfence.report.mapfig import draw_map
         from ringfence.report.table import render
         from ringfence.report.timefigs import draw_errors, draw_replanning
+        from ringfence.report.watchfig import draw_watch
 
         written = []
         for name, fn in (("map.png", draw_map), ("replanning.png", draw_replanning),
-                         ("errors.png", draw_errors)):
+                         ("errors.png", draw_errors), ("watch.png", draw_watch)):
             prog.step(f"drawing {name}")
             try:
                 _save(fn, run, out_dir / name)

@@ -27,6 +27,7 @@ from core.model.trajectory import Plan
 from world.runfiles import PLANS_VERSION, plan_from_json
 
 METRICS_COLUMNS = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
+WATCH_COLUMNS = ("watch_age_max", "unwatched_arc", "watch_ideal")  # (a run before them: none)
 SUMMARY_KEYS = ("reached_goal", "mission_time", "collisions", "min_clearance", "plan_cost",
                 "events")
 log = logging.getLogger("ringfence report")
@@ -112,14 +113,15 @@ def load_metrics(path: Path) -> dict[str, np.ndarray]:
     if missing:
         raise ReportError(f"{path}: lacks the column(s) {', '.join(missing)} (header "
                           f"{','.join(header)}); written by an older version? re-run it")
-    idx = [header.index(c) for c in METRICS_COLUMNS]
+    names = [*METRICS_COLUMNS, *(c for c in WATCH_COLUMNS if c in header)]
+    idx = [header.index(c) for c in names]
     try:
         arr = np.array([[float(r[i]) for i in idx] for r in rows[1:]], float).reshape(
-            -1, len(idx))
+            -1, len(idx))  # ("inf": an ideal refresh with nobody going round)
     except (ValueError, IndexError):
         bad = next(n for n, r in enumerate(rows[1:], 2) if not _row_ok(r, idx))
         raise ReportError(f"{path}: line {bad} is not a row of numbers") from None
-    cols = {c: arr[:, k] for k, c in enumerate(METRICS_COLUMNS)}
+    cols = {c: arr[:, k] for k, c in enumerate(names)}
     cols["robot"] = cols["robot"].astype(int)
     return cols
 

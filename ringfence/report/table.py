@@ -98,6 +98,23 @@ def goal_line(s: dict) -> str:
             f"; {s.get('plans_unfollowed', 0)} plan reports nobody followed")
 
 
+def watch_line(s: dict) -> str:
+    w = s.get("watch")
+    if not w:
+        return "—"
+    return (f"worst refresh {fmt(w.get('refresh_worst_s'), unit='s')}, mean "
+            f"{fmt(w.get('refresh_mean_s'), unit='s')} vs ideal {fmt(w.get('ideal_s'), unit='s')}"
+            f"; widest unwatched arc {fmt(w.get('unwatched_arc_max_m'), unit='m')}")
+
+
+def intruder_line(s: dict) -> str:
+    i = s.get("intruders")
+    if not i or not i.get("declared"):
+        return "none declared"
+    return (f"{i['detected']} detected, {i['breached']} breached, {i['undecided']} undecided "
+            f"of {i['declared']}")
+
+
 def rows(run: RunData) -> list[tuple[str, str]]:
     """``(quantity, value)`` rows of the table."""
     s = run.summary
@@ -129,6 +146,8 @@ def rows(run: RunData) -> list[tuple[str, str]]:
         ("ring winding", f"{s.get('winding', '—')} at the end, "
                          f"{s.get('winding_ticks', '—')} ticks not 1"),
         ("failures", str(len(failure_lines(s)))),
+        ("boundary watch", watch_line(s)),
+        ("intruders", intruder_line(s)),
         ("dropped messages", "—" if drops is None and s.get("mode") == "sim"
          else f"{drops or 0} by robots, {world_drops} by the world"),
     ]

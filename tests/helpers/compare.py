@@ -77,13 +77,25 @@ def assert_no_failsafe(summary: dict[str, Any], what: str) -> None:
     assert not fired, f"{what}: failsafes fired: {fired}"
 
 
+def rounded(x: Any, digits: int = 9) -> Any:
+    """``x`` with every float rounded (a nested summary part, compared whole)."""
+    if isinstance(x, float):
+        return round(x, digits)
+    if isinstance(x, dict):
+        return {k: rounded(v, digits) for k, v in x.items()}
+    if isinstance(x, list):
+        return [rounded(v, digits) for v in x]
+    return x
+
+
 def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:
     s = run.summary
     assert_no_failsafe(sim, "the sim")
     assert_no_failsafe(s, "the run")
     for key in ("reached_goal", "collisions", "improvements", "estops", "robots_alive",
-                "plan_authors"):
+                "plan_authors", "intruders"):
         assert s[key] == sim[key], key
+    assert rounded(s["watch"]) == rounded(sim["watch"])  # (judged from the truth)
     # the same committed plans: ids, authors, costs, switch times
     commits = sorted((e["plan"], e["author"], e["cost"], e["t_switch"], e["reason"])
                      for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED)

@@ -22,7 +22,7 @@ from ringfence.report.table import fmt
 from world.output import METRICS_HEADER, read_metrics
 
 pytestmark = pytest.mark.timeout(300)
-FIGURES = ("map.png", "replanning.png", "errors.png")
+FIGURES = ("map.png", "replanning.png", "errors.png", "watch.png")
 CLI = [sys.executable, "-m", "ringfence.cli"]
 
 

@@ -102,6 +102,7 @@ def test_run_records_every_process(runner: Runner, tmp_path: Path,
                  *(f"/truth/{k}" for k in ERR_KINDS)):
         spans(path, 0.0, end, at_least=int(T_LIMIT / 0.05) - 5)
     spans("/map/trails", 0.5, end - 0.3)
+    spans("/map/watch", 0.5, end - 0.5)  # the boundary by time since watched, every 10 ticks
     for path in ("/map/plan/centre", "/map/plan/outlines", "/map/obstacles/unknown"):
         spans(path, 0.0, 0.0, at_least=1)
     for path in ("/map/goal", "/map/obstacles/known", "/map/bounds"):

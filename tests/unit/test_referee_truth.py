@@ -149,7 +149,7 @@ def test_contacts_of_the_true_robots_are_reported_per_robot() -> None:
     truth.p[1] = [45.0, 22.0]  # robot 1 inside the known circle
     truth.p[3] = truth.p[4] + [0.1, 0.0]  # robots 3 and 4 touching
     truth.judge(ROSTER, moving())
-    followed = verdict.summary()["followed"]
+    followed = verdict.summary([])["followed"]
     assert followed["1"]["contacts"] == {"obstacle": 1, "robot": 0}
     assert followed["3"]["contacts"] == followed["4"]["contacts"] == {"obstacle": 0, "robot": 1}
     assert followed["0"]["contacts"] == {"obstacle": 0, "robot": 0}

@@ -76,7 +76,8 @@ def test_truth_starts_from_the_mission_draws_and_steps_as_the_sim() -> None:
         _, phi = shape.to_body(out.est, out.q)
         w = control(shape, out.est, np.roll(phi, 1), np.roll(phi, -1), out.q, qd, gains,
                     n=len(ring)).w
-        assert out.measure.rows() == sim.rows[-len(ring):]
+        # (the sim's rows end with the tick's boundary watch: world.watch)
+        assert out.measure.rows() == [r[:-3] for r in sim.rows[-len(ring):]]
         truth.advance(ring, w)
         assert np.array_equal(truth.p, sim.p) and truth.t == sim.t
     assert truth.k == 40
