@@ -247,10 +247,16 @@ class Scenario:
         ``0.1 · 2π ρ_min / N`` (``ρ_min`` the shape's least radius over its ``q_C`` box)."""
         if self.team.robot_radius is not None:
             return float(self.team.robot_radius)
+        return ROBOT_SPACING_FRACTION * self.least_spacing
+
+    @property
+    def least_spacing(self) -> float:
+        """The team's spacing round the smallest shape it may escort, ``2π ρ_min / N``
+        (``ρ_min`` the shape's least radius over its ``q_C`` box)."""
         sc = self.shape
         n_c = sc.shape.n_c
         rho_min = float(sc.shape.radius_lower_bound(sc.q_min[:n_c], sc.q_max[:n_c]))
-        return ROBOT_SPACING_FRACTION * 2.0 * math.pi * rho_min / self.team.robots
+        return 2.0 * math.pi * rho_min / self.team.robots
 
 
     @property
@@ -261,10 +267,7 @@ class Scenario:
         them (what a refresh time measures)."""
         if self.team.watch_radius is not None:
             return float(self.team.watch_radius)
-        sc = self.shape
-        n_c = sc.shape.n_c
-        rho_min = float(sc.shape.radius_lower_bound(sc.q_min[:n_c], sc.q_max[:n_c]))
-        return WATCH_SPACING_FRACTION * 2.0 * math.pi * rho_min / self.team.robots
+        return WATCH_SPACING_FRACTION * self.least_spacing
 
 
 ROBOT_SPACING_FRACTION = 0.1  # a robot's default radius, of the spacing at the least radius
