@@ -89,10 +89,12 @@ def intruders_for(scen: Scenario, sim: Simulation, count: int, rng: np.random.Ge
 
 def line(label: str, s: dict, wall: float) -> str:
     w = s["watch"]
-    after = w.get("after_failure") or []
-    fail = "" if not after else "; after the failure: worst " + ", ".join(
-        f"{a['refresh_worst_s']:.1f} s ({a['worst_over_ideal']:.2f}x its ideal "
-        f"{a['ideal_s']:.1f} s)" for a in after if a["refresh_worst_s"] is not None)
+    fail = ""
+    for kind in ("estop", "failure"):
+        after = [a for a in w.get(f"after_{kind}") or [] if a["refresh_worst_s"] is not None]
+        fail += "" if not after else f"; after the {kind} at " + ", ".join(
+            f"{a['t']:.1f} s: worst {a['refresh_worst_s']:.1f} s ({a['worst_over_ideal']:.2f}x "
+            f"its ideal {a['ideal_s']:.1f} s)" for a in after)
     st = w.get("steady")
     steady = "" if not st or st["refresh_worst_s"] is None else (
         f" (after the first turn, {st['from_s']:.0f} s: worst {st['refresh_worst_s']:.2f} s = "

@@ -82,10 +82,11 @@ class Intake:
         if rid is None or rid not in self.roll:
             self.drops.add("unknown_robot")
             return []
-        m = wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES)
-        if m.sender != rid:
-            raise WireError(DropReason.WRONG_SENDER, f"{m.sender} on robot {rid}'s key")
-        return self.handle(rid, m, k=k, t=t, now=now)
+        # (the body stays raw: its kind's struct reads it once, straight from the bytes)
+        kind, sender, seq, raw = wire.open_envelope(payload, max_bytes=msg.PLAN_MAX_BYTES)
+        if sender != rid:
+            raise WireError(DropReason.WRONG_SENDER, f"{sender} on robot {rid}'s key")
+        return self.handle(rid, wire.Message(kind, sender, seq, raw), k=k, t=t, now=now)
 
     def dropped(self, rid: int, reason: str) -> None:
         """A sample of robot ``rid`` was dropped for ``reason``."""
