@@ -1,4 +1,5 @@
-"""``ringfence`` command line: ``sim`` (in-process), ``run`` (distributed), ``agent``, ``world``."""
+"""``ringfence`` command line: ``sim`` (in-process), ``run`` (distributed), ``batch``
+(Monte-Carlo experiments), ``report``, ``agent``, ``world``."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from core.model.config import ConfigError, load
 from core.model.jit import compile_notice
 from runtime.flags import add_flags, from_args
 from runtime.logs import setup_logging
-from runtime.options import RunOptions, SimOptions
+from runtime.options import RunOptions, SimOptions, check_kills, parse_faults
 
 log = logging.getLogger("ringfence")
 
@@ -18,6 +19,11 @@ log = logging.getLogger("ringfence")
 def _sim(args: argparse.Namespace) -> int:
     try:
         o = from_args(SimOptions, args, positional=("config",))
+        faults = parse_faults(o.kill, [])
+        scen = load(o.config)
+        check_kills(faults, scen.team.robots)
+        if o.drop_rate and o.planner != "team":
+            raise ValueError("--drop-rate: the single tree has no network (--planner team)")
     except ValueError as e:
         logging.getLogger("ringfence sim").error("%s", e)
         return 2
@@ -32,9 +38,8 @@ def _sim(args: argparse.Namespace) -> int:
         from ringfence.sim import Simulation
 
     console = Console(stderr=True)
-    scen = load(o.config)
-    sim = Simulation(scen, seed=o.seed, noise=not o.no_noise,
-                     team=o.planner == "team", iterations=o.iterations)
+    sim = Simulation(scen, seed=o.seed, noise=not o.no_noise, team=o.planner == "team",
+                     iterations=o.iterations, faults=faults, drop_rate=o.drop_rate)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                   console=console, transient=False, disable=o.quiet) as prog:
@@ -97,6 +102,16 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _batch(args: argparse.Namespace) -> int:
+    from ringfence.batch.shell import main as batch_main
+
+    if args.jobs is not None and args.jobs < 1:
+        logging.getLogger("ringfence batch").error("--jobs: must be >= 1, got %d", args.jobs)
+        return 2
+    return batch_main(args.spec, jobs=args.jobs, out=args.out, scheduler=args.scheduler,
+                      quiet=args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ringfence", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -108,6 +123,21 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("run_dir", metavar="RUN_DIR", help="a `ringfence run` or `sim --run-dir` dir")
     rp.add_argument("--out", default=None, help="output directory (default RUN_DIR)")
     rp.set_defaults(func=_report)
+
+    b = sub.add_parser("batch", help="Monte-Carlo experiments: the cases of a spec (configs x "
+                       "seeds x fault schedules), locally or on a Dask cluster, and a report",
+                       description="Run every case of SPEC (TOML: docs/batch.md), skipping "
+                       "those with a row in OUT/results.csv already, and write OUT/report.md.")
+    b.add_argument("spec", metavar="SPEC.toml", help="the batch spec")
+    b.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="cases at once on this machine (default: its cores)")
+    b.add_argument("--out", default=None, metavar="DIR",
+                   help="results.csv, report.md and figures (default runs/batch-<spec name>)")
+    b.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the cases on this Dask distributed scheduler (tcp://host:port; "
+                        "the 'dask' extra) instead")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=_batch)
 
     r = sub.add_parser("run", help="the distributed system: a world process and one process "
                        "per robot over Zenoh")

@@ -12,7 +12,7 @@ the whole team.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,8 +25,9 @@ from core.model.trajectory import Plan
 from core.planner.planning import first_plan, lower_bound, rrt_settings
 from core.team.controller import gains_of
 from core.wire.events import EventKind
+from ringfence.simloss import SenderLoss
 from ringfence.simteam import RobotTeam, SingleTree
-from runtime.faults import scenario_faults
+from runtime.faults import FaultSpec, scenario_faults
 from world.runfiles import PlanEntry
 from world.summary import failsafes, mission_summary
 from world.tick import WorldTick
@@ -47,26 +48,36 @@ class Simulation:
     """One mission, stepped tick by tick (``step()``) or run to the end (``run()``).
 
     ``plan``: fly this plan, no planning (the single-tree team, its rounds off while
-    ``next_round`` is infinite).
+    ``next_round`` is infinite). ``faults``: scripted kills besides the scenario's (``--kill
+    ID@T``; ID ``HOLDER``: the token holder then). ``drop_rate``: each robot loses that fraction
+    of its relay publications (:mod:`ringfence.simloss`; the team of robots only).
     """
 
     def __init__(self, scen: Scenario, seed: int | None = None, *, noise: bool = True,
                  record: bool = True, plan: Plan | None = None, team: bool = True,
-                 iterations: int | None = None) -> None:
+                 iterations: int | None = None, faults: Iterable[FaultSpec] = (),
+                 drop_rate: float = 0.0) -> None:
         self.scen = scen
         self.seed = scen.seed if seed is None else seed
         draws = mission_draws(scen, self.seed)
         self.rng_noise = np.random.default_rng(draws.noise_seed)
         self.truth = WorldSim(scen, draws.positions.copy(), self.rng_noise, noise=noise,
-                              faults=scenario_faults(scen))
+                              faults=[*scenario_faults(scen), *faults])
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(self.seed, self.roster)
         self.events: list[dict] = []
         self.team: RobotTeam | SingleTree
+        self.loss: SenderLoss | None = None
         if team and plan is None:
             self.team = RobotTeam(scen, self.seed, draws.planner_seed, self.holder,
                                   self._event, lambda: self.t)
+            self.loss = SenderLoss(self.team.net, drop_rate, self.seed * 1009 + 17)
+            if drop_rate:
+                self.team.lose(self.loss)
         else:
+            if drop_rate:
+                raise ValueError("a drop rate needs the team of robots (the single tree has "
+                                 "no network)")
             self.team = SingleTree(scen, self.holder, draws.planner_seed, self._event,
                                    iterations, plan)
         self.planner = self.team.planner
@@ -153,7 +164,10 @@ class Simulation:
             self.scen, "sim", seed=self.seed, holder=self.holder, reached=bool(reached),
             mission_time=reached_at if reached_at is not None else self.t, plan=self.plan,
             alive=len(self.alive), referee=self.referee, verdict=self.verdict,
-            events=self.events, extra={"failsafes": failsafes(self.events, self.team.failsafes())})
+            events=self.events, extra={
+                "failsafes": failsafes(self.events, self.team.failsafes()),
+                **({"injected_drops": self.loss.lost} if self.loss and self.loss.rate
+                   else {})})
 
     @property
     def first_plan_wall(self) -> float:

@@ -153,6 +153,10 @@ class RobotTeam(IntakeView, InProcess):
             self.net.rewire()
         self._run(self._answered)
 
+    def lose(self, delay: Callable[[int, int, str, int], float]) -> None:
+        """Relay copies go through ``delay`` (``inf``: lost; :mod:`ringfence.simloss`)."""
+        self.net.delay = delay
+
     def kill(self, rid: int) -> None:
         self.intake.fail(rid, "kill", self.mission_t(), None)
         self.net.kill(rid, rewire=False)  # (the ring rewires once the tick is out)

@@ -151,12 +151,17 @@ def validated(opts: RunOptions) -> RunOptions:
     return out
 
 
-def check_team(opts: RunOptions, robots: int) -> None:
-    """The options that name robots name robots of a team of ``robots``."""
-    for f in opts.faults():
+def check_kills(faults: list[FaultSpec], robots: int) -> None:
+    """The faults name robots of a team of ``robots`` (or the holder)."""
+    for f in faults:
         if f.robot >= robots:
             raise OptionError(flag_name(f.kind), f"robot {f.robot} is not in a team of "
                               f"{robots} (ids 0..{robots - 1})")
+
+
+def check_team(opts: RunOptions, robots: int) -> None:
+    """The options that name robots name robots of a team of ``robots``."""
+    check_kills(opts.faults(), robots)
     for rid in opts.kill_on_win:
         if rid >= robots:
             raise OptionError("--kill-on-win", f"robot {rid} is not in a team of {robots} "
@@ -279,5 +284,6 @@ class _SimOwn(Struct, kw_only=True):
 
 #: ``ringfence sim``: the run options that mean the same in process, and the sim's own.
 SimOptions = _combine("SimOptions",
-                      (RunOptions, ("config", "seed", "summary_json", "metrics", "settle")),
+                      (RunOptions, ("config", "seed", "summary_json", "metrics", "settle",
+                                    "kill", "drop_rate")),
                       (_SimOwn, None))

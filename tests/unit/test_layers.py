@@ -135,7 +135,7 @@ def test_a_planted_sideways_import_and_a_core_zenoh_import_fail(tmp_path: Path) 
 #: The house's sizes (docs/architecture.md, "A module per concept"), in physical lines; a
 #: class's lines are its ``ast`` node's.
 MAX_MODULE, MAX_CLASS = 500, 300
-SIZED = ("core", "agent", "world", "runtime", "viz")
+SIZED = ("core", "agent", "world", "runtime", "viz", "ringfence")
 #: What is over a size and cannot be split now, ``path`` or ``path::Class`` -> its size today.
 #: The list only shrinks: an entry fails once its item grew, shrank (lower the entry) or is gone.
 OVERSIZE: dict[str, int] = {
