@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo sim check test lint bench clean
+.PHONY: demo sim check test lint bench batch-bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -35,6 +35,11 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_dimt.py
 	$(BIN)/python bench/bench_planner.py
+
+# the headline success rates (bench/batch.toml: 13 maps x 4 fault schedules x 50 seeds, in
+# process; resumable: stop it and run it again), report in runs/batch-headline/report.md
+batch-bench: $(STAMP)
+	$(BIN)/ringfence batch bench/batch.toml --out runs/batch-headline $(BATCH_ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -108,8 +108,10 @@ def map_names(configs: list[str]) -> dict[str, str]:
 
 def expand(spec: Spec, matches: Callable[[str], list[str]],
            robots_of: Callable[[str], int]) -> list[Case]:
-    """Every case of ``spec``, in order, each once (``matches``: a config pattern's files;
-    ``robots_of``: a config's team size). Raises ValueError for a pattern with no match."""
+    """Every case of ``spec``, each once, group by group and in a group seed by seed (so a
+    batch stopped early has about as many seeds of every config × schedule); ``matches``: a
+    config pattern's files, ``robots_of``: a config's team size. Raises ValueError for a
+    pattern with no match."""
     schedules = spec.schedules()
     groups: list[tuple[CaseGroup, list[str]]] = []
     for i, g in enumerate(spec.cases):
@@ -121,17 +123,17 @@ def expand(spec: Spec, matches: Callable[[str], list[str]],
             files += [f for f in got if f not in files]
         groups.append((g, files))
     names = map_names(sorted({f for _, fs in groups for f in fs}))
+    robots = {f: robots_of(f) for f in names}
     out: dict[str, Case] = {}
     for g, files in groups:
-        for config in files:
-            robots = robots_of(config)
-            for name in g.faults:
-                fault = schedules[name]
-                for seed in g.seed_list():
+        for seed in g.seed_list():  # (seed first: a batch stopped early covers every group)
+            for config in files:
+                for name in g.faults:
+                    fault = schedules[name]
                     cid = f"{names[config]}:{name}:{seed}:{g.engine}"
                     out.setdefault(cid, Case(
                         id=cid, config=config, map=names[config], seed=seed, schedule=name,
                         kind=type(fault).__name__, engine=g.engine,
                         timeout=g.timeout or spec.timeout,
-                        **draw_faults(fault, seed, robots)))  # type: ignore[arg-type]
+                        **draw_faults(fault, seed, robots[config])))  # type: ignore[arg-type]
     return list(out.values())

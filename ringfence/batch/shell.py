@@ -4,8 +4,8 @@ report (:mod:`ringfence.batch.report`).
 
 Exit codes: 0 when every case has a row (whatever the cases' outcomes, which the report
 tells), 2 for a bad spec (the file, the field and why) before anything runs, 130 when
-interrupted (Ctrl-C, SIGTERM: the cases in flight are ended and have no row; a re-run runs
-them).
+interrupted (Ctrl-C, SIGTERM: the cases in flight are ended and have no row, a re-run runs
+them; the report of the rows so far is written, marked partial).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from typing import Any
 from ringfence.batch import pool, report, results
 from ringfence.batch.cases import Case, expand
 from ringfence.batch.spec import Spec, SpecError, load
+from ringfence.batch.stats import success
 
 log = logging.getLogger("ringfence batch")
 RESULTS = "results.csv"
@@ -99,6 +100,7 @@ def main(spec_path: str, *, jobs: int | None, out: str | None, scheduler: str | 
     from ringfence.viewing import Interrupted, signals_raise_interrupted
 
     counts = {"ok": 0, "failed": 0, "error": 0}
+    stopped = False
     try:
         with _progress(len(todo), len(cases) - len(todo), quiet) as prog, \
                 signals_raise_interrupted():
@@ -106,8 +108,6 @@ def main(spec_path: str, *, jobs: int | None, out: str | None, scheduler: str | 
 
             def on_row(row: dict[str, Any]) -> None:
                 app.add(row)
-                from ringfence.batch.stats import success
-
                 key = ("error" if row["status"] != "ok" else
                        "ok" if success(row) else "failed")
                 counts[key] += 1
@@ -120,14 +120,23 @@ def main(spec_path: str, *, jobs: int | None, out: str | None, scheduler: str | 
                 pool.run_local(todo, jobs, on_row)
     except (KeyboardInterrupt, Interrupted):
         log.error("interrupted: the finished cases are in %s; run again to go on", path)
-        return 130
+        stopped = True
     finally:
         app.close()
-    rows = [r for r in results.read_rows(path) if r["case"] in {c.id for c in cases}]
+    write_report(cases, path, out_dir, spec.name, partial=stopped, spec_path=spec_path)
+    return 130 if stopped else 0
+
+
+def write_report(cases: list[Case], path: Path, out_dir: Path, name: str, *, partial: bool,
+                 spec_path: str) -> None:
+    """The report of the spec's rows in the results file, in the cases' order."""
+    rank = {c.id: i for i, c in enumerate(cases)}
+    rows = sorted((r for r in results.read_rows(path) if r["case"] in rank),
+                  key=lambda r: rank[r["case"]])
     command = shlex.join(["ringfence", "batch", *sys.argv[2:]]) if sys.argv[1:2] == [
         "batch"] else f"ringfence batch {spec_path}"
-    files = report.write(rows, out_dir, title=f"Batch {spec.name}", command=command,
-                         date=dt.date.today().isoformat())
-    for f in files:
+    title = f"Batch {name}" + (f" (partial: {len(rows)} of {len(cases)} cases)"
+                               if partial else "")
+    for f in report.write(rows, out_dir, title=title, command=command,
+                          date=dt.date.today().isoformat()):
         print(f)
-    return 0

@@ -94,7 +94,7 @@ def test_the_command_exits_2_on_a_bad_spec_and_a_missing_file(tmp_path: Path,
     assert not (tmp_path / "o").exists()
 
 
-def test_every_config_schedule_and_seed_once_in_order() -> None:
+def test_every_config_schedule_and_seed_once_seed_by_seed() -> None:
     spec = parse(group("configs = ['x/a.toml', 'g*']\nseeds = {start = 3, count = 2}\n"
                        "faults = ['none', 'loss']\n[[cases]]\nconfigs = ['x/a.toml']\n"
                        "seeds = [4, 9]"))
@@ -102,7 +102,8 @@ def test_every_config_schedule_and_seed_once_in_order() -> None:
     cases = expand(spec, globs.__getitem__, lambda c: 5)
     ids = [c.id for c in cases]
     assert len(ids) == len(set(ids)) == 2 * 2 * 2 + 1  # (x/a:none:4 is the first group's)
-    assert ids[:3] == ["x/a:none:3:sim", "x/a:none:4:sim", "x/a:loss:3:sim"]
+    assert ids[:5] == ["x/a:none:3:sim", "x/a:loss:3:sim", "y/a:none:3:sim", "y/a:loss:3:sim",
+                       "x/a:none:4:sim"]
     assert ids[-1] == "x/a:none:9:sim"
     assert {c.map for c in cases} == {"x/a", "y/a"}
     assert map_names(["configs/paper.toml", "bench/maps/maze3.toml"]) == {
