@@ -25,6 +25,10 @@ from ringfence.batch.results import error_row
 OnRow = Callable[[dict[str, Any]], None]
 
 
+class PoolError(ValueError):
+    """The cases cannot be sent where asked (no Dask, no scheduler there)."""
+
+
 def run_local(cases: list[Case], jobs: int, on_row: OnRow) -> None:
     """Every case on this machine, ``jobs`` at once."""
     runner.reset()
@@ -53,13 +57,18 @@ def _row(f: Future[dict[str, Any]], case: Case) -> dict[str, Any]:
         return error_row(case, "error", f"{type(e).__name__}: {e}", 0.0)
 
 
-def run_dask(cases: list[Case], address: str, on_row: OnRow) -> None:
+def run_dask(cases: list[Case], address: str, on_row: OnRow, *,
+             connect_timeout: float = 30.0) -> None:
     """Every case on the Dask cluster whose scheduler is at ``address``."""
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise SystemExit("--scheduler needs Dask: pip install 'ringfence[dask]'") from None
-    with Client(address, timeout=30) as client:
+        raise PoolError("--scheduler needs Dask: pip install -e '.[dask]'") from None
+    try:
+        client = Client(address, timeout=connect_timeout)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise PoolError(f"--scheduler: no Dask scheduler at {address}: {e}") from None
+    with client:
         by_key = {}
         futures = []
         batch = uuid.uuid4().hex[:8]

@@ -121,6 +121,9 @@ def main(spec_path: str, *, jobs: int | None, out: str | None, scheduler: str | 
     except (KeyboardInterrupt, Interrupted):
         log.error("interrupted: the finished cases are in %s; run again to go on", path)
         stopped = True
+    except pool.PoolError as e:
+        log.error("%s", e)
+        return 2
     finally:
         app.close()
     write_report(cases, path, out_dir, spec.name, partial=stopped, spec_path=spec_path)

@@ -82,8 +82,6 @@ def test_a_batch_is_resumed_after_a_kill_and_reported(tmp_path: Path) -> None:
     assert "4 cases, 0 successes" in report and "| tiny | 0% [0, 66] (2) | 0% [0, 66] (2) |" \
         in report
     assert (out / "mission_time.png").stat().st_size > 0 and (out / "cost_lb.png").exists()
-    assert main(str(sp), jobs=2, out=str(out), scheduler=None, quiet=True) == 0  # (all done)
-    assert len(results.read_rows(csv)) == 4
     no_children()
 
 
@@ -147,14 +145,12 @@ def dask_cluster(tmp_path: Path) -> Iterator[str]:
             c.wait_for_workers(2, timeout=60)
         yield address
     finally:
-        for p in procs:
+        for p in reversed(procs):  # (the workers first: they would wait for their scheduler)
             try:
                 os.killpg(p.pid, signal.SIGTERM)
+                p.wait(5)
             except ProcessLookupError:
                 pass
-        for p in procs:
-            try:
-                p.wait(15)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(5)

@@ -137,3 +137,13 @@ def test_a_case_is_what_its_replay_command_runs() -> None:
     assert loss.replay() == "ringfence sim configs/small.toml --seed 4 --drop-rate 0.1"
     assert holder.faults_text().startswith("kill holder@")
     assert double.timeout == 600.0
+
+
+def test_no_scheduler_at_the_address_is_said() -> None:
+    pytest.importorskip("distributed", reason="the 'dask' extra is not installed")
+    from ringfence.batch import pool
+    from ringfence.procs import free_port
+
+    addr = f"tcp://127.0.0.1:{free_port()}"
+    with pytest.raises(pool.PoolError, match="no Dask scheduler at"):
+        pool.run_dask([], addr, lambda r: None, connect_timeout=1)
