@@ -20,10 +20,14 @@ def _sim(args: argparse.Namespace) -> int:
     try:
         o = from_args(SimOptions, args, positional=("config",))
         faults = parse_faults(o.kill, [])
-        scen = load(o.config)
-        check_kills(faults, scen.team.robots)
         if o.drop_rate and o.planner != "team":
             raise ValueError("--drop-rate: the single tree has no network (--planner team)")
+    except ValueError as e:
+        logging.getLogger("ringfence sim").error("%s", e)
+        return 2
+    scen = load(o.config)  # (a bad scenario: main says it)
+    try:
+        check_kills(faults, scen.team.robots)
     except ValueError as e:
         logging.getLogger("ringfence sim").error("%s", e)
         return 2
