@@ -11,6 +11,7 @@ by its own time limit at the latest.
 
 from __future__ import annotations
 
+import os
 import uuid
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -73,8 +74,8 @@ def run_dask(cases: list[Case], address: str, on_row: OnRow, *,
         futures = []
         batch = uuid.uuid4().hex[:8]
         for i, c in enumerate(cases):
-            fut = client.submit(runner.execute, msgspec.to_builtins(c), pure=False,
-                                key=f"ringfence-case-{batch}-{i}")
+            fut = client.submit(runner.execute, msgspec.to_builtins(c), os.getcwd(),
+                                pure=False, key=f"ringfence-case-{batch}-{i}")
             by_key[fut.key] = c
             futures.append(fut)
         try:

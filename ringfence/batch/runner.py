@@ -82,9 +82,11 @@ def command(case: Case, summary: Path, run_dir: Path) -> list[str]:
     return out
 
 
-def execute(case_data: dict[str, Any] | Case) -> dict[str, Any]:
+def execute(case_data: dict[str, Any] | Case, cwd: str | None = None) -> dict[str, Any]:
     """Run one case (a :class:`Case` or its dict, as a Dask worker gets it) and return its
-    row; raises :class:`Interrupted` when the batch is being stopped."""
+    row; raises :class:`Interrupted` when the batch is being stopped. ``cwd``: the batch's
+    directory, where the case's relative paths point (on a worker where it does not exist:
+    the worker's own)."""
     case = case_data if isinstance(case_data, Case) else msgspec.convert(case_data, Case)
     if _stopping.is_set():
         raise Interrupted(case.id)
@@ -95,7 +97,8 @@ def execute(case_data: dict[str, Any] | Case) -> dict[str, Any]:
         with err.open("wb") as ef:
             proc = subprocess.Popen(command(case, summary, d / "run"), stdin=subprocess.DEVNULL,
                                     stdout=subprocess.DEVNULL, stderr=ef,
-                                    start_new_session=True, env=child_env())
+                                    start_new_session=True, env=child_env(),
+                                    cwd=cwd if cwd and os.path.isdir(cwd) else None)
             with _lock:
                 _live.add(proc)
             try:

@@ -96,16 +96,28 @@ def worst(rows: list[dict[str, Any]], k: int = 10) -> list[dict[str, Any]]:
     return sorted(rows, key=lambda r: (badness(r), r["case"]))[:k]
 
 
+def pooled(gs: list[Group], schedule: str) -> tuple[int, int, float, float]:
+    """Successes, cases and the Wilson interval of one schedule over every map."""
+    k = sum(g.ok for g in gs if g.schedule == schedule)
+    n = sum(g.n for g in gs if g.schedule == schedule)
+    return (k, n, *wilson(k, n))
+
+
+def cell(k: int, n: int, lo: float, hi: float) -> str:
+    return f"{100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] ({n})" if n else ""
+
+
 def table(gs: list[Group], maps: list[str], schedules: list[str]) -> list[list[str]]:
-    """The headline table: a row per map, a column per schedule, each cell ``rate
-    [lo, hi] (n)`` in percent; empty where the batch has no case."""
-    cell = {(g.map, g.schedule): g for g in gs}
+    """The headline table: a row per map and one of all maps pooled, a column per schedule,
+    each cell ``rate [lo, hi] (n)`` in percent; empty where the batch has no case."""
+    by = {(g.map, g.schedule): g for g in gs}
     out = []
     for m in maps:
         row = [m]
         for s in schedules:
-            g = cell.get((m, s))
-            row.append("" if g is None else
-                       f"{100 * g.rate:.0f}% [{100 * g.lo:.0f}, {100 * g.hi:.0f}] ({g.n})")
+            g = by.get((m, s))
+            row.append("" if g is None else cell(g.ok, g.n, g.lo, g.hi))
         out.append(row)
+    if len(maps) > 1:
+        out.append(["all maps", *(cell(*pooled(gs, s)) for s in schedules)])
     return out

@@ -97,7 +97,9 @@ def test_groups_worst_cases_and_the_table() -> None:
     assert (k.n, k.ok, k.errors, k.collisions) == (2, 0, 1, 1)
     assert [r["case"] for r in stats.worst(ROWS, 4)] == ["a5", "a3", "a4", "a2"]
     assert stats.table(list(gs.values()), ["a", "b"], ["none", "kill"]) == [
-        ["a", "67% [21, 94] (3)", "0% [0, 66] (2)"], ["b", "100% [21, 100] (1)", ""]]
+        ["a", "67% [21, 94] (3)", "0% [0, 66] (2)"], ["b", "100% [21, 100] (1)", ""],
+        ["all maps", "75% [30, 95] (4)", "0% [0, 66] (2)"]]
+    assert stats.pooled(list(gs.values()), "none") == (3, 4, *stats.wilson(3, 4))
 
 
 def test_the_report_text() -> None:
