@@ -64,23 +64,23 @@ def markdown(rows: list[dict[str, Any]], *, title: str, command: str, date: str,
 
 
 def _figure(rows: list[dict[str, Any]], key: str, label: str, path: Path) -> None:
+    """Box plots of ``key`` per map, one panel per fault schedule."""
     from matplotlib.figure import Figure
 
-    gs = stats.groups(rows)
-    data, names = [], []
-    for g in gs:
-        vals = [r[key] for r in rows if (r["map"], r["schedule"], r["engine"]) ==
-                (g.map, g.schedule, g.engine) and r.get("status") == "ok"
-                and r.get(key) is not None and (key != "mission_time" or r.get("reached_goal"))]
-        data.append(vals or [float("nan")])
-        names.append(f"{g.map}\n{g.schedule}")
-    fig = Figure(figsize=(max(6.0, 0.8 * len(gs) + 2), 4.5), layout="constrained")
-    ax = fig.add_subplot()
-    ax.boxplot(data, showfliers=True)
-    ax.set_xticks(range(1, len(names) + 1), names, rotation=60, fontsize=7, ha="right")
-    ax.set_ylabel(label)
-    ax.grid(axis="y", alpha=0.3)
-    fig.savefig(path, dpi=110)
+    maps, schedules = order(rows, "map"), order(rows, "schedule")
+    fig = Figure(figsize=(max(6.0, 0.55 * len(maps) + 2), 0.4 + 2.4 * len(schedules)),
+                 layout="constrained")
+    axes = fig.subplots(len(schedules), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, sched in zip(axes, schedules, strict=True):
+        data = [[r[key] for r in rows if r["map"] == m and r["schedule"] == sched
+                 and r.get("status") == "ok" and r.get(key) is not None
+                 and (key != "mission_time" or r.get("reached_goal"))] for m in maps]
+        ax.boxplot([d or [float("nan")] for d in data], showfliers=True)
+        ax.set_title(f"{sched}", fontsize=9, loc="left")
+        ax.grid(axis="y", alpha=0.3)
+    axes[-1].set_xticks(range(1, len(maps) + 1), maps, rotation=45, fontsize=8, ha="right")
+    fig.supylabel(label, fontsize=9)
+    fig.savefig(path, dpi=100)
 
 
 def write(rows: list[dict[str, Any]], out: str | os.PathLike, *, title: str, command: str,
