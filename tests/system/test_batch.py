@@ -12,6 +12,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from types import ModuleType
 
 import psutil
 import pytest
@@ -39,6 +40,19 @@ def spec(tmp_path: Path, seeds: int, extra: str = "") -> Path:
 window = [1.0, 3.0]\n[[cases]]\nconfigs = ["{cfg.name}"]\nseeds = {{count = {seeds}}}
 faults = ["none", "kill"]\n{extra}""")
     return path
+
+
+def need_distributed() -> ModuleType:
+    """``distributed``, or a skip that says why (a failure under CI, which installs the extra:
+    ``.ci/run`` sets ``RINGFENCE_CI``)."""
+    try:
+        import distributed
+    except ImportError:
+        why = "the 'dask' extra is not installed (pip install -e '.[dask]')"
+        if os.environ.get("RINGFENCE_CI"):
+            pytest.fail(f"CI must run the Dask tests: {why}")
+        pytest.skip(why)
+    return distributed
 
 
 def no_children() -> None:
@@ -107,8 +121,7 @@ def msgspec_dict(case: Case) -> dict:
 
 
 def test_a_local_dask_cluster_runs_the_same_cases(tmp_path: Path) -> None:
-    distributed = pytest.importorskip(
-        "distributed", reason="the 'dask' extra is not installed (pip install -e '.[dask]')")
+    distributed = need_distributed()
     sp, out = spec(tmp_path, 1), tmp_path / "out"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None, scheduler_port=0) as cluster:
@@ -124,8 +137,7 @@ def test_a_local_dask_cluster_runs_the_same_cases(tmp_path: Path) -> None:
 def dask_cluster(tmp_path: Path) -> Iterator[str]:
     """``dask scheduler`` and two ``dask worker`` processes on loopback, free ports; all ended
     (their process groups) afterwards."""
-    pytest.importorskip("distributed",
-                        reason="the 'dask' extra is not installed (pip install -e '.[dask]')")
+    need_distributed()
     dask = str(Path(sys.executable).with_name("dask"))
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
