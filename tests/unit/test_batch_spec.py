@@ -147,3 +147,23 @@ def test_no_scheduler_at_the_address_is_said() -> None:
     addr = f"tcp://127.0.0.1:{free_port()}"
     with pytest.raises(pool.PoolError, match="no Dask scheduler at"):
         pool.run_dask([], addr, lambda r: None, connect_timeout=1)
+
+
+def test_configs_are_found_from_the_spec_and_shown_from_here(tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
+    from ringfence.batch.shell import cases_of
+    from ringfence.batch.spec import load
+
+    root = Path(__file__).resolve().parents[2]
+    monkeypatch.chdir(root)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "bad.toml").write_text("name = 'bad'\ncolour = 1\n")
+    sp = tmp_path / "sub" / "spec.toml"
+    sp.write_text(f"cases = [{{configs = ['{root}/configs/s*.toml', '../bad.toml'], "
+                  "seeds = [2]}]")
+    with pytest.raises(SpecError, match=r"spec.toml: cases: config .*bad.toml: .*colour"):
+        cases_of(load(sp), str(sp))
+    sp.write_text(f"cases = [{{configs = ['{root}/configs/s*.toml'], seeds = [2]}}]")
+    assert [c.replay() for c in cases_of(load(sp), str(sp))] == [
+        "ringfence sim configs/small.toml --seed 2", "ringfence sim configs/star.toml --seed 2"]
