@@ -59,7 +59,7 @@ def _shown(p: str) -> str:
     return p if rel.startswith("..") else rel
 
 
-def _progress(total: int, skipped: int, quiet: bool) -> Any:
+def _progress(quiet: bool) -> Any:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -102,7 +102,7 @@ def main(spec_path: str, *, jobs: int | None, out: str | None, scheduler: str | 
     counts = {"ok": 0, "failed": 0, "error": 0}
     stopped = False
     try:
-        with _progress(len(todo), len(cases) - len(todo), quiet) as prog, \
+        with _progress(quiet) as prog, \
                 signals_raise_interrupted():
             task = prog.add_task("cases", total=len(todo), info="")
 
