@@ -38,7 +38,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=20000)
     n = ap.parse_args().n
-    assert once() == twice()
+    a, b = once(), twice()
+    assert a.k == b.k and a.plan == b.plan and np.array_equal(a.w, b.w)
     best: dict[str, float] = {}
     for f in (twice, once, twice, once):
         t0 = time.perf_counter()
