@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
                         max_bytes=PLAN_MAX_BYTES, missing_grace_s=st.missing_grace,
                         drop_rate=st.drop_rate, drop_seed=seed * 1009 + st.id,
                         state_wakes=st.clock == "lockstep", seal=seal, attest=attest,
-                        ctx=Ctx(roster, PlanLimits.of(scen.shape)),
+                        ctx=Ctx(roster, PlanLimits.of_scenario(scen)),
                         rates=sender_rates(robots=len(roster), dt=scen.world.dt,
                                            round_s=scen.planner.round,
                                            republish_s=REPUBLISH_PERIOD))

@@ -242,6 +242,12 @@ class RingNode(Receiving):
         """Originate a team-wide message; returns its relay seq."""
         return self._originate(body, None)
 
+    def resend(self, r: RelayMessage) -> None:
+        """Another robot's relay again, its signed part and signature as they came (only a
+        plan's author relays it under its id): a duplicate to whoever has it."""
+        if r.target is None:
+            self._send("relay", ring_wire.forward_payload(r, self.me, self._next_seq()))
+
     def tell(self, rid: int, body: Body) -> int:
         """A message for my neighbour ``rid`` only, on my relay key: it delivers it, nobody
         forwards it. Returns its relay seq."""

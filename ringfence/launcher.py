@@ -312,6 +312,7 @@ class Launcher:
                     self.timed_out = True
                     break
         if self.timed_out:
+            self.world.signal_group(signal.SIGCONT)  # (a frozen world takes no SIGTERM)
             self.world.signal_group(signal.SIGTERM)  # it writes its summary, stops the robots
             with contextlib.suppress(Exception):
                 self.world.proc.wait(timeout=10)
@@ -323,6 +324,7 @@ class Launcher:
         robots to stop. A robot the world froze is resumed so it can take that stop too.
         """
         if self.world is not None and self.world.alive():
+            self.world.signal_group(signal.SIGCONT)  # (a frozen world takes no SIGTERM)
             self.world.signal_group(signal.SIGTERM)
             with contextlib.suppress(subprocess.TimeoutExpired):
                 self.world.proc.wait(timeout=10)
@@ -345,10 +347,12 @@ class Launcher:
         if self.timed_out:
             summary["end_reason"] = "wall_limit"
             summary["reached_goal"] = False
+            summary["partial"], summary["partial_reason"] = True, "wall_limit"
         if self.error is not None:
             summary["end_reason"] = "launch_failed"
             summary["error"] = self.error
             summary["reached_goal"] = False
+            summary["partial"], summary["partial_reason"] = True, "launch_failed"
         summary.update(results.agent_reports(self.run_dir, list(self.agents)))
         summary["failsafes"] = failsafes(summary.get("events") or [], [
             (a or {}).get("stats", {}).get("failsafes") for a in summary["agents"].values()])

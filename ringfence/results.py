@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from world.journal import read_events
 from world.ledger import undeclared_kinds
 
 #: Keys of a robot's report too bulky for the merged summary (they stay in agent-<id>.json).
@@ -19,11 +20,15 @@ def read_world_summary(run_dir: Path, fallback: dict[str, Any]) -> dict[str, Any
     """The world's ``world-summary.json``, or ``fallback`` plus the empty fields."""
     try:
         summary: dict[str, Any] = json.loads((run_dir / "world-summary.json").read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError):  # (what is not known is null, and the summary says so)
+        events = read_events(run_dir)
         summary = {**fallback, "mode": "run", "reached_goal": False,
                    "end_reason": "no_world_summary", "mission_time": None,
-                   "min_clearance": None, "collisions": 0, "collision_ticks": 0,
-                   "plan_cost": None, "robots": {}, "events": []}
+                   "min_clearance": None, "collisions": None, "collision_ticks": None,
+                   "plan_cost": None, "robots": {}, "events": events or [],
+                   "partial": True, "partial_reason": "no_world_summary" + (
+                       ": the events are the world's journal's" if events else "")}
+    summary.setdefault("partial", False)
     summary["undeclared_events"] = undeclared_kinds(summary.get("events") or [])
     return summary
 

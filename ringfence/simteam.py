@@ -90,7 +90,7 @@ class RobotTeam(IntakeView, InProcess):
         self.time = VirtualTime()
         view = team_view(scen)
         self.net = MemNet(self.roster, time=self.time.monotonic,
-                          ctx=msg.Ctx(self.roster, msg.PlanLimits.of(view.shape)))
+                          ctx=msg.Ctx(self.roster, msg.PlanLimits.of_scenario(view)))
         self._progress: Callable[[int], None] | None = None  # (while a first plan is searched)
         hooks = Hooks(planning=self._planning)
         self.cores = {r: RobotCore(view, self.net.nodes[r], seed=seed, planner_seed=planner_seed,

@@ -42,6 +42,9 @@ class ManifestError(ValueError):
     """A manifest that cannot be read: ``str(err)`` names the file and why."""
 
 
+MAX_MANIFEST_BYTES = 1 << 20
+
+
 def write_manifest(path: str | os.PathLike, manifest: Manifest) -> Path:
     return write_atomic(path, msgspec.json.format(msgspec.json.encode(manifest), indent=1))
 
@@ -49,9 +52,12 @@ def write_manifest(path: str | os.PathLike, manifest: Manifest) -> Path:
 def read_manifest(path: str | os.PathLike) -> Manifest:
     """The manifest at ``path``; raises :class:`ManifestError`."""
     try:
-        raw = Path(path).read_bytes()
+        with open(path, "rb") as f:  # (bounded: a path naming an endless device is refused)
+            raw = f.read(MAX_MANIFEST_BYTES + 1)
     except OSError as e:
         raise ManifestError(f"{path}: cannot read it ({e.strerror or e})") from None
+    if len(raw) > MAX_MANIFEST_BYTES:
+        raise ManifestError(f"{path}: larger than {MAX_MANIFEST_BYTES} bytes: not a manifest")
     try:
         m = msgspec.json.decode(raw, type=Manifest)
     except msgspec.DecodeError as e:

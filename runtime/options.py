@@ -79,8 +79,9 @@ class RunOptions(Struct, forbid_unknown_fields=True):
         ge=1, description="Zenoh lease of every process (ms): a frozen one is "
                                          "noticed after about this long")] = 1000
     tick_deadline: Annotated[float, Meta(
-        gt=0, le=FINITE, description="lockstep failsafe: longest wait of the world for a tick's "
-                                     "answers and gates (wall s; each firing is counted)")] = 10.0
+        ge=0.01, le=FINITE, description="lockstep failsafe: longest wait of the world for a "
+                                        "tick's answers and gates (wall s, at least 0.01; each "
+                                        "firing is counted)")] = 10.0
     state_wait: Annotated[float, Meta(
         gt=0, le=FINITE, description="lockstep failsafe: longest wait of a robot for its "
                                      "neighbours' states of a tick (wall s)")] = 2.0

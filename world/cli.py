@@ -17,8 +17,10 @@ one JSON object per line: ``{"listening": [...]}`` once the session is up, then
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -60,8 +62,16 @@ def server_options(s: Any) -> ServerOptions:
 
 
 def _emit(obj: dict[str, Any]) -> None:
-    sys.stdout.write(json.dumps(obj, default=str) + "\n")
-    sys.stdout.flush()
+    """A line for the launcher on stdout; a launcher gone (EPIPE) costs the line, never the
+    run: the world goes on and writes its files (stdout then goes nowhere)."""
+    try:
+        sys.stdout.write(json.dumps(obj, default=str) + "\n")
+        sys.stdout.flush()
+    except (BrokenPipeError, ValueError):
+        with contextlib.suppress(OSError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
 
 
 def main(argv: list[str] | None = None) -> int:

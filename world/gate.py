@@ -100,6 +100,7 @@ class LockstepGate(TickGate):
         self._phase = "answers"
         self._newest: PlanId | None = None
         self._given_up: set[PlanId] = set()  # plans the gate timed out on: not waited for again
+        self._unheard: set[tuple[int, int]] = set()  # (robot, obstacle) timed out on: once
 
     def begin(self, k: int, t: float, now: float) -> None:
         super().begin(k, t, now)
@@ -132,10 +133,13 @@ class LockstepGate(TickGate):
         yet (the robots sense in their tick and learn by relay after it, so without the gate
         whether a robot learns it before its next tick would depend on timing)."""
         unaware = {} if sightings is None else sightings.unaware(ring)
+        unaware = {r: ids for r, ids in unaware.items()
+                   if any((r, o) not in self._unheard for o in ids)}
         if not unaware:
             return False
         if not over:
             return True
+        self._unheard.update((r, o) for r, ids in unaware.items() for o in ids)
         self._event(EventKind.OBSTACLE_GATE_TIMEOUT, robots=sorted(unaware),
                     obstacles=sorted({o for ids in unaware.values() for o in ids}))
         return False

@@ -26,6 +26,7 @@ from world.roll import Roll
 from world.sightings import Sightings
 
 MAX_EVENTS_PER_ROBOT = 5000
+MAX_EVENT_BYTES = 4096  # an event's envelope (an honest one is well under 1 KB)
 FAILED = {"kill": EventKind.ROBOT_KILLED, "freeze": EventKind.ROBOT_FROZEN,
           "lost": EventKind.ROBOT_LOST, "missing": EventKind.ROBOT_MISSING}
 
@@ -43,11 +44,11 @@ class Intake:
 
     def __init__(self, scen: Scenario, roster: list[int], holder: int) -> None:
         self.roster = list(roster)
-        self.limits = PlanLimits.of(scen.shape)
+        self.limits = PlanLimits.of_scenario(scen)
         self.roll = Roll(roster)  # who is in the team, as the world sees it
         self.ledger = Ledger()
         self.answers = Answers(roster, self.ledger.doubted)
-        self.sightings = Sightings()  # who knows which sensed obstacle
+        self.sightings = Sightings(o.id for o in scen.world.obstacles)  # who knows which
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
         self.ending = False  # robots leaving from now on are not failures
@@ -83,6 +84,8 @@ class Intake:
             self.drops.add("unknown_robot")
             return []
         m = wire.decode(payload, max_bytes=msg.PLAN_MAX_BYTES)
+        if m.kind == msg.EVENT and len(payload) > MAX_EVENT_BYTES:
+            raise WireError(DropReason.TOO_LARGE, f"an event of {len(payload)} bytes")
         if m.sender != rid:
             raise WireError(DropReason.WRONG_SENDER, f"{m.sender} on robot {rid}'s key")
         return self.handle(rid, m, k=k, t=t, now=now)
@@ -131,7 +134,7 @@ class Intake:
         rep = msg.read(msg.PlanReport, body, msg.Ctx(self.roster, self.limits, self.ledger.known))
         rec = self.ledger.plan_report(rid, rep)
         self.answers.holds(rid, rep.id)
-        if not self.ledger.check_everywhere(rec, self.ring(), now):
+        if rec is None or not self.ledger.check_everywhere(rec, self.ring(), now):
             return []
         hops = max(h for _, h in rec.adopted.values())
         return [Note({"t": t, "kind": EventKind.PLAN_EVERYWHERE, "plan": rep.id.to_wire(),
@@ -155,15 +158,16 @@ class Intake:
         return [Note(ev, own=False)]
 
     def _track_token(self, ev: dict[str, Any]) -> None:
-        """Follow the token through the robots' events (for ``--kill holder@T``)."""
+        """Follow the token through the robots' events (for ``--kill holder@T``): a robot is
+        believed only about itself (it took, regenerated, or kept the token: passed it to
+        itself), never about another, so no robot can name the robot a fault kills."""
         epoch = ev.get("epoch")
         if not isinstance(epoch, int):
             return
+        who = ev["robot_from"]
         if ev["kind"] in (EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED):
-            who = ev["robot_from"]
-        elif ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") in self.roll:
-            who = ev["to"]
-        else:
+            pass
+        elif not (ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") == who):
             return
         if epoch >= self.token[0]:
             self.token = (epoch, who)

@@ -19,6 +19,9 @@ from core.wire.events import EventKind, declared
 from core.wire.messages import FAILURE_CAUSES, PlanId, PlanReport
 
 CONTINUITY = 1e-6  # relative and absolute: a τ_new joins its base exactly, up to rounding
+MAX_PLANS_PER_AUTHOR = 64  # plan records kept per author (its oldest go first)
+MAX_UNDEFINED = 64  # plans per robot it adopted and their author has not reported yet
+MAX_REWIRES = 64  # rewire events kept per robot for failures the world has not seen
 
 
 @dataclass
@@ -94,20 +97,60 @@ class Ledger:
         self.failures: dict[int, FailureRecord] = {}
         self.events = EventLog()
         self.conflicts = 0
+        self._undefined: dict[PlanId, dict[int, tuple[str, float, int]]] = {}  # id -> adopters
+        self._rewires: dict[int, list[dict[str, Any]]] = {}  # robot -> rewires, unconfirmed
+        self.evicted = 0  # plan records dropped for an author over MAX_PLANS_PER_AUTHOR
 
-    def plan_report(self, rid: int, rep: PlanReport) -> PlanRecord:
-        """Record that robot ``rid`` adopted ``rep.id``; returns the record."""
-        rec = self.plans.get(rep.id)
+    def plan_report(self, rid: int, rep: PlanReport) -> PlanRecord | None:
+        """Record that robot ``rid`` adopted ``rep.id``; returns the record (None: its author
+        has not defined it yet). Only a plan's author defines the plan under its id; the others
+        confirm it by digest (one under another's id with another digest is a conflict, and
+        one whose author has not reported it yet waits for it, :data:`MAX_UNDEFINED` a
+        robot)."""
+        rec, digest = self.plans.get(rep.id), rep.plan.digest()
+        doubted_other = (rec is not None and rep.id in self.doubted
+                         and rec.plan.digest() != digest)
+        if (rec is None or doubted_other) and rid != rep.id.author:  # (its author's may come)
+            held = sorted(p for p, w in self._undefined.items() if rid in w)
+            for pid in held[:max(0, len(held) + 1 - MAX_UNDEFINED)]:  # (its oldest go first)
+                del self._undefined[pid][rid]
+                if not self._undefined[pid]:
+                    del self._undefined[pid]
+            self._undefined.setdefault(rep.id, {})[rid] = (digest, rep.at, rep.hops)
+            return None
         if rec is None:
             rec = self.plans[rep.id] = PlanRecord(rep.id, rep.plan, rep.t_switch)
             if not self._continues(rec):
                 self.doubted.add(rep.id)  # (a plan that continues none of ours)
-        elif rec.plan.digest() != rep.plan.digest():
+            self._confirm(rec, digest)
+            self._evict(rep.id.author)
+        elif rec.plan.digest() != digest:
             self.conflicts += 1  # two different plans under one id
+            if rid != rep.id.author:
+                return rec  # (not the author's: it confirms nothing)
             if rep.id in self.doubted:  # a doubted one does not keep the id from a real one
                 rec = self._replace(rec, PlanRecord(rep.id, rep.plan, rep.t_switch))
+                self._confirm(rec, rec.plan.digest())
         rec.adopted.setdefault(rid, (rep.at, rep.hops))
         return rec
+
+    def _confirm(self, rec: PlanRecord, digest: str) -> None:
+        """The robots that reported ``rec``'s id before its author did: adopters if their
+        digest is its, else a conflict each."""
+        for r, (d, at, hops) in self._undefined.pop(rec.id, {}).items():
+            if d == digest:
+                rec.adopted.setdefault(r, (at, hops))
+            else:
+                self.conflicts += 1
+
+    def _evict(self, author: int) -> None:
+        """Keep the newest :data:`MAX_PLANS_PER_AUTHOR` records of ``author`` (bounded memory
+        whatever one robot reports)."""
+        mine = sorted(p for p in self.plans if p.author == author)
+        for pid in mine[:max(0, len(mine) - MAX_PLANS_PER_AUTHOR)]:
+            del self.plans[pid]
+            self.doubted.discard(pid)
+            self.evicted += 1
 
     def _replace(self, old: PlanRecord, new: PlanRecord) -> PlanRecord:
         """``new`` instead of the doubted ``old`` under one id, if it continues a believed
@@ -173,8 +216,10 @@ class Ledger:
         return False
 
     def failure(self, rid: int, kind: str, t: float, at: float | None) -> FailureRecord:
+        """Robot ``rid`` failed, as the world's own signals say (a fault it applied, the
+        robot's liveliness token gone): never as the robots' events say."""
         if rid not in self.failures:
-            self.failures[rid] = FailureRecord(rid, kind, t, at)
+            self.failures[rid] = FailureRecord(rid, kind, t, at, self._rewires.pop(rid, []))
         return self.failures[rid]
 
     def rewire(self, rid: int, ev: dict[str, Any]) -> None:
@@ -182,8 +227,11 @@ class Ledger:
         failed = ev.get("robot")
         if ev.get("cause") in FAILURE_CAUSES and isinstance(failed, int):
             rec = self.failures.get(failed)
-            if rec is None:  # the robots saw it before the world did
-                rec = self.failure(failed, "lost", float(ev.get("t", 0.0)), None)
+            if rec is None:  # the robots saw it before the world did: filed once it does
+                kept = self._rewires.setdefault(failed, [])
+                if len(kept) < MAX_REWIRES:
+                    kept.append({**ev, "robot_from": rid})
+                return
             rec.rewires.append({**ev, "robot_from": rid})
 
     def plans_summary(self) -> list[dict[str, Any]]:

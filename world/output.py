@@ -18,21 +18,22 @@ from runtime.files import write_atomic, write_json
 METRICS_HEADER = ("t", "robot", "e_rho", "e_drho", "e_phi", "clearance", "x", "y")
 
 
-def _clean(x):
+def clean(x):
+    """``x`` as JSON-able data: non-finite floats None, numpy values plain."""
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {k: clean(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [clean(v) for v in x]
     if hasattr(x, "item"):
-        return _clean(x.item())
+        return clean(x.item())
     return x
 
 
 def write_summary(path: str | os.PathLike, summary: dict) -> None:
     """Write atomically so a reader never sees half a summary."""
-    write_json(path, _clean(summary), indent=2)
+    write_json(path, clean(summary), indent=2)
 
 
 def write_metrics(path: str | os.PathLike, rows: Iterable[tuple]) -> None:

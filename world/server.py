@@ -36,6 +36,7 @@ from runtime.faults import SIGNALS, FaultSpec
 from world.answers import Divergence
 from world.gate import gate_of
 from world.intake import Intake, Note
+from world.journal import Journal
 from world.output import write_metrics, write_summary
 from world.runfiles import plans_of, write_plans
 from world.summary import RunFacts, progress, world_summary
@@ -82,6 +83,7 @@ class World(IntakeView):
         self.seed = seed
         self.opts = opts
         self.out = out
+        self.journal = Journal(out)  # what the world records, appended as it happens
         self.emit = emit
         self.roster = list(range(scen.team.robots))
         self.holder = token_holder(seed, self.roster)
@@ -199,6 +201,8 @@ class World(IntakeView):
             self._pump(0.05)
         for r in self.roster:  # nobody leaves before everyone took its final report
             self._send(r, msg.EXIT, {})
+        self.journal.flush(self.world_tick.rows, self.ledger)
+        self.journal.close()
         summary = self.summary(reason)
         write_summary(self.out / "world-summary.json", summary)
         write_metrics(self.out / "metrics.csv", self.world_tick.rows)
@@ -211,6 +215,8 @@ class World(IntakeView):
              obs: list[list[Obstacle] | None]) -> None:
         """Tick ``k`` to each live robot, what it shows signed (``attest``)."""
         for i, r in enumerate(ring):
+            if obs[i] is not None:
+                self.intake.sightings.shown(r, (o.id for o in obs[i]))
             att = () if obs[i] is None or self.attest is None else self.attest.sign(obs[i])
             self._send(r, msg.TICK, msg.Tick(k, t, est[i], obs[i], self.gate.late_prev,
                                              att).to_body())
@@ -324,6 +330,7 @@ class World(IntakeView):
             if n.own:
                 self.viz.event(n.ev)
             self.ledger.events.append(n.ev)
+            self.journal.event(n.ev)
             self.emit({"event": n.ev})
 
     def _progress(self, phase: str) -> None:
@@ -331,6 +338,7 @@ class World(IntakeView):
         if now < self._next_progress:
             return
         self._next_progress = now + self.opts.progress_period
+        self.journal.flush(self.world_tick.rows, self.ledger)
         rec = self.intake.committed()
         self.emit({"progress": progress(phase, self.scen, rec and rec.plan, self.t,
                                         self.truth.referee, alive=len(self.ring()),

@@ -92,8 +92,9 @@ class IntakeView:
         return self.intake.token[1]
 
     def committed(self) -> tuple[PlanId, Plan]:
-        rec = self.intake.committed()
-        assert rec is not None, "a tick before the first plan"
+        rec = self.intake.committed() or self.intake.ledger.newest_record
+        if rec is None:  # (the world ticks only once a first plan is everywhere)
+            raise RuntimeError("a tick before the first plan")
         return rec.id, rec.plan
 
     def followed(self, ring: list[int], k: int) -> dict[int, tuple[PlanId, Plan]]:

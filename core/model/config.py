@@ -39,7 +39,7 @@ import msgspec
 import numpy as np
 from msgspec import Meta, Struct
 
-from core.model.geometry import Obstacle, circle, polygon
+from core.model.geometry import MAX_OBSTACLES, MAX_VERTICES, Obstacle, circle, polygon
 from core.model.shapes import Shape, make_shape
 from core.model.validation import dotted, explain
 
@@ -131,7 +131,9 @@ TeamTable, PlannerTable, NoiseTable, FaultTable = map(
 
 class ObstacleTable(Struct, forbid_unknown_fields=True, frozen=True):
     polygon: Annotated[list[Annotated[list[float], Meta(min_length=2, max_length=2)]], Meta(
-        min_length=3, extra={"expect": "a list of >= 3 [x, y] pairs"})] | None = None
+        min_length=3, max_length=MAX_VERTICES,
+        extra={"expect": f"a list of >= 3 [x, y] pairs (at most {MAX_VERTICES}: what the "
+                         "wire carries)"})] | None = None
     circle: Vector | None = None  # [x, y, r]
     known: bool = True
 
@@ -141,7 +143,9 @@ class WorldTable(Struct, forbid_unknown_fields=True, frozen=True):
     sensing_range: Positive
     dt: Positive = 0.05
     obstacles: Annotated[list[ObstacleTable], Meta(
-        extra={"expect": "an array of tables ([[world.obstacles]])"})] = []
+        max_length=MAX_OBSTACLES,
+        extra={"expect": f"an array of at most {MAX_OBSTACLES} tables ([[world.obstacles]], "
+                         "what the wire carries)"})] = []
 
 
 class ShapeTable(Struct, forbid_unknown_fields=True, frozen=True):
@@ -240,17 +244,24 @@ ROBOT_SPACING_FRACTION = 0.1  # a robot's default radius, of the spacing at the 
 # -------------------------------------------------------------------------- load and check
 
 
+MAX_CONFIG_BYTES = 1 << 20  # a scenario file (the largest in configs/ is a few KB)
+
+
 def load(path: str | Path) -> Scenario:
     """Load and check a scenario TOML file; raises :class:`ConfigError` on bad input."""
     path = str(path)
     try:
-        raw = Path(path).read_bytes()
+        with open(path, "rb") as f:  # (bounded: a path naming an endless device is refused)
+            raw = f.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError(path, "<file>", "no such file") from None
     except IsADirectoryError:
         raise ConfigError(path, "<file>", "is a directory, not a scenario file") from None
     except OSError as e:
         raise ConfigError(path, "<file>", f"cannot read it ({e.strerror or e})") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(path, "<file>", f"larger than {MAX_CONFIG_BYTES} bytes: not a "
+                          "scenario file") from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as e:

@@ -15,6 +15,9 @@ import numpy as np
 
 from core.model.jit import R1, helper, njit
 
+MAX_OBSTACLES = 256  # a scenario's obstacles (the wire carries them all in one message)
+MAX_VERTICES = 256  # a polygon's vertices (as the wire carries them)
+
 
 @dataclass(frozen=True)
 class Obstacle:

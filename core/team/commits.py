@@ -11,6 +11,7 @@ from typing import Any
 from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
 from core.planner.rounds import RoundPlanner
+from core.team.authority import Authority
 from core.team.context import MemberContext
 from core.team.lead import SwitchLead
 from core.team.planbook import PlanBook
@@ -28,13 +29,16 @@ class Commits:
 
     def __init__(self, cx: MemberContext, *, book: PlanBook, rounds: RoundPlanner,
                  knowledge: Knowledge, receipt: Receipt, proto: TokenState,
-                 refusals: Refusals, lead: SwitchLead) -> None:
+                 refusals: Refusals, lead: SwitchLead, authority: Authority) -> None:
         self.cx, self.book, self.rounds, self.knowledge = cx, book, rounds, knowledge
         self.receipt, self.proto, self.refusals, self.lead = receipt, proto, refusals, lead
         self._checker = knowledge.checker  # O as of my last tick: plans are checked on it
         self._recheck: tuple[str, dict[str, Any]] | None = None  # τ changed by relay
         self._unavoidable: PlanId | None = None  # the plan collision_unavoidable was told for
         self.refused: Counter[int] = Counter()  # plans refused, by author
+        self._relay: Any = None  # the relay τ came in (re-sent as its author signed it)
+        self.authority = authority
+        self._replaced: tuple[PlanId | None, Plan | None] = (None, None)  # what τ replaced
 
     def hold_knowledge(self) -> None:
         """``O`` as it is now: the plans relayed until my next tick are checked against it."""
@@ -92,6 +96,7 @@ class Commits:
             return
         self._adopt(body.id, body.plan, body, hops=r.hops, t_switch=body.t_switch,
                     reason=body.reason, base=body.base)
+        self._relay = r
 
     def check_blocked(self, why: str, **info: Any) -> None:
         """The e-stop rule (Section III-C; docs/protocol.md): if τ now hits a known obstacle,
@@ -119,12 +124,16 @@ class Commits:
         cx = self.cx
         for _ in range(self.book.resends(states, cx.clock.now(), my_k)):
             cx.stats.resends += 1
-            assert self.book.body is not None
-            cx.net.relay(self.book.body)
+            assert self.book.body is not None and self.book.id is not None
+            if self.book.id.author == cx.me:
+                cx.net.relay(self.book.body)
+            elif self._relay is not None:  # (only its author may relay a plan under its id)
+                cx.net.resend(self._relay)
 
     def _adopt(self, pid: PlanId, plan: Plan, body: dict[str, Any], *, hops: int,
                t_switch: float, reason: str, base: PlanId | None) -> None:
         cx, t = self.cx, self.cx.tick.t
+        self._replaced = (self.book.id, self.book.plan)
         self.book.adopt(pid, plan, body, reason, t_switch, base)
         self.receipt.adopted(t or 0.0)
         cx.stats.plans_adopted += 1
@@ -141,9 +150,17 @@ class Commits:
             self._recheck = (why, {"plan": pid.to_wire()})
 
     def _plan_refusal(self, pm: msg.PlanMsg) -> Refusal | None:
-        """A newer plan of another robot: plausible id, C1 with τ, free of what I know."""
-        t, book, receipt = self.cx.tick.t, self.book, self.receipt
-        return (receipt.counters(pm.id.epoch, None, book.epoch(self.proto.epoch), t)
+        """A newer plan of another robot: plausible id, C1 with τ, free of what I know, and
+        its author's to commit (:class:`~core.team.authority.Authority`; an e-stop's sweep
+        last)."""
+        t, book, receipt, auth = self.cx.tick.t, self.book, self.receipt, self.authority
+        now = self.knowledge.checker
+        cheap = None if pm.reason == "estop" else auth.check(
+            pm, book.plan, book.reason, book.id, self._replaced, t, now)
+        return (cheap
+                or receipt.counters(pm.id.epoch, None, book.epoch(self.proto.epoch), t)
                 or receipt.plan_id(pm.id, pm.base, book.id, t)
                 or receipt.check_plan(pm, book.plan, book.id, t, self.lead.seconds,
-                                      self._checker, book.base))
+                                      self._checker, book.base)
+                or (auth.check(pm, book.plan, book.reason, book.id, self._replaced, t, now)
+                    if pm.reason == "estop" else None))

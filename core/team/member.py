@@ -17,6 +17,7 @@ from core.model.mission import robot_seed, token_holder
 from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
 from core.planner.rounds import RoundPlanner
+from core.team.authority import Authority
 from core.team.bidding import Bidding
 from core.team.clock import Lockstep, Realtime
 from core.team.commits import Commits
@@ -51,7 +52,7 @@ class Member:
         self.me = net.me
         self.roster = list(net.roster)
         self.holder = token_holder(seed, self.roster)
-        self.ctx = msg.Ctx(self.roster, PlanLimits.of(scen.shape))
+        self.ctx = msg.Ctx(self.roster, PlanLimits.of_scenario(scen))
         self._tick = LastTick()
         self.cx = cx = MemberContext(scen, net, clock, stats, event, self.ctx, self._tick)
         self.knowledge = Knowledge(scen)
@@ -66,9 +67,10 @@ class Member:
         self.book = PlanBook(self.me)
         self.switch_lead = SwitchLead(clock)
         self.refusals = Refusals(cx, known=frozenset(self.hearsay.known))
+        self.authority = Authority(self.me)
         self.commits = Commits(cx, book=self.book, rounds=self.rounds, knowledge=self.knowledge,
                                receipt=self.receipt, proto=self.proto, refusals=self.refusals,
-                               lead=self.switch_lead)
+                               lead=self.switch_lead, authority=self.authority)
         self.failures = Failures(cx, receipt=self.receipt, refusals=self.refusals)
         self.bidding = Bidding(cx, self.roster, book=self.book, proto=self.proto,
                                receipt=self.receipt, refusals=self.refusals, do=self.do)

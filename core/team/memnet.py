@@ -92,6 +92,12 @@ class MemNode:
         self.net.flood(self.me, seq, body.KIND, signed)
         return seq
 
+    def resend(self, r: Any) -> None:
+        """Another robot's relay again, as its origin signed it (read as a duplicate by whoever
+        has it)."""
+        self.net.sent += 1
+        self.net.flood(r.origin, r.seq, r.kind, r.signed)
+
     def tell(self, rid: int, body: Body) -> int:
         if rid == self.me or rid not in self.neighbours:
             raise ValueError(f"robot {rid} is not a neighbour of robot {self.me}")

@@ -57,6 +57,10 @@ class Refused(StrEnum):
     DISPROVED = "disproved"  # an obstacle my own sensing found absent
     KNOWN = "known"  # an O_new that changes an obstacle the team knows from the start
     UNSIGHTED = "unsighted"  # an O_new further from the shape than any robot of it senses
+    NOT_START = "not_start"  # a first or hold plan after the start (core/team/authority.py)
+    NOT_WINNER = "not_winner"  # an improvement of a robot no holder announced a winner
+    UNBLOCKED = "unblocked"  # an e-stop of a plan no obstacle I know blocks
+    REPEATED = "repeated"  # a second e-stop of one origin for one obstacle
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ class RobotStats:
     bundle_timeouts: int = 0  # bids that went on without the rest of their round's bundle
     rejected: Counter[str] = field(default_factory=Counter)  # relays dropped, by kind
     refused: Counter[str] = field(default_factory=Counter)  # receipt checks failed, by why
+    unextendable: int = 0  # rounds whose τ the tree could not extend (a PlanError): no bid
     obstacles_forgotten: int = 0  # learnt by relay, then not seen where my sensing covers
     # lockstep: the wall-clock failsafes that fired, by name (FAILSAFES); a healthy team's
     # waits all end by a message or a death, so a run equal to the sim has none

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from core.model.trajectory import Plan
+from core.model.trajectory import Plan, PlanError
 from core.planner.planning import first_plan
 from core.planner.rounds import RoundPlanner
 from core.team.commits import Commits
@@ -105,7 +105,11 @@ class TokenRounds:
         cand = None
         if rounds.rnd >= 0:
             cx.stats.iterations += cx.clock.round_end_growth(rounds)
-            cand = rounds.finish(book.plan, t, self.lead.seconds)
+            try:  # (a τ the tree cannot extend, one no honest robot commits: no τ_new)
+                cand = rounds.finish(book.plan, t, self.lead.seconds)
+            except PlanError as err:
+                cx.stats.unextendable += 1
+                cx.event(EventKind.CANDIDATE_DROPPED, round=rnd, why=f"plan: {err}"[:120])
         cx.stats.rounds += 1
         if cand is not None:
             cx.stats.bids += 1
@@ -130,6 +134,7 @@ class TokenRounds:
             cx.event(EventKind.SEND_REFUSED, message=msg.WINNER, why=str(err)[:120])
             return
         cx.net.relay(body)
+        self.commits.authority.announced(winner.round, winner.winner)
         if winner.winner != cx.me:
             self.proto.arm_retry(cx.tick.t or 0.0)
             self._await = _Await(winner.winner, winner.epoch, winner.round, self.book.id,
@@ -152,6 +157,7 @@ class TokenRounds:
             return
         if self.on_announced is not None and w.winner == cx.me and not self.proto.has_token:
             self.on_announced()  # before committing: the token dies with me
+        self.commits.authority.announced(w.round, w.winner)
         self.lead.winner_heard(w.round, w.epoch == self.proto.epoch)
         a = self._await
         if (a is not None and origin == a.winner == w.winner

@@ -62,6 +62,8 @@ class DropReason(StrEnum):
     UNKNOWN_SIGNER = "unknown_signer"  # a relay of an origin with no public key
     BAD_SIGNATURE = "bad_signature"  # a relay whose signature is not its origin's over it
     BAD_ATTESTATION = "bad_attestation"  # an O_new without the world's attestation of each
+    PLAN_BOUNDS = "plan_bounds"  # a plan longer, with more segments, or not ending at rest
+    NOT_AUTHOR = "not_author"  # a plan relayed (or reported) under another robot's id
 
 
 class WireError(ValueError):

@@ -10,6 +10,7 @@ the checks that need the run (roster, plan limits, digests) are a second pass,
 
 from __future__ import annotations
 
+import math
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -21,8 +22,8 @@ import msgspec
 import numpy as np
 from msgspec import Meta
 
-from core.model.config import ShapeConfig
-from core.model.geometry import Obstacle, circle, polygon
+from core.model.config import Scenario, ShapeConfig
+from core.model.geometry import MAX_OBSTACLES, MAX_VERTICES, Obstacle, circle, polygon
 from core.model.trajectory import MAX_SEGMENTS, Plan, PlanError, validate
 from core.wire import codec
 from core.wire.codec import MAX_COUNT, DropReason, WireError
@@ -30,8 +31,6 @@ from core.wire.codec import MAX_COUNT, DropReason, WireError
 MAX_SEND_RATE = 100_000  # messages/s a process can send at most (each is an encode and a put)
 MAX_ID = 2**31  # robot and obstacle ids
 MAX_ROBOTS = 1024  # per roster or bundle
-MAX_OBSTACLES = 256  # per message
-MAX_VERTICES = 256  # per polygon
 _BIG = sys.float_info.max
 
 Count = Annotated[int, Meta(ge=0, le=MAX_COUNT)]
@@ -71,17 +70,65 @@ class PlanId(NamedTuple):
 
 @dataclass(frozen=True)
 class PlanLimits:
-    """What a plan from the network must respect: dimension, |q̇|, |q̈| and the bounds of q."""
+    """What a plan from the network must respect: dimension, |q̇|, |q̈| and the bounds of q;
+    with a scenario's bounds (:meth:`of_scenario`, docs/security.md "Plan bounds"), also that
+    it ends at rest, spans at most ``max_span`` s and has at most :meth:`max_segments`."""
 
     n: int
     v_max: np.ndarray
     a_max: np.ndarray
     q_min: np.ndarray
     q_max: np.ndarray
+    max_span: float = math.inf  # s: the longest plan an honest robot commits
+    per_step: int = 0  # segments an honest plan has per ``step`` s of its span (0: no cap)
+    step: float = 1.0  # s: the planner's tree step
 
     @staticmethod
     def of(shape: ShapeConfig) -> PlanLimits:
         return PlanLimits(len(shape.start), shape.v_max, shape.a_max, shape.q_min, shape.q_max)
+
+    @staticmethod
+    def of_scenario(scen: Scenario) -> PlanLimits:
+        """The limits of a scenario's plans: :meth:`of` its shape, and the bounds an honest
+        plan keeps (derived in docs/security.md, "Plan bounds"): it spans at most the
+        mission's time limit plus the slowest crossing of the shape's box, ``SPAN_CROSSINGS``
+        times over; between two tree nodes (at most ``planner.step`` s apart along a path) a
+        DIMT path switches each of the ``n`` dimensions at most twice, and a round's splice
+        and an e-stop's braking add one per dimension, so at most ``3n + 2`` segments per
+        ``step`` s (and one ``step`` more)."""
+        sc = scen.shape
+        n = len(sc.start)
+        cross = float(np.max((np.asarray(sc.q_max) - np.asarray(sc.q_min))
+                             / np.asarray(sc.v_max)))
+        span = scen.time_limit + SPAN_CROSSINGS * cross
+        return PlanLimits(n, sc.v_max, sc.a_max, sc.q_min, sc.q_max, max_span=span,
+                          per_step=3 * n + 2, step=float(scen.planner.step))
+
+    def max_segments(self, span: float) -> int:
+        """The most segments an honest plan of ``span`` s has (:data:`MAX_SEGMENTS` at most)."""
+        if self.per_step <= 0:
+            return MAX_SEGMENTS
+        steps = math.ceil(max(0.0, min(span, self.max_span)) / self.step) + 1
+        return min(MAX_SEGMENTS, self.per_step * steps)
+
+    def bounds(self, plan: Plan) -> str | None:
+        """What of the scenario's bounds ``plan`` breaks (None: none; checked in O(1) but the
+        end state): its span, its segments, and that it ends at rest."""
+        if not math.isfinite(self.max_span):
+            return None
+        span = plan.duration
+        if span > self.max_span:
+            return f"spans {span:.6g} s (at most {self.max_span:.6g})"
+        if plan.m > self.max_segments(span):
+            return f"{plan.m} segments over {span:.6g} s (at most {self.max_segments(span)})"
+        _, v = plan.end_state()
+        if np.any(np.abs(v) > REST_TOL * (1.0 + np.asarray(self.v_max))):
+            return "does not end at rest"
+        return None
+
+
+SPAN_CROSSINGS = 4  # of the shape's box at its speed, on top of the mission's time limit
+REST_TOL = 1e-6  # relative to v_max: a plan ends at rest
 
 
 @dataclass(frozen=True)
@@ -112,6 +159,9 @@ class Ctx:
                      q_max=lim.q_max)
         except PlanError as err:
             raise bad(f"plan: {err}") from None
+        out = lim.bounds(plan)
+        if out is not None:
+            raise WireError(DropReason.PLAN_BOUNDS, f"plan {out}")
         if digest != plan.digest():
             raise bad("plan digest does not match")
         return plan

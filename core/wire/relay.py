@@ -36,7 +36,7 @@ from msgspec import Meta
 from core.wire import codec as wire
 from core.wire.codec import DropReason, WireError
 from core.wire.fields import Body, Count, Ctx, RobotId, decode_body
-from core.wire.messages import RELAYS, State, pack_body, read
+from core.wire.messages import RELAYS, PlanId, State, pack_body, read
 
 RELAY_KIND = "relay"
 STATE_KIND = "state"
@@ -291,6 +291,9 @@ class RelayReader:
         if tp is None:
             raise WireError(DropReason.UNKNOWN_KIND, kind)
         body = read(tp, inner.b, self.ctx)
+        author = getattr(body, "id", None)
+        if isinstance(author, PlanId) and author.author != head.o:
+            raise WireError(DropReason.NOT_AUTHOR, f"plan {author} relayed by {head.o}")
         if self.vet is not None:
             self.vet(head.o, body)
         return RelayMessage(head.o, inner.i, seq, 0, kind, body, rid, inner.t, head.m, head.g)

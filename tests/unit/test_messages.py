@@ -329,7 +329,9 @@ def test_ledger_spread_and_failures() -> None:
                    "done_at": 1.1, "latency": 0.1, "new": [2, 0], "t": 5.0})
     s = led.failures[3].summary()
     assert s["rewired_by"]["2"]["rewired"] == pytest.approx(0.004)
-    assert led.failures[9].kind == "lost"  # seen by the robots first
+    assert 9 not in led.failures  # (the robots' word is not a failure: the world's signal is)
+    led.failure(9, "lost", 6.0, None)
+    assert [e["robot_from"] for e in led.failures[9].rewires] == [4]  # (filed once it is)
 
 
 def test_at_goal() -> None:

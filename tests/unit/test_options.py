@@ -55,7 +55,8 @@ def test_defaults_are_the_structs_and_flags_set_fields() -> None:
     (["--time-limit", "nan"], "--time-limit", "must be > 0, got nan"),
     (["--time-limit", "inf"], "--time-limit", "must be finite"),
     (["--bid-wait", "-1"], "--bid-wait", "must be > 0"),
-    (["--tick-deadline", "0"], "--tick-deadline", "must be > 0"),
+    (["--tick-deadline", "0"], "--tick-deadline", "must be >= 0.01"),
+    (["--tick-deadline", "1e-9"], "--tick-deadline", "must be >= 0.01"),  # (issue 25)
     (["--drop-rate", "1"], "--drop-rate", "must be < 1"),
     (["--lease-ms", "0"], "--lease-ms", "must be >= 1"),
     (["--robots", "2"], "--robots", "must be >= 3"),

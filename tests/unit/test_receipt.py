@@ -52,6 +52,7 @@ def _member(plan: Plan | None = None) -> tuple[Member, MemNet, list[tuple[str, d
     if plan is not None:
         m.book.adopt(MINE, plan, {}, "improve", 0.0, None)
     m.take_tick(20, 1.0)
+    m.authority.announced(0, 3)  # (robot 3 won round 0: its improvement is its to commit)
     return m, net, events
 
 

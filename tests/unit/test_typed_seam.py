@@ -84,18 +84,18 @@ def test_the_sims_ring_and_the_zenoh_ring_speak_one_envelope() -> None:
     reader (the sim runs core/wire/relay.py)."""
     net = MemNet(ROSTER, ctx=CTX)
     body = _messages()[0]
-    net.nodes[1].relay(body)
-    (via, payload), = net.nodes[2].copies
-    ring, _ = _node(2)
+    net.nodes[2].relay(body)  # (a plan goes out from its author: core/wire/relay.py)
+    (via, payload), = net.nodes[3].copies
+    ring, _ = _node(3)
     ring._inbox._put("relay", via, payload)
     (got,) = ring.poll().relays
-    (sim,) = net.nodes[2].poll().relays
+    (sim,) = net.nodes[3].poll().relays
     assert isinstance(got.msg, msg.PlanMsg) and _same(got.msg, sim.msg)  # (plans: by value)
     assert (got.origin, got.seq, got.hops, got.via) == (sim.origin, sim.seq, sim.hops, sim.via)
     assert got.msg.plan.digest() == body.plan.digest()
-    node, pub = _node(1)
+    node, pub = _node(2)
     node.relay(body)
-    r = net.nodes[2].reader.read(1, pub.sent[-1])
+    r = net.nodes[3].reader.read(2, pub.sent[-1])
     assert r is not None and _same(r.msg, got.msg)
 
 
