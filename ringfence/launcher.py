@@ -21,6 +21,7 @@ The viewer is :mod:`ringfence.viewing`, the merged outputs :mod:`ringfence.resul
 from __future__ import annotations
 
 import contextlib
+import datetime
 import json
 import logging
 import math
@@ -55,6 +56,7 @@ from runtime.credentials import (
     load_ca,
     make_credentials,
     process_name,
+    remove_dead_keys,
     remove_private_keys,
 )
 from runtime.files import unwritable, write_json
@@ -68,6 +70,8 @@ from world.summary import failsafes
 __all__ = ["Launcher", "RunOptions", "agent_nice", "choose_topology"]
 log = logging.getLogger("ringfence")
 
+WORLD_STALL = 30.0  # wall s without a line from the world: it is SIGCONTed (and counted)
+CREDENTIALS_SLACK = 600.0  # s a run's certificates outlive its wall limit (clocks, shutdown)
 NICE_STEP = 1.25  # Linux: each nice level weighs 1.25 times less (1024 at 0, 335 at 5, 15 at 19)
 
 
@@ -165,6 +169,7 @@ class Launcher:
         self.agents: dict[int, Child] = {}
         self.lines: SimpleQueue[dict[str, Any] | None] = SimpleQueue()
         self.timed_out = False
+        self.world_stalls = 0  # times the world said nothing for WORLD_STALL s (SIGCONTed)
         self.error: str | None = None
         self.viewing = Viewing(opts.viewer, url=opts.viewer_url, rrd=opts.rrd,
                                run_dir=self.run_dir, note=self._note)
@@ -221,8 +226,13 @@ class Launcher:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if not self.opts.plain:
             names = [process_name(None), *(process_name(r) for r in range(self.scen.team.robots))]
-            self.identities = make_credentials(self.credentials_dir, names, ca=self.ca,
-                                               sign=not self.opts.unsigned)
+            gone = remove_dead_keys(self.run_dir.parent, keep=self.run_dir)
+            if gone:
+                self._note(f"removed {len(gone)} private keys of runs that are over")
+            self.identities = make_credentials(
+                self.credentials_dir, names, ca=self.ca, sign=not self.opts.unsigned,
+                run_id=self.run_id, validity=datetime.timedelta(
+                    seconds=self._wall_limit() + CREDENTIALS_SLACK))
         self.viewing.start()
         world_eps, robot_eps = self._endpoints()
         manifest = build_manifest(self.opts, run_id=self.run_id, run_dir=self.run_dir,
@@ -288,15 +298,21 @@ class Launcher:
     def world_log(self) -> Path:
         return self.run_dir / "world.log"
 
-    def _watch(self) -> None:
-        """Show progress until the world exits (or the wall-clock limit passes)."""
-        assert self.world is not None
+    def _wall_limit(self) -> float:
+        """Wall s the run may last (``--wall-limit``, else from the mission's time limit)."""
         o = self.opts
         limit = o.time_limit or self.scen.time_limit
         wall_limit = o.wall_limit or 120.0 + 3.0 * limit
         if self.scen.planner.budget == "cpu" and o.clock == "lockstep":  # mission time dilates:
             wall_limit += limit * self.scen.team.robots  # a CPU s per mission s per robot
-        deadline = time.monotonic() + wall_limit
+        return float(wall_limit)
+
+    def _watch(self) -> None:
+        """Show progress until the world exits (or the wall-clock limit passes)."""
+        assert self.world is not None
+        o = self.opts
+        deadline = heard = time.monotonic()
+        deadline += self._wall_limit()
         title = f"ringfence run {self.scen.name} ({o.clock}, {self.scen.team.robots} robots)"
         with RunView(title, headless=o.headless, quiet=o.quiet) as view:
             while True:
@@ -308,6 +324,11 @@ class Launcher:
                     break
                 if item:
                     view.update(item)
+                    heard = time.monotonic()
+                elif time.monotonic() - heard > WORLD_STALL:  # (a frozen world says nothing)
+                    self.world_stalls += 1
+                    self.world.signal_group(signal.SIGCONT)
+                    heard = time.monotonic()
                 if time.monotonic() > deadline:
                     self.timed_out = True
                     break
@@ -364,6 +385,7 @@ class Launcher:
             "agent_nice": self.agent_nice,
         }
         summary["run_dir"] = str(self.run_dir)
+        summary["world_stalls"] = self.world_stalls
         summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir,
                                "transport": "plain" if self.opts.plain else "mtls+acl",
                                "signed": bool(self.identities) and not self.opts.unsigned}

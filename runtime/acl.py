@@ -72,17 +72,24 @@ def _world_rules(p: str, relay_world: bool) -> list[dict[str, Any]]:
     ]
 
 
-def access_control(run_id: str, robots: int, *, relay_world: bool = False) -> dict[str, Any]:
+def access_control(run_id: str, robots: int, *, relay_world: bool = False,
+                   bound: bool = True) -> dict[str, Any]:
     """The ``access_control`` section of every process's Zenoh config for a run of ``robots``
-    robots (ids ``0 … robots-1``), subjects by certificate common name."""
+    robots (ids ``0 … robots-1``), subjects by certificate common name: ``robot<k>@<run id>``
+    (``bound``: the run's own certificates, :func:`runtime.credentials.cert_name`), else
+    ``robot<k>`` (hand-made certificates of a CA of one's own, bound to no run)."""
     p = RunKeys(run_id).prefix
     rules, subjects, policies = _world_rules(p, relay_world), [], []
-    subjects.append({"id": "world", "cert_common_names": ["world"]})
+
+    def cn(name: str) -> str:
+        return f"{name}@{run_id}" if bound else name
+
+    subjects.append({"id": "world", "cert_common_names": [cn("world")]})
     policies.append({"id": "world", "subjects": ["world"], "rules": [r["id"] for r in rules]})
     for k in range(robots):
         mine = _robot_rules(p, k)
         rules += mine
-        subjects.append({"id": f"robot{k}", "cert_common_names": [f"robot{k}"]})
+        subjects.append({"id": f"robot{k}", "cert_common_names": [cn(f"robot{k}")]})
         policies.append({"id": f"robot{k}", "subjects": [f"robot{k}"],
                          "rules": [r["id"] for r in mine]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,

@@ -4,10 +4,13 @@ The launcher makes them before it starts anyone (:func:`make_credentials`): a fr
 (its private key lives only in the launcher's memory and is never written, so nobody can mint
 another identity for this run afterwards), or the CA a multi-host user supplies
 (``--tls-ca-cert``/``--tls-ca-key``: then certificates made elsewhere with the same CA, e.g.
-by ``python -m runtime.credentials``, join the same run). Each process gets a certificate with
-common name ``world`` or ``robot<k>`` (:func:`process_name`), the name Zenoh's access control
-knows it by (:mod:`runtime.acl`). Private keys are written mode 0600 in a 0700 directory;
-:func:`remove_private_keys` deletes them when the run ends (the certificates stay: public).
+by ``python -m runtime.credentials --run-id``, join the same run). Each process gets a
+certificate with common name ``world@<run id>`` or ``robot<k>@<run id>`` (:func:`cert_name`),
+the name Zenoh's access control knows it by (:mod:`runtime.acl`): a key of another run is no
+identity in this one. The launcher's are valid the run's wall limit and a little more.
+Private keys are written mode 0600 in a 0700 directory; :func:`remove_private_keys` deletes
+them when the run ends (the certificates stay: public), and :func:`remove_dead_keys` those a
+killed launcher left, at the next start.
 """
 
 from __future__ import annotations
@@ -33,6 +36,30 @@ LOCAL_NAMES = ("localhost", "127.0.0.1", "::1")  # also in every certificate's n
 def process_name(rid: int | None) -> str:
     """The identity of a process: ``world`` (``rid`` None) or ``robot<rid>``."""
     return "world" if rid is None else f"robot{int(rid)}"
+
+
+RUN_SEP = "@"  # a run-bound certificate's common name: ``<name>@<run id>``
+
+
+def cert_name(name: str, run_id: str | None) -> str:
+    """The common name of ``name``'s certificate: bound to run ``run_id`` (None: any run, a
+    CA of one's own for hand-made certificates without ``--run-id``)."""
+    return name if run_id is None else f"{name}{RUN_SEP}{run_id}"
+
+
+def bound_run(cert_path: str) -> str | None:
+    """The run a certificate is bound to (its common name's ``@<run id>``; None: unbound or
+    unreadable)."""
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+
+    try:
+        with open(cert_path, "rb") as f:
+            cert = x509.load_pem_x509_certificate(f.read(1 << 16))
+        cn = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value
+    except (OSError, ValueError, IndexError):
+        return None
+    return str(cn).split(RUN_SEP, 1)[1] if RUN_SEP in str(cn) else None
 
 
 @dataclass(frozen=True)
@@ -131,9 +158,11 @@ def load_ca(cert_path: str, key_path: str) -> tuple[Any, Any]:
     return cert, key
 
 
-def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = ()) -> tuple[bytes, bytes]:
-    """``(certificate PEM, private key PEM)`` of ``cn``, signed by ``ca``; valid for TLS
-    server and client use, with ``hosts`` (and :data:`LOCAL_NAMES`) as its names."""
+def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = (), *,
+          validity: datetime.timedelta = VALIDITY, alt: str | None = None) -> tuple[bytes, bytes]:
+    """``(certificate PEM, private key PEM)`` of ``cn``, signed by ``ca``, valid ``validity``
+    from now; for TLS server and client use, with ``alt`` (default ``cn``), ``hosts`` (and
+    :data:`LOCAL_NAMES`) as its names."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -144,8 +173,8 @@ def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = ()) -> tuple[byte
     now = datetime.datetime.now(datetime.UTC)
     cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(ca_cert.subject)
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
-            .not_valid_before(now - BACKDATE).not_valid_after(now + VALIDITY)
-            .add_extension(_alt_names([cn, *hosts, *LOCAL_NAMES]), critical=False)
+            .not_valid_before(now - BACKDATE).not_valid_after(now + validity)
+            .add_extension(_alt_names([alt or cn, *hosts, *LOCAL_NAMES]), critical=False)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
             .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
                                                   ExtendedKeyUsageOID.CLIENT_AUTH]),
@@ -156,14 +185,16 @@ def issue(ca: tuple[Any, Any], cn: str, hosts: Iterable[str] = ()) -> tuple[byte
 
 def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
                      ca: tuple[Any, Any] | None = None, hosts: Iterable[str] = (),
-                     sign: bool = True,
-                     signers: str | os.PathLike | None = None) -> dict[str, Identity]:
+                     sign: bool = True, signers: str | os.PathLike | None = None,
+                     run_id: str | None = None,
+                     validity: datetime.timedelta = VALIDITY) -> dict[str, Identity]:
     """Write ``ca.pem`` and ``<name>.pem``/``<name>.key`` for every name into ``directory``
     (made 0700; keys 0600); ``ca`` None: a fresh CA whose key is never written. With ``sign``,
     every ``robot<k>`` also gets its relay signing key ``robot<k>.sign.key`` (0600), the world
     ``world.sign.key`` (its attestations of sightings), and their public keys go into
     ``signers`` (default ``directory/signers.json``, keys already there
-    kept; :func:`runtime.signing.make_signing_keys`)."""
+    kept; :func:`runtime.signing.make_signing_keys`). ``run_id``: the certificates name it
+    (:func:`cert_name`; the run's access control knows them only so), valid ``validity``."""
     from runtime.signing import SIGNERS, make_signing_keys
 
     d = Path(directory)
@@ -177,7 +208,7 @@ def make_credentials(directory: str | os.PathLike, names: Sequence[str], *,
     sign_keys = make_signing_keys(d, signing, signers=signers_path) if sign and signing else {}
     out = {}
     for name in names:
-        cert, key = issue(ca, name, hosts)
+        cert, key = issue(ca, cert_name(name, run_id), hosts, validity=validity, alt=name)
         rid = robot_of(name)
         signed = rid in sign_keys
         out[name] = Identity(ca=str(ca_path), cert=str(write_atomic(d / f"{name}.pem", cert)),
@@ -222,6 +253,50 @@ def mounted_flags(name: str, at: str = "/tls") -> list[str]:
     return flags
 
 
+def remove_dead_keys(runs: str | os.PathLike, keep: str | os.PathLike | None = None,
+                     young: float = 600.0) -> list[Path]:
+    """Delete the private keys left in ``runs/<run>/credentials`` by runs that are over (a
+    launcher killed before it removed them): a run none of whose processes
+    (``pids.json``) is alive, or without ``pids.json`` and older than ``young`` s (one just
+    starting has none yet). ``keep``: the run directory of this run. Returns the keys
+    removed."""
+    import json
+    import time
+
+    out: list[Path] = []
+    for cred in Path(runs).glob("*/credentials"):
+        run = cred.parent
+        if keep is not None and run.resolve() == Path(keep).resolve():
+            continue
+        keys = list(cred.glob("*.key"))
+        if not keys:
+            continue
+        try:
+            pids = json.loads((run / "pids.json").read_text())
+            alive = [p for p in [pids.get("world"), *(pids.get("robots") or {}).values()]
+                     if isinstance(p, int) and _alive(p)]
+        except (OSError, ValueError, AttributeError):
+            try:
+                alive = [0] if time.time() - cred.stat().st_mtime < young else []
+            except OSError:
+                continue
+        if not alive:
+            for k in keys:
+                k.unlink(missing_ok=True)
+                out.append(k)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def remove_private_keys(directory: str | os.PathLike) -> None:
     """Delete the ``*.key`` files of a run's credentials (the run is over): the TLS keys and
     the robots' and the world's signing keys (``robot<k>.sign.key``, ``world.sign.key``)."""
@@ -244,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ca-key", help="the CA private key (PEM, unencrypted)")
     p.add_argument("--signers", help="add the robots' public keys to this file (default "
                    "DIR/signers.json); every robot of a run needs all of them")
+    p.add_argument("--run-id", help="bind the certificates to this run (its access control "
+                   "then takes them, and no other run's does)")
     a = p.parse_args(argv)
     try:
         if bool(a.ca_cert) != bool(a.ca_key):
@@ -255,7 +332,8 @@ def main(argv: list[str] | None = None) -> int:
         if ca is None:  # a CA of its own for this set, kept so that more can be signed later
             ca = new_ca()
             write_atomic(Path(a.dir) / "ca.key", _key_pem(ca[1]), mode=0o600)
-        make_credentials(a.dir, a.name, ca=ca, hosts=a.host, signers=a.signers)
+        make_credentials(a.dir, a.name, ca=ca, hosts=a.host, signers=a.signers,
+                         run_id=a.run_id)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

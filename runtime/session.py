@@ -178,10 +178,14 @@ def security(st: Any, robots: int) -> dict[str, Any]:
                           "--tls-key")
     check_tls_endpoints(st.listen, st.connect)
     from runtime.acl import access_control
-    from runtime.credentials import Identity
+    from runtime.credentials import Identity, bound_run
 
+    bound = bound_run(st.tls_cert)  # (my certificate says whether the run's are bound)
+    if bound is not None and bound != st.run_id:
+        raise OptionError("--tls-cert", f"a certificate of run {bound!r}, not of {st.run_id!r}")
     return {"identity": Identity(ca=st.tls_ca, cert=st.tls_cert, key=st.tls_key),
-            "acl": access_control(st.run_id, robots, relay_world=st.zenoh_mode == "router")}
+            "acl": access_control(st.run_id, robots, relay_world=st.zenoh_mode == "router",
+                                  bound=bound is not None)}
 
 
 def check_tls_endpoints(listen: Sequence[str], connect: Sequence[str]) -> None:

@@ -48,7 +48,7 @@ class Intake:
         self.roll = Roll(roster)  # who is in the team, as the world sees it
         self.ledger = Ledger()
         self.answers = Answers(roster, self.ledger.doubted)
-        self.sightings = Sightings(o.id for o in scen.world.obstacles)  # who knows which
+        self.sightings = Sightings(o.id for o in scen.world.obstacles if not o.known)
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
         self.ending = False  # robots leaving from now on are not failures
@@ -132,7 +132,7 @@ class Intake:
 
     def _report(self, rid: int, body: Any, t: float, now: float) -> list[Note]:
         rep = msg.read(msg.PlanReport, body, msg.Ctx(self.roster, self.limits, self.ledger.known))
-        rec = self.ledger.plan_report(rid, rep)
+        rec = self.ledger.plan_report(rid, rep, quorum=len(self.ring()) // 2 + 1)
         self.answers.holds(rid, rep.id)
         if rec is None or not self.ledger.check_everywhere(rec, self.ring(), now):
             return []

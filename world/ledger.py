@@ -101,11 +101,13 @@ class Ledger:
         self._rewires: dict[int, list[dict[str, Any]]] = {}  # robot -> rewires, unconfirmed
         self.evicted = 0  # plan records dropped for an author over MAX_PLANS_PER_AUTHOR
 
-    def plan_report(self, rid: int, rep: PlanReport) -> PlanRecord | None:
+    def plan_report(self, rid: int, rep: PlanReport,
+                    quorum: int | None = None) -> PlanRecord | None:
         """Record that robot ``rid`` adopted ``rep.id``; returns the record (None: its author
-        has not defined it yet). Only a plan's author defines the plan under its id; the others
-        confirm it by digest (one under another's id with another digest is a conflict, and
-        one whose author has not reported it yet waits for it, :data:`MAX_UNDEFINED` a
+        has not defined it yet). Only a plan's author defines the plan under its id, or
+        ``quorum`` robots reporting one digest (its author died before its report came); the
+        others confirm it by digest (one under another's id with another digest is a conflict,
+        and one whose author has not reported it yet waits for it, :data:`MAX_UNDEFINED` a
         robot)."""
         rec, digest = self.plans.get(rep.id), rep.plan.digest()
         doubted_other = (rec is not None and rep.id in self.doubted
@@ -116,8 +118,10 @@ class Ledger:
                 del self._undefined[pid][rid]
                 if not self._undefined[pid]:
                     del self._undefined[pid]
-            self._undefined.setdefault(rep.id, {})[rid] = (digest, rep.at, rep.hops)
-            return None
+            waiting = self._undefined.setdefault(rep.id, {})
+            waiting[rid] = (digest, rep.at, rep.hops)
+            if quorum is None or sum(d == digest for d, _, _ in waiting.values()) < quorum:
+                return None
         if rec is None:
             rec = self.plans[rep.id] = PlanRecord(rep.id, rep.plan, rep.t_switch)
             if not self._continues(rec):
@@ -126,7 +130,7 @@ class Ledger:
             self._evict(rep.id.author)
         elif rec.plan.digest() != digest:
             self.conflicts += 1  # two different plans under one id
-            if rid != rep.id.author:
+            if rid != rep.id.author and not doubted_other:
                 return rec  # (not the author's: it confirms nothing)
             if rep.id in self.doubted:  # a doubted one does not keep the id from a real one
                 rec = self._replace(rec, PlanRecord(rep.id, rep.plan, rep.t_switch))

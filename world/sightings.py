@@ -5,8 +5,9 @@ relay taught it (``obstacle_learnt``); the lockstep clock's obstacle gate holds 
 until every live robot knows every obstacle sensed so far (docs/protocol.md, "Clocks").
 
 The world trusts its truth, not a robot's word: a sighting counts only for an obstacle the world
-showed that robot (:meth:`Sightings.shown`), and a robot is learnt to know only obstacles that
-exist; so one robot's event cannot make every tick wait for an obstacle nobody was shown.
+showed that robot (:meth:`Sightings.shown`), and only of the unknown obstacles that exist (every
+robot knows the known ones from the start); so one robot's event cannot make every tick wait
+for an obstacle nobody was shown.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ class Sightings:
     def __init__(self, universe: Iterable[int] | None = None) -> None:
         self.sensed: set[int] = set()
         self.known: dict[int, set[int]] = {}
-        self.universe = None if universe is None else frozenset(universe)  # the true ids
+        self.universe = None if universe is None else frozenset(universe)  # the unknown ids
         self._shown: dict[int, set[int]] = {}  # robot -> the obstacles the world showed it
         self.refused = 0  # sightings of an obstacle the robot was not shown
 

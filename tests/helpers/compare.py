@@ -22,6 +22,7 @@ from core.wire.events import EventKind
 from ringfence.output import read_metrics, write_metrics
 from ringfence.sim import Simulation
 from tests.helpers.runs import CONFIG, Run
+from world.summary import WORLD_FAILSAFES
 
 PHI_MEAN_BOUND = 0.12
 PHI_MAX_BOUND = 0.35
@@ -74,7 +75,8 @@ def decided(events: list[dict[str, Any]]) -> list[str]:
 def assert_no_failsafe(summary: dict[str, Any], what: str) -> None:
     """No wall-clock failsafe fired (each wait ended by a message or a death): named, if any."""
     fired = {k: v for k, v in summary["failsafes"].items() if v}
-    assert not fired, f"{what}: failsafes fired: {fired}"
+    events = [e for e in summary.get("events") or [] if e.get("kind") in WORLD_FAILSAFES]
+    assert not fired, f"{what}: failsafes fired: {fired} {events[:5]}"
 
 
 def assert_same_as_sim(run: Run, sim: dict, sim_metrics: Path) -> None:

@@ -25,7 +25,7 @@ import pytest
 
 from core.model.config import Fault, Scenario, load
 from core.model.mission import token_holder
-from core.model.trajectory import Plan
+from core.model.trajectory import Plan, emergency_stop
 from core.wire import messages as msg
 from core.wire.events import EventKind
 from core.wire.fields import MAX_COUNT, PlanId
@@ -190,6 +190,87 @@ def report_rest_at_goal(a: Insider) -> None:
     a.to_world(msg.PlanReport(pid, plan, t_s, 0.0, 1, plan.digest()))
 
 
+def _endless(t0: float, q: Any) -> Plan:
+    """Issue 25's plan: at rest at ``q``, rotating and breathing in place for 72,682 s over
+    4096 segments (back where it was, at rest, every 4): in the wire's limits."""
+    seg, n = 72682.0 / 4096, 4096
+    acc = np.zeros((n, 4))
+    acc[0::4, 3] = acc[3::4, 3] = 1e-6
+    acc[1::4, 3] = acc[2::4, 3] = -1e-6
+    return Plan.from_controls(t0, q, np.zeros(4), [seg] * n, acc)
+
+
+def endless_first(a: Insider) -> None:
+    """The issue's relay: a ``first`` plan, no base, under a newer id of robot 4's, sent by
+    robot 1 (its bounds are the first check it fails)."""
+    k, _ = _now(a)
+    plan = _endless(0.0, SMALL.shape.start)
+    body = msg.PlanMsg(_newer(a, 44, author=4), plan.digest(), None, 0.0, plan.cost(), "first",
+                       plan, k)
+    a.relay(msg.PLAN, body.to_body())
+    a.notes[a.attack] = body.id
+
+
+def as_robot4(a: Insider) -> None:
+    """The team's own plan under a newer id of robot 4's, in robot 1's own signed relay."""
+    _, t_s = _now(a)
+    assert a.watch.plan is not None
+    _plan(a, a.watch.plan, _newer(a, 46, author=4), t_s)
+
+
+def fake_estop(a: Insider) -> None:
+    """An e-stop of the team's plan, which nothing blocks: brake from a few ticks on."""
+    _, t_s = _now(a)
+    assert a.watch.plan is not None
+    stop = emergency_stop(a.watch.plan, t_s, SMALL.shape.a_max)
+    pid = _newer(a, 45)
+    body = msg.PlanMsg(pid, stop.digest(), a.watch.plan_id, t_s, stop.cost(), "estop", stop,
+                       a.watch.tick())
+    a.relay(msg.PLAN, body.to_body())
+    a.notes[a.attack] = pid
+
+
+def _to_world_event(a: Insider, kind: str, **fields: Any) -> None:
+    """An event of robot 1's to the world, marked ``forged`` (the world records a robot's
+    events as they come: the comparison with the sim leaves these out)."""
+    a.to_world(msg.Event(kind, a.watch.tick() * DT, {**fields, "forged": True}))
+
+
+def sighting_of_unshown(a: Insider) -> None:
+    """``obstacle_sensed`` for an obstacle that does not exist and for a known one (which
+    nobody learns: every robot knows it)."""
+    for obstacle in (FAKE_OBSTACLE, 1):
+        _to_world_event(a, EventKind.OBSTACLE_SENSED, obstacle=obstacle, relayed=True)
+
+
+def reports_of_next_commits(a: Insider) -> None:
+    """Plan reports 'rest at the goal' under the ids the other robots commit next."""
+    _, t_s = _now(a)
+    plan = Plan.rest(t_s, GOAL)
+    for by in range(1, 4):
+        for author in (0, 2, 3, 4):
+            a.to_world(msg.PlanReport(_newer(a, by, author=author), plan, t_s, 0.0, 1,
+                                      plan.digest()))
+
+
+def rewires_of_live(a: Insider) -> None:
+    """Rewire events: robots 3 and 4 are gone (they are not)."""
+    for gone in (3, 4):
+        _to_world_event(a, EventKind.REWIRE, robot=gone, cause="delete", seen_at=0.0,
+                        done_at=0.0, latency=0.0, new=[0, 2])
+    _to_world_event(a, EventKind.TOKEN_PASSED, epoch=MAX_COUNT // 4, round=1, to=3)
+
+
+def huge_events(a: Insider) -> None:
+    """Events of ~45 KB each (every field a list of long strings)."""
+    fields = {f"f{i}": ["x" * 120] * 16 for i in range(20)}  # (each string at most 128)
+    for _ in range(HUGE_EVENTS):
+        _to_world_event(a, "note", **fields)
+
+
+HUGE_EVENTS = 5
+
+
 def winner_epoch(epoch: int) -> Any:
     def send(a: Insider) -> None:
         k, _ = _now(a)
@@ -219,6 +300,19 @@ SMALL_ATTACKS = [  # (their defences are on main)
            {"bad_signature": 1}),
     Attack("plan report 'rest at the goal' to the world", "insider", 250, report_rest_at_goal,
            {}),
+    # issue 25: what robot 1's keys may say, and what nobody acts on
+    Attack("a first plan of 72,682 s over 4096 segments, robot 4's id", "insider", 260,
+           endless_first, {"plan_bounds": 1}),
+    Attack("the team's plan under robot 4's id, in robot 1's relay", "insider", 270,
+           as_robot4, {"not_author": 1}),
+    Attack("an e-stop of a plan nothing blocks", "insider", 280, fake_estop, {None: 1}),
+    Attack("obstacle_sensed of an obstacle nobody was shown", "insider", 290,
+           sighting_of_unshown, {}),
+    Attack("plan reports under the ids of the others' next commits", "insider", 300,
+           reports_of_next_commits, {}),
+    Attack("rewires of two live robots, the token passed to robot 3", "insider", 310,
+           rewires_of_live, {}),
+    Attack("events of 45 KB", "insider", 320, huge_events, {}, world={"too_large": HUGE_EVENTS}),
 ]
 # The token's epoch at the top of its range matters when the token must be regenerated and the
 # e-stop for the unknown wall committed: a run of ``configs/estop.toml`` with the token holder
@@ -346,7 +440,10 @@ def test_the_outcome_is_the_baseline(attacked: Attacked) -> None:
         s = attacked.run.summary
         assert attacked.run.rc == 1 and s["end_reason"] == "time_limit", attacked.run.stderr[-3000:]
         assert s["collisions"] == 0 and s["min_clearance"] > 0
-    assert_same_as_sim(attacked.run, attacked.sim, attacked.sim_metrics)
+    s = attacked.run.summary  # (the events robot 1's keys made up are recorded as they came)
+    honest = [e for e in s["events"] if not e.get("forged")]
+    run = dataclasses.replace(attacked.run, summary={**s, "events": honest})
+    assert_same_as_sim(run, attacked.sim, attacked.sim_metrics)
 
 
 def _counted(attacks: list[Attack], where: str) -> dict[str | None, int]:
@@ -455,6 +552,25 @@ def _effect(t: Attacked, a: Attack) -> None:
             assert all(st["nb_timeouts"] == 0 for st in stats.values())
         case f if f is flood:  # not forwarded: the robots behind the neighbours saw none
             assert all(sum(drops[r].values()) < FLOOD / 2 for r in (3, 4)), drops
+        case f if f in (endless_first, as_robot4, fake_estop):
+            _not_adopted(t, a)
+            if f is fake_estop:  # (refused by the receipt's authority check, by every robot)
+                assert all(st["refused"].get("unblocked", 0) >= 1 for st in stats.values())
+            assert not [e for e in s["events"] if e["kind"] == EventKind.ESTOP
+                        and e.get("robot_from") != INSIDER and e["t"] > a.at * DT]
+        case f if f is sighting_of_unshown:  # no tick waits for it
+            assert not [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_GATE_TIMEOUT]
+            assert s["mission_time"] == pytest.approx(sim["mission_time"])
+        case f if f is reports_of_next_commits:  # the referee judges the authors' plans
+            commits = sorted((e["plan"], e["cost"]) for e in sim["events"]
+                             if e["kind"] == EventKind.PLAN_COMMITTED)
+            assert [(p["id"], p["cost"]) for p in s["plans"]] == commits
+            assert s["min_clearance"] == pytest.approx(sim["min_clearance"])
+        case f if f is rewires_of_live:
+            assert s["failures"] == [] and s["robots_alive"] == len(ROSTER)
+        case f if f is huge_events:
+            assert (s["world_drops_by_robot"].get(str(INSIDER)) or {}).get(
+                "too_large", 0) >= HUGE_EVENTS
         case f if f is report_rest_at_goal:
             assert s["mission_time"] == pytest.approx(sim["mission_time"])
             goal = [e["t"] for e in s["events"] if e["kind"] == EventKind.GOAL_REACHED]

@@ -198,7 +198,9 @@ def test_access_control_gives_each_identity_its_own_keys() -> None:
     assert [k for r in says["world"] for k in r["key_exprs"]] == ["ringfence/r1/world/to/*"]
     for p in acl["policies"]:  # every policy is one subject's, known by its certificate
         (subject,) = p["subjects"]
-        assert {"id": subject, "cert_common_names": [subject]} in acl["subjects"]
+        assert {"id": subject, "cert_common_names": [f"{subject}@r1"]} in acl["subjects"]
+    unbound = access_control("r1", 3, bound=False)  # (hand-made certificates, no --run-id)
+    assert {"id": "robot2", "cert_common_names": ["robot2"]} in unbound["subjects"]
     relay = access_control("r1", 3, relay_world=True)  # ring: the world's router forwards
     assert [r["key_exprs"] for r in relay["rules"] if r["id"].startswith("world")] == [
         ["ringfence/r1/**"], ["ringfence/r1/**"]]

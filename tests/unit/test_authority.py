@@ -181,13 +181,14 @@ def _event(kind: str, sender: int, **fields: object) -> bytes:
 
 
 def test_a_sighting_counts_only_for_an_obstacle_the_world_showed_that_robot() -> None:
-    it = Intake(SMALL, ROSTER, holder=0)
-    it.receive(1, _event(EventKind.OBSTACLE_SENSED, 1, obstacle=99), k=1, t=0.05, now=0.0)
-    it.receive(1, _event(EventKind.OBSTACLE_SENSED, 1, obstacle=1), k=1, t=0.05, now=0.0)
-    assert it.sightings.sensed == set() and it.sightings.refused == 1  # (99: none such)
-    it.sightings.shown(1, [1])
-    it.receive(1, _event(EventKind.OBSTACLE_SENSED, 1, obstacle=1), k=1, t=0.05, now=0.0)
-    assert it.sightings.unaware(ROSTER) == {0: [1], 2: [1], 3: [1], 4: [1]}
+    it = Intake(load("configs/estop.toml"), ROSTER, holder=0)  # (obstacle 2: unknown)
+    for obstacle in (99, 0, 2):  # none such, a known one, one robot 1 was not shown
+        it.receive(1, _event(EventKind.OBSTACLE_SENSED, 1, obstacle=obstacle), k=1, t=0.05,
+                   now=0.0)
+    assert it.sightings.sensed == set() and it.sightings.refused == 1
+    it.sightings.shown(1, [0, 2])
+    it.receive(1, _event(EventKind.OBSTACLE_SENSED, 1, obstacle=2), k=1, t=0.05, now=0.0)
+    assert it.sightings.unaware(ROSTER) == {0: [2], 2: [2], 3: [2], 4: [2]}
 
 
 def test_the_obstacle_gate_gives_up_on_a_robot_and_obstacle_after_one_deadline() -> None:
@@ -220,6 +221,11 @@ def test_only_a_plans_author_defines_it_the_others_confirm_by_digest() -> None:
     rec = it.ledger.plans[pid]
     assert rec.plan.digest() == mine.digest() and set(rec.adopted) == {0, 3}
     assert it.ledger.conflicts == 1
+    dead = PlanId(0, 8, 4)  # robot 4 committed it and died before its report came:
+    for r in (0, 1, 2):  # most of the ring reporting one digest defines it
+        rep = msg.PlanReport(dead, mine, 0.0, 0.0, 1, mine.digest()).to_body()
+        it.receive(r, wire.encode(msg.PLAN_REPORT, rep, sender=r, seq=0), k=1, t=0.0, now=0.0)
+        assert (dead in it.ledger.plans) == (r == 2)
 
 
 def test_failures_and_the_token_holder_come_from_the_worlds_own_signals() -> None:

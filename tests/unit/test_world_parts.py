@@ -317,13 +317,13 @@ def test_obstacle_gate_holds_the_next_tick_until_every_live_robot_knows_it() -> 
 
 
 def test_intake_feeds_the_sightings_from_the_robots_events() -> None:
-    it = Intake(SMALL, ROSTER, holder=0)
-    it.sightings.shown(3, [1])  # (the world showed robot 3 obstacle 1)
-    it.handle(3, message(msg.EVENT, event(EventKind.OBSTACLE_SENSED, 1.0, obstacle=1), 3),
+    it = Intake(load(ROOT / "configs" / "estop.toml"), ROSTER, holder=0)  # (2: unknown)
+    it.sightings.shown(3, [2])  # (the world showed robot 3 obstacle 2)
+    it.handle(3, message(msg.EVENT, event(EventKind.OBSTACLE_SENSED, 1.0, obstacle=2), 3),
               k=20, t=1.0, now=0.0)
-    it.handle(1, message(msg.EVENT, event(EventKind.OBSTACLE_LEARNT, 1.0, obstacles=[1]), 1),
+    it.handle(1, message(msg.EVENT, event(EventKind.OBSTACLE_LEARNT, 1.0, obstacles=[2]), 1),
               k=20, t=1.0, now=0.0)
-    assert it.sightings.unaware(it.ring()) == {0: [1], 2: [1], 4: [1]}
+    assert it.sightings.unaware(it.ring()) == {0: [2], 2: [2], 4: [2]}
 
 
 def test_realtime_sleeps_through_the_tick_then_takes_the_answers_once() -> None:
