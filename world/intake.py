@@ -90,10 +90,12 @@ class Intake:
             raise WireError(DropReason.WRONG_SENDER, f"{m.sender} on robot {rid}'s key")
         return self.handle(rid, m, k=k, t=t, now=now)
 
-    def dropped(self, rid: int, reason: str) -> None:
-        """A sample of robot ``rid`` was dropped for ``reason``."""
-        self.drops.add(reason)
-        self.robot_drops[rid][reason] += 1
+    def dropped(self, rid: int | None, reason: str, n: int = 1) -> None:
+        """``n`` samples of robot ``rid`` (None: a key of no robot) were dropped for
+        ``reason``."""
+        self.drops.add(reason, n)
+        if rid in self.robot_drops:
+            self.robot_drops[rid][reason] += n
 
     def handle(self, rid: int, m: wire.Message, *, k: int, t: float, now: float) -> list[Note]:
         """Apply robot ``rid``'s message at tick ``k`` (mission time ``t``, wall ``now``).

@@ -35,6 +35,7 @@ from core.wire.keys import RunKeys
 from runtime.faults import SIGNALS, FaultSpec
 from world.answers import Divergence
 from world.gate import gate_of
+from world.inbox import WorldInbox
 from world.intake import Intake, Note
 from world.journal import Journal
 from world.output import write_metrics, write_summary
@@ -94,7 +95,7 @@ class World(IntakeView):
         self.world_tick = WorldTick(scen, self.truth, self, self._own, viz=self.viz)
         self.terminate = False
         self._pids: dict[int, int] | None = None
-        self._q: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
+        self._q = WorldInbox()  # (bounded per robot: one robot's flood is dropped, counted)
         self._wall0 = time.monotonic()
         self._mission_wall0: float | None = None
         self._mission_cpu0: float | None = None  # process CPU time when the mission started
@@ -273,6 +274,8 @@ class World(IntakeView):
                 item = self._q.get_nowait()
             except queue.Empty:
                 item = None
+        for key, n in self._q.take_dropped().items():
+            self.intake.dropped(self.keys.parse_world_from(key), "queue_full", n)
         self._watchdog()
 
     def _on_alive(self, key: str, gone: bool) -> None:

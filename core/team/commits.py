@@ -94,6 +94,7 @@ class Commits:
             self.refusals.refuse(msg.PLAN, bad, body.id, plan=body.id.to_wire(),
                                  author=body.id.author, reason=body.reason)
             return
+        self.authority.adopted()
         self._adopt(body.id, body.plan, body, hops=r.hops, t_switch=body.t_switch,
                     reason=body.reason, base=body.base)
         self._relay = r
@@ -150,17 +151,13 @@ class Commits:
             self._recheck = (why, {"plan": pid.to_wire()})
 
     def _plan_refusal(self, pm: msg.PlanMsg) -> Refusal | None:
-        """A newer plan of another robot: plausible id, C1 with τ, free of what I know, and
-        its author's to commit (:class:`~core.team.authority.Authority`; an e-stop's sweep
-        last)."""
-        t, book, receipt, auth = self.cx.tick.t, self.book, self.receipt, self.authority
-        now = self.knowledge.checker
-        cheap = None if pm.reason == "estop" else auth.check(
-            pm, book.plan, book.reason, book.id, self._replaced, t, now)
-        return (cheap
+        """A newer plan of another robot: its author's to commit first
+        (:class:`~core.team.authority.Authority`: an e-stop's check sweeps my own τ, not the
+        plan), then a plausible id, C1 with τ, free of what I know (the plan's own sweep)."""
+        t, book, receipt = self.cx.tick.t, self.book, self.receipt
+        return (self.authority.check(pm, book.plan, book.reason, book.id, self._replaced, t,
+                                     self.knowledge.checker)
                 or receipt.counters(pm.id.epoch, None, book.epoch(self.proto.epoch), t)
                 or receipt.plan_id(pm.id, pm.base, book.id, t)
                 or receipt.check_plan(pm, book.plan, book.id, t, self.lead.seconds,
-                                      self._checker, book.base)
-                or (auth.check(pm, book.plan, book.reason, book.id, self._replaced, t, now)
-                    if pm.reason == "estop" else None))
+                                      self._checker, book.base))

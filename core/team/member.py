@@ -67,7 +67,7 @@ class Member:
         self.book = PlanBook(self.me)
         self.switch_lead = SwitchLead(clock)
         self.refusals = Refusals(cx, known=frozenset(self.hearsay.known))
-        self.authority = Authority(self.me)
+        self.authority = Authority(self.me, scen.world.dt, scen.planner.round)
         self.commits = Commits(cx, book=self.book, rounds=self.rounds, knowledge=self.knowledge,
                                receipt=self.receipt, proto=self.proto, refusals=self.refusals,
                                lead=self.switch_lead, authority=self.authority)

@@ -500,3 +500,48 @@ def test_realtime_clock_ticks_at_wall_speed(runner: Runner) -> None:
     heard = [a["traffic"].get("rx state", 0) for a in s["agents"].values()]
     assert all(h >= 1.8 * s["ticks"] for h in heard), heard
 
+
+
+def test_a_launcher_killed_leaves_the_worlds_record_and_its_keys_go_at_the_next_start(
+        runner: Runner) -> None:
+    """Issue 25: the launcher SIGKILLed mid-mission. The world survives its stdout gone
+    (EPIPE), sees its parent gone and ends the mission; what it recorded was appended as it
+    happened (events, metrics, plans) and its summary is written; the private keys the
+    launcher could not remove go at the next start (``remove_dead_keys``)."""
+    from runtime.credentials import remove_dead_keys
+
+    run_id = runner.new_id()
+    cmd, d = runner.command(run_id, "--settle", "30")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not ((d / "metrics.csv").exists()
+                   and len((d / "metrics.csv").read_text().splitlines()) > 20):
+            assert time.monotonic() < deadline and proc.poll() is None, "no ticks"
+            time.sleep(0.1)
+        proc.kill()  # (SIGKILL: no summary, no cleanup from the launcher)
+        proc.wait()
+        deadline = time.monotonic() + 30
+        while not (d / "world-summary.json").exists():
+            assert time.monotonic() < deadline, "the world did not end on its own"
+            time.sleep(0.1)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    world = json.loads((d / "world-summary.json").read_text())
+    assert world["end_reason"] == "terminated"
+    log = (d / "world.log").read_text()
+    assert "Traceback" not in log and "BrokenPipe" not in log, log[-2000:]
+    events = [json.loads(x) for x in (d / "events.jsonl").read_text().splitlines()]
+    assert events and any(e["kind"] == EventKind.PLAN_COMMITTED for e in events)
+    assert len((d / "plans.jsonl").read_text().splitlines()) >= 1
+    assert not (d / "summary.json").exists()  # (the launcher's: it died)
+    assert list((d / "credentials").glob("*.key"))  # (nobody removed them) ...
+    deadline = time.monotonic() + 30
+    while remove_dead_keys(d.parent, young=0.0) == [] and list(
+            (d / "credentials").glob("*.key")):  # ... until every process of it is gone
+        assert time.monotonic() < deadline, "the run's processes outlived it"
+        time.sleep(0.2)
+    assert not list((d / "credentials").glob("*.key"))

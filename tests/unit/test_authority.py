@@ -125,12 +125,16 @@ def test_a_plan_under_another_robots_id_is_dropped_before_it_is_forwarded() -> N
 
 def test_only_an_announced_winner_commits_an_improvement() -> None:
     later = Plan.from_controls(0.0, START, np.zeros(4), [4.0, 2.0, 4.0], [ACC, 0 * ACC, -ACC])
-    m, events = _member(_tau())
+    m, events = _member(_tau())  # (the plan's tick, 20, is in round 1)
+    m.token.on_winner(msg.Winner(0, 1, 2), 0)  # the holder (robot 0) announces robot 2
     _relay(m, _pm(later))
     assert m.book.id == MINE and _refused(events) == [Refused.NOT_WINNER]
-    m.token.on_winner(msg.Winner(0, 0, 3), 0)  # the holder (robot 0) announces robot 3
+    m.token.on_winner(msg.Winner(0, 1, 3), 0)  # ... and robot 3 (a later decision)
     _relay(m, _pm(later))
     assert m.book.id == PlanId(0, 4, 3)
+    m, events = _member(_tau())  # a round whose winner I did not hear (lost): not held
+    _relay(m, _pm(later))  # against the plan
+    assert m.book.id == PlanId(0, 4, 3) and _refused(events) == []
 
 
 def test_a_first_or_hold_plan_counts_only_before_the_first_plan_or_while_the_team_holds(
@@ -154,8 +158,9 @@ def test_an_estop_counts_only_for_an_obstacle_that_blocks_my_plan_once_per_origi
     _relay(m, _pm(stop, t_switch=1.1, reason="estop"))
     assert m.book.id == PlanId(0, 4, 3) and _refused(events) == []
     m, events = _member(_fast())  # a second one of the same origin for the same obstacle
-    m.authority.check(_pm(stop, t_switch=1.1, reason="estop"), _fast(), "improve", MINE,
-                      (None, None), 1.0, m.knowledge.checker)
+    assert m.authority.check(_pm(stop, t_switch=1.1, reason="estop"), _fast(), "improve", MINE,
+                             (None, None), 1.0, m.knowledge.checker) is None
+    m.authority.adopted()
     _relay(m, _pm(stop, PlanId(0, 5, 3), t_switch=1.1, reason="estop"))
     assert m.book.id == MINE and _refused(events) == [Refused.REPEATED]
 
@@ -279,3 +284,18 @@ def test_a_world_that_dies_leaves_its_journal_and_the_summary_says_what_it_does_
     s = read_world_summary(tmp_path, {"scenario": "small"})
     assert s["partial"] and s["partial_reason"].startswith("no_world_summary")
     assert s["collisions"] is None and s["min_clearance"] is None and len(s["events"]) == 1
+
+
+def test_the_worlds_queue_is_bounded_per_robot() -> None:
+    from world.inbox import WorldInbox
+
+    box = WorldInbox(max_bytes=1000)
+    for _ in range(30):  # robot 1 floods, 100 bytes a sample
+        box.put(("data", "w/from/1", b"x" * 100))
+    box.put(("data", "w/from/2", b"y" * 100))  # robot 2 still gets through
+    box.put(("alive", "a/3", False))
+    assert box.take_dropped() == {"w/from/1": 20}
+    got = [box.get_nowait() for _ in range(12)]
+    assert [g[1] for g in got[-2:]] == ["w/from/2", "a/3"]
+    box.put(("data", "w/from/1", b"x" * 100))  # (taken: room again)
+    assert box.take_dropped() == {}

@@ -122,7 +122,7 @@ def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() 
     m.take_tick(160, 8.0)
     _send(m, msg.PLAN, body)
     assert m.book.id == PlanId(0, 4, 3) and len(_refusals(events)) == 1
-    m, _, events = _member(_tau())  # "estop" that is no braking at all
+    m, _, events = _member(_fast())  # "estop" that is no braking at all (of a blocked τ)
     _send(m, msg.PLAN, _plan_msg(_fast(), t_switch=1.1, reason="estop"))
     assert m.book.id == MINE and _refusals(events) == [(EventKind.PLAN_REFUSED,
                                                           Refused.NOT_ESTOP)]
