@@ -365,6 +365,8 @@ class Launcher:
         summary = results.read_world_summary(self.run_dir, {
             "scenario": self.scen.name, "clock": self.opts.clock, "run_id": self.run_id,
             "seed": self.seed, "lower_bound": lower_bound(self.scen)})  # (no world summary)
+        if summary.get("end_reason") == "terminated":  # (stopped before its end: a part)
+            summary["partial"], summary["partial_reason"] = True, "terminated"
         if self.timed_out:
             summary["end_reason"] = "wall_limit"
             summary["reached_goal"] = False
