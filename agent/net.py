@@ -40,6 +40,7 @@ from core.team.ring import RelayFlood, check_roster
 from core.team.transport import PollResult  # (what a poll hands back: the robot's port)
 from core.wire import codec as wire
 from core.wire import relay as ring_wire
+from core.wire.budget import CpuBudget
 from core.wire.codec import DropCounter
 from core.wire.fields import Body, Ctx
 from core.wire.keys import RunKeys
@@ -164,7 +165,8 @@ class RingNode(Receiving):
         self.attest = attest
         self.reader = RelayReader(self.roster, me, self.ctx, table=relays, max_bytes=max_bytes,
                                   check=None if seal is None else seal.check,
-                                  vet=self._vet)
+                                  vet=self._vet, budget=CpuBudget(time.monotonic,
+                                                                  time.thread_time))
         self._logged: set[tuple[int, str]] = set()  # (sender, reason) already logged
         self.traffic: Counter[str] = Counter()  # samples in/out by key ("rx state", "tx relay")
         self.flood = RelayFlood(len(self.roster))

@@ -64,6 +64,7 @@ class DropReason(StrEnum):
     BAD_ATTESTATION = "bad_attestation"  # an O_new without the world's attestation of each
     PLAN_BOUNDS = "plan_bounds"  # a plan longer, with more segments, or not ending at rest
     NOT_AUTHOR = "not_author"  # a plan relayed (or reported) under another robot's id
+    CPU_BUDGET = "cpu_budget"  # an origin whose relays cost more CPU than its budget
 
 
 class WireError(ValueError):

@@ -34,6 +34,7 @@ import msgspec
 from msgspec import Meta
 
 from core.wire import codec as wire
+from core.wire.budget import CpuBudget
 from core.wire.codec import DropReason, WireError
 from core.wire.fields import Body, Count, Ctx, RobotId, decode_body
 from core.wire.messages import RELAYS, PlanId, State, pack_body, read
@@ -243,8 +244,9 @@ class RelayReader:
     def __init__(self, roster: Sequence[int], me: int | None, ctx: Ctx, *,
                  table: Mapping[str, type[Body]] = RELAYS, check: SealCheck | None = None,
                  vet: BodyCheck | None = None, max_bytes: int = wire.DEFAULT_MAX_BYTES,
-                 memory: int = MEMORY) -> None:
+                 memory: int = MEMORY, budget: CpuBudget | None = None) -> None:
         self.roster, self.me = tuple(roster), me
+        self.budget = budget  # CPU per origin (core/wire/budget.py; None: unbounded)
         self._on = frozenset(self.roster)
         self.ctx, self.table, self.check, self.vet = ctx, dict(table), check, vet
         self.max_bytes, self.memory = max_bytes, memory
@@ -290,7 +292,17 @@ class RelayReader:
         tp = self.table.get(kind)
         if tp is None:
             raise WireError(DropReason.UNKNOWN_KIND, kind)
-        body = read(tp, inner.b, self.ctx)
+        budget = self.budget
+        if budget is None:
+            body = read(tp, inner.b, self.ctx)
+        else:  # (the origin is proved by now: its signature checked out)
+            if not budget.allow(head.o):
+                raise WireError(DropReason.CPU_BUDGET, f"robot {head.o}'s relays")
+            t0 = budget.cpu()
+            try:
+                body = read(tp, inner.b, self.ctx)
+            finally:
+                budget.charge(head.o, budget.cpu() - t0)
         author = getattr(body, "id", None)
         if isinstance(author, PlanId) and author.author != head.o:
             raise WireError(DropReason.NOT_AUTHOR, f"plan {author} relayed by {head.o}")

@@ -299,3 +299,51 @@ def test_the_worlds_queue_is_bounded_per_robot() -> None:
     assert [g[1] for g in got[-2:]] == ["w/from/2", "a/3"]
     box.put(("data", "w/from/1", b"x" * 100))  # (taken: room again)
     assert box.take_dropped() == {}
+
+
+def test_an_origins_relays_cost_a_receiver_a_bounded_share_of_a_cpu() -> None:
+    """The reader reads an origin's relays while it has CPU left (core/wire/budget.py), then
+    drops them unread (``cpu_budget``): refilled at its share a second."""
+    from core.wire.budget import CpuBudget
+    from core.wire.relay import RelayReader
+
+    clock = {"t": 0.0, "cpu": 0.0}
+
+    def cpu() -> float:  # (each look 4 ms on: a read, between two looks, costs 4 ms)
+        clock["cpu"] += 0.004
+        return clock["cpu"]
+
+    budget = CpuBudget(lambda: clock["t"], cpu, share=0.05, burst=0.01)
+    reader = RelayReader(ROSTER, 3, msg.Ctx(ROSTER, PlanLimits.of_scenario(PAPER)),
+                         max_bytes=msg.PLAN_MAX_BYTES, budget=budget)
+
+    def read(seq: int) -> None:
+        plan = Plan.rest(0.0, PAPER.shape.start)
+        part = signed_part(1, "i", seq, msg.PLAN, _pm(plan, PlanId(0, seq, 1), base=None,
+                                                       reason="hold"))
+        reader.read(2, relay_payload(2, 0, 1, 1, part))
+
+    got = []
+    for seq in range(5):
+        try:
+            read(seq)
+            got.append("read")
+        except WireError as err:
+            got.append(err.reason)
+    assert got == ["read", "read", "read", DropReason.CPU_BUDGET, DropReason.CPU_BUDGET]
+    clock["t"] += 1.0  # a second later: 50 ms more
+    read(9)
+
+
+def test_bad_input_is_a_clear_error(tmp_path: Path) -> None:
+    """A config path naming an endless device, a scenario the wire cannot carry."""
+    from core.model.config import ConfigError
+
+    with pytest.raises(ConfigError, match="larger than"):
+        load("/dev/zero")
+    ring = ", ".join(f"[{50 + np.cos(i / 50):.4f}, {50 + np.sin(i / 50):.4f}]"
+                     for i in range(300))
+    text = Path("configs/small.toml").read_text() + f"\n[[world.obstacles]]\npolygon = [{ring}]\n"
+    (tmp_path / "big.toml").write_text(text)
+    with pytest.raises(ConfigError, match="at most 256"):
+        load(tmp_path / "big.toml")
