@@ -26,6 +26,7 @@ from world.roll import Roll
 from world.sightings import Sightings
 
 MAX_EVENTS_PER_ROBOT = 5000
+MAX_EVENT_BYTES = 4096  # an event's envelope (an honest one is well under 1 KB)
 FAILED = {"kill": EventKind.ROBOT_KILLED, "freeze": EventKind.ROBOT_FROZEN,
           "lost": EventKind.ROBOT_LOST, "missing": EventKind.ROBOT_MISSING}
 
@@ -43,11 +44,11 @@ class Intake:
 
     def __init__(self, scen: Scenario, roster: list[int], holder: int) -> None:
         self.roster = list(roster)
-        self.limits = PlanLimits.of(scen.shape)
+        self.limits = PlanLimits.of_scenario(scen)
         self.roll = Roll(roster)  # who is in the team, as the world sees it
         self.ledger = Ledger()
         self.answers = Answers(roster, self.ledger.doubted)
-        self.sightings = Sightings()  # who knows which sensed obstacle
+        self.sightings = Sightings(o.id for o in scen.world.obstacles if not o.known)
         self.token = (0, holder)  # (epoch, robot) the robots' events say holds the token
         self.events_of = {r: 0 for r in roster}
         self.ending = False  # robots leaving from now on are not failures
@@ -84,14 +85,18 @@ class Intake:
             return []
         # (the body stays raw: its kind's struct reads it once, straight from the bytes)
         kind, sender, seq, raw = wire.open_envelope(payload, max_bytes=msg.PLAN_MAX_BYTES)
+        if kind == msg.EVENT and len(payload) > MAX_EVENT_BYTES:
+            raise WireError(DropReason.TOO_LARGE, f"an event of {len(payload)} bytes")
         if sender != rid:
             raise WireError(DropReason.WRONG_SENDER, f"{sender} on robot {rid}'s key")
         return self.handle(rid, wire.Message(kind, sender, seq, raw), k=k, t=t, now=now)
 
-    def dropped(self, rid: int, reason: str) -> None:
-        """A sample of robot ``rid`` was dropped for ``reason``."""
-        self.drops.add(reason)
-        self.robot_drops[rid][reason] += 1
+    def dropped(self, rid: int | None, reason: str, n: int = 1) -> None:
+        """``n`` samples of robot ``rid`` (None: a key of no robot) were dropped for
+        ``reason``."""
+        self.drops.add(reason, n)
+        if rid in self.robot_drops:
+            self.robot_drops[rid][reason] += n
 
     def handle(self, rid: int, m: wire.Message, *, k: int, t: float, now: float) -> list[Note]:
         """Apply robot ``rid``'s message at tick ``k`` (mission time ``t``, wall ``now``).
@@ -130,9 +135,9 @@ class Intake:
 
     def _report(self, rid: int, body: Any, t: float, now: float) -> list[Note]:
         rep = msg.read(msg.PlanReport, body, msg.Ctx(self.roster, self.limits, self.ledger.known))
-        rec = self.ledger.plan_report(rid, rep)
+        rec = self.ledger.plan_report(rid, rep, quorum=len(self.ring()) // 2 + 1)
         self.answers.holds(rid, rep.id)
-        if not self.ledger.check_everywhere(rec, self.ring(), now):
+        if rec is None or not self.ledger.check_everywhere(rec, self.ring(), now):
             return []
         hops = max(h for _, h in rec.adopted.values())
         return [Note({"t": t, "kind": EventKind.PLAN_EVERYWHERE, "plan": rep.id.to_wire(),
@@ -156,15 +161,16 @@ class Intake:
         return [Note(ev, own=False)]
 
     def _track_token(self, ev: dict[str, Any]) -> None:
-        """Follow the token through the robots' events (for ``--kill holder@T``)."""
+        """Follow the token through the robots' events (for ``--kill holder@T``): a robot is
+        believed only about itself (it took, regenerated, or kept the token: passed it to
+        itself), never about another, so no robot can name the robot a fault kills."""
         epoch = ev.get("epoch")
         if not isinstance(epoch, int):
             return
+        who = ev["robot_from"]
         if ev["kind"] in (EventKind.TOKEN_TAKEN, EventKind.TOKEN_REGENERATED):
-            who = ev["robot_from"]
-        elif ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") in self.roll:
-            who = ev["to"]
-        else:
+            pass
+        elif not (ev["kind"] == EventKind.TOKEN_PASSED and ev.get("to") == who):
             return
         if epoch >= self.token[0]:
             self.token = (epoch, who)

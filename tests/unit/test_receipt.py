@@ -52,6 +52,7 @@ def _member(plan: Plan | None = None) -> tuple[Member, MemNet, list[tuple[str, d
     if plan is not None:
         m.book.adopt(MINE, plan, {}, "improve", 0.0, None)
     m.take_tick(20, 1.0)
+    m.authority.announced(0, 3)  # (robot 3 won round 0: its improvement is its to commit)
     return m, net, events
 
 
@@ -121,7 +122,7 @@ def test_an_estop_is_not_refused_for_where_its_braking_ends_but_a_fake_one_is() 
     m.take_tick(160, 8.0)
     _send(m, msg.PLAN, body)
     assert m.book.id == PlanId(0, 4, 3) and len(_refusals(events)) == 1
-    m, _, events = _member(_tau())  # "estop" that is no braking at all
+    m, _, events = _member(_fast())  # "estop" that is no braking at all (of a blocked τ)
     _send(m, msg.PLAN, _plan_msg(_fast(), t_switch=1.1, reason="estop"))
     assert m.book.id == MINE and _refusals(events) == [(EventKind.PLAN_REFUSED,
                                                           Refused.NOT_ESTOP)]
