@@ -44,6 +44,7 @@ from core.model.mission import with_robots
 # launcher, before any robot starts: processes started together never compile in parallel)
 from core.planner.planning import lower_bound
 from ringfence import results
+from ringfence.hosts import hosts_for
 from ringfence.limits import max_robots, this_machine
 from ringfence.manifest import build_manifest
 from ringfence.procs import Child, ProcessGroup, free_port
@@ -60,6 +61,7 @@ from runtime.credentials import (
 from runtime.files import unwritable, write_json
 from runtime.flags import OptionError
 from runtime.manifest import MANIFEST, write_manifest
+from runtime.netns import netns_endpoints
 from runtime.options import RunOptions, check_team, validated
 from runtime.session import TOPOLOGIES, Endpoints, check_tls_endpoints, ring_endpoints
 from world.output import write_summary
@@ -144,6 +146,7 @@ class Launcher:
         self.run_id = opts.run_id or "r" + uuid.uuid4().hex[:16]
         self.run_dir = Path(opts.run_dir or Path("runs") / self.run_id)
         self.topology = choose_topology(opts)  # ValueError early
+        self.hosts = hosts_for(opts, self.run_id, self.scen.team.robots)  # netns: own hosts
         if not opts.plain:
             check_tls_endpoints(opts.listen, opts.connect)
         self._check_team_size()
@@ -219,6 +222,8 @@ class Launcher:
     def _start(self) -> None:
         """Write the manifest, start the world, wait until it listens, start the robots."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.hosts is not None:
+            self.hosts.up(self.run_dir)
         if not self.opts.plain:
             names = [process_name(None), *(process_name(r) for r in range(self.scen.team.robots))]
             self.identities = make_credentials(self.credentials_dir, names, ca=self.ca,
@@ -235,14 +240,16 @@ class Launcher:
         # (the run id on the command line too: `ps` shows whose process it is)
         py = [sys.executable, "-m"]
         told = ["--manifest", str(path), "--run-id", self.run_id]
-        self.world = self.procs.start("world", [*py, "world", *told], self.world_log,
+        self.world = self.procs.start("world", self._on_host("world", [*py, "world", *told]),
+                                      self.world_log,
                                       stdout=subprocess.PIPE)
         threading.Thread(target=_reader, args=(self.world.proc.stdout, self.lines),
                          daemon=True).start()
         self._await_listening()
         for rid in range(self.scen.team.robots):
             self.agents[rid] = self.procs.start(f"robot{rid}",
-                                                [*py, "agent", *told, "--id", str(rid)],
+                                                self._on_host(f"r{rid}", [*py, "agent", *told,
+                                                                          "--id", str(rid)]),
                                                 self.run_dir / f"agent-{rid}.log")
         write_json(self.run_dir / "pids.json", {
             "world": self.world.pid, "robots": {str(r): c.pid for r, c in self.agents.items()}})
@@ -250,6 +257,8 @@ class Launcher:
     def _endpoints(self) -> tuple[Endpoints, dict[int, Endpoints]]:
         """Zenoh endpoints of the world and of each robot, for the run's topology."""
         roster = list(range(self.scen.team.robots))
+        if self.hosts is not None:
+            return netns_endpoints(self.hosts.plan, self.topology, roster)
         scheme = "tcp" if self.opts.plain else "tls"
         if self.topology == "ring" and not self.opts.plain:
             return ring_endpoints(_unique_ports(), roster)
@@ -262,6 +271,9 @@ class Launcher:
         world = Endpoints(listen=list(listen), connect=list(self.opts.connect))
         return world, {r: Endpoints(listen=[f"{scheme}/127.0.0.1:0"], connect=connect)
                        for r in roster}
+
+    def _on_host(self, host: str, cmd: list[str]) -> list[str]:
+        return cmd if self.hosts is None else self.hosts.wrap(host, cmd)
 
     @property
     def credentials_dir(self) -> Path:
@@ -308,6 +320,8 @@ class Launcher:
                     break
                 if item:
                     view.update(item)
+                    if self.hosts is not None:
+                        self.hosts.progress(item)
                 if time.monotonic() > deadline:
                     self.timed_out = True
                     break
@@ -336,6 +350,8 @@ class Launcher:
             shutil.rmtree(self.sock_dir, ignore_errors=True)
         if self.identities:  # the certificates stay (public), the private keys go
             remove_private_keys(self.credentials_dir)
+        if self.hosts is not None:  # (every process of the run is gone)
+            self.hosts.down()
 
     def _summary(self) -> dict[str, Any]:
         """The world's summary, robot reports, drops, processes."""
@@ -363,6 +379,7 @@ class Launcher:
         summary["topology"] = {"kind": self.topology, "socket_dir": self.sock_dir,
                                "transport": "plain" if self.opts.plain else "mtls+acl",
                                "signed": bool(self.identities) and not self.opts.unsigned}
+        summary["hosts"] = {"kind": "local"} if self.hosts is None else self.hosts.report()
         summary["viewer"] = self.viewing.choice.mode
         summary["recording"] = (None if self.viewing.recording is None
                                 else str(self.viewing.recording))

@@ -75,6 +75,24 @@ class RunOptions(Struct, forbid_unknown_fields=True):
         description="ring: Zenoh routers, each robot linked to the world and its next robots "
                     "over Unix sockets (default); mesh: peers over TCP, gossip links all (the "
                     "default with --connect/--listen/--multicast/--zenoh-config)")] | None = None
+    hosts: Annotated[Literal["local", "netns"], Meta(
+        description="local: every process on this host's loopback; netns: each in a network "
+                    "namespace of its own, linked through a bridge, with the --link-* "
+                    "impairments (needs root; docs/running.md)")] = "local"
+    link_delay_ms: Annotated[float, Meta(
+        ge=0, le=10_000, description="netns: one-way delay of every link (ms)")] = 0.0
+    link_jitter_ms: Annotated[float, Meta(
+        ge=0, le=10_000, description="netns: the delay varies uniformly by up to this (ms)")
+                              ] = 0.0
+    link_loss: Annotated[float, Meta(
+        ge=0, lt=1, description="netns: fraction of packets lost each way on every link",
+        extra={"metavar": "P"})] = 0.0
+    link: Annotated[list[str], Meta(
+        description="netns: one link's own impairment, A-B=DELAY/JITTER/LOSS (hosts world or "
+                    "robot ids; repeatable)", extra={"metavar": "SPEC"})] = []
+    partition: Annotated[list[str], Meta(
+        description="netns: cut hosts from the rest at mission time T for D s, HOSTS@T+D "
+                    "(e.g. 3,4@10+5 or world@12+2; repeatable)", extra={"metavar": "SPEC"})] = []
     lease_ms: Annotated[int, Meta(
         ge=1, description="Zenoh lease of every process (ms): a frozen one is "
                                          "noticed after about this long")] = 1000
