@@ -65,29 +65,47 @@ class Impairment:
 
 @dataclass(frozen=True)
 class Partition:
-    """From mission time ``start`` for ``duration`` s the hosts of ``side`` hear none of the
-    others (and the others none of them)."""
+    """From mission time ``start`` for ``duration`` s the hosts of ``side`` and those of
+    ``other`` hear nothing of each other; ``other`` None: every robot not in ``side``. The
+    world is the physics, not a radio: it stays linked to every robot unless a side names it."""
 
     side: frozenset[str]
     start: float
     duration: float
+    other: frozenset[str] | None = None
 
     @property
     def end(self) -> float:
         return self.start + self.duration
 
+    def cut(self, hosts: Sequence[str]) -> list[tuple[str, str]]:
+        """The pairs of ``hosts`` this partition cuts."""
+        other = (self.other if self.other is not None
+                 else frozenset(h for h in hosts if h != WORLD) - self.side)
+        return [(a, b) for a in sorted(self.side) for b in sorted(other) if a != b]
+
     @classmethod
     def parse(cls, text: str) -> Partition:
-        """``HOSTS@T+D``: hosts ``world`` or robot ids, comma-separated: ``3,4@10+5``."""
-        m = re.fullmatch(r"([\w,]+)@([0-9.]+)\+([0-9.]+)", text.strip())
+        """``HOSTS@T+D`` (those robots from the other robots) or ``HOSTS-HOSTS@T+D`` (the
+        hosts of one side from those of the other); hosts ``world`` or robot ids,
+        comma-separated: ``3,4@10+5``, ``world-2@12+2``."""
+        m = re.fullmatch(r"([\w,]+)(?:-([\w,]+))?@([0-9.]+)\+([0-9.]+)", text.strip())
         if not m:
-            raise ValueError(f"{text!r}: expected HOSTS@T+D, e.g. 3,4@10+5 or world@12+2")
-        hosts = frozenset(h if h == WORLD else robot_host(int(h))
-                          for h in m.group(1).split(",") if h)
-        start, duration = float(m.group(2)), float(m.group(3))
-        if not hosts or duration <= 0:
+            raise ValueError(f"{text!r}: expected HOSTS[-HOSTS]@T+D, e.g. 3,4@10+5 or "
+                             "world-2@12+2")
+
+        def hosts(group: str) -> frozenset[str]:
+            return frozenset(h if h == WORLD else robot_host(int(h)) for h in group.split(",")
+                             if h)
+
+        side = hosts(m.group(1))
+        other = None if m.group(2) is None else hosts(m.group(2))
+        start, duration = float(m.group(3)), float(m.group(4))
+        if not side or other == frozenset() or duration <= 0:
             raise ValueError(f"{text!r}: a partition needs hosts and a duration > 0")
-        return cls(hosts, start, duration)
+        if other is not None and side & other:
+            raise ValueError(f"{text!r}: a host on both sides")
+        return cls(side, start, duration, other)
 
 
 def robot_host(rid: int) -> str:
@@ -171,7 +189,7 @@ def make_plan(run_id: str, robots: int, *, default: Impairment = Impairment(),
     hosts = (WORLD, *(robot_host(r) for r in range(robots)))
     parts = tuple(partitions)
     for p in parts:
-        unknown = sorted(p.side - set(hosts))
+        unknown = sorted((p.side | (p.other or frozenset())) - set(hosts))
         if unknown:
             raise ValueError(f"partition names hosts the run does not have: {unknown}")
     for pair in links or {}:
@@ -220,14 +238,11 @@ def setup_commands(plan: Plan) -> list[list[str]]:
 def partition_commands(plan: Plan, part: Partition, *, on: bool) -> list[list[str]]:
     """The DROP rules that cut ``part.side`` from the rest (``on``) or take them out again.
     Inserted at the top of the run's chain: they drop before the loss rules count."""
-    side = sorted(part.side)
-    rest = [h for h in plan.hosts if h not in part.side]
     cmds = []
-    for a in side:
-        for b in rest:
-            for ns, (chain, *match) in _pair_matches(plan, a, b):
-                where = ["-I", chain, "1"] if on else ["-D", chain]
-                cmds.append(_ipt(ns, *where, *match, "-j", "DROP"))
+    for a, b in part.cut(plan.hosts):
+        for ns, (chain, *match) in _pair_matches(plan, a, b):
+            where = ["-I", chain, "1"] if on else ["-D", chain]
+            cmds.append(_ipt(ns, *where, *match, "-j", "DROP"))
     return cmds
 
 

@@ -91,8 +91,9 @@ class RunOptions(Struct, forbid_unknown_fields=True):
         description="netns: one link's own impairment, A-B=DELAY/JITTER/LOSS (hosts world or "
                     "robot ids; repeatable)", extra={"metavar": "SPEC"})] = []
     partition: Annotated[list[str], Meta(
-        description="netns: cut hosts from the rest at mission time T for D s, HOSTS@T+D "
-                    "(e.g. 3,4@10+5 or world@12+2; repeatable)", extra={"metavar": "SPEC"})] = []
+        description="netns: cut robots from the other robots at mission time T for D s, "
+                    "HOSTS@T+D (3,4@10+5), or hosts from hosts, HOSTS-HOSTS@T+D (world-2@12+2: "
+                    "the world from robot 2); repeatable", extra={"metavar": "SPEC"})] = []
     lease_ms: Annotated[int, Meta(
         ge=1, description="Zenoh lease of every process (ms): a frozen one is "
                                          "noticed after about this long")] = 1000

@@ -15,7 +15,7 @@ lockstep gate no longer waits for it), never the end of the mission.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,7 @@ class Following:
         self.seen: dict[PlanId, float] = {}  # mission time each reported plan was first seen
         self.settled: set[PlanId] = set()  # followed, superseded, or found unfollowed
         self.unfollowed: list[dict[str, Any]] = []
+        self.distinct = PlansFollowed()  # how many distinct plans were followed, per tick
 
     def tick(self, t: float, ring: list[int], p_true: np.ndarray,
              plans: dict[int, tuple[PlanId, Plan]],
@@ -85,6 +86,7 @@ class Following:
         for r in ring:
             if r in plans:
                 by_plan.setdefault(plans[r][0], []).append(r)
+        self.distinct.tick(t, len(by_plan))
         for pid, robots in by_plan.items():  # (one shape, one clearance, per plan followed)
             if pid not in shapes:
                 q = plans[robots[0]][1].state(np.array(t))[0]
@@ -132,6 +134,30 @@ class Following:
         """Per robot (id as a string): its followed plan's clearance and collisions, and the
         ticks its motion was off that plan."""
         return {str(r): f.summary() for r, f in self.of.items()}
+
+
+@dataclass
+class PlansFollowed:
+    """From the truth, how many distinct plans the live robots followed at each tick: a team
+    cut in two whose sides both committed would follow three or more (docs/protocol.md, "No
+    split brain"); the spans with more than one."""
+
+    ticks: dict[int, int] = field(default_factory=dict)  # distinct plans -> ticks
+    spans: list[list[float]] = field(default_factory=list)  # [from, to (-1: open), most]
+
+    def tick(self, t: float, n: int) -> None:
+        self.ticks[n] = self.ticks.get(n, 0) + 1
+        last = self.spans[-1] if self.spans else None
+        if n > 1 and last is not None and last[1] < 0:
+            last[2] = max(last[2], n)
+        elif n > 1:
+            self.spans.append([t, -1.0, n])
+        if n <= 1 and last is not None and last[1] < 0:
+            last[1] = t
+
+    def summary(self) -> dict[str, Any]:
+        return {"most": max(self.ticks, default=0), "ticks": {str(k): v for k, v in sorted(
+            self.ticks.items())}, "spans": self.spans}
 
 
 def followed_plans(answers: Answers, ledger: Ledger, ring: list[int],

@@ -95,6 +95,7 @@ class Verdict:
                         followed[str(r)]["contacts"][what] += 1
         return {"goal": self.goal.summary(), "followed": followed,
                 "plans_unfollowed": len(self.following.unfollowed),
+                "plans_followed": self.following.distinct.summary(),
                 "watch": self.watch.summary(marks(events)),
                 "intruders": self.intruders.summary()}
 

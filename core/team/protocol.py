@@ -13,6 +13,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from core.team.quorum import has_quorum, majority
 from core.team.ring import walk
 from core.wire.events import EventKind
 from core.wire.messages import Bid, PlanId, Winner
@@ -197,7 +198,8 @@ class TokenState:
         if col is None or not (force or col.expected <= col.offers.keys()):
             return []
         self._collect = None
-        bids = {r: c for r, c in col.offers.items() if c is not None}
+        quorate = has_quorum(self.roster, col.offers)  # (docs/protocol.md: no split brain)
+        bids = {r: c for r, c in col.offers.items() if c is not None and quorate}
         winner = min(bids, key=lambda r: (bids[r], r)) if bids else self.me
         w = Winner(col.epoch, col.round, winner)
         self.last = max(self.last, (col.epoch, col.round))
@@ -205,6 +207,10 @@ class TokenState:
             "round": col.round, "epoch": col.epoch, "bids": len(bids),
             "answers": len(col.offers) - 1, "expected": len(col.expected),
             "winner": winner, "cost": bids.get(winner), "timed_out": force})]
+        if not quorate:  # a minority side: it keeps the token and follows the last τ
+            out.append(Say(EventKind.NO_QUORUM, {
+                "round": col.round, "epoch": col.epoch, "answered": sorted(col.offers),
+                "needed": majority(self.roster), "roster": len(self.roster)}))
         if winner == self.me:
             if bids:
                 out.append(Commit(col.round))

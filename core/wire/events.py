@@ -65,6 +65,7 @@ class EventKind(StrEnum):
     TOKEN_YIELDED = "token_yielded"  # a robot gave up a token a newer winner holds
     TOKEN_RESENT = "token_resent"  # the holder resent a winner announcement not yet taken
     TOKEN_REGENERATED = "token_regenerated"  # the token was lost with its holder: a new epoch
+    NO_QUORUM = "no_quorum"  # the holder's round answers are no majority: it commits nothing
 
 
 #: Robot failures as the world (signals, liveliness) and the sim report them.

@@ -104,3 +104,28 @@ def test_a_signal_leaves_no_namespace(runner: Runner, sig: signal.Signals) -> No
     proc.send_signal(sig)
     assert proc.wait(timeout=60) in (1, 130)
     assert _mine(run_id) == []
+
+
+def test_a_cut_of_two_from_five_commits_on_the_majority_side_only(runner: Runner) -> None:
+    """Robots 3 and 4 cut from 0, 1, 2 for 5 s (mesh: no router carries their traffic across):
+    only the majority side may commit; a holder on the minority side says ``no_quorum``."""
+    run = runner.run(*IMPAIRED, "--topology", "mesh", "--partition", "3,4@4+5", config=SHORT,
+                     timeout=120)
+    run.ok()
+    hosts = run.summary["hosts"]
+    cut, heal = (e["t"] for e in hosts["events"])
+    assert [e["kind"] for e in hosts["events"]] == ["partition", "heal"] and heal - cut > 4.5
+    events = run.summary["events"]
+    during = [e for e in events if cut <= e["t"] <= heal]
+    minority, majority = {3, 4}, {0, 1, 2}
+    commits = [e["robot_from"] for e in during if e["kind"] == "plan_committed"
+               and e.get("reason") != "estop"]
+    assert set(commits) <= majority or set(commits) <= minority
+    assert not set(commits) & minority  # a minority of the roster never commits
+    for e in events:
+        if e["kind"] == "no_quorum":
+            assert len(set(e["answered"]) & set(range(5))) < 3, e
+    lost = {e["robot"] for e in events if e["kind"] == "rewire" and cut <= e["t"]}
+    assert lost, "the cut was not seen: no robot rewired"
+    assert run.summary["plans_followed"]["most"] <= 2
+    assert _mine(runner.run_ids[-1]) == []

@@ -73,15 +73,19 @@ def test_partition_cuts_and_heals_the_same_rules() -> None:
     p = _plan(partitions=[part])
     on = netns.partition_commands(p, part, on=True)
     off = netns.partition_commands(p, part, on=False)
-    assert len(on) == len(off) == 2 * 2 * 2 * 2  # (r1, r2) x (world, r0), 2 directions, 2 places
+    assert len(on) == len(off) == 2 * 1 * 2 * 2  # (r1, r2) x r0, 2 directions, 2 places
     assert all(c[6:9] == ["-I", netns.CHAIN, "1"] for c in on)
     assert [c[9:] for c in on] == [c[8:] for c in off]
     assert not any("statistic" in c for c in on)
     assert netns.active_partitions(p, 9.9) == set()
     assert netns.active_partitions(p, 10.0) == {0}
     assert netns.active_partitions(p, 15.0) == set()
-    assert Partition.parse("world@12+2").side == {"world"}
-    for bad in ("1@x", "@1+2", "1@2+0"):
+    assert part.cut(p.hosts) == [("r1", "r0"), ("r2", "r0")]  # the world stays linked
+    world = Partition.parse("world-2@12+2")
+    assert world.side == {"world"} and world.other == {"r2"}
+    assert world.cut(p.hosts) == [("world", "r2")]
+    assert Partition.parse("world@1+1").cut(p.hosts) == [("world", h) for h in ("r0", "r1", "r2")]
+    for bad in ("1@x", "@1+2", "1@2+0", "1-1@2+1", "1-@2+1"):
         with pytest.raises(ValueError):
             Partition.parse(bad)
     with pytest.raises(ValueError):

@@ -243,9 +243,12 @@ def test_random_failures_never_two_tokens_per_epoch_and_no_deadlock(
     assert len(team.holders()) == 1
     h = team.holders()[0]
     assert all(team.tok[r].holder == h for r in team.alive)
-    before = len(team.kinds(EventKind.ROUND))
+    before, commits = len(team.kinds(EventKind.ROUND)), len(team.commits)
     team.round({min(team.alive): 5.0})
     assert len(team.kinds(EventKind.ROUND)) == before + 1  # rounds are still decided
-    assert team.commits[-1][0] == min(team.alive)
+    if len(team.alive) > n / 2:
+        assert team.commits[-1][0] == min(team.alive)
+    else:  # survivors that are no majority of the team commit nothing, and say so
+        assert len(team.commits) == commits and team.kinds(EventKind.NO_QUORUM)
     regen_epochs = [f["epoch"] for _, f in team.kinds(EventKind.TOKEN_REGENERATED)]
     assert len(regen_epochs) == len(set(regen_epochs))
