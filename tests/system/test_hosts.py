@@ -58,10 +58,17 @@ def _start(runner: Runner, *args: str) -> tuple[str, subprocess.Popen[str], Path
     return run_id, proc, d
 
 
+def _running(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE  # (reaped by init or not)
+    except psutil.NoSuchProcess:
+        return False
+
+
 def _gone(pids: list[int], timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if not any(psutil.pid_exists(p) for p in pids):
+        if not any(_running(p) for p in pids):
             return True
         time.sleep(0.1)
     return False
@@ -76,7 +83,8 @@ def test_impaired_links_after_a_sigkilled_run(runner: Runner) -> None:
     children = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
     proc.kill()
     proc.wait()
-    assert _gone(children, 10), "the run's processes outlived their launcher"
+    # (each notices its launcher gone at its own pace: ~9 s under load here)
+    assert _gone(children, 30), "the run's processes outlived their launcher"
     assert len(_mine(killed)) == 7  # what a SIGKILL leaves
 
     run: Run = runner.run(*IMPAIRED, config=SHORT, timeout=120)
