@@ -20,6 +20,11 @@ def _f(x: float | None, fmt: str = ".2f") -> str:
     return "" if x is None else format(x, fmt)
 
 
+def _short(text: str, n: int = 160) -> str:
+    """The end of a long error (a traceback's last line is its exception)."""
+    return text if len(text) <= n else "…" + text[-n:]
+
+
 def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
     return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
             + ["| " + " | ".join(r) + " |" for r in rows])
@@ -58,7 +63,7 @@ def markdown(rows: list[dict[str, Any]], *, title: str, command: str, date: str,
                        [[r["case"], r["status"], "yes" if r.get("reached_goal") else "no",
                          str(r.get("collisions") if r.get("collisions") is not None else ""),
                          _f(r.get("mission_time"), ".1f"), _f(r.get("cost_lb"), ".3f"),
-                         _f(r.get("min_clearance")), r.get("error") or "",
+                         _f(r.get("min_clearance")), _short(r.get("error") or ""),
                          f"`{r['replay']}`"] for r in stats.worst(rows, worst_k)]), ""]
     return "\n".join(out)
 
