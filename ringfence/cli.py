@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from typing import Any
 
 from core.model.config import ConfigError, load
 from core.model.jit import compile_notice
@@ -36,7 +37,6 @@ def _sim(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from core.wire.events import EventKind
-    from ringfence.output import write_metrics, write_summary
 
     with compile_notice():
         from ringfence.sim import Simulation
@@ -49,7 +49,12 @@ def _sim(args: argparse.Namespace) -> int:
                   console=console, transient=False, disable=o.quiet) as prog:
         budget = scen.planner.first_plan_budget
         task = prog.add_task("planning", total=budget, info="first plan")
-        sim.plan_first(lambda k: prog.update(task, completed=k))
+        if not sim.plan_first(lambda k: prog.update(task, completed=k)):
+            # (the holder committed a first plan that some robot refused: it is not everywhere,
+            # the mission cannot start; the summary says so, its events why)
+            prog.update(task, completed=budget, info="the first plan is not held by every "
+                        "robot (refused: see the events): the mission did not start")
+            return _sim_end(o, console, scen, sim, sim.summary(False), "never started")
         searching = sim.first_plan_iterations == 0  # holding x_0, the team searches on
         prog.update(task, completed=budget, info=(
             f"none in {budget} iterations: searching until t={scen.time_limit:.0f} s"
@@ -76,6 +81,14 @@ def _sim(args: argparse.Namespace) -> int:
                              f"{s.referee.min_clearance:5.2f} m")
 
         summary = sim.run(tick, settle=o.settle)
+    return _sim_end(o, console, scen, sim, summary)
+
+
+def _sim_end(o: Any, console: Any, scen: Any, sim: Any, summary: dict[str, Any],
+             why: str | None = None) -> int:
+    """Write the sim's outputs, say how it ended; the exit code."""
+    from ringfence.output import write_metrics, write_summary
+
     if o.summary_json:
         write_summary(o.summary_json, summary)
     if o.metrics:
@@ -84,12 +97,13 @@ def _sim(args: argparse.Namespace) -> int:
         from ringfence.simdir import write_sim_dir
 
         write_sim_dir(o.run_dir, sim, summary)
-    status = ("reached the goal" if summary["reached_goal"] else
+    status = (why if why is not None else "reached the goal" if summary["reached_goal"] else
               "no plan within the time limit" if summary["no_plan"] else "did NOT reach the goal")
     console.print(f"[bold]{scen.name}[/]: {status} at t={summary['mission_time']:.1f} s, "
                   f"plan cost {summary['plan_cost'] or float('nan'):.1f} s "
                   f"(lower bound {summary['lower_bound']:.1f} s), min clearance "
-                  f"{summary['min_clearance']:.2f} m, collisions {summary['collisions']}")
+                  f"{summary['min_clearance'] or float('nan'):.2f} m, collisions "
+                  f"{summary['collisions']}")
     return 0 if summary["reached_goal"] and summary["collisions"] == 0 else 1
 
 
