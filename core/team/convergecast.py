@@ -68,8 +68,13 @@ class Convergecast:
 
     def _pass(self, rnd: int | None, to: int, bids: Bodies, nbs: Neighbours) -> list[TellBids]:
         """To my neighbour toward holder ``to`` (the holder itself, at the end); remembered
-        by round, for :meth:`rewired`."""
-        for nb in nbs:
+        by round, for :meth:`rewired`. The neighbour on the way's side goes first: with dead
+        robots on the other arc the holder can be my neighbour that way too, and the robot
+        that expects my bids behind it (:meth:`behind`) is on the way's side."""
+        n = len(self.roster)
+        ahead = (self.roster.index(to) - self.roster.index(self.me)) % n
+        side = nbs[1] if ahead <= n - ahead else nbs[0]  # (next on the increasing way)
+        for nb in (side, *(nb for nb in nbs if nb != side)):
             if nb is not None and (nb == to or on_way(self.roster, self.me, to, nb)):
                 tell = TellBids(nb, to, bids)
                 if rnd is not None:

@@ -47,6 +47,17 @@ def test_a_held_bid_goes_on_when_nobody_is_behind_any_more() -> None:
     assert cc.rewired((0, 3), {2}) == [TellBids(0, 0, {1: {"me": 1}})]
 
 
+def test_a_bid_goes_the_way_the_robot_ahead_expects_it_when_the_holder_is_also_adjacent() -> None:
+    """Roster 0..4, robots 2 and 3 dead, holder 1: robot 4's neighbours are 1 (across the
+    gap) and 0. Its way to 1 is the shorter arc of the roster, through 0, and robot 0 holds
+    its own bid for 4's: 4 tells 0, not 1 (before, 4 told the holder directly and robot 0's
+    bundle waited for its failsafe every round)."""
+    r5 = list(range(5))
+    assert Convergecast(0, r5).behind(1, (4, 1)) == 4
+    assert Convergecast(4, r5).send(5, 1, {"me": 4}, (1, 0), deadline=NEVER) == [
+        TellBids(0, 1, {4: {"me": 4}})]
+
+
 def test_bids_for_a_dead_holder_are_dropped() -> None:
     cc = Convergecast(1, R7)
     cc.send(5, 0, {"me": 1}, (0, 2), deadline=NEVER)
