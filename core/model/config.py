@@ -18,7 +18,8 @@ Schema (extend it, do not rename)::
     [team]    robots, v_max, omega, k_rho, k_phi, robot_radius
     [planner] step (Δt), round, goal_bias, iterations_per_round, budget, first_plan_budget,
               max_nodes, velocity_scale, bridge_bias, bridge_spread, domain, domain_growth,
-              shape_candidates, clearance_levels, along_axis, bidirectional, connect_bias
+              shape_candidates, clearance_levels, along_axis, bidirectional, connect_bias,
+              rewire, shortcut_share
               (docs/planner.md)
     [noise]   mean_error, max_error
     [mission] time_limit
@@ -93,6 +94,9 @@ class PlannerConfig:
     along_axis: bool = True
     bidirectional: bool = False
     connect_bias: Annotated[float, Meta(ge=0, le=1)] = 0.1
+    rewire: bool = True  # choose-parent and rewiring: a kinodynamic RRT* (docs/planner.md)
+    # shortcut tries of a round's plan (and of a first plan) per iteration grown (issue 22)
+    shortcut_share: Annotated[float, Meta(ge=0)] = 0.25
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Planning steps shared by the in-process simulation and the robot processes (Algorithm 2).
 
-- :func:`first_plan`: grow from ``x_0`` until a first ``τ`` (or the budget runs out);
+- :func:`first_plan`: grow from ``x_0`` until a first ``τ`` (or the budget runs out), refined;
 - :func:`start_round`: re-root the tree at ``τ.next_node()`` ahead of the clock (line 21);
 - :func:`take_improvement`: at the end of a round, ``τ`` spliced with the tree's ``τ*`` if that
   is cheaper (line 10 for the token holder, the bid ``cost(τ) − cost(τ*)`` for the others);
@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -36,7 +37,8 @@ def rrt_settings(scen: Scenario) -> RRTSettings:
                        bridge_spread=p.bridge_spread, domain=p.domain,
                        domain_growth=p.domain_growth, shape_candidates=shape_candidates(scen),
                        clearance_levels=p.clearance_levels, along_axis=p.along_axis,
-                       bidirectional=p.bidirectional, connect_bias=p.connect_bias)
+                       bidirectional=p.bidirectional, connect_bias=p.connect_bias,
+                       rewire=p.rewire, shortcut_share=p.shortcut_share)
 
 
 def shape_candidates(scen: Scenario) -> int:
@@ -54,7 +56,8 @@ def lower_bound(scen: Scenario) -> float:
 
 def first_plan(planner: DimtRRT, scen: Scenario, start_t: float = 0.0,
                progress: Callable[[int], None] | None = None) -> tuple[Plan | None, int, float]:
-    """Grow from the start until a first solution or ``first_plan_budget`` iterations.
+    """Grow from the start until a first solution or ``first_plan_budget`` iterations, then
+    refine it by shortcuts (:func:`refine_tries` of the iterations it took).
 
     Returns ``(plan, iterations, wall seconds)``.
     """
@@ -70,7 +73,14 @@ def first_plan(planner: DimtRRT, scen: Scenario, start_t: float = 0.0,
         done += k
         if progress:
             progress(done)
+    if plan is not None:  # refined: shortcut_share tries per iteration it took
+        plan = planner.refine(plan, plan.t0, refine_tries(planner.settings, done))
     return plan, planner.stats.iterations, time.perf_counter() - t0
+
+
+def refine_tries(settings: RRTSettings, iterations: int) -> int:
+    """Shortcut tries that go with ``iterations`` grown: ``shortcut_share`` per iteration."""
+    return math.ceil(settings.shortcut_share * max(0, iterations))
 
 
 def start_round(planner: DimtRRT, plan: Plan, t: float, round_s: float,

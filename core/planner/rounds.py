@@ -15,8 +15,9 @@ The tree then grows ``planner.iterations_per_round`` iterations, a tick's share 
 the same seed) when ``τ`` or ``O`` changes mid-round, and every round's random stream is
 seeded by ``(seed, round)``: the tree at a round's end depends only on its root, ``O``, the
 seed and the budget, never on when a message arrived. :meth:`RoundPlanner.finish` returns the
-improvement ``τ_new = τ`` until ``t_switch``, then ``τ*``, if it is free of every known
-obstacle and lowers ``cost(τ)``.
+improvement ``τ_new = τ`` until ``t_switch``, then ``τ*`` (or ``τ`` itself), refined by
+shortcuts (:mod:`core.planner.shortcut`), if it is free of every known obstacle and lowers
+``cost(τ)``.
 """
 
 from __future__ import annotations
@@ -33,11 +34,18 @@ from core.model.geometry import Obstacle
 from core.model.mission import plan_cost
 from core.model.trajectory import Plan
 from core.planner.knowledge import Knowledge
-from core.planner.planning import MIN_IMPROVEMENT, rrt_settings, start_round, take_improvement
+from core.planner.planning import (
+    MIN_IMPROVEMENT,
+    refine_tries,
+    rrt_settings,
+    start_round,
+    take_improvement,
+)
 from core.planner.rrt import DimtRRT
 
 ITERATION_S = 2e-3  # s: the first guess of an iteration's wall time (then measured)
 MAX_CALL = 16  # realtime: iterations asked of the tree in one call at most (its batch size)
+SHORTCUT_STREAM = 3  # a round's shortcut tries draw from the stream (seed, round, this)
 
 
 @dataclass(frozen=True)
@@ -211,23 +219,33 @@ class RoundPlanner:
         return done
 
     def finish(self, plan: Plan, t: float, lead: float) -> Candidate | None:
-        """End the round at ``t``: ``τ_new`` if the tree improves on ``τ``, else None.
+        """End the round at ``t``: ``τ_new`` if the tree or a shortcut improves on ``τ``, else
+        None.
+
+        The tree's ``τ*`` spliced into ``τ`` (or ``τ`` itself when the tree found nothing) is
+        refined by shortcuts after the switch (:meth:`core.planner.rrt.DimtRRT.refine`:
+        ``shortcut_share`` tries per iteration grown this round, from the round's own random
+        stream): a round whose tree found nothing still bids a local improvement of ``τ``.
 
         ``lead``: a plan committed now reaches every robot by ``t + lead``; a persistent
         tree's ``τ*`` (from rest) is shifted to start no earlier than that.
         """
         best = self.tree.best
-        if self.t_root is None or best is None:
+        if self.t_root is None:
             return None
+        tries = refine_tries(self.tree.settings, self.budget - self.left)
+        rng = np.random.default_rng([*np.atleast_1d(self.seed).tolist(), max(self.rnd, 0),
+                                     SHORTCUT_STREAM])
         if self.persistent:
+            if best is None:
+                return None
+            best = self.tree.refine(best, best.t0, tries, rng)
             t_switch = max(best.t0, t + lead)
             new = plan.held(t_switch).then(best.shifted(t_switch - best.t0))
         else:
             t_switch = self.t_root
-            spliced = take_improvement(self.tree, plan, t_switch)
-            if spliced is None:
-                return None
-            new = spliced
+            base = take_improvement(self.tree, plan, t_switch) or plan
+            new = self.tree.refine(base, t_switch, tries, rng)
         cost = self.cost(new)
         if not cost < self.cost(plan) - MIN_IMPROVEMENT:
             return None

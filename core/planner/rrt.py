@@ -42,13 +42,18 @@ from core.model.collision import CollisionChecker
 from core.model.trajectory import Plan
 from core.planner.connect import GoalTree
 from core.planner.extender import Extender
+from core.planner.goal_connect import GoalConnect
 from core.planner.nearest import Nearest
+from core.planner.rewire import Rewirer
 from core.planner.rrt_settings import RRTSettings, RRTStats
 from core.planner.sampler import Sampler
+from core.planner.shortcut import Shortcutter
 from core.planner.termination import Termination
 from core.planner.tree import Tree
 
 __all__ = ["DimtRRT", "RRTSettings", "RRTStats"]
+
+RESTART_STREAM = 5  # a full tree's restart k draws from the stream (seed, this, k)
 
 
 class DimtRRT:
@@ -67,9 +72,14 @@ class DimtRRT:
         self.nearest = Nearest(self.tree, self.v_max, self.a_max)
         self.extender = Extender(self.tree, self.nearest, checker, self.v_max, self.a_max,
                                  self.goal_q, settings, self.stats)
+        self.rewirer = (Rewirer(self.tree, self.v_max, self.a_max, settings.step, self.stats)
+                        if settings.rewire else None)
+        self.goal_connect = GoalConnect(self.tree, self.v_max, self.a_max, self.goal_q,
+                                        settings.step, settings.goal_tolerance, self.stats)
         self.goal_tree = (GoalTree(checker, self.v_max, self.a_max, self.goal_q, settings,
                                    self._goal_seed(seed)) if settings.bidirectional else None)
         self._turn = 0  # batches grown since the root: odd ones grow the goal tree
+        self._seed, self._restarts = np.atleast_1d(seed).tolist(), 0  # (restarts of a stream)
 
     @staticmethod
     def _goal_seed(seed: int | Sequence[int]) -> list[int]:
@@ -103,6 +113,7 @@ class DimtRRT:
         if self.tree.is_root(t_root, q_root, v_root):
             return False
         self.tree.root(t_root, q_root, v_root)
+        self.goal_connect.forget()
         if self.goal_tree is not None:
             self.goal_tree.root(q_root, v_root)
         self._turn = 0
@@ -112,10 +123,12 @@ class DimtRRT:
     def clear(self) -> None:
         """Drop the tree; the next :meth:`reset` roots a new one even at the same root."""
         self.tree.clear()
+        self.goal_connect.forget()
 
     def reseed(self, seed: int | Sequence[int]) -> None:
         """A fresh random stream (a round's tree then depends only on its root and seed)."""
         self.sampler.reseed(seed)
+        self._seed, self._restarts = np.atleast_1d(seed).tolist(), 0
         if self.goal_tree is not None:
             self.goal_tree.reseed(self._goal_seed(seed))
 
@@ -130,6 +143,14 @@ class DimtRRT:
             q, v, t = tree.q[0].copy(), tree.v[0].copy(), tree.root_t
             tree.discard()
             self.reset(t, q, v)
+
+    def refine(self, plan: Plan, t_from: float, tries: int,
+               rng: np.random.Generator | None = None) -> Plan:
+        """``plan`` shortened by up to ``tries`` exact-DIMT shortcuts after ``t_from``, each
+        free against my knowledge by a tree edge's test (:mod:`core.planner.shortcut`); the
+        pairs tried come from ``rng`` (default: my sampler's stream)."""
+        sc = Shortcutter(self.checker, self.v_max, self.a_max, self.settings.step, self.stats)
+        return sc.refine(plan, t_from, tries, self.sampler.rng if rng is None else rng)
 
     def sample(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """Line 4: ``x_rand`` and whether it is the goal."""
@@ -150,13 +171,29 @@ class DimtRRT:
         st = self.settings
         stop = Termination(iterations, deadline, st.max_nodes, st.batch, clock)
         found: Plan | None = None
-        while k := stop.next_batch(self.tree.size):
+        while k := stop.next_batch(min(self.tree.size, st.max_nodes - 1)):
+            self._room()  # (a full tree restarts: it is no reason to stop)
             self.stats.iterations += k
             self._turn += 1
             plan = self._goal_batch(k, bound) if self._turn % 2 == 0 else self._batch(k, bound)
             if plan is not None:
                 found = plan
         return found
+
+    def _room(self) -> None:
+        """Restart the tree if it is full (issue 22, item 3): a full tree grows no more, so
+        it is re-rooted at its root on the next stream of its seed, its best ``τ*`` kept as
+        the bound of the fresh one, and the search goes on."""
+        tree = self.tree
+        if tree.size >= self.settings.max_nodes:
+            best = tree.best
+            q, v, t = tree.q[0].copy(), tree.v[0].copy(), tree.root_t
+            self.clear()
+            self.reset(t, q, v)
+            tree.best = best
+            self._restarts += 1
+            self.stats.restarts += 1
+            self.sampler.reseed([*self._seed, RESTART_STREAM, self._restarts])
 
     def _limit(self, bound: float) -> float:
         best = self.tree.best
@@ -174,9 +211,19 @@ class DimtRRT:
                 samples.append(self.sampler.sample())
             else:
                 targets.append(tgt)
+        if self.tree.best is not None:  # the goal is a node: connect the best nodes instead
+            goals = sum(1 for s in samples if s[2])
+            samples = [s for s in samples if not s[2]]
+            for _ in range(goals):
+                plan = self.goal_connect.attempt(self.checker, self._limit(bound))
+                if plan is not None:
+                    found = self._accept(plan, bound) or found
         rejected = self.stats.rejected
         for q_rand, v_rand, known in self.extender.screen(samples):
+            size = self.tree.size
             plan = self.extender.extend(q_rand, v_rand, self._limit(bound), known)
+            if self.rewirer is not None and self.tree.size > size:
+                plan = self._rewired(bound) or plan
             if plan is not None:
                 found = plan
         self.tree.relax_domains(self.stats.rejected - rejected, len(samples),
@@ -186,6 +233,22 @@ class DimtRRT:
             if plan is not None:
                 found = plan
         return found
+
+    def _rewired(self, bound: float) -> Plan | None:
+        """Choose-parent and rewiring for the newest node (:mod:`core.planner.rewire`); the
+        solution through the cheapest node at ``x_f`` if that got cheaper than the best."""
+        assert self.rewirer is not None
+        tree = self.tree
+        if not self.rewirer.improve(self.checker, tree.size - 1):
+            return None
+        node = self.goal_connect.cheapest_at_goal()
+        best = tree.best
+        if node < 0 or (best is not None and not tree.cost[node] < best.duration - 1e-9):
+            return None
+        plan = tree.solution(node)
+        if best is not None:
+            self.stats.solutions += 1
+        return plan
 
     def _connect(self, q_t: np.ndarray, v_t: np.ndarray, node: int, bound: float) -> Plan | None:
         """Extend toward the goal-tree ``node``'s state; ``τ*`` if it was reached exactly and

@@ -32,6 +32,8 @@ class RRTSettings:
     along_axis: bool = True  # passage samples also moved along their long axis
     bidirectional: bool = False  # also grow a goal-rooted tree, joined exactly (connect.py)
     connect_bias: float = 0.1  # share of start-tree samples that are goal-tree states
+    rewire: bool = True  # choose-parent and rewiring after each extension (rewire.py)
+    shortcut_share: float = 0.25  # shortcut tries of a plan per iteration grown (shortcut.py)
 
 
 @dataclass
@@ -44,6 +46,14 @@ class RRTStats:
     pruned: int = 0
     solutions: int = 0
     resets: int = 0
+    restarts: int = 0  # full trees restarted at their root, the best kept (rrt.py)
     rejected: int = 0  # samples outside every node's dynamic domain
     refills: int = 0  # rejection-sampling batches drawn and checked
+    parents_chosen: int = 0  # new nodes given a cheaper parent (rewire.py)
+    rewired: int = 0  # nodes given a new node as a cheaper parent
+    rewire_checks: int = 0  # segments checked for either
+    goal_tries: int = 0  # nodes tried by their direct segment to x_f (goal_connect.py)
+    goal_joins: int = 0  # ... that gave a better plan
+    shortcuts_tried: int = 0  # pairs of a plan's states tried (core.planner.shortcut)
+    shortcuts_taken: int = 0  # ... joined: free and shorter
     refills_reused: int = 0  # ... taken from the stream's last first batch (Sampler.refill)

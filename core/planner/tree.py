@@ -110,6 +110,39 @@ class Tree:
         self.size += k
         return k
 
+    def reparent(self, k: int, parent: int, path: Path) -> float:
+        """Node ``k``'s edge becomes the whole of ``path`` (from ``parent`` to ``k``'s state:
+        choose-parent, rewiring); ``k`` and its subtree get cheaper by what it saves, which is
+        returned (their edges, windows from their parents' states, are unchanged)."""
+        self.paths.append(path)
+        self.parent[k] = parent
+        self.edge_path[k] = len(self.paths) - 1
+        self.edge_s[k] = (0.0, path.T)
+        gain = float(self.cost[k] - (self.cost[parent] + path.T))
+        n = self.size
+        front = np.array([k])
+        while len(front):
+            self.cost[front] -= gain
+            front = np.flatnonzero(np.isin(self.parent[:n], front))
+        return gain
+
+    def ancestors(self, k: int) -> np.ndarray:
+        """``k`` and the nodes on its chain to the root, as a mask over the nodes."""
+        mask = np.zeros(self.size, dtype=bool)
+        while k >= 0 and not mask[k]:
+            mask[k] = True
+            k = int(self.parent[k])
+        return mask
+
+    def edge(self, k: int) -> Plan:
+        """The edge into node ``k`` as a plan from its parent's time (``k > 0``)."""
+        path = self.paths[int(self.edge_path[k])]
+        s_a, s_b = self.edge_s[k]
+        whole = path.plan(self.root_t)
+        e = whole.window(whole.t0 + s_a, whole.t0 + s_b)
+        return Plan.from_controls(self.root_t + float(self.cost[self.parent[k]]),
+                                  e.q[0], e.v[0], np.diff(e.t), e.a)
+
     def relax_domains(self, rejected: int, drawn: int, factor: float) -> None:
         """Adaptive dynamic domains: when most of a batch's ``drawn`` samples were
         ``rejected`` (in no node's domain), every shrunk domain grows by ``factor``. A node

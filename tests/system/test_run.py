@@ -201,8 +201,11 @@ def test_shipped_config_run_equals_sim(runner: Runner, tmp_path: Path, config: s
     run.no_timeouts()
     sim, sim_metrics = sim_of(tmp_path, scen=scen)
     assert_same_as_sim(run, sim, sim_metrics)
-    assert sim["estops"] == 1 and sim["reached_goal"] == (limit is None)
-    assert any(e["kind"] == EventKind.OBSTACLE_SENSED for e in sim["events"])
+    assert sim["reached_goal"] == (limit is None)
+    sensed = [e["t"] for e in sim["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
+    stops = [e["t"] for e in sim["events"] if e["kind"] == EventKind.ESTOP]
+    # one e-stop, or one per robot that sensed the obstacle in the same tick (abreast)
+    assert stops and len(set(stops)) == 1 and sim["estops"] <= sensed.count(stops[0])
 
 
 BOUNDARY = DATA / "boundary.toml"  # the wall first sensed on a round's boundary tick

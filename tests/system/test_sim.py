@@ -88,14 +88,20 @@ def test_the_sim_senses_unknown_obstacles_and_brakes_for_them():
     braked for (an e-stop) and planned around, as in a distributed run."""
     s = Simulation(load("configs/estop.toml")).run()
     assert s["reached_goal"] and s["collisions"] == 0
-    assert s["estops"] == 1
     sensed = [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_SENSED]
     learnt = [e for e in s["events"] if e["kind"] == EventKind.OBSTACLE_LEARNT]
     assert sensed and learnt  # by some robots in range, by the others as O_new
-    estop = next(e for e in s["events"] if e["kind"] == EventKind.ESTOP)
-    assert estop["t"] >= min(e["t"] for e in sensed)
+    # one e-stop per robot that sensed the wall in its first tick (robots abreast of a plan
+    # that meets it head-on sense it together: each commits its own, docs/protocol.md)
+    stops = [e for e in s["events"] if e["kind"] == EventKind.ESTOP]
+    t_sense = min(e["t"] for e in sensed)
+    first = [e for e in sensed if e["t"] == t_sense]
+    assert 1 <= s["estops"] == len(stops) <= len(first)
+    assert all(e["t"] == t_sense for e in stops)
     commits = [e for e in s["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
-    assert [e["plan"][1] for e in commits] == list(range(len(commits)))  # one token epoch
+    seqs = [e["plan"][1] for e in commits]  # one token epoch; concurrent e-stops share a seq
+    assert seqs == sorted(seqs) and sorted(set(seqs)) == list(range(seqs[-1] + 1))
+    assert len(seqs) - len(set(seqs)) <= len(stops) - 1
 
 
 def test_the_sim_regenerates_the_token_of_a_killed_holder():

@@ -109,14 +109,19 @@ def test_a_bad_budget_names_the_field(tmp_path: Path) -> None:
 
 
 def test_a_full_search_tree_restarts_so_the_search_goes_on() -> None:
-    """The persistent tree (after ``hold`` or an e-stop) stops growing at ``max_nodes``; the
-    next round starts it afresh at the same root, so a long search never stalls."""
+    """A tree that reaches ``max_nodes`` restarts within its growth (issue 22, item 3): it is
+    re-rooted at the same root on the next stream of its seed, so the round's whole budget is
+    grown and a long search never stalls; the same restarts for the same seed."""
     scen = _planner(_WALLED, max_nodes=60, iterations_per_round=400)
-    rp = RoundPlanner(scen, 4)
+    rp, again = RoundPlanner(scen, 4), RoundPlanner(scen, 4)
     hold = Plan.rest(0.0, scen.shape.start)
-    rp.start(hold, "hold", 0.0, 0, 0.1)
-    rp.grow_rest()
-    assert rp.tree.size >= 60 and rp.grow(10) == 0  # full: nothing more this round
+    for r in (rp, again):
+        r.start(hold, "hold", 0.0, 0, 0.1)
+        r.grow_rest()
+    tree = rp.tree
+    assert rp.left == 0 and tree.stats.iterations == 400  # the whole budget was grown
+    assert tree.stats.restarts >= 1 and tree.size <= 60
+    assert tree.stats.restarts == again.tree.stats.restarts
+    np.testing.assert_array_equal(tree.segments(), again.tree.segments())
     rp.start(hold, "hold", 1.0, 1, 0.1)
-    assert rp.tree.size < 60 and rp.left == 400
-    assert rp.grow(10) == 10
+    assert rp.left == 400 and rp.grow(10) == 10

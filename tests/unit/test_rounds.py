@@ -110,3 +110,24 @@ def test_realtime_growth_ends_near_its_deadline_in_small_calls() -> None:
     done = rp.grow_for(now[0] + 1.0, clock=lambda: now[0], until=5.0 + 4.5e-3,
                        wall=lambda: wall[0] + now[0] - t0)
     assert 1 <= done <= 5 + 16  # stopped by the wall, not the budget (1000 iterations)
+
+
+def test_a_round_bids_a_shortcut_of_its_plan_when_its_tree_finds_nothing() -> None:
+    """Item 4 of issue 22: a round also tries shortcuts of ``τ`` after its switch, so a tree
+    that found nothing (bound too tight, budget too small) still bids a local improvement."""
+    rp = RoundPlanner(TEAM, 3)
+    tree = rp.tree
+    tree.reset(0.0, TEAM.shape.start, np.zeros_like(TEAM.shape.start))
+    plan = None
+    while plan is None:
+        plan = tree.grow(100)  # (unrefined: first_plan would shortcut it)
+    rp.start(plan, "p", 0.0, 0, 0.1)
+    rp.grow_rest()
+    assert rp.tree.best is None or rp.tree.best.t0 == rp.t_root
+    before = rp.tree.stats.shortcuts_tried
+    cand = rp.finish(plan, 1.0, 0.1)
+    assert rp.tree.stats.shortcuts_tried - before == -(-TEAM.planner.iterations_per_round // 4)
+    assert cand is not None and cand.cost < plan.cost() and cand.t_switch == rp.t_root
+    assert rp.knowledge.checker.plan_free(cand.plan, t_from=cand.t_switch)
+    ts = np.linspace(plan.t0, cand.t_switch, 20)
+    np.testing.assert_allclose(cand.plan.state(ts)[0], plan.state(ts)[0], atol=1e-9)

@@ -159,13 +159,16 @@ def test_anytime_solutions_only_improve_and_respect_the_bound():
     first = _solve(p, 3000)
     assert first is not None
     _check_solution(scen, first)
-    costs = [first.cost()]
+    costs, plans = [first.cost()], []
     while p.stats.iterations < 2500:
         plan = p.grow(100)  # the bound is the best τ* so far
         if plan is not None:
-            _check_solution(scen, plan)
+            plans.append(plan)
             costs.append(plan.cost())
     assert all(b < a for a, b in zip(costs, costs[1:], strict=False))
+    # (rewiring finds many: the dense check of five of them, spread, the last included)
+    for plan in plans[::-1][::max(1, len(plans) // 4)][:5]:
+        _check_solution(scen, plan)
     # with cost(τ) = the obstacle-free lower bound nothing can improve: every node is pruned
     q, _ = _planner(_open_field(), 1)
     assert _solve(q, 500, bound=lower_bound(scen)) is None
@@ -202,8 +205,8 @@ def test_nodes_respect_limits_and_are_not_in_inevitable_collision():
 
 def test_root_reset_and_size_bound_and_export():
     p, scen = _planner(_open_field(), 2, max_nodes=150)
-    p.grow(2000)
-    assert p.size <= 150
+    p.grow(800)  # (a full tree restarts: the whole budget is grown)
+    assert p.size <= 150 and p.stats.restarts >= 1 and p.stats.iterations == 800
     seg = p.segments()
     assert seg.shape == (p.size - 1, 2, 2)
     assert p.reset(0.0, scen.shape.start, np.zeros(4)) is False  # same root: tree kept
@@ -237,3 +240,27 @@ def test_nearest_respects_dynamic_domains():
         t = np.where(t <= p.tree.domain[:n], t, np.inf)
         want = int(np.argmin(t)) if np.isfinite(t.min()) else -1
         assert p.nearest.node(q, v) == want
+
+
+def test_a_tree_keeps_yielding_solutions_after_its_first() -> None:
+    """Issue 22: once ``x_f`` is a node, goal samples connect the nodes of least
+    ``cost + DIMT(·, x_f)`` directly instead of finding the goal node at T = 0, so one tree
+    yields more than one solution; each is a valid plan and beats the last. (Rewiring off:
+    the goal connections alone; with it, test_rewire.py.)"""
+    p, scen = _planner(_paper(), 2, rewire=False)
+    first = _solve(p, 4000)
+    assert first is not None
+    costs, plans = [first.cost()], [first]
+    while p.stats.iterations < 5000:
+        plan = p.grow(200)
+        if plan is not None:
+            costs.append(plan.cost())
+            plans.append(plan)
+    assert len(costs) >= 2 and p.stats.goal_joins >= 1
+    assert all(b < a for a, b in zip(costs, costs[1:], strict=False))
+    sc = scen.shape
+    for plan in plans[1:]:
+        validate(plan, n=sc.shape.n, v_max=sc.v_max, a_max=sc.a_max, q_min=sc.q_min,
+                 q_max=sc.q_max)
+        assert p.checker.plan_free(plan)
+    _check_solution(scen, plans[-1])  # (and the dense, independent check of the last)
