@@ -10,6 +10,9 @@ budget (``cpu``: each robot's ``planner.round`` s of its own CPU time per round)
 ``--suite``: issue 16's target per map, the committed cost after 30 s of mission over the map's
 best-known cost (each map's own iteration budget unless ``--budgets`` is given).
 
+LB is the larger of the obstacle-free DIMT time and the bound that sees the obstacles
+(``bench/lower_bound.py``, issue 22).
+
 Mission time is the lockstep clock: a round grows exactly its budget, whatever it costs, so a
 larger budget dilates wall time, not the mission. The CPU seconds a round took (all robots of
 a team together) are printed beside. Per row: the median over the seeds of cost/LB at 30 s and
@@ -28,9 +31,10 @@ import sys
 import time
 from pathlib import Path
 
+from lower_bound import lower_bounds  # (bench/lower_bound.py, beside this script)
+
 from core.model.config import load
 from core.model.mission import plan_cost
-from core.planner.planning import lower_bound
 from ringfence.sim import Simulation
 
 AT = 30.0  # s of mission after which the committed plan is read
@@ -92,7 +96,7 @@ def suite(directory: Path, modes: list[str], budgets: list[str], seeds: int) -> 
     print("|---|---|---|---|---|---|")
     for path in sorted(directory.glob("*.toml")):
         scen = load(path)
-        lb, best = lower_bound(scen), known.get(path.stem, math.nan)
+        lb, best = lower_bounds(scen)[0], known.get(path.stem, math.nan)
         for mode in modes:
             for budget in budgets or [str(scen.planner.iterations_per_round)]:
                 ms = [run(scen, mode, budget, scen.seed + i) for i in range(seeds)]
@@ -118,14 +122,16 @@ def main() -> None:
               args.seeds)
         return
     scen = load(args.config)
-    lb = lower_bound(scen)
+    lb, free, seeing = lower_bounds(scen)
     first = scen.seed if args.first_seed is None else args.first_seed
     seeds = list(range(first, first + args.seeds))
-    print(f"{scen.name}: lower bound {lb:.1f} s; median over seeds {seeds} of the committed "
-          f"cost / LB after {AT:.0f} s and at arrival; CPU s per round (a team's robots "
-          "together); improvements committed per mission")
-    print(f"| mode | budget per round | @{AT:.0f} s | arrival | CPU s/round | improvements |")
-    print("|---|---|---|---|---|---|")
+    print(f"{scen.name}: LB {lb:.1f} s (the larger of the obstacle-free DIMT time {free:.1f} s "
+          f"and the obstacle-seeing bound {seeing:.1f} s, bench/lower_bound.py); median over "
+          f"seeds {seeds} of the committed cost / LB after {AT:.0f} s and at arrival (and in "
+          "s); CPU s per round (a team's robots together); improvements committed per mission")
+    print(f"| mode | budget per round | @{AT:.0f} s | arrival | arrival (s) | CPU s/round |"
+          " improvements |")
+    print("|---|---|---|---|---|---|---|")
     for mode in args.modes.split(","):
         for budget in args.budgets.split(","):
             ms = [run(scen, mode, budget, s) for s in seeds]
@@ -133,6 +139,7 @@ def main() -> None:
                      else f"{budget} iterations")
             print(f"| {mode} | {label} | {statistics.median(m.at for m in ms) / lb:.2f} | "
                   f"{statistics.median(m.end for m in ms) / lb:.2f} | "
+                  f"{statistics.median(m.end for m in ms):.1f} | "
                   f"{statistics.median(m.cpu_round for m in ms):.3f} | "
                   f"{statistics.median(m.improvements for m in ms):g} |", flush=True)
 
