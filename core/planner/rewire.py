@@ -22,6 +22,9 @@ converge: it repeats our fresh-tree restarts) and SST (sparse, prunes dominated 
 needs a witness set and drops the exact steering we have); RRT* uses the exact steering at
 every connection, so it is the one that gains most from it (docs/planner.md).
 
+It runs once the tree has a bound to beat (a solution, or the committed plan's cost in a
+round): before, it would only slow the search for a first plan (``DimtRRT._batch``).
+
 Deterministic: candidates are ranked by stable sorts of exact numbers; nothing random.
 """
 

@@ -222,7 +222,8 @@ class DimtRRT:
         for q_rand, v_rand, known in self.extender.screen(samples):
             size = self.tree.size
             plan = self.extender.extend(q_rand, v_rand, self._limit(bound), known)
-            if self.rewirer is not None and self.tree.size > size:
+            if (self.rewirer is not None and self.tree.size > size
+                    and math.isfinite(self._limit(bound))):  # (a bound: there is one to beat)
                 plan = self._rewired(bound) or plan
             if plan is not None:
                 found = plan

@@ -53,16 +53,21 @@ def _t(ev: dict[str, Any]) -> float | None:
     return float(t) if isinstance(t, (int, float)) and math.isfinite(t) and t >= 0 else None
 
 
-def commits(run: RunData) -> list[tuple[float, float, str]]:
-    """``(t, cost, reason)`` per committed plan, from the events (else from ``plans.json``)."""
+def commits(run: RunData) -> list[tuple[float, float, str, int]]:
+    """``(t, cost, reason, author)`` per committed plan (author -1: not known), from the
+    events (else from ``plans.json``)."""
     out = []
     for ev in run.summary["events"]:
         t, cost = _t(ev), ev.get("cost")
         if ev.get("kind") == K.PLAN_COMMITTED and t is not None and isinstance(cost, (int,
                                                                                     float)):
-            out.append((t, float(cost), str(ev.get("reason") or "?")))
+            who = ev.get("author")
+            out.append((t, float(cost), str(ev.get("reason") or "?"),
+                        who if isinstance(who, int) else -1))
     if not out:
-        out = [(p.t_switch, p.cost, p.reason or "?") for p in run.plans]
+        out = [(p.t_switch, p.cost, p.reason or "?",
+                p.id[2] if len(p.id) > 2 and isinstance(p.id[2], int) else -1)
+               for p in run.plans]
     return sorted(out)
 
 
@@ -84,16 +89,21 @@ def draw_replanning(run: RunData) -> Figure:
         # after an e-stop τ stops short of the goal: cost(τ) is infinite, the line breaks
         # there (the marker sits at the cost of the plan it stopped)
         ts = [c[0] for c in cs] + [end]
-        costs = [math.nan if r == "estop" else c for _, c, r in cs]
+        costs = [math.nan if r == "estop" else c for _, c, r, _ in cs]
         costs.append(costs[-1])
         ax_cost.step(ts, costs, where="post", color="tab:red", lw=1.5, label="cost(τ)")
-        shown = [(t, (cs[i - 1][1] if i and r == "estop" else c), r)
-                 for i, (t, c, r) in enumerate(cs)]
+        shown = [(t, (cs[i - 1][1] if i and r == "estop" else c), r, who)
+                 for i, (t, c, r, who) in enumerate(cs)]
         for reason, marker in (("first", "o"), ("improve", "^"), ("estop", "X")):
-            pts = [(t, c) for t, c, r in shown if r == reason]
+            pts = [(t, c) for t, c, r, _ in shown if r == reason]
             if pts:
                 ax_cost.plot(*zip(*pts, strict=True), marker, color="tab:red", ls="none",
                              label=f"commit: {reason}")
+        for t, c, _, who in shown:  # each commit's author (the paper's Fig. 4(a))
+            if who >= 0 and math.isfinite(c):
+                ax_cost.annotate(str(who), (t, c), xytext=(0, 5), textcoords="offset points",
+                                 ha="center", fontsize=6, color="0.25")
+        ax_cost.plot([], [], " ", label="digits: each commit's author")
     lb = run.summary.get("lower_bound")
     if isinstance(lb, (int, float)):
         ax_cost.axhline(lb, color="0.4", ls="--", lw=1, label=f"lower bound {lb:.1f} s")

@@ -45,6 +45,7 @@ import zenoh
 
 from core.model.config import Fault, Scenario, load
 from core.model.mission import token_holder
+from core.planner.planning import lower_bound
 from core.team.protocol import next_epoch
 from core.wire import codec as wire
 from core.wire.codec import DropReason
@@ -126,18 +127,24 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     # anytime improvement by the team: the same commits, by the same robots, as the sim's
     authors = [p["id"][2] for p in s["plans"]]
     assert authors == [e["author"] for e in sim["events"] if e["kind"] == EventKind.PLAN_COMMITTED]
-    assert authors[0] == holder and s["improvements"] >= 2 and len(set(authors[1:])) >= 2
+    assert authors[0] == holder and s["improvements"] >= 1
     costs = [p["cost"] for p in s["plans"]]
     assert costs == sorted(costs, reverse=True)  # the committed cost only falls
+    # (an open map: the first plan comes refined by shortcuts to within 1% of the bound, so
+    # what is left to improve is small; issue 22)
+    assert costs[-1] <= 1.01 * lower_bound(SCEN)
     assert s["token"]["conflicts"] == 0 and s["token"]["regenerations"] == 0
     assert s["divergence"]["effective_s"] == 0.0
     assert all(p["adopted_by"] == N and p["spread"] < 1.0 for p in s["plans"])
     # every robot heard a copy of every relay within floor(N/2) hops (RelayFlood), but for at
     # most one: a relay of the last moments, whose short-way copy was still in flight (or not
     # yet forwarded by a neighbour that stopped first) when the mission stopped
+    # (no "some relay in 1 hop": a robot none of whose neighbours originated a relay hears
+    # every one in 2 hops or more; with a first plan refined to near the bound few robots
+    # commit, issue 22)
     for a in s["agents"].values():
         fewest = {int(h): k for h, k in a["relay_hops"]["fewest"].items()}
-        assert sum(fewest.values()) > 10 and min(fewest) == 1, fewest
+        assert sum(fewest.values()) > 10, fewest
         assert sum(k for h, k in fewest.items() if h > N // 2) <= 1, fewest
     final = {tuple(run.report(r)["plan"]) for r in ROSTER}
     assert final == {tuple(s["plans"][-1]["id"])}

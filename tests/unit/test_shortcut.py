@@ -3,6 +3,8 @@ margin, unchanged before its start, deterministic for a stream."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -16,14 +18,16 @@ from core.planner.shortcut import Shortcutter, segment, segment_free
 from tests.unit.test_rrt import dense_clearance
 
 PAPER = load("configs/paper.toml")
+PLAIN = dataclasses.replace(PAPER, planner=dataclasses.replace(PAPER.planner, rewire=False))
 SC = PAPER.shape
 _CACHE: dict[int, tuple] = {}
 
 
 def _first(seed: int):
-    """A first plan of the paper's map (every obstacle known), unrefined, and its checker."""
+    """A first plan of the paper's map (every obstacle known), unrefined (a plain RRT's: no
+    rewiring once it is found within its batch), and its checker."""
     if seed not in _CACHE:
-        rp = RoundPlanner(PAPER, seed)
+        rp = RoundPlanner(PLAIN, seed)
         tree = rp.tree
         tree.reset(0.0, SC.start, np.zeros_like(SC.start))
         plan = None
@@ -80,8 +84,8 @@ def test_a_segment_through_a_wall_is_not_free() -> None:
 
 def test_a_first_plan_comes_refined() -> None:
     """``first_plan`` spends ``shortcut_share`` tries per iteration on its plan."""
-    rp = RoundPlanner(PAPER, 0)
-    plan, iters, _ = first_plan(rp.tree, PAPER)
+    rp = RoundPlanner(PLAIN, 0)
+    plan, iters, _ = first_plan(rp.tree, PLAIN)
     raw, _ = _first(0)
     assert plan is not None and plan.cost() < raw.cost()
     assert rp.tree.stats.shortcuts_tried >= 0.25 * iters
