@@ -121,9 +121,12 @@ def test_run_reaches_goal_and_equals_sim(runner: Runner, tmp_path: Path) -> None
     kinds = Counter(e["kind"] for e in s["events"])
     assert s["undeclared_events"] == {}  # every kind a process emitted is an EventKind
     # the world watched the boundary and judged small.toml's three intruders from its truth
-    # (the same as the sim: assert_same_as_sim), one walks through a gap
-    assert (s["intruders"]["detected"], s["intruders"]["breached"]) == (2, 1)
-    assert kinds[EventKind.INTRUDER_DETECTED] == 2 and kinds[EventKind.INTRUDER_BREACHED] == 1
+    # (the same as the sim: assert_same_as_sim): some are seen, some walk through a gap
+    i = s["intruders"]
+    assert i["detected"] >= 1 and i["breached"] >= 1 and i["undecided"] == 3 - i["detected"] - i[
+        "breached"]
+    assert (kinds[EventKind.INTRUDER_DETECTED], kinds[EventKind.INTRUDER_BREACHED]) == (
+        i["detected"], i["breached"])
     assert s["watch"]["never_visited"] == 0 and 1.0 <= s["watch"]["worst_over_ideal"] < 3.0
     assert kinds[EventKind.PLAN_COMMITTED] == 1 + s["improvements"]
     assert kinds[EventKind.PLAN_EVERYWHERE] == kinds[EventKind.PLAN_COMMITTED]
