@@ -108,7 +108,9 @@ def test_two_robots_sense_two_walls_in_one_tick_and_the_team_ends_free_of_both()
     same tick, each commits its own e-stop (checked only against its own wall); the team ends
     on one plan free of both."""
     senses = [(1, 2, 60), (3, 3, 60)]
-    sim, s = run_injected(senses, None)
+    # (seed 3: a first plan that both walls block; with seed 1 the refined first plan of the
+    # anytime planner passes the right wall, so robot 3 has nothing to stop for)
+    sim, s = run_injected(senses, None, seed=3)
     stops = [e for e in s["events"] if e["kind"] == "estop"]
     assert {e["robot_from"] for e in stops if e["why"] == "obstacle_sensed"} == {1, 3}
     assert len({e["collision_at"] for e in stops}) == 2  # each wall alone needs its braking

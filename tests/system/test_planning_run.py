@@ -131,8 +131,10 @@ def test_kill_the_winner_when_it_is_announced(runner: Runner) -> None:
 def test_message_loss_converges_on_one_plan(runner: Runner) -> None:
     # lost bids and bundles end their waits by the failsafes (lockstep): shorter ones here, so
     # the ~20 lost ones cost ~20 s, not ~60 (the bid wait outlasts the bundles' waits on the way)
+    # (estop.toml: an e-stop and the improvements after it; on small.toml the refined first
+    # plan is within 0.1% of the bound and nothing is left to improve)
     run = runner.run("--drop-rate", "0.1", "--bundle-wait", "0.5", "--bid-wait", "1.5",
-                     config=SMALL, timeout=300)
+                     config=ESTOP, timeout=300)
     run.ok()
     s = run.summary
     injected = sum(a["injected_drops"] for a in s["agents"].values())
