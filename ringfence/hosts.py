@@ -30,6 +30,7 @@ from runtime import netns
 from runtime.files import write_json
 from runtime.flags import OptionError
 from runtime.netns import Impairment, Partition, Plan
+from runtime.pids import pid_alive
 
 log = logging.getLogger("ringfence")
 NEEDS = ("ip", "iptables")
@@ -110,16 +111,8 @@ def end_processes_in(namespaces: list[str], grace: float = 2.0) -> None:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, sig)
         deadline = time.monotonic() + grace
-        while time.monotonic() < deadline and any(_exists(p) for p in pids):
+        while time.monotonic() < deadline and any(pid_alive(p) for p in pids):
             time.sleep(0.05)
-
-
-def _exists(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def remove_namespaces(namespaces: list[str]) -> None:

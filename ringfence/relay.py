@@ -16,7 +16,6 @@ import argparse
 import asyncio
 import contextlib
 import json
-import os
 import random
 import signal
 import socket
@@ -24,6 +23,8 @@ import struct
 import sys
 import time
 from typing import Any
+
+from runtime.pids import pid_alive
 
 SO_ORIGINAL_DST = 80
 CHUNK = 65536
@@ -116,21 +117,12 @@ async def serve(args: argparse.Namespace) -> None:
     while not stop.is_set():
         with contextlib.suppress(asyncio.TimeoutError):
             await asyncio.wait_for(stop.wait(), 0.5)
-        if args.parent_pid and not _alive(args.parent_pid):
+        if args.parent_pid and not pid_alive(args.parent_pid):
             break
     server.close()
     if args.stats:
         with open(args.stats, "w") as f:
             json.dump({"links": relay.stats, "t": time.time()}, f, indent=1)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
     return True
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from runtime.files import write_atomic
+from runtime.pids import pid_alive
 
 CA_NAME = "ringfence run CA"
 VALIDITY = datetime.timedelta(days=7)  # a run's certificates (a run lasts minutes)
@@ -274,7 +275,7 @@ def remove_dead_keys(runs: str | os.PathLike, keep: str | os.PathLike | None = N
         try:
             pids = json.loads((run / "pids.json").read_text())
             alive = [p for p in [pids.get("world"), *(pids.get("robots") or {}).values()]
-                     if isinstance(p, int) and _alive(p)]
+                     if isinstance(p, int) and pid_alive(p)]
         except (OSError, ValueError, AttributeError):
             try:
                 alive = [0] if time.time() - cred.stat().st_mtime < young else []
@@ -285,15 +286,6 @@ def remove_dead_keys(runs: str | os.PathLike, keep: str | os.PathLike | None = N
                 k.unlink(missing_ok=True)
                 out.append(k)
     return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
     return True
 
 
